@@ -1,0 +1,222 @@
+"""Every convention crossing of the project, in one module (numpy only, no MuJoCo import).
+
+Layouts (n = number of hinge/slide joints, in the model's joint order):
+
+=================  ===========================================================================
+MuJoCo ``qpos``    ``[p_world_base (3) [m], quat_world_base (w, x, y, z), q (n) [rad]]``
+MuJoCo ``qvel``    ``[v_world_base (3) [m/s], w_base_base (3) [rad/s], qd (n) [rad/s]]``:
+                   linear velocity of the base *origin* in *world* axes, angular velocity in
+                   *base* (body) axes.
+Pinocchio ``q``    ``[p_world_base (3), quat_world_base (x, y, z, w), q (n)]``
+Pinocchio ``v``    ``[v_base_base (3), w_base_base (3), qd (n)]``: both base parts in the
+                   *base* (LOCAL) frame, linear part at the base origin.
+Rerun quaternion   ``(x, y, z, w)``.
+:class:`RobotState` see its docstring: world-aligned base twist, scalar-first quaternion.
+=================  ===========================================================================
+
+Frames: ``world`` is the inertial frame; ``base`` is the body frame of the free-floating base
+(origin at the MJCF body origin, which need not be its CoM). ``R_world_base`` maps base-frame
+coordinates to world coordinates.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+FREE_NQ = 7  # free joint: position (3) + quaternion (4)
+FREE_NV = 6  # free joint: linear (3) + angular (3)
+
+_WXYZ_TO_XYZW = np.array([1, 2, 3, 0])
+_XYZW_TO_WXYZ = np.array([3, 0, 1, 2])
+
+
+class RobotState(NamedTuple):
+    """State of a free-floating robot, as the controller consumes it (a real robot can fill it).
+
+    Attributes:
+        p_world_base: (3,) position of the base frame origin in world [m].
+        quat_world_base: (4,) unit quaternion of the base attitude, **scalar first (w, x, y, z)**,
+            rotating base coordinates into world coordinates.
+        v_world_base: (3,) linear velocity of the base frame origin, world axes [m/s].
+        w_world_base: (3,) angular velocity of the base, world axes [rad/s].
+        q: (n,) joint positions [rad] (hinge) or [m] (slide), model joint order.
+        qd: (n,) joint rates [rad/s] or [m/s].
+    """
+
+    p_world_base: np.ndarray
+    quat_world_base: np.ndarray
+    v_world_base: np.ndarray
+    w_world_base: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+
+    @property
+    def R_world_base(self) -> np.ndarray:
+        """(3, 3) rotation matrix world-from-base."""
+        return quat_wxyz_to_matrix(self.quat_world_base)
+
+
+# ---------------------------------------------------------------- quaternions
+def quat_wxyz_to_xyzw(quat_wxyz: np.ndarray) -> np.ndarray:
+    """Scalar-first (MuJoCo, RobotState) -> scalar-last (Pinocchio, Rerun). Works on (..., 4)."""
+    return np.asarray(quat_wxyz)[..., _WXYZ_TO_XYZW]
+
+
+def quat_xyzw_to_wxyz(quat_xyzw: np.ndarray) -> np.ndarray:
+    """Scalar-last (Pinocchio, Rerun) -> scalar-first (MuJoCo, RobotState). Works on (..., 4)."""
+    return np.asarray(quat_xyzw)[..., _XYZW_TO_WXYZ]
+
+
+quat_wxyz_to_rerun = quat_wxyz_to_xyzw
+"""Rerun's ``rr.Quaternion(xyzw=...)`` and ``Transform3D.columns(quaternion=...)`` are xyzw."""
+
+
+def quat_wxyz_to_matrix(quat_wxyz: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a unit quaternion (w, x, y, z); (..., 4) -> (..., 3, 3)."""
+    q = np.asarray(quat_wxyz, dtype=float)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    R = np.empty((*q.shape[:-1], 3, 3))
+    R[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    R[..., 0, 1] = 2 * (x * y - w * z)
+    R[..., 0, 2] = 2 * (x * z + w * y)
+    R[..., 1, 0] = 2 * (x * y + w * z)
+    R[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    R[..., 1, 2] = 2 * (y * z - w * x)
+    R[..., 2, 0] = 2 * (x * z - w * y)
+    R[..., 2, 1] = 2 * (y * z + w * x)
+    R[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return R
+
+
+def matrix_to_quat_wxyz(R: np.ndarray) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) with w >= 0 of a rotation matrix (3, 3) (Shepperd's method)."""
+    R = np.asarray(R, dtype=float)
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    diag = (tr, R[0, 0], R[1, 1], R[2, 2])
+    k = int(np.argmax(diag))
+    if k == 0:
+        s = 2.0 * np.sqrt(1.0 + tr)
+        q = [0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
+    elif k == 1:
+        s = 2.0 * np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        q = [(R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s]
+    elif k == 2:
+        s = 2.0 * np.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
+        q = [(R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s]
+    else:
+        s = 2.0 * np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
+        q = [(R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s]
+    out = np.array(q)
+    out /= np.linalg.norm(out)
+    return out if out[0] >= 0 else -out
+
+
+def quat_wxyz_to_euler_zyx(quat_wxyz: np.ndarray) -> np.ndarray:
+    """Intrinsic z-y'-x'' (yaw, pitch, roll) angles [rad] of (..., 4) wxyz quaternions -> (..., 3).
+
+    Returned as (roll about x, pitch about y, yaw about z), the paper's alpha, beta, gamma
+    (Fig. 6) read as small attitude disturbances. Singular at pitch = +-pi/2.
+    """
+    q = np.asarray(quat_wxyz, dtype=float)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return np.stack([roll, pitch, yaw], axis=-1)
+
+
+# ---------------------------------------------------------------- MuJoCo <-> RobotState
+def state_from_mj(qpos: np.ndarray, qvel: np.ndarray) -> RobotState:
+    """RobotState from MuJoCo ``qpos``/``qvel`` (free joint first, then the n joints)."""
+    quat = np.array(qpos[3:7], dtype=float)
+    R = quat_wxyz_to_matrix(quat)
+    return RobotState(
+        p_world_base=np.array(qpos[0:3], dtype=float),
+        quat_world_base=quat,
+        v_world_base=np.array(qvel[0:3], dtype=float),
+        w_world_base=R @ qvel[3:6],
+        q=np.array(qpos[FREE_NQ:], dtype=float),
+        qd=np.array(qvel[FREE_NV:], dtype=float),
+    )
+
+
+def state_to_mj(state: RobotState) -> tuple[np.ndarray, np.ndarray]:
+    """MuJoCo ``(qpos, qvel)`` of a RobotState."""
+    R = quat_wxyz_to_matrix(state.quat_world_base)
+    qpos = np.concatenate([state.p_world_base, state.quat_world_base, state.q])
+    qvel = np.concatenate([state.v_world_base, R.T @ state.w_world_base, state.qd])
+    return qpos, qvel
+
+
+# ---------------------------------------------------------------- Pinocchio <-> RobotState
+def state_to_pin(state: RobotState) -> tuple[np.ndarray, np.ndarray]:
+    """Pinocchio ``(q, v)`` of a RobotState (FreeFlyer root, LOCAL base twist)."""
+    R = quat_wxyz_to_matrix(state.quat_world_base)
+    q = np.concatenate([state.p_world_base, quat_wxyz_to_xyzw(state.quat_world_base), state.q])
+    v = np.concatenate([R.T @ state.v_world_base, R.T @ state.w_world_base, state.qd])
+    return q, v
+
+
+def state_from_pin(q: np.ndarray, v: np.ndarray) -> RobotState:
+    """RobotState from Pinocchio ``(q, v)``."""
+    quat = quat_xyzw_to_wxyz(q[3:7]).astype(float)
+    R = quat_wxyz_to_matrix(quat)
+    return RobotState(
+        p_world_base=np.array(q[0:3], dtype=float),
+        quat_world_base=quat,
+        v_world_base=R @ v[0:3],
+        w_world_base=R @ v[3:6],
+        q=np.array(q[FREE_NQ:], dtype=float),
+        qd=np.array(v[FREE_NV:], dtype=float),
+    )
+
+
+def pin_q_from_state_into(state: RobotState, q_out: np.ndarray) -> np.ndarray:
+    """Write Pinocchio ``q`` of ``state`` into a preallocated ``q_out`` (no allocation)."""
+    q_out[0:3] = state.p_world_base
+    qw = state.quat_world_base
+    q_out[3:6] = qw[1:4]
+    q_out[6] = qw[0]
+    q_out[FREE_NQ:] = state.q
+    return q_out
+
+
+# ---------------------------------------------------------------- MuJoCo <-> Pinocchio
+def mj_to_pin_q(qpos: np.ndarray) -> np.ndarray:
+    """Pinocchio ``q`` from MuJoCo ``qpos`` (only the quaternion order differs)."""
+    q = np.array(qpos, dtype=float)
+    q[3:7] = quat_wxyz_to_xyzw(qpos[3:7])
+    return q
+
+
+def pin_to_mj_q(q: np.ndarray) -> np.ndarray:
+    """MuJoCo ``qpos`` from Pinocchio ``q``."""
+    qpos = np.array(q, dtype=float)
+    qpos[3:7] = quat_xyzw_to_wxyz(q[3:7])
+    return qpos
+
+
+def mj_to_pin_v(qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+    """Pinocchio ``v`` from MuJoCo ``qvel``: rotate the linear base part into the base frame."""
+    v = np.array(qvel, dtype=float)
+    v[0:3] = quat_wxyz_to_matrix(qpos[3:7]).T @ qvel[0:3]
+    return v
+
+
+def pin_to_mj_v(qpos: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """MuJoCo ``qvel`` from Pinocchio ``v`` (``qpos`` gives the base attitude)."""
+    qvel = np.array(v, dtype=float)
+    qvel[0:3] = quat_wxyz_to_matrix(qpos[3:7]) @ v[0:3]
+    return qvel
+
+
+def T_mj_to_pin(qpos: np.ndarray, nv: int) -> np.ndarray:
+    """(nv, nv) matrix T with ``v_pin = T @ qvel_mj`` = blockdiag(R_world_base^T, I3, I_n).
+
+    Hence ``M_mj = T^T M_pin T`` and ``J_mj = J_pin T`` for any Jacobian.
+    """
+    T = np.eye(nv)
+    T[0:3, 0:3] = quat_wxyz_to_matrix(qpos[3:7]).T
+    return T

@@ -1,0 +1,36 @@
+"""The project's one exception hierarchy.
+
+Every error a user can cause derives from :class:`FreefloatError`; the CLI maps it to exit code 2.
+Messages say what was wrong, where (file, element, key, line), what is allowed and how to fix it.
+"""
+
+from __future__ import annotations
+
+
+class FreefloatError(Exception):
+    """Base class of every error freefloat raises on bad input or usage."""
+
+
+class ModelError(FreefloatError):
+    """An MJCF model that the harness cannot use, with the file and offending element.
+
+    Attributes:
+        path: the model file (or ``"<string>"`` for inline XML).
+        element: the offending element, e.g. ``joint 'j2'`` or ``option/gravity``; may be empty.
+    """
+
+    def __init__(self, path: str, element: str, problem: str, fix: str = "") -> None:
+        self.path = str(path)
+        self.element = element
+        self.problem = problem
+        self.fix = fix
+        where = f"{self.path}: {element}: " if element else f"{self.path}: "
+        super().__init__(where + problem + (f" Fix: {fix}" if fix else ""))
+
+
+class FrameError(FreefloatError):
+    """A frame (site/body) name that the model does not have."""
+
+
+class ControllerError(FreefloatError):
+    """Invalid controller configuration (gains, limits, task size)."""

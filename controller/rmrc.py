@@ -1,0 +1,247 @@
+"""Resolved motion control with the generalized Jacobian: rate (RMRC) and acceleration (RAC).
+
+RMRC:  qd = J^#(xd_des + K e - d)      (d: end-effector twist the momentum causes at qd = 0)
+RAC (seed paper eq. 1 with J*):  qdd = J^#(xdd_des + Kv (xd_des - xd) + Kp e - Jdot qd - ddot)
+
+``J`` is J* (``jacobian="generalized"``) or the fixed-base Jacobian (``"fixed_base"``, which
+ignores the base motion: the contrast the paper's method removes; it also ignores d).
+``J^#`` is a damped least-squares inverse whose damping grows as the smallest singular value of
+the task Jacobian falls below a threshold (Nakamura & Hanafusa 1986, Maciejewski & Klein 1988):
+``lambda^2 = lambda_max^2 (1 - (sigma_min / sigma_0)^2)`` for sigma_min < sigma_0, else 0.
+Rates are limited by scaling the whole command, which keeps its direction (so the hand stays on
+the line, only slower). Tasks: ``"position"`` (3 rows) or ``"pose"`` (6 rows, orientation error
+``log(R_des R^T)`` on SO(3)). For redundant arms a null-space term can minimise the base angular
+velocity (reaction null space, Nenchev & Yoshida) or follow a joint-rate preference.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+import pinocchio as pin
+
+from controller.conventions import RobotState, quat_wxyz_to_matrix
+from controller.errors import ControllerError
+from controller.robot import FreeFloatingKinematics, FreeFloatingRobot
+from controller.trajectory import orientation_error
+
+TASKS = ("position", "pose")
+JACOBIANS = ("generalized", "fixed_base")
+NULLSPACE = (None, "min_base_rotation")
+
+
+@dataclass(frozen=True)
+class DampedInverse:
+    """Singularity-robust inverse settings.
+
+    Args:
+        sigma_threshold: sigma_0, below which damping starts [m/rad for position rows].
+        damping_max: lambda_max, the damping at sigma_min = 0 [same unit as sigma].
+    """
+
+    sigma_threshold: float = 0.05
+    damping_max: float = 0.05
+
+    def __post_init__(self) -> None:
+        if self.sigma_threshold < 0 or self.damping_max < 0:
+            raise ControllerError("DLS sigma_threshold and damping_max must be >= 0, got "
+                                  f"{self.sigma_threshold}, {self.damping_max}")
+
+    def damping_sq(self, sigma_min: float) -> float:
+        """lambda^2 for a given smallest singular value."""
+        if sigma_min >= self.sigma_threshold or self.sigma_threshold == 0:
+            return 0.0
+        return self.damping_max**2 * (1.0 - (sigma_min / self.sigma_threshold) ** 2)
+
+    def solve(self, J: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, float, float]:
+        """(x = J^T (J J^T + lambda^2 I)^-1 u, sigma_min, lambda^2) for J (m, n), m <= n."""
+        JJt = J @ J.T
+        sigma_min = float(np.sqrt(max(np.linalg.eigvalsh(JJt)[0], 0.0)))
+        lam2 = self.damping_sq(sigma_min)
+        if lam2:
+            JJt = JJt + lam2 * np.eye(J.shape[0])
+        return J.T @ np.linalg.solve(JJt, u), sigma_min, lam2
+
+
+class RateCommand(NamedTuple):
+    """Output of a controller step.
+
+    Attributes:
+        qd: (n,) joint-rate command [rad/s] (or joint accelerations [rad/s^2] for RAC).
+        sigma_min: smallest singular value of the task Jacobian used.
+        damping_sq: lambda^2 applied by the DLS inverse.
+        scale: factor (<= 1) applied to respect joint-rate limits.
+        task_error: (m,) task error e (position [m], orientation [rad]).
+    """
+
+    qd: np.ndarray
+    sigma_min: float
+    damping_sq: float
+    scale: float
+    task_error: np.ndarray
+
+
+def _limit(qd: np.ndarray, qd_max: np.ndarray | None) -> tuple[np.ndarray, float]:
+    if qd_max is None:
+        return qd, 1.0
+    ratio = float(np.max(np.abs(qd) / qd_max))
+    return (qd / ratio, 1.0 / ratio) if ratio > 1.0 else (qd, 1.0)
+
+
+@dataclass
+class ResolvedRateController:
+    """Resolved motion rate control of the end effector of a free-floating robot.
+
+    Args:
+        robot: the analytic model.
+        task: ``"position"`` or ``"pose"``.
+        jacobian: ``"generalized"`` (J*, base free) or ``"fixed_base"`` (contrast).
+        gain_position: K on the position error [1/s].
+        gain_orientation: K on the orientation error [1/s] (pose task).
+        dls: singularity-robust inverse.
+        qd_max: joint-rate limits [rad/s] (scalar or (n,)), or None.
+        nullspace: None or ``"min_base_rotation"`` (redundant arms only).
+        momentum: conserved system momentum h (6,) [kg m/s; N m s] at the CoM (world), or None
+            to read it from each state's velocities. Zero for a system that starts at rest.
+    """
+
+    robot: FreeFloatingRobot
+    task: str = "position"
+    jacobian: str = "generalized"
+    gain_position: float = 1.0
+    gain_orientation: float = 1.0
+    dls: DampedInverse = field(default_factory=DampedInverse)
+    qd_max: np.ndarray | float | None = None
+    nullspace: str | None = None
+    momentum: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.task not in TASKS:
+            raise ControllerError(f"task {self.task!r} unknown; allowed: {', '.join(TASKS)}")
+        if self.jacobian not in JACOBIANS:
+            raise ControllerError(f"jacobian {self.jacobian!r} unknown; allowed: "
+                                  f"{', '.join(JACOBIANS)}")
+        if self.nullspace not in NULLSPACE:
+            raise ControllerError(f"nullspace {self.nullspace!r} unknown; allowed: None, "
+                                  "'min_base_rotation'")
+        m = 3 if self.task == "position" else 6
+        if self.nullspace and self.robot.n <= m:
+            raise ControllerError(f"a null-space term needs a redundant arm: n = {self.robot.n}"
+                                  f" joints for a {m}-row task")
+        if self.gain_position < 0 or self.gain_orientation < 0:
+            raise ControllerError("gains must be >= 0 [1/s]")
+        if self.qd_max is not None:
+            self.qd_max = np.broadcast_to(np.asarray(self.qd_max, dtype=float),
+                                          (self.robot.n,)).copy()
+            if np.any(self.qd_max <= 0):
+                raise ControllerError(f"qd_max must be > 0 [rad/s], got {self.qd_max}")
+        if self.momentum is not None:
+            self.momentum = np.asarray(self.momentum, dtype=float).reshape(6)
+
+    @property
+    def rows(self) -> int:
+        """Task rows: 3 (position) or 6 (pose)."""
+        return 3 if self.task == "position" else 6
+
+    def task_jacobian(self, kin: FreeFloatingKinematics) -> tuple[np.ndarray, np.ndarray]:
+        """(J (m, n), drift d (m,)) of the task, per the chosen Jacobian."""
+        m = self.rows
+        if self.jacobian == "generalized":
+            return kin.J_star[:m], kin.ee_drift[:m]
+        return kin.J_fixed[:m], np.zeros(m)
+
+    def task_error(self, kin: FreeFloatingKinematics, p_des: np.ndarray,
+                   R_des: np.ndarray | None) -> np.ndarray:
+        """e = [p_des - p; log(R_des R^T)] (position [m], orientation [rad], world)."""
+        e = p_des - kin.p_world_ee
+        if self.task == "pose":
+            R = R_des if R_des is not None else kin.R_world_ee
+            e = np.r_[e, orientation_error(R, kin.R_world_ee)]
+        return e
+
+    def command(self, state: RobotState, p_des: np.ndarray, v_des: np.ndarray,
+                R_des: np.ndarray | None = None, w_des: np.ndarray | None = None,
+                kin: FreeFloatingKinematics | None = None) -> RateCommand:
+        """Joint-rate command tracking (p_des [m], v_des [m/s]) and, for pose tasks,
+        (R_des, w_des [rad/s]); world frame. ``kin`` may pass precomputed kinematics."""
+        kin = kin if kin is not None else self.robot.kinematics(state, self.momentum)
+        J, drift = self.task_jacobian(kin)
+        e = self.task_error(kin, p_des, R_des)
+        xd = v_des if self.task == "position" else np.r_[v_des, np.zeros(3) if w_des is None
+                                                         else w_des]
+        gains = self.gain_position if self.task == "position" else np.r_[
+            np.full(3, self.gain_position), np.full(3, self.gain_orientation)]
+        u = xd + gains * e - drift
+        qd, sigma_min, lam2 = self.dls.solve(J, u)
+        if self.nullspace == "min_base_rotation":
+            qd = _min_base_rotation(J, qd, kin.J_base[3:], kin.base_drift[3:])
+        qd, scale = _limit(qd, self.qd_max)
+        return RateCommand(qd, sigma_min, lam2, scale, e)
+
+
+def _min_base_rotation(J: np.ndarray, qd0: np.ndarray, J_bw: np.ndarray,
+                       w_drift: np.ndarray) -> np.ndarray:
+    """Add the null-space motion of J that minimises |J_bw qd + w_drift| (base angular rate)."""
+    N = np.eye(J.shape[1]) - np.linalg.pinv(J) @ J
+    return qd0 - N @ np.linalg.pinv(J_bw @ N, rcond=1e-10) @ (J_bw @ qd0 + w_drift)
+
+
+@dataclass
+class ResolvedAccelerationController:
+    """Resolved acceleration control (seed paper eq. 1) with J*: returns joint accelerations.
+
+    ``xdd = J qdd + c(state)`` where ``c = Jdot qd + ddot`` (the task acceleration at qdd = 0) is
+    obtained by a central difference of ``J qd + d`` along the state's own motion (joints at qd,
+    base at its twist), which needs no hand-derived Jdot and includes the momentum term.
+
+    Args:
+        rate: the task, Jacobian, DLS and momentum settings (its gains are unused).
+        kp: position gain [1/s^2]; kv: velocity gain [1/s].
+        fd_step: time step of the central difference [s].
+    """
+
+    rate: ResolvedRateController
+    kp: float = 4.0
+    kv: float = 4.0
+    fd_step: float = 1e-5
+
+    def _task_velocity(self, state: RobotState) -> tuple[np.ndarray, FreeFloatingKinematics]:
+        kin = self.rate.robot.kinematics(state, self.rate.momentum)
+        J, d = self.rate.task_jacobian(kin)
+        return J @ state.qd + d, kin
+
+    def bias(self, state: RobotState) -> np.ndarray:
+        """c = d/dt(J qd + d) at qdd = 0, by a central difference in time."""
+        h = self.fd_step
+        out = []
+        for sgn in (1.0, -1.0):
+            dt = sgn * h
+            R = quat_wxyz_to_matrix(state.quat_world_base)
+            R1 = pin.exp3(state.w_world_base * dt) @ R
+            quat = pin.Quaternion(R1).coeffs()  # xyzw
+            s1 = state._replace(p_world_base=state.p_world_base + state.v_world_base * dt,
+                                quat_world_base=np.r_[quat[3], quat[:3]],
+                                q=state.q + state.qd * dt)
+            out.append(self._task_velocity(s1)[0])
+        return (out[0] - out[1]) / (2 * h)
+
+    def command(self, state: RobotState, p_des: np.ndarray, v_des: np.ndarray,
+                a_des: np.ndarray, R_des: np.ndarray | None = None,
+                w_des: np.ndarray | None = None, dw_des: np.ndarray | None = None
+                ) -> RateCommand:
+        """Joint accelerations [rad/s^2] tracking the task reference (world frame)."""
+        r = self.rate
+        xd, kin = self._task_velocity(state)
+        J, _ = r.task_jacobian(kin)
+        e = r.task_error(kin, p_des, R_des)
+        if r.task == "position":
+            xd_des, xdd_des = v_des, a_des
+        else:
+            z = np.zeros(3)
+            xd_des = np.r_[v_des, z if w_des is None else w_des]
+            xdd_des = np.r_[a_des, z if dw_des is None else dw_des]
+        u = xdd_des + self.kv * (xd_des - xd) + self.kp * e - self.bias(state)
+        qdd, sigma_min, lam2 = r.dls.solve(J, u)
+        return RateCommand(qdd, sigma_min, lam2, 1.0, e)

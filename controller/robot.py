@@ -1,0 +1,223 @@
+"""Free-floating robot kinematics on Pinocchio: generalized Jacobian, base reaction, momentum terms.
+
+Theory (Umetani & Yoshida 1989; the seed paper eqs. 17-23). With no external force the total
+momentum ``h = [p; L_G]`` (linear momentum; angular momentum about the system CoM G; world
+axes) is constant. Pinocchio's centroidal map ``A_G = [A_b, A_m]`` gives ``h = A_b v_b + A_m qd``
+for any base twist ``v_b``. With the joints frozen the system moves rigidly, so
+``A_b = I_G X_Gb`` where ``I_G = blockdiag(M I3, I_com)`` is the composite inertia at G with world
+axes and ``X_Gb`` moves the base twist to G. Eliminating ``v_b``:
+
+    twist of any point P  =  J*_P qd  +  X_PG I_G^-1 h,
+    J*_P = J_P,m - X_PG I_G^-1 A_m        (= J_m - J_b H_b^-1 H_bm),
+
+with ``X_PG = [[I, -[p_P - p_G]x], [0, I]]`` (twists are ``[linear; angular]``, world-aligned, the
+linear part is the velocity of the point P). The base parametrization cancels out, which is why
+MuJoCo's and Pinocchio's free-joint conventions give the same J*. ``I_G^-1`` is block diagonal,
+so J* needs one 6x6 inverse that Pinocchio computes in C++ (no numpy solve).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import pinocchio as pin
+
+from controller.conventions import (
+    FREE_NQ,
+    FREE_NV,
+    RobotState,
+    pin_q_from_state_into,
+    state_to_pin,
+)
+from controller.errors import FrameError, ModelError
+
+
+class FreeFloatingKinematics(NamedTuple):
+    """Everything the controller needs at one state; all arrays world-aligned, SI units.
+
+    Attributes:
+        J_star: (6, n) generalized Jacobian at the end-effector frame origin, rows
+            [linear [m/s]; angular [rad/s]] per unit joint rate.
+        J_fixed: (6, n) fixed-base Jacobian of the same frame (base held still).
+        J_base: (6, n) base reaction map: base twist (world-aligned, at the base frame origin)
+            per unit joint rate under momentum conservation.
+        ee_drift: (6,) end-effector twist due to the system momentum alone (qd = 0) [m/s, rad/s].
+        base_drift: (6,) base twist due to the system momentum alone.
+        momentum: (6,) the momentum h = [p [kg m/s]; L_G [N m s]] that the terms above assume.
+        p_world_ee: (3,) end-effector position [m].
+        R_world_ee: (3, 3) end-effector orientation.
+        p_world_com: (3,) system CoM [m].
+    """
+
+    J_star: np.ndarray
+    J_fixed: np.ndarray
+    J_base: np.ndarray
+    ee_drift: np.ndarray
+    base_drift: np.ndarray
+    momentum: np.ndarray
+    p_world_ee: np.ndarray
+    R_world_ee: np.ndarray
+    p_world_com: np.ndarray
+
+
+def _shift_rows(J: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """In place, move (6, k) twists [v; w] from a point to the point at offset ``r`` [m]:
+    ``v += w x r`` (i.e. apply X = [[I, -[r]x], [0, I]]). Scalar-row arithmetic, no temporaries."""
+    a = J[3:6]
+    J[0] += r[2] * a[1] - r[1] * a[2]  # -(r x w) = w x r
+    J[1] += r[0] * a[2] - r[2] * a[0]
+    J[2] += r[1] * a[0] - r[0] * a[1]
+    return J
+
+
+class FreeFloatingRobot:
+    """A Pinocchio model with a FreeFlyer root, a chosen end-effector frame, and its data.
+
+    The one route to poses, Jacobians and momentum quantities on the analytic side. Built from
+    the same MJCF file as the MuJoCo model (:meth:`from_mjcf`).
+
+    Args:
+        model: Pinocchio model whose first joint is a FreeFlyer (gravity is irrelevant here:
+            only kinematics and inertias are used; it is set to zero anyway).
+        ee_frame: name of the end-effector frame (an MJCF site becomes an OP_FRAME).
+        source: where the model came from, for error messages.
+    """
+
+    def __init__(self, model: pin.Model, ee_frame: str = "ee", source: str = "<model>") -> None:
+        if model.njoints < 2 or model.joints[1].shortname() != "JointModelFreeFlyer":
+            raise ModelError(source, "root joint", "the root joint is not a free joint.",
+                             "give the base body a <freejoint/>.")
+        if not model.existFrame(ee_frame):
+            names = sorted({f.name for f in model.frames if f.type == pin.FrameType.OP_FRAME})
+            raise FrameError(f"{source}: end-effector frame {ee_frame!r} does not exist; "
+                             f"available sites: {', '.join(names) or '(none)'}")
+        self.model = model
+        self.model.gravity = pin.Motion.Zero()
+        self.data = model.createData()
+        self.source = source
+        self.ee_frame = ee_frame
+        self.ee_frame_id = model.getFrameId(ee_frame)
+        self.n = model.nv - FREE_NV
+        self.joint_names: tuple[str, ...] = tuple(model.names[2:])
+        self.total_mass = float(sum(model.inertias[i].mass for i in range(1, model.njoints)))
+        self._q = pin.neutral(model)
+        self._v = np.zeros(model.nv)
+        self._zero_h = np.zeros(6)
+
+    @classmethod
+    def from_mjcf(cls, path: str | Path, ee_frame: str = "ee") -> FreeFloatingRobot:
+        """Build from an MJCF file (the same file MuJoCo loads)."""
+        try:
+            model = pin.buildModelFromMJCF(str(path))
+        except (RuntimeError, ValueError) as exc:  # Pinocchio reports parse errors this way
+            raise ModelError(str(path), "", f"Pinocchio cannot read the MJCF: {exc}") from exc
+        return cls(model, ee_frame, str(path))
+
+    # ------------------------------------------------------------------ core
+    def _centroidal(self, state: RobotState, with_velocity: bool = False) -> None:
+        """ccrba at ``state``: fills data.Ag, data.Ig, data.com[0], data.oMi, data.J, and
+        data.hg (the momentum of ``state``) when ``with_velocity``."""
+        if with_velocity:
+            q, v = state_to_pin(state)
+        else:
+            q, v = pin_q_from_state_into(state, self._q), self._v
+        pin.ccrba(self.model, self.data, q, v)
+
+    def momentum(self, state: RobotState) -> np.ndarray:
+        """System momentum h = [p [kg m/s]; L about the CoM [N m s]] (world axes) of ``state``."""
+        self._centroidal(state, with_velocity=True)
+        return self.data.hg.vector.copy()
+
+    def kinematics(self, state: RobotState, momentum: np.ndarray | None = None
+                   ) -> FreeFloatingKinematics:
+        """All free-floating kinematic maps at ``state``.
+
+        Args:
+            state: robot state (base pose and joint angles are used; velocities only if
+                ``momentum`` is None, to compute it).
+            momentum: conserved momentum h (6,) [kg m/s; N m s] at the CoM, world axes, or
+                None to compute it from the velocities in ``state``. Zero for a system at rest.
+        """
+        self._centroidal(state, with_velocity=momentum is None)
+        d = self.data
+        h = d.hg.vector.copy() if momentum is None else np.asarray(momentum, dtype=float)
+        Ig_inv = d.Ig.inverse()  # 6x6, [lin; ang] at the CoM, world axes
+        B = Ig_inv @ d.Ag[:, FREE_NV:]  # CoM-twist per unit qd if the arm moved alone
+        hb = Ig_inv @ h
+        J = pin.getFrameJacobian(self.model, d, self.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
+        oMf = d.oMf[self.ee_frame_id]
+        p_ee = oMf.translation.copy()
+        p_com = d.com[0].copy()
+        p_base = d.oMi[1].translation
+        J_fixed = J[:, FREE_NV:].copy()
+        # ee twist = J_fixed qd + X_eeG (hb - B qd)
+        J_star = J_fixed - _shift_rows(B.copy(), p_ee - p_com)
+        J_base = -_shift_rows(B, p_base - p_com)
+        ee_drift = _shift_rows(hb.reshape(6, 1).copy(), p_ee - p_com).ravel()
+        base_drift = _shift_rows(hb.reshape(6, 1), p_base - p_com).ravel()
+        return FreeFloatingKinematics(J_star, J_fixed, J_base, ee_drift, base_drift, h,
+                                      p_ee, oMf.rotation.copy(), p_com)
+
+    def generalized_jacobian(self, state: RobotState) -> np.ndarray:
+        """J* (6, n): end-effector twist [linear; angular] (world-aligned, at the frame origin) per
+        unit joint rate, for a free-floating system with zero momentum. Fast path."""
+        self._centroidal(state)
+        d = self.data
+        B = d.Ig.inverse() @ d.Ag[:, FREE_NV:]
+        J = pin.getFrameJacobian(self.model, d, self.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
+        r = d.oMf[self.ee_frame_id].translation - d.com[0]
+        return J[:, FREE_NV:] - _shift_rows(B, r)
+
+    def base_frame_maps(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Momentum-model maps in the base frame at joint angles ``q`` (base at identity pose).
+
+        Returns:
+            J_base_b: (6, n) base twist [v at base origin; w] (base axes) per unit joint rate.
+            D_b: (6, 6) base twist per unit momentum h_b = [p; L_G] expressed in base axes.
+            com_b: (3,) system CoM relative to the base origin, base axes [m].
+        So, for base attitude R and world momentum h: v_base_world = R (J_base_b qd +
+        D_b blockdiag(R^T, R^T) h), and the CoM constraint reads p_base = p_com - R com_b.
+        """
+        qq = self._q
+        qq[:7] = (0, 0, 0, 0, 0, 0, 1)
+        qq[FREE_NQ:] = q
+        pin.ccrba(self.model, self.data, qq, self._v)
+        d = self.data
+        D = d.Ig.inverse()
+        com_b = d.com[0].copy()
+        _shift_rows(D, -com_b)  # from the CoM to the base origin (at 0)
+        return -D @ d.Ag[:, FREE_NV:], D, com_b
+
+    def fixed_base_jacobian(self, state: RobotState) -> np.ndarray:
+        """(6, n) Jacobian of the end-effector frame with the base held still (world-aligned)."""
+        q = pin_q_from_state_into(state, self._q)
+        J = pin.computeFrameJacobian(self.model, self.data, q, self.ee_frame_id,
+                                     pin.LOCAL_WORLD_ALIGNED)
+        return J[:, FREE_NV:].copy()
+
+    def ee_pose(self, state: RobotState) -> tuple[np.ndarray, np.ndarray]:
+        """(p_world_ee [m], R_world_ee) of the end-effector frame."""
+        q = pin_q_from_state_into(state, self._q)
+        pin.framesForwardKinematics(self.model, self.data, q)
+        oMf = self.data.oMf[self.ee_frame_id]
+        return oMf.translation.copy(), oMf.rotation.copy()
+
+    def com(self, state: RobotState) -> np.ndarray:
+        """System CoM [m], world."""
+        q = pin_q_from_state_into(state, self._q)
+        return pin.centerOfMass(self.model, self.data, q, False).copy()
+
+
+def singularity_measures(J: np.ndarray) -> tuple[float, float]:
+    """(smallest singular value, manipulability sqrt(det(J J^T))) of a task Jacobian (m, n), m <= n.
+
+    For J*, both are dynamic-singularity measures: they depend on joint angles and masses but
+    not on the base attitude (J* rotates with the base: J*(R) = blockdiag(R, R) J*(I)).
+    """
+    s = np.linalg.svd(J, compute_uv=False)
+    return float(s[-1]), float(np.prod(s))
+
+
+__all__ = ["FREE_NQ", "FreeFloatingKinematics", "FreeFloatingRobot", "singularity_measures"]

@@ -1,0 +1,254 @@
+"""Rerun recording: what is written to the .rrd reads back as logged (real rerun, real MuJoCo)."""
+
+from __future__ import annotations
+
+import itertools
+import time
+
+import mujoco
+import numpy as np
+import pyarrow as pa
+import pytest
+from rerun.chunk import RrdReader
+
+from controller.conventions import quat_wxyz_to_matrix, quat_wxyz_to_rerun
+from validation.errors import UsageError
+from validation.recording import RunRecorder, read_scalar_column, read_transform
+
+MJCF = """
+<mujoco model="two_link">
+  <option gravity="0 0 0" timestep="0.005"/>
+  <default><geom contype="0" conaffinity="0"/></default>
+  <worldbody>
+    <body name="base">
+      <freejoint name="base_free"/>
+      <inertial pos="0 0 0" mass="100" diaginertia="10 10 10"/>
+      <geom name="base_geom" type="box" size="0.5 0.4 0.3" rgba="0.7 0.7 0.8 1"/>
+      <body name="link1" pos="0 0 0.3">
+        <joint name="joint1" type="hinge" axis="0 0 1"/>
+        <inertial pos="0 0 0.25" mass="5" diaginertia="0.1 0.1 0.1"/>
+        <geom name="link1_geom" type="capsule" fromto="0 0 0 0 0 0.5" size="0.05"/>
+        <body name="link2" pos="0 0 0.5">
+          <joint name="joint2" type="hinge" axis="0 1 0"/>
+          <inertial pos="0.4 0 0" mass="5" diaginertia="0.01 0.1 0.1"/>
+          <geom name="link2_geom" type="capsule" fromto="0 0 0 0.8 0 0" size="0.04"/>
+          <site name="ee" pos="0.8 0 0"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+DT = 0.005  # [s] sample spacing; k*DT hits values where truncating to ns is off by one
+BATCHES = (300, 200)  # samples per log_samples call
+F32_RTOL = 1e-6  # Transform3D is stored as float32 (relative eps 6e-8)
+F32_ATOL = 1e-6  # [m] / [-] for values near zero, same reason
+PLAN_START, PLAN_END = np.array([0.8, 0.0, 0.8]), np.array([0.8, 0.5, 0.8])
+
+
+@pytest.fixture(scope="module")
+def model() -> mujoco.MjModel:
+    return mujoco.MjModel.from_xml_string(MJCF)
+
+
+def synthetic_columns(m: mujoco.MjModel, k: np.ndarray) -> dict[str, np.ndarray]:
+    """Columns of samples ``k``: a drifting, tumbling base and swinging joints, through MuJoCo."""
+    t = k * DT
+    d = mujoco.MjData(m)
+    n = len(k)
+    half = 0.5 * (0.3 * np.sin(0.7 * t))  # half angle of a base rotation about (1, 2, 3)/|.|
+    axis = np.array([1.0, 2.0, 3.0]) / np.sqrt(14.0)
+    quat = np.column_stack([np.cos(half), np.sin(half)[:, None] * axis])
+    base = np.column_stack([0.01 * t, -0.02 * t**2, 0.005 * np.sin(t)])
+    q = np.column_stack([0.8 * np.sin(1.3 * t), -0.5 + 0.4 * np.cos(0.9 * t)])
+    cols: dict[str, np.ndarray] = {"t": t}
+    body = {b: np.zeros((n, 7)) for b in range(1, m.nbody)}
+    ee = np.zeros((n, 3))
+    for i in range(n):
+        d.qpos[:] = np.r_[base[i], quat[i], q[i]]
+        mujoco.mj_kinematics(m, d)
+        for b in body:
+            body[b][i] = np.r_[d.xpos[b], d.xquat[b]]
+        ee[i] = d.site_xpos[m.site("ee").id]
+    for b, pose in body.items():
+        name = m.body(b).name
+        for j, a in enumerate("xyz"):
+            cols[f"body_{name}_pos_{a}"] = pose[:, j]
+        for j, a in enumerate("wxyz"):
+            cols[f"body_{name}_quat_{a}"] = pose[:, 3 + j]
+    ref = PLAN_START + np.outer(np.clip(t / (DT * sum(BATCHES)), 0, 1), PLAN_END - PLAN_START)
+    for j, a in enumerate("xyz"):
+        cols[f"base_pos_{a}"] = base[:, j]
+        cols[f"base_disp_{a}"] = base[:, j] - base[0, j]
+        cols[f"ee_pos_{a}"] = ee[:, j]
+        cols[f"ee_ref_{a}"] = ref[:, j]
+        cols[f"com_{a}"] = np.full(n, 0.1 * j)
+        cols[f"pred_base_pos_{a}"] = base[:, j] + 1e-3
+        cols[f"lin_mom_{a}"] = 1e-12 * np.sin(t + j)
+        cols[f"ang_mom_{a}"] = 1e-11 * np.cos(t + j)
+    for j, a in enumerate("wxyz"):
+        cols[f"base_quat_{a}"] = quat[:, j]
+        cols[f"pred_base_quat_{a}"] = quat[:, j]
+    for j, name in enumerate(("joint1", "joint2")):
+        cols[f"q_{name}"] = q[:, j]
+        cols[f"qd_{name}"] = np.gradient(q[:, j], DT)
+    cols |= {"sigma_min": 0.5 + 0.1 * np.cos(t), "ee_speed": np.abs(np.sin(t)),
+             "ee_ref_speed": np.abs(np.sin(t + 0.01)), "track_err": 1e-4 * np.abs(np.cos(t)),
+             "base_euler_roll": 0.1 * t, "base_euler_pitch": 0.2 * t, "base_euler_yaw": 0.3 * t,
+             "base_pos_err": 1e-3 * np.ones(n), "base_att_err": 1e-5 * t,
+             "unknown_extra_column": np.zeros(n)}
+    return cols
+
+
+def record(path, m, batches, **kwargs) -> None:
+    rec = RunRecorder("test_recording", m, rrd_path=path, plan_start=PLAN_START,
+                      plan_end=PLAN_END, **kwargs)
+    for cols in batches:
+        rec.log_samples(cols)
+    rec.close()
+
+
+def batches_of(m: mujoco.MjModel) -> list[dict[str, np.ndarray]]:
+    edges = np.cumsum((0, *BATCHES))
+    return [synthetic_columns(m, np.arange(a, b)) for a, b in itertools.pairwise(edges)]
+
+
+def concat(batches: list[dict[str, np.ndarray]], key: str) -> np.ndarray:
+    return np.concatenate([b[key] for b in batches])
+
+
+def static_row(path, entity: str) -> dict[str, list]:
+    """Component name -> first-row instances of the static chunks of ``entity``."""
+    out: dict[str, list] = {}
+    for chunk in RrdReader(str(path)).stream().to_chunks():
+        if chunk.is_static and chunk.entity_path == entity:
+            batch = chunk.to_record_batch()
+            out |= {n: batch.column(n).to_pylist()[0] for n in batch.schema.names}
+    return out
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory, model):
+    path = tmp_path_factory.mktemp("rrd") / "run.rrd.tmp"
+    batches = batches_of(model)
+    record(path, model, batches, min_send=1)  # one send per batch: exercises the boundary
+    return path, batches
+
+
+def test_file_complete_with_one_blueprint(recorded):
+    path, _ = recorded
+    assert path.stat().st_size > 0
+    reader = RrdReader(str(path))
+    assert len(reader.recordings()) == 1
+    assert len(reader.blueprints()) == 1
+
+
+def test_timestamps_are_rounded_ns(recorded):
+    path, batches = recorded
+    t = concat(batches, "t")
+    assert np.any((t * 1e9).astype(np.int64) != np.round(t * 1e9))  # truncation would show
+    t_ns, _ = read_scalar_column(path, "plots/momentum/px")
+    np.testing.assert_array_equal(t_ns, np.round(t * 1e9).astype(np.int64))
+
+
+def test_base_transform_round_trip(recorded):
+    path, batches = recorded
+    t_ns, trans, quat = read_transform(path, "world/base")
+    assert len(t_ns) == sum(BATCHES)
+    pos = np.column_stack([concat(batches, f"body_base_pos_{a}") for a in "xyz"])
+    wxyz = np.column_stack([concat(batches, f"body_base_quat_{a}") for a in "wxyz"])
+    np.testing.assert_allclose(trans, pos, rtol=F32_RTOL, atol=F32_ATOL)
+    np.testing.assert_allclose(quat, quat_wxyz_to_rerun(wxyz), rtol=F32_RTOL, atol=F32_ATOL)
+    np.testing.assert_allclose(quat[:, 3], wxyz[:, 0], rtol=F32_RTOL, atol=F32_ATOL)  # w last
+
+
+def test_momentum_scalars_exact(recorded):
+    path, batches = recorded
+    for entity, column in (("px", "lin_mom_x"), ("py", "lin_mom_y"), ("pz", "lin_mom_z"),
+                           ("Lx", "ang_mom_x"), ("Ly", "ang_mom_y"), ("Lz", "ang_mom_z")):
+        _, values = read_scalar_column(path, f"plots/momentum/{entity}")
+        np.testing.assert_array_equal(values, concat(batches, column))  # float64, bit-exact
+    _, q2 = read_scalar_column(path, "plots/joint_angles/joint2")
+    np.testing.assert_array_equal(q2, concat(batches, "q_joint2"))
+
+
+def test_capsule_spans_mujoco_segment(recorded, model):
+    """Geom pose + Rerun capsule (0 -> +z, shifted by -h) covers MuJoCo's fromto segment."""
+    path, _ = recorded
+    g = model.geom("link2_geom").id
+    row = static_row(path, "/world/link2/geom_link2_geom")
+    R = quat_wxyz_to_matrix(np.array(row["Transform3D:quaternion"][0])[[3, 0, 1, 2]])
+    start = np.array(row["Transform3D:translation"][0]) + R @ row["Capsules3D:translations"][0]
+    end = start + R @ [0.0, 0.0, row["Capsules3D:lengths"][0]]
+    np.testing.assert_allclose(sorted([start.tolist(), end.tolist()]),
+                               [[0.0, 0.0, 0.0], [0.8, 0.0, 0.0]], atol=F32_ATOL)
+    assert row["Capsules3D:radii"][0] == pytest.approx(model.geom_size[g, 0])
+    box = static_row(path, "/world/base/geom_base_geom")
+    np.testing.assert_allclose(box["Boxes3D:half_sizes"][0], [0.5, 0.4, 0.3], rtol=F32_RTOL)
+
+
+def test_ee_trail_is_continuous_across_batches(recorded):
+    """Each trail segment starts where the previous sample was, also at a batch boundary."""
+    path, batches = recorded
+    strips = []
+    for chunk in RrdReader(str(path)).stream().filter(content="/world/ee_path").to_chunks():
+        if not chunk.is_static and chunk.entity_path == "/world/ee_path":
+            b = chunk.to_record_batch()
+            order = b.column("sample").cast(pa.int64()).to_numpy()
+            strips += zip(order, b.column("LineStrips3D:strips").to_pylist(), strict=True)
+    seg = np.array([s[0] for _, s in sorted(strips, key=lambda row: row[0])])  # (n, 2, 3)
+    ee = np.column_stack([concat(batches, f"ee_pos_{a}") for a in "xyz"])
+    np.testing.assert_allclose(seg[:, 1], ee, rtol=F32_RTOL, atol=F32_ATOL)
+    np.testing.assert_allclose(seg[1:, 0], ee[:-1], rtol=F32_RTOL, atol=F32_ATOL)
+
+
+def test_held_back_batches_survive_buffer_reuse(tmp_path, model, recorded):
+    """Default coalescing + a caller that overwrites its buffer: the file still matches."""
+    _, batches = recorded
+    buffer = {k: np.empty(max(BATCHES)) for k in batches[0]}
+    rec = RunRecorder("test_recording", model, rrd_path=tmp_path / "c.rrd",
+                      plan_start=PLAN_START, plan_end=PLAN_END)
+    for cols in batches:
+        n = len(cols["t"])
+        for k, v in cols.items():
+            buffer[k][:n] = v
+        rec.log_samples({k: v[:n] for k, v in buffer.items()})
+    for v in buffer.values():
+        v[:] = np.nan  # the harness refills its buffers before the recorder has sent them
+    rec.close()
+    _, trans, _ = read_transform(tmp_path / "c.rrd", "world/link2")
+    pos = np.column_stack([concat(batches, f"body_link2_pos_{a}") for a in "xyz"])
+    np.testing.assert_allclose(trans, pos, rtol=F32_RTOL, atol=F32_ATOL)
+    _, lz = read_scalar_column(tmp_path / "c.rrd", "plots/momentum/Lz")
+    np.testing.assert_array_equal(lz, concat(batches, "ang_mom_z"))
+
+
+def test_missing_optional_columns_do_not_crash(tmp_path, model):
+    batches = batches_of(model)
+    dropped = ("ee_ref_", "pred_base_", "sigma_min", "body_link2_quat_w", "com_")
+    batches = [{k: v for k, v in b.items() if not k.startswith(dropped)} for b in batches]
+    path = tmp_path / "partial.rrd"
+    record(path, model, batches)
+    _, trans, _ = read_transform(path, "world/base")
+    assert len(trans) == sum(BATCHES)
+    with pytest.raises(KeyError, match="sigma_min"):
+        read_scalar_column(path, "plots/sigma_min")
+    with pytest.raises(KeyError, match="link2"):  # incomplete pose: not logged at all
+        read_transform(path, "world/link2")
+
+
+def test_disabled_recorder_is_a_no_op(tmp_path, model):
+    rec = RunRecorder("off", model, rrd_path=None)
+    rec.log_samples(batches_of(model)[1])
+    rec.close()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_spawn_without_display_raises_quickly(monkeypatch, tmp_path, model):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    t0 = time.perf_counter()
+    with pytest.raises(UsageError, match=r"--spawn needs a display .*xvfb-run"):
+        RunRecorder("spawn", model, rrd_path=tmp_path / "x.rrd", spawn=True)
+    assert time.perf_counter() - t0 < 1.0  # [s] a real headless spawn stalls ~16 s

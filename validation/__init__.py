@@ -1,0 +1,1 @@
+"""freefloat validation harness: MuJoCo in the loop, analytic comparison, outputs, CLI."""

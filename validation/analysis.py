@@ -1,0 +1,225 @@
+"""From the raw physics buffers to recorded samples, analytic predictions and checks.
+
+Recorded samples are every ``rec_every``-th physics step. At each, MuJoCo's own read-outs
+(momentum, CoM, site pose and twist, body poses) are recomputed on a scratch MjData (position
+and velocity stages only), and the analytic side (J*, the momentum model, the CoM constraint,
+closed forms) is evaluated on the same state. Prediction (b) is integrated over every physics
+step (see :mod:`validation.prediction`).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from controller.conventions import quat_wxyz_to_euler_zyx, state_from_mj
+from validation import mj_adapter
+from validation.checks import Check, make_check
+from validation.closed_forms import PlanarChain
+from validation.prediction import BasePrediction, quat_angle
+from validation.setup import RunSetup
+from validation.simulate import RawRun
+
+XYZ = ("x", "y", "z")
+WXYZ = ("w", "x", "y", "z")
+
+
+class Analysis:
+    """Incremental analysis of a run: :meth:`process` the physics steps available so far, get the
+    new recorded samples back as columns; :meth:`checks` at the end."""
+
+    def __init__(self, setup: RunSetup, raw: RawRun) -> None:
+        self.setup, self.raw = setup, raw
+        lm = setup.lm
+        self.m = lm.mj
+        self.d = mujoco.MjData(self.m)
+        self.robot = lm.robot
+        self._next_step = 0  # next physics step to feed the prediction
+        self._next_rec = 0  # next physics step index to record
+        self.cols: dict[str, list[np.ndarray]] = {}
+        self.body_names = [mujoco.mj_id2name(self.m, mujoco.mjtObj.mjOBJ_BODY, b) or f"body{b}"
+                           for b in range(1, self.m.nbody)]
+        p0, q0 = raw.qpos[0, :3], raw.qpos[0, 3:7]
+        self._set(0)
+        self.com0 = self.d.subtree_com[0].copy()
+        self.pred = BasePrediction(self.robot, p0, q0, setup.h0, self.com0)
+        self._com_b_rec: list[np.ndarray] = []
+        self._exchanged = np.zeros(2)  # max |A_m qd| linear, angular
+        self._base_angle: list[float] = []
+        self.planar = None
+        if "closed_form_base_angle" in setup.scenario.checks or \
+                "loop_base_rotation" in setup.scenario.checks or \
+                "loop_base_rotation_min" in setup.scenario.checks:
+            self.planar = PlanarChain.from_mujoco(self.m)
+
+    def _set(self, k: int) -> None:
+        d = self.d
+        d.qpos[:], d.qvel[:] = self.raw.qpos[k], self.raw.qvel[k]
+        mujoco.mj_kinematics(self.m, d)
+        mujoco.mj_comPos(self.m, d)
+        mujoco.mj_comVel(self.m, d)
+
+    def process(self, upto: int) -> dict[str, np.ndarray]:
+        """Analyse physics steps up to ``upto`` (inclusive); return the new recorded samples."""
+        raw, s = self.raw, self.setup
+        lm = s.lm
+        if upto >= self._next_step:
+            ks = np.arange(self._next_step, upto + 1)
+            P, Q, C = self.pred.advance(raw.t[ks], raw.qpos[ks][:, lm.mj_qpos_adr],
+                                        raw.qvel[ks][:, lm.mj_dof_adr])
+            self._pred_buf = getattr(self, "_pred_buf", {})
+            for k, p, q, c in zip(ks, P, Q, C, strict=True):
+                if k % s.rec_every == 0:
+                    self._pred_buf[int(k)] = (p, q, c)
+            self._next_step = upto + 1
+        rec = [k for k in range(self._next_rec, upto + 1) if k % s.rec_every == 0]
+        if not rec:
+            return {}
+        self._next_rec = rec[-1] + 1
+        out = self._samples(rec)
+        for key, v in out.items():
+            self.cols.setdefault(key, []).append(v)
+        return out
+
+    def _samples(self, rec: list[int]) -> dict[str, np.ndarray]:
+        s, raw, m, d = self.setup, self.raw, self.m, self.d
+        lm = s.lm
+        k_rec = len(rec)
+        nb = m.nbody - 1
+        t = raw.t[rec]
+        mom = np.empty((k_rec, 6))
+        com = np.empty((k_rec, 3))
+        ee = np.empty((k_rec, 3))
+        ee_tw = np.empty((k_rec, 6))
+        ee_pred = np.empty((k_rec, 6))
+        sig = np.empty(k_rec)
+        spin_err = np.empty(k_rec)
+        xpos = np.empty((k_rec, nb, 3))
+        xquat = np.empty((k_rec, nb, 4))
+        rows = 3 if s.scenario.controller.task == "position" else 6
+        for i, k in enumerate(rec):
+            self._set(k)
+            p, L = mj_adapter.momentum(m, d)
+            mom[i] = np.r_[p, L]
+            com[i] = d.subtree_com[0]
+            ee[i] = d.site_xpos[lm.mj_ee_site_id]
+            ee_tw[i] = mj_adapter.site_twist(m, d, lm.mj_ee_site_id)
+            xpos[i], xquat[i] = d.xpos[1:], d.xquat[1:]
+            st = state_from_mj(raw.qpos[k], raw.qvel[k])
+            kin = self.robot.kinematics(st, s.h0)
+            ee_pred[i] = kin.J_star @ st.qd + kin.ee_drift
+            sv = np.linalg.svd(kin.J_star[:rows], compute_uv=False)
+            sig[i] = sv[-1]
+            Am = self.robot.data.Ag[:, 6:] @ st.qd  # momentum the joints alone inject
+            self._exchanged = np.maximum(self._exchanged, [np.linalg.norm(Am[:3]),
+                                                           np.linalg.norm(Am[3:])])
+            # rigid-body closed form: w = I_G^-1 L (exact when the joints are held)
+            Ig = self.robot.data.Ig.inertia
+            spin_err[i] = np.linalg.norm(st.w_world_base - np.linalg.solve(Ig, s.h0[3:]))
+        P = np.array([self._pred_buf[k][0] for k in rec])
+        Q = np.array([self._pred_buf[k][1] for k in rec])
+        C = np.array([self._pred_buf[k][2] for k in rec])
+        for k in rec:
+            del self._pred_buf[k]
+        base_pos, base_quat = raw.qpos[rec, :3], raw.qpos[rec, 3:7]
+        pred_a = self.pred.com_constraint(t, base_quat, C)
+        out: dict[str, np.ndarray] = {"t": t}
+        _put(out, "base_pos", base_pos, XYZ)
+        _put(out, "base_quat", base_quat, WXYZ)
+        for j, nm in enumerate(lm.joint_names):
+            out[f"q_{nm}"] = raw.qpos[rec, lm.mj_qpos_adr[j]]
+            out[f"qd_{nm}"] = raw.qvel[rec, lm.mj_dof_adr[j]]
+            out[f"ctrl_{nm}"] = raw.ctrl[rec, s.act_ids[j]]
+        _put(out, "ee_pos", ee, XYZ)
+        if s.hand is not None:
+            ref, vref, _ = s.hand(t)
+            _put(out, "ee_ref", ref, XYZ)
+            out["track_err"] = np.linalg.norm(ee - ref, axis=1)
+            out["ee_ref_speed"] = np.linalg.norm(vref, axis=1)
+        out["ee_speed"] = np.linalg.norm(ee_tw[:, :3], axis=1)
+        _put(out, "ee_vel", ee_tw[:, :3], XYZ)
+        _put(out, "ee_vel_pred", ee_pred[:, :3], XYZ)
+        dm = mom - s.h0
+        _put(out, "lin_mom", mom[:, :3], XYZ)
+        _put(out, "ang_mom", mom[:, 3:], XYZ)
+        _put(out, "lin_mom_err", dm[:, :3], XYZ)
+        _put(out, "ang_mom_err", dm[:, 3:], XYZ)
+        _put(out, "com", com, XYZ)
+        _put(out, "pred_base_pos", P, XYZ)
+        _put(out, "pred_base_quat", Q, WXYZ)
+        _put(out, "pred_com_base_pos", pred_a, XYZ)
+        out["sigma_min"] = sig
+        out["spin_err"] = spin_err
+        out["base_pos_err"] = np.linalg.norm(base_pos - P, axis=1)
+        out["base_pos_com_err"] = np.linalg.norm(base_pos - pred_a, axis=1)
+        out["base_att_err"] = quat_angle(base_quat, Q)
+        eul = quat_wxyz_to_euler_zyx(base_quat)
+        for i, nm in enumerate(("roll", "pitch", "yaw")):
+            out[f"base_euler_{nm}"] = eul[:, i]
+        _put(out, "base_disp", base_pos - raw.qpos[0, :3], XYZ)
+        for b, nm in enumerate(self.body_names):
+            _put(out, f"body_{nm}_pos", xpos[:, b], XYZ)
+            _put(out, f"body_{nm}_quat", xquat[:, b], WXYZ)
+        return out
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """All recorded samples so far, one array per column."""
+        return {k: np.concatenate(v) for k, v in self.cols.items()}
+
+    def checks(self) -> list[Check]:
+        """Evaluate the scenario's checks on everything recorded (and the physics-rate data)."""
+        s, raw = self.setup, self.raw
+        cols = self.columns()
+        want = s.scenario.checks
+        vals: dict[str, float] = {}
+        stack = lambda p: np.stack([cols[f"{p}_{a}"] for a in XYZ], axis=1)  # noqa: E731
+        t = cols["t"]
+        dp, dL = stack("lin_mom_err"), stack("ang_mom_err")
+        vals["linear_momentum"] = _max(np.linalg.norm(dp, axis=1))
+        vals["angular_momentum"] = _max(np.linalg.norm(dL, axis=1))
+        ex = self._exchanged
+        vals["linear_momentum_rel"] = vals["linear_momentum"] / ex[0] if ex[0] > 0 else np.nan
+        vals["angular_momentum_rel"] = vals["angular_momentum"] / ex[1] if ex[1] > 0 else np.nan
+        com_pred = self.com0 + np.outer(t, s.h0[:3] / self.robot.total_mass)
+        vals["com_drift"] = _max(np.linalg.norm(stack("com") - com_pred, axis=1))
+        vals["base_position_com_model"] = _max(cols["base_pos_com_err"])
+        vals["base_position_momentum_model"] = _max(cols["base_pos_err"])
+        vals["base_attitude_momentum_model"] = _max(cols["base_att_err"])
+        vals["ee_velocity_model"] = _max(np.linalg.norm(stack("ee_vel") - stack("ee_vel_pred"),
+                                                        axis=1))
+        if "track_err" in cols:
+            vals["tracking_error"] = _max(cols["track_err"])
+            vals["tracking_error_min"] = vals["tracking_error"]
+        vals["spin_rate"] = _max(cols["spin_err"])
+        vals["sigma_min_floor"] = float(np.min(cols["sigma_min"])) if len(t) else np.nan
+        if self.planar is not None:
+            lm = s.lm
+            n = raw.steps + 1
+            q = raw.qpos[:n][:, lm.mj_qpos_adr]
+            qd = raw.qvel[:n][:, lm.mj_dof_adr]
+            yaw = np.unwrap(2 * np.arctan2(raw.qpos[:n, 6], raw.qpos[:n, 3]))
+            yaw = yaw - yaw[0]
+            if "closed_form_base_angle" in want:
+                ref = self.planar.base_angle_1dof(q[:, 0], q[0, 0])
+                vals["closed_form_base_angle"] = _max(np.abs(yaw - ref))
+                self.reference_values = {"closed_form_final_base_angle": float(ref[-1]),
+                                         "mujoco_final_base_angle": float(yaw[-1])}
+            if "loop_base_rotation" in want or "loop_base_rotation_min" in want:
+                ref = self.planar.base_angle_quadrature(raw.t[:n], q, qd, L=float(s.h0[5]))
+                vals["loop_base_rotation"] = abs(float(yaw[-1] - ref[-1]))
+                vals["loop_base_rotation_min"] = abs(float(yaw[-1]))
+                self.reference_values = {"quadrature_net_base_rotation": float(ref[-1]),
+                                         "mujoco_net_base_rotation": float(yaw[-1])}
+        out = []
+        for name, tol in want.items():
+            out.append(make_check(name, vals.get(name, np.nan), tol))
+        return out
+
+
+def _put(out: dict, prefix: str, arr: np.ndarray, names: tuple[str, ...]) -> None:
+    for i, a in enumerate(names):
+        out[f"{prefix}_{a}"] = np.ascontiguousarray(arr[:, i])
+
+
+def _max(x: np.ndarray) -> float:
+    return float(np.max(x)) if len(x) else float("nan")

@@ -1,0 +1,179 @@
+"""``freefloat``: list, run, check, view, converge, bench.
+
+Exit codes: 0 = every check passed, 1 = a check failed (or a run diverged / was interrupted),
+2 = bad input or usage (a :class:`FreefloatError`, or argparse's own usage errors).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+from controller.errors import FreefloatError
+
+EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    from validation.scenario import load_scenario, shipped_scenarios
+
+    for name, path in shipped_scenarios().items():
+        print(f"{name:24s} {load_scenario(path).description}")
+    return EXIT_OK
+
+
+def _scenario(args: argparse.Namespace):
+    from validation.scenario import resolve_scenario
+
+    return resolve_scenario(args.scenario).with_overrides(
+        timestep=args.timestep, integrator=args.integrator, duration=args.duration)
+
+
+def _print_checks(summary: dict) -> None:
+    print(f"{summary['scenario']}: {summary['status']}"
+          + (f" ({summary['reason']})" if summary["reason"] else ""))
+    for name, c in summary["checks"].items():
+        mark = "PASS" if c["passed"] else "FAIL"
+        print(f"  {mark}  {name:30s} {c['value']:11.3e} {c['kind']} {c['tolerance']:.1e} "
+              f"{c['unit']}")
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from validation.runner import print_progress, run_scenario
+
+    sc = _scenario(args)
+    res = run_scenario(sc, Path(args.out) if args.out else None, spawn=args.spawn,
+                       connect=args.connect, progress=None if args.quiet else print_progress)
+    if not args.quiet:
+        sys.stderr.write("\n")
+        _print_checks(res.summary)
+        print(f"  outputs: {res.out_dir}  ({res.summary['steps']} steps, "
+              f"{res.summary['wall_time_s']:.2f} s wall, "
+              f"{res.summary['steps_per_second']:.0f} steps/s)")
+    return EXIT_OK if res.passed else EXIT_FAIL
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    from validation.runner import run_scenario
+    from validation.scenario import load_scenario, shipped_scenarios
+
+    root = Path(args.out) if args.out else None
+    rows, ok = [], True
+    for name, path in shipped_scenarios().items():
+        sc = load_scenario(path).with_overrides(timestep=args.timestep,
+                                                integrator=args.integrator)
+        res = run_scenario(sc, (root / name) if root else None, write=root is not None,
+                           record=root is not None)
+        ok &= res.passed
+        if not args.quiet:
+            _print_checks(res.summary)
+        rows.append((name, res.summary["status"], res.passed,
+                     sum(c.passed for c in res.checks), len(res.checks),
+                     res.summary["wall_time_s"]))
+    print(f"\n{'scenario':24s} {'status':11s} {'checks':>7s} {'wall [s]':>9s}  result")
+    for name, status, passed, npass, n, wall in rows:
+        print(f"{name:24s} {status:11s} {npass:>3d}/{n:<3d} {wall:9.2f}  "
+              f"{'PASS' if passed else 'FAIL'}")
+    print(f"\n{'ALL PASS' if ok else 'FAILED'}: {sum(r[2] for r in rows)}/{len(rows)} scenarios")
+    return EXIT_OK if ok else EXIT_FAIL
+
+
+def _cmd_view(args: argparse.Namespace) -> int:
+    from validation.errors import UsageError
+    from validation.outputs import RECORDING
+
+    p = Path(args.target)
+    rrd = p / RECORDING if p.is_dir() else p
+    if not rrd.is_file():
+        raise UsageError(f"{rrd}: no recording there; give a run directory (with "
+                         f"{RECORDING}) or an .rrd file.")
+    viewer = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
+    if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY") \
+            and not args.screenshot:
+        raise UsageError("no display (DISPLAY/WAYLAND_DISPLAY unset): the viewer cannot open "
+                         "a window. Run under `xvfb-run -a freefloat view ... --screenshot-to "
+                         "shot.png`, or copy the .rrd to a machine with a display.")
+    cmd = [viewer, str(rrd)]
+    if args.screenshot:
+        cmd += ["--screenshot-to", args.screenshot]
+    return subprocess.call(cmd)
+
+
+def _cmd_converge(args: argparse.Namespace) -> int:
+    from validation.converge import run_convergence
+
+    return run_convergence(args)
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from validation.bench import run_bench
+
+    return run_bench(args)
+
+
+def _overrides(p: argparse.ArgumentParser, duration: bool = True) -> None:
+    p.add_argument("--timestep", type=float, help="physics timestep override [s]")
+    p.add_argument("--integrator", choices=["RK4", "Euler", "implicit", "implicitfast"],
+                   help="integrator override")
+    if duration:
+        p.add_argument("--duration", type=float, help="duration override [s]")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The CLI's argument parser."""
+    ap = argparse.ArgumentParser(prog="freefloat", description="Physics validation harness for "
+                                 "free-floating space robots (MuJoCo vs the generalized-Jacobian "
+                                 "model). Exit codes: 0 pass, 1 a check failed, 2 bad input.")
+    sub = ap.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("list", help="list shipped scenarios")
+    p.set_defaults(func=_cmd_list)
+    p = sub.add_parser("run", help="run one scenario and write summary/timeseries/recording")
+    p.add_argument("scenario", help="shipped scenario name (see `freefloat list`) or .toml file")
+    p.add_argument("--out", help="output directory (default runs/<scenario>-<timestamp>)")
+    p.add_argument("--spawn", action="store_true", help="stream live to a spawned viewer")
+    p.add_argument("--connect", metavar="URL", help="stream live to a running viewer (gRPC URL)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or check table")
+    _overrides(p)
+    p.set_defaults(func=_cmd_run)
+    p = sub.add_parser("check", help="run every shipped scenario: the validation suite")
+    p.add_argument("--out", help="write each run's outputs under this directory")
+    p.add_argument("--quiet", action="store_true", help="only the final table")
+    _overrides(p, duration=False)
+    p.set_defaults(func=_cmd_check)
+    p = sub.add_parser("view", help="open a saved recording in the Rerun viewer")
+    p.add_argument("target", help="run directory or .rrd file")
+    p.add_argument("--screenshot", metavar="PNG", help="render to a PNG and exit (under xvfb)")
+    p.set_defaults(func=_cmd_view)
+    p = sub.add_parser("converge", help="timestep/integrator convergence study of a scenario")
+    p.add_argument("scenario")
+    p.add_argument("--out", help="output directory for convergence.json / convergence.png")
+    p.add_argument("--quick", action="store_true", help="shorter ladder (CI)")
+    p.add_argument("--duration", type=float, help="duration override [s]")
+    p.set_defaults(func=_cmd_converge)
+    p = sub.add_parser("bench", help="benchmark the harness against the raw engines")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--short", action="store_true", help="few repetitions (CI smoke run)")
+    p.set_defaults(func=_cmd_bench)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the console script; returns the exit code."""
+    ap = build_parser()
+    try:
+        args = ap.parse_args(argv)
+    except SystemExit as exc:  # argparse: --help (0) or usage error (2)
+        return int(exc.code or 0)
+    try:
+        return args.func(args)
+    except FreefloatError as exc:
+        print(f"freefloat: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,29 @@
+"""Validation-side errors; all derive from :class:`controller.errors.FreefloatError` (exit 2)."""
+
+from __future__ import annotations
+
+from controller.errors import ControllerError, FrameError, FreefloatError, ModelError
+
+
+class ScenarioError(FreefloatError):
+    """A scenario file (or override) that cannot be run: names file, key, line and the fix."""
+
+    def __init__(self, path: str, key: str, problem: str, fix: str = "") -> None:
+        self.path = str(path)
+        self.key = key
+        where = f"{self.path}: [{key}] " if key else f"{self.path}: "
+        super().__init__(where + problem + (f" Fix: {fix}" if fix else ""))
+
+
+class UsageError(FreefloatError):
+    """Bad command-line usage (unknown scenario name, existing output directory, ...)."""
+
+
+__all__ = [
+    "ControllerError",
+    "FrameError",
+    "FreefloatError",
+    "ModelError",
+    "ScenarioError",
+    "UsageError",
+]

@@ -1,0 +1,264 @@
+"""One loader, two engines: an MJCF file -> MuJoCo model + Pinocchio robot + their mapping.
+
+The loader refuses what the harness's analytic model does not cover, naming the file, the
+element (and its line when the file says it) and the fix:
+
+- the root joint must be a free joint on a body of the world; every other joint a hinge or
+  slide, at most one per body; one kinematic tree; no equality constraints (closed chains);
+- gravity must be zero (the momentum model has no external force);
+- no geom may collide with anything (contacts are external or impulsive forces), unless the
+  caller opts in with ``allow_contacts=True`` (the harness then disables momentum checks);
+- every body has positive mass and a physical inertia (positive, triangle inequality);
+- no joint armature (MuJoCo adds it to the mass matrix but no body carries that momentum);
+- the end-effector site exists.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from controller.conventions import FREE_NQ, FREE_NV
+from controller.robot import FreeFloatingRobot
+from validation.errors import ModelError
+
+_FREE, _BALL, _SLIDE, _HINGE = (int(mujoco.mjtJoint.mjJNT_FREE), int(mujoco.mjtJoint.mjJNT_BALL),
+                              int(mujoco.mjtJoint.mjJNT_SLIDE), int(mujoco.mjtJoint.mjJNT_HINGE))
+_TRIANGLE_RTOL = 1e-9  # MuJoCo's own check is A + B >= C up to rounding of the compiled values
+
+
+@dataclass(frozen=True)
+class LoadedModel:
+    """The same MJCF file in both engines, and the mapping between them.
+
+    Attributes:
+        path: the model file.
+        sha256: hex digest of the file's bytes.
+        mj: MuJoCo model (``opt.gravity`` zero).
+        robot: the Pinocchio side (:class:`controller.robot.FreeFloatingRobot`).
+        joint_names: hinge/slide joints in MuJoCo order (= controller order).
+        mj_qpos_adr / mj_dof_adr: (n,) MuJoCo qpos / qvel address of each joint.
+        pin_idx_q / pin_idx_v: (n,) Pinocchio q / v index of each joint (same joint order).
+        ee_site: end-effector site name; ``mj_ee_site_id`` its MuJoCo id,
+            ``robot.ee_frame_id`` its Pinocchio frame.
+        actuator_of_joint: (n,) MuJoCo actuator id driving each joint, or -1.
+        contacts_allowed: the caller opted in to contacts (momentum is then not conserved).
+    """
+
+    path: Path
+    sha256: str
+    mj: mujoco.MjModel
+    robot: FreeFloatingRobot
+    joint_names: tuple[str, ...]
+    mj_qpos_adr: np.ndarray
+    mj_dof_adr: np.ndarray
+    pin_idx_q: np.ndarray
+    pin_idx_v: np.ndarray
+    ee_site: str
+    mj_ee_site_id: int
+    actuator_of_joint: np.ndarray
+    contacts_allowed: bool = False
+
+    @property
+    def n(self) -> int:
+        """Number of hinge/slide joints."""
+        return len(self.joint_names)
+
+
+def _line_of(text: str, tag: str, name: str | None = None) -> str:
+    """' (line N)' of the first ``<tag ...`` (with ``name="..."`` if given) in ``text``, or ''."""
+    pat = rf"<{tag}\b[^>]*" + (rf"\bname\s*=\s*[\"']{re.escape(name)}[\"']" if name else "")
+    m = re.search(pat, text)
+    return f" (line {text.count(chr(10), 0, m.start()) + 1})" if m else ""
+
+
+def _name(m: mujoco.MjModel, obj: mujoco.mjtObj, i: int) -> str:
+    return mujoco.mj_id2name(m, obj, i) or f"#{i}"
+
+
+def _compile(path: Path) -> tuple[mujoco.MjModel, str]:
+    if not path.exists():
+        raise ModelError(str(path), "", "model file not found.",
+                         "pass an existing .xml path or a shipped model name (see models/).")
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ModelError(str(path), "", f"not a UTF-8 text file ({exc.reason} at byte "
+                         f"{exc.start}).", "pass an MJCF .xml file.") from exc
+    try:
+        m = mujoco.MjModel.from_xml_path(str(path))
+    except ValueError as exc:  # MuJoCo's XML/compile error, which names element and line
+        msg = " ".join(str(exc).split())
+        raise ModelError(str(path), "", f"MuJoCo rejects the model: {msg}",
+                         "correct the element named in MuJoCo's message.") from exc
+    return m, text
+
+
+def _check_tree(m: mujoco.MjModel, path: str, text: str) -> None:
+    if m.njnt == 0 or m.jnt_type[0] != _FREE or m.body_parentid[m.jnt_bodyid[0]] != 0:
+        raise ModelError(path, "root joint", "the root body has no free joint; the harness "
+                         "models a free-floating base.",
+                         "make the base the first body of <worldbody> and give it <freejoint/>.")
+    base = int(m.jnt_bodyid[0])
+    for b in range(1, m.nbody):
+        if m.body_rootid[b] != base:
+            nm = _name(m, mujoco.mjtObj.mjOBJ_BODY, b)
+            raise ModelError(path, f"body '{nm}'{_line_of(text, 'body', nm)}",
+                             "is not part of the base's kinematic tree; only one tree is "
+                             "supported.", "attach it under the base body.")
+        if m.body_jntnum[b] > 1:
+            nm = _name(m, mujoco.mjtObj.mjOBJ_BODY, b)
+            raise ModelError(path, f"body '{nm}'{_line_of(text, 'body', nm)}",
+                             f"has {m.body_jntnum[b]} joints; at most one joint per body is "
+                             "supported.", "split it into a chain of bodies, one joint each.")
+    for j in range(1, m.njnt):
+        t = int(m.jnt_type[j])
+        if t not in (_HINGE, _SLIDE):
+            nm = _name(m, mujoco.mjtObj.mjOBJ_JOINT, j)
+            kind = "free" if t == _FREE else "ball"
+            raise ModelError(path, f"joint '{nm}'{_line_of(text, 'joint', nm)}",
+                             f"is a {kind} joint; only the root may be free and the others must "
+                             "be hinge or slide joints.",
+                             "replace a ball joint by three hinges in a chain of bodies.")
+        if m.dof_armature[m.jnt_dofadr[j]] != 0:
+            nm = _name(m, mujoco.mjtObj.mjOBJ_JOINT, j)
+            raise ModelError(path, f"joint '{nm}'{_line_of(text, 'joint', nm)}",
+                             f"has armature={m.dof_armature[m.jnt_dofadr[j]]:g}; MuJoCo adds "
+                             "it to the mass matrix but no body carries its momentum, so the "
+                             "momentum model would not hold.",
+                             "remove armature (model rotor inertia as a body if needed).")
+    if m.neq > 0:
+        raise ModelError(path, f"equality constraint{_line_of(text, 'equality')}",
+                         f"the model has {m.neq} equality constraint(s) (closed chains or "
+                         "welds); only open serial/tree chains are supported.",
+                         "remove the <equality> section.")
+
+
+def _check_gravity(m: mujoco.MjModel, path: str, text: str) -> None:
+    if np.any(m.opt.gravity != 0):
+        g = " ".join(f"{x:g}" for x in m.opt.gravity)
+        raise ModelError(path, f"option/gravity{_line_of(text, 'option')}",
+                         f"gravity is '{g}' [m/s^2]; a free-floating system in orbit has none "
+                         "in the analytic model.", 'set <option gravity="0 0 0"/>.')
+
+
+def _check_contacts(m: mujoco.MjModel, path: str, text: str) -> None:
+    if m.npair > 0:
+        raise ModelError(path, f"contact/pair{_line_of(text, 'pair')}",
+                         "explicit contact pairs are external/impulsive forces the analytic "
+                         "model does not have.",
+                         "remove <contact><pair>, or opt in to contacts (disables momentum "
+                         "checks).")
+    can = (m.geom_contype[:, None] & m.geom_conaffinity[None, :]) != 0
+    can = can | can.T
+    same = m.geom_bodyid[:, None] == m.geom_bodyid[None, :]
+    pb = m.body_parentid[m.geom_bodyid]
+    parent_child = (pb[:, None] == m.geom_bodyid[None, :]) | (pb[None, :] == m.geom_bodyid[:, None])
+    filt = not (m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_FILTERPARENT)
+    mask = can & ~same & ~(parent_child & filt)
+    if mask.any():
+        i, k = map(int, np.argwhere(mask)[0])
+        gi, gk = _name(m, mujoco.mjtObj.mjOBJ_GEOM, i), _name(m, mujoco.mjtObj.mjOBJ_GEOM, k)
+        world = " (a world geom)" if 0 in (m.geom_bodyid[i], m.geom_bodyid[k]) else ""
+        raise ModelError(path, f"geom '{gi}'{_line_of(text, 'geom', gi)}",
+                         f"can collide with geom '{gk}'{world}; contacts are external/impulsive "
+                         "forces the analytic model does not have.",
+                         'set contype="0" conaffinity="0" on every geom (e.g. in a default '
+                         "class), or opt in to contacts (disables momentum checks).")
+
+
+def _check_inertia(m: mujoco.MjModel, path: str, text: str) -> None:
+    for b in range(1, m.nbody):
+        nm = _name(m, mujoco.mjtObj.mjOBJ_BODY, b)
+        where = f"body '{nm}'{_line_of(text, 'body', nm)}"
+        mass, inertia = float(m.body_mass[b]), np.sort(m.body_inertia[b])
+        if not mass > 0:
+            raise ModelError(path, where, f"mass is {mass:g} [kg]; every body must have positive "
+                             "mass.", "give it an <inertial mass=...> > 0.")
+        if not inertia[0] > 0:
+            raise ModelError(path, where, f"principal inertia {inertia.tolist()} [kg m^2] is not "
+                             "positive.", "give it a positive diaginertia.")
+        if inertia[0] + inertia[1] < inertia[2] * (1 - _TRIANGLE_RTOL):
+            raise ModelError(path, where, f"principal inertia {inertia.tolist()} [kg m^2] violates "
+                             "the triangle inequality A + B >= C (no real body has it).",
+                             "correct the diaginertia/fullinertia values.")
+
+
+def _actuators(m: mujoco.MjModel, joint_ids: list[int]) -> np.ndarray:
+    act = np.full(len(joint_ids), -1, dtype=int)
+    for a in range(m.nu):
+        if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT:
+            j = int(m.actuator_trnid[a, 0])
+            if j in joint_ids and act[joint_ids.index(j)] < 0:
+                act[joint_ids.index(j)] = a
+    return act
+
+
+def load_model(path: str | Path, ee_site: str = "ee", allow_contacts: bool = False
+               ) -> LoadedModel:
+    """Load one MJCF file into MuJoCo and Pinocchio, validate it and map the two.
+
+    Args:
+        path: MJCF file.
+        ee_site: name of the end-effector ``<site>``.
+        allow_contacts: accept geoms that can collide (the caller must then not check momentum).
+
+    Raises:
+        ModelError: for anything the harness cannot model (see the module docstring).
+    """
+    path = Path(path)
+    m, text = _compile(path)
+    sp = str(path)
+    _check_tree(m, sp, text)
+    _check_gravity(m, sp, text)
+    if not allow_contacts:
+        _check_contacts(m, sp, text)
+    _check_inertia(m, sp, text)
+    sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, ee_site)
+    if sid < 0:
+        sites = [_name(m, mujoco.mjtObj.mjOBJ_SITE, i) for i in range(m.nsite)]
+        raise ModelError(sp, f"site '{ee_site}'", "the end-effector site does not exist; "
+                         f"available sites: {', '.join(sites) or '(none)'}.",
+                         "add <site name=...> at the tool tip or choose an existing site.")
+    robot = FreeFloatingRobot.from_mjcf(path, ee_site)
+    joint_ids = list(range(1, m.njnt))
+    names = tuple(_name(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in joint_ids)
+    pm = robot.model
+    if sorted(pm.names[2:]) != sorted(names) or pm.nv != m.nv or pm.nq != m.nq:
+        raise ModelError(sp, "joints", f"Pinocchio reads joints {list(pm.names[2:])} but MuJoCo "
+                         f"{list(names)}; the two engines disagree on this file.",
+                         "name every joint uniquely and avoid MJCF features Pinocchio ignores.")
+    pin_ids = [pm.getJointId(nm) for nm in names]
+    pin_idx_q = np.array([pm.joints[i].idx_q for i in pin_ids])
+    pin_idx_v = np.array([pm.joints[i].idx_v for i in pin_ids])
+    if not (np.array_equal(pin_idx_v, np.arange(FREE_NV, m.nv))
+            and np.array_equal(pin_idx_q, np.arange(FREE_NQ, m.nq))):
+        raise ModelError(sp, "joints", "Pinocchio orders the joints differently from MuJoCo "
+                         f"({list(pm.names[2:])} vs {list(names)}).",
+                         "write the tree depth-first, one joint per body.")
+    mj_mass = float(m.body_subtreemass[0])
+    if not np.isclose(robot.total_mass, mj_mass, rtol=1e-12):
+        raise ModelError(sp, "inertial", f"Pinocchio reads a total mass of {robot.total_mass} kg "
+                         f"but MuJoCo {mj_mass} kg.",
+                         "give every body an explicit <inertial> element.")
+    return LoadedModel(
+        path=path.resolve(),
+        sha256=hashlib.sha256(path.read_bytes()).hexdigest(),
+        mj=m,
+        robot=robot,
+        joint_names=names,
+        mj_qpos_adr=np.array([m.jnt_qposadr[j] for j in joint_ids]),
+        mj_dof_adr=np.array([m.jnt_dofadr[j] for j in joint_ids]),
+        pin_idx_q=pin_idx_q,
+        pin_idx_v=pin_idx_v,
+        ee_site=ee_site,
+        mj_ee_site_id=int(sid),
+        actuator_of_joint=_actuators(m, joint_ids),
+        contacts_allowed=allow_contacts,
+    )

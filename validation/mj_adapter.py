@@ -1,0 +1,68 @@
+"""MuJoCo side: read MjData into the controller's convention and MuJoCo's own physical quantities.
+
+Every quantity here comes from MuJoCo alone (no Pinocchio), so it is an independent reference
+for the analytic side. All results are world-frame, SI units. Functions that read ``cvel``- or
+``subtree``-based quantities require ``mj_forward`` (or ``mj_step``) to have run on ``d``.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from controller.conventions import RobotState, state_from_mj
+
+
+def robot_state(d: mujoco.MjData) -> RobotState:
+    """The controller's :class:`RobotState` of MuJoCo's current ``qpos``/``qvel``."""
+    return state_from_mj(d.qpos, d.qvel)
+
+
+def momentum(m: mujoco.MjModel, d: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+    """(p [kg m/s], L about the system CoM [N m s]), world frame. Calls ``mj_subtreeVel``."""
+    mujoco.mj_subtreeVel(m, d)  # subtree_linvel/angmom are not filled by mj_forward/mj_step
+    return m.body_subtreemass[0] * d.subtree_linvel[0], d.subtree_angmom[0].copy()
+
+
+def site_twist(m: mujoco.MjModel, d: mujoco.MjData, site_id: int) -> np.ndarray:
+    """(6,) twist [v; w] of a site, world-aligned, linear part at the site.
+
+    MuJoCo's ``mj_objectVelocity`` returns [w; v]; this reorders to the project's [v; w]."""
+    res = np.zeros(6)
+    mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, site_id, res, 0)
+    return np.r_[res[3:], res[:3]]
+
+
+def site_jacobian(m: mujoco.MjModel, d: mujoco.MjData, site_id: int) -> np.ndarray:
+    """(6, nv) site Jacobian [jacp; jacr] acting on MuJoCo ``qvel``."""
+    jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    mujoco.mj_jacSite(m, d, jacp, jacr, site_id)
+    return np.vstack([jacp, jacr])
+
+
+def momentum_matrix(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
+    """(6, nv) map from MuJoCo ``qvel`` to [p; L about the system CoM] (world)."""
+    jc, H = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    mujoco.mj_jacSubtreeCom(m, d, jc, 0)
+    mujoco.mj_angmomMat(m, d, H, 0)
+    return np.vstack([m.body_subtreemass[0] * jc, H])
+
+
+def generalized_jacobian_mj(m: mujoco.MjModel, d: mujoco.MjData, site_id: int) -> np.ndarray:
+    """J* (6, n) computed from MuJoCo quantities only: J_m - J_b H_b^-1 H_bm with the momentum
+    matrix playing H (zero momentum). The reference route that does not use Pinocchio."""
+    A = momentum_matrix(m, d)
+    J = site_jacobian(m, d, site_id)
+    return J[:, 6:] - J[:, :6] @ np.linalg.solve(A[:, :6], A[:, 6:])
+
+
+def full_mass_matrix(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
+    """(nv, nv) dense joint-space inertia acting on MuJoCo ``qvel``."""
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, M)
+    return M
+
+
+def warnings_raised(d: mujoco.MjData) -> list[str]:
+    """Names of MuJoCo warnings that have fired (``d.warning[i].number > 0``)."""
+    return [mujoco.mjtWarning(i).name for i in range(len(d.warning)) if d.warning[i].number > 0]

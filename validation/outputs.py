@@ -1,0 +1,100 @@
+"""Run outputs, written atomically: a temporary name in the same directory, then ``os.replace``.
+
+A crash or Ctrl-C therefore leaves either the complete file or only a ``.*.tmp`` file that no
+reader mistakes for a result.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import platform
+from collections.abc import Iterator
+from datetime import datetime
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+
+SUMMARY = "summary.json"
+TIMESERIES = "timeseries.parquet"
+RECORDING = "recording.rrd"
+
+
+def tmp_name(final: Path) -> Path:
+    """The temporary sibling a file is written to before being renamed to ``final``."""
+    return final.with_name(f".{final.name}.{os.getpid()}.tmp")
+
+
+@contextlib.contextmanager
+def atomic_path(final: Path) -> Iterator[Path]:
+    """Yield a temporary path; on success rename it to ``final``, on error delete it."""
+    tmp = tmp_name(final)
+    try:
+        yield tmp
+        os.replace(tmp, final)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+        raise
+
+
+def write_json(final: Path, obj: dict) -> None:
+    """Write ``obj`` as indented JSON atomically (fsync'd before the rename)."""
+    with atomic_path(final) as tmp:
+        with open(tmp, "w", encoding="utf-8") as f:
+            json.dump(_jsonable(obj), f, indent=2, allow_nan=True)
+            f.write("\n")
+            f.flush()
+            os.fsync(f.fileno())
+
+
+def write_parquet(final: Path, cols: dict[str, np.ndarray], metadata_: dict | None = None) -> None:
+    """Write columns (equal-length 1-D arrays) to Parquet atomically."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = pa.table({k: pa.array(np.asarray(v)) for k, v in cols.items()})
+    if metadata_:
+        table = table.replace_schema_metadata({"freefloat": json.dumps(_jsonable(metadata_))})
+    with atomic_path(final) as tmp:
+        pq.write_table(table, tmp)
+
+
+def versions() -> dict[str, str]:
+    """Versions of Python and the engines, for reproducibility."""
+    out = {"python": platform.python_version()}
+    for dist in ("mujoco", "pin", "rerun-sdk", "numpy", "freefloat"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = "not installed"
+    return out
+
+
+def default_run_dir(scenario_name: str, root: Path = Path("runs")) -> Path:
+    """``runs/<scenario>-<UTC timestamp>``; a numeric suffix if it exists already."""
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    base = root / f"{scenario_name}-{stamp}"
+    cand, i = base, 1
+    while cand.exists():
+        cand = base.with_name(f"{base.name}-{i}")
+        i += 1
+    return cand
+
+
+def _jsonable(o):
+    if isinstance(o, dict):
+        return {str(k): _jsonable(v) for k, v in o.items()}
+    if isinstance(o, list | tuple):
+        return [_jsonable(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return _jsonable(o.tolist())
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, Path):
+        return str(o)
+    if isinstance(o, float) and not np.isfinite(o):
+        return None if np.isnan(o) else ("inf" if o > 0 else "-inf")
+    return o

@@ -1,0 +1,124 @@
+"""Analytic prediction of the base drift along the joint trajectory MuJoCo actually produced.
+
+(a) CoM constraint: with total linear momentum p the system CoM moves as c0 + p t / M, so
+    p_base(t) = c0 + p t / M - R_base(t) com_b(q(t))   (com_b: CoM seen from the base, base axes).
+(b) Momentum model: the base twist is a function of (q, qd, R_base) and the conserved momentum h:
+    [v; w]_base = J_base_b(q) qd + D_b(q) blockdiag(R^T, R^T) h (base axes, see
+    :meth:`controller.robot.FreeFloatingRobot.base_frame_maps`); integrated for the base pose with
+    classical RK4 over each physics step, the midpoint joint state from cubic Hermite
+    interpolation of the recorded (q, qd) (O(h^4) in q, O(h^3) in qd), so the prediction error
+    is far below the physics' own integration error at the timesteps used here.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from controller.conventions import quat_wxyz_to_matrix
+from controller.robot import FreeFloatingRobot
+
+
+def _qmul_omega(qw: float, qx: float, qy: float, qz: float, wx: float, wy: float, wz: float
+                ) -> tuple[float, float, float, float]:
+    """d(quat)/dt = 0.5 quat (x) (0, w_body), scalar-first."""
+    return (0.5 * (-qx * wx - qy * wy - qz * wz),
+            0.5 * (qw * wx + qy * wz - qz * wy),
+            0.5 * (qw * wy - qx * wz + qz * wx),
+            0.5 * (qw * wz + qx * wy - qy * wx))
+
+
+def _rot(qw: float, qx: float, qy: float, qz: float, v: tuple[float, float, float]
+         ) -> tuple[float, float, float]:
+    """R(quat) v for a scalar-first unit quaternion."""
+    x, y, z = v
+    # t = 2 q_vec x v ; v' = v + w t + q_vec x t
+    tx, ty, tz = 2 * (qy * z - qz * y), 2 * (qz * x - qx * z), 2 * (qx * y - qy * x)
+    return (x + qw * tx + qy * tz - qz * ty,
+            y + qw * ty + qz * tx - qx * tz,
+            z + qw * tz + qx * ty - qy * tx)
+
+
+class BasePrediction:
+    """Prediction (a) and (b) along a sampled joint trajectory, computed incrementally.
+
+    Args:
+        robot: the analytic model.
+        p0, quat0: initial base position [m] and attitude (w, x, y, z), from the simulation.
+        h_world: conserved momentum [p; L_G] (6,), world axes (the simulation's initial value).
+        com0: initial system CoM [m]; total mass M [kg] from ``robot``.
+    """
+
+    def __init__(self, robot: FreeFloatingRobot, p0: np.ndarray, quat0: np.ndarray,
+                 h_world: np.ndarray, com0: np.ndarray) -> None:
+        self.robot = robot
+        self.h = np.asarray(h_world, dtype=float)
+        self.zero_momentum = not np.any(self.h)
+        self.com0 = np.asarray(com0, dtype=float)
+        self.y = (*map(float, p0), *map(float, quat0))
+        self._last: tuple | None = None  # (t, q, qd, maps) of the last sample
+
+    def _twist(self, maps: tuple, qd: np.ndarray, quat: tuple[float, ...]
+               ) -> tuple[float, ...]:
+        Jb, D, _ = maps
+        tw = Jb @ qd
+        if not self.zero_momentum:
+            R = quat_wxyz_to_matrix(np.array(quat))
+            tw = tw + D @ np.r_[R.T @ self.h[:3], R.T @ self.h[3:]]
+        return tuple(tw.tolist())
+
+    def _f(self, y: tuple[float, ...], maps: tuple, qd: np.ndarray) -> tuple[float, ...]:
+        quat = y[3:]
+        v = self._twist(maps, qd, quat)
+        return (*_rot(*quat, v[:3]), *_qmul_omega(*quat, *v[3:]))
+
+    def advance(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Feed the next physics samples (t (k,), q (k, n), qd (k, n)); the first call's first
+        sample is the initial state. Returns for these samples (p_pred (k, 3), quat_pred (k, 4),
+        com_b (k, 3)) of prediction (b) and the CoM-seen-from-base used by (a)."""
+        k = len(t)
+        P, Q, C = np.empty((k, 3)), np.empty((k, 4)), np.empty((k, 3))
+        for i in range(k):
+            maps1 = self.robot.base_frame_maps(q[i])
+            if self._last is not None:
+                t0, q0, qd0, maps0 = self._last
+                h = float(t[i] - t0)
+                qm = 0.5 * (q0 + q[i]) + h / 8 * (qd0 - qd[i])
+                qdm = 1.5 * (q[i] - q0) / h - 0.25 * (qd0 + qd[i])
+                mapsm = self.robot.base_frame_maps(qm)
+                y = self.y
+                k1 = self._f(y, maps0, qd0)
+                k2 = self._f(tuple(a + 0.5 * h * b for a, b in zip(y, k1, strict=True)), mapsm,
+                             qdm)
+                k3 = self._f(tuple(a + 0.5 * h * b for a, b in zip(y, k2, strict=True)), mapsm,
+                             qdm)
+                k4 = self._f(tuple(a + h * b for a, b in zip(y, k3, strict=True)), maps1, qd[i])
+                y = tuple(a + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4)
+                          for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4, strict=True))
+                n = math.sqrt(y[3] ** 2 + y[4] ** 2 + y[5] ** 2 + y[6] ** 2)
+                self.y = (*y[:3], y[3] / n, y[4] / n, y[5] / n, y[6] / n)
+            self._last = (float(t[i]), q[i].copy(), qd[i].copy(), maps1)
+            P[i], Q[i], C[i] = self.y[:3], self.y[3:], maps1[2]
+        return P, Q, C
+
+    def com_constraint(self, t: np.ndarray, quat_sim: np.ndarray, com_b: np.ndarray
+                       ) -> np.ndarray:
+        """Prediction (a): base position [m] (k, 3) from the CoM moving as c0 + p t / M, using
+        the simulated base attitudes quat_sim (k, 4) and com_b (k, 3)."""
+        R = quat_wxyz_to_matrix(quat_sim)
+        com = self.com0 + np.outer(t, self.h[:3] / self.robot.total_mass)
+        return com - np.einsum("kij,kj->ki", R, com_b)
+
+
+def quat_angle(qa: np.ndarray, qb: np.ndarray) -> np.ndarray:
+    """Rotation angle [rad] between unit quaternions (..., 4) (w, x, y, z), sign-invariant.
+
+    Uses the vector part of q_a^* q_b (2 atan2(|vec|, |w|)): accurate to ~1e-16 rad for small
+    angles, where 2 acos(q_a . q_b) would only resolve ~1e-8 rad."""
+    qa, qb = np.asarray(qa, dtype=float), np.asarray(qb, dtype=float)
+    wa, va, wb, vb = qa[..., :1], qa[..., 1:], qb[..., :1], qb[..., 1:]
+    vec = wa * vb - wb * va - np.cross(va, vb)
+    w = np.sum(qa * qb, axis=-1)
+    return 2 * np.arctan2(np.linalg.norm(vec, axis=-1), np.abs(w))

@@ -1,0 +1,53 @@
+"""Reference motions a scenario asks for: a hand line in task space, or a joint-space path."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from controller.trajectory import SpeedProfile, StraightLine
+
+
+@dataclass(frozen=True)
+class HandLine:
+    """Hand reference: hold ``line.start`` until ``start_time`` [s], then follow ``line``."""
+
+    line: StraightLine
+    start_time: float
+
+    def __call__(self, t: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(p [m], v [m/s], a [m/s^2]) in world at time(s) t [s]."""
+        return self.line(np.asarray(t) - self.start_time)
+
+    @property
+    def end_time(self) -> float:
+        """When the hand should arrive [s]."""
+        return self.start_time + self.line.duration
+
+
+@dataclass(frozen=True)
+class JointPath:
+    """Straight joint-space segments through ``waypoints`` (first = start), each lasting
+    ``segment_duration`` [s] with ``profile``, starting at ``start_time`` [s]; holds at the ends."""
+
+    waypoints: np.ndarray  # (k, n) [rad]
+    segment_duration: float
+    start_time: float
+    profile: SpeedProfile
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(q_ref [rad], qd_ref [rad/s]) at scalar time t [s]."""
+        nseg = len(self.waypoints) - 1
+        if nseg == 0:
+            return self.waypoints[0], np.zeros(self.waypoints.shape[1])
+        u = (t - self.start_time) / self.segment_duration
+        i = int(min(max(np.floor(u), 0), nseg - 1))
+        s, ds, _ = self.profile(u - i)
+        a, b = self.waypoints[i], self.waypoints[i + 1]
+        return a + float(s) * (b - a), float(ds) / self.segment_duration * (b - a)
+
+    @property
+    def end_time(self) -> float:
+        """End of the last segment [s]."""
+        return self.start_time + (len(self.waypoints) - 1) * self.segment_duration

@@ -1,0 +1,225 @@
+"""Run one scenario end to end: set up, simulate, analyse, check, write the outputs.
+
+Output contract (``DIR``): ``summary.json``, ``timeseries.parquet``, ``recording.rrd``, each
+written atomically. ``summary["status"]`` is ``completed``, ``diverged`` or ``interrupted``;
+``summary["passed"]`` is true only for a completed run whose every check passed.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from validation.analysis import Analysis
+from validation.checks import Check
+from validation.errors import UsageError
+from validation.outputs import (
+    RECORDING,
+    SUMMARY,
+    TIMESERIES,
+    atomic_path,
+    default_run_dir,
+    tmp_name,
+    versions,
+    write_json,
+    write_parquet,
+)
+from validation.scenario import Scenario
+from validation.setup import RunSetup, prepare
+from validation.simulate import simulate
+
+BATCH_STEPS = 2000  # physics steps between analysis/recording batches (live viewer refresh)
+
+
+@dataclass
+class RunResult:
+    """What a run produced: the summary dict, its checks, the output directory."""
+
+    summary: dict
+    checks: list[Check]
+    out_dir: Path | None
+    columns: dict
+
+    @property
+    def passed(self) -> bool:
+        """True if the run completed and every check passed."""
+        return bool(self.summary["passed"])
+
+
+class _StopFlag:
+    """Set by SIGINT/SIGTERM while a run is in progress; the loop polls it."""
+
+    def __init__(self) -> None:
+        self.stop = False
+        self.signal = ""
+
+    def __call__(self) -> bool:
+        return self.stop
+
+    def __enter__(self) -> _StopFlag:
+        def handler(signum, frame):
+            self.stop, self.signal = True, signal.Signals(signum).name
+
+        self._old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            for s in self._old:
+                signal.signal(s, handler)
+        except ValueError:  # not in the main thread: no signal handling
+            self._old = {}
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+
+def prepare_out_dir(out: Path | None, scenario_name: str) -> Path:
+    """The output directory: new, or existing and empty. Never overwrite an earlier run."""
+    if out is None:
+        out = default_run_dir(scenario_name)
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise UsageError(f"{out}: output directory exists and is not empty; refusing to "
+                         "overwrite an earlier run. Give a new --out DIR or omit --out (a new "
+                         "runs/<scenario>-<timestamp> directory is made).")
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool = True,
+                 record: bool = True, spawn: bool = False, connect: str | None = None,
+                 progress: Callable[[str], None] | None = None) -> RunResult:
+    """Run ``scenario``; write outputs into ``out_dir`` (a new default directory if None) unless
+    ``write`` is False. ``record`` writes the Rerun file; ``spawn``/``connect`` stream live."""
+    setup = prepare(scenario)
+    out = prepare_out_dir(out_dir, scenario.name) if write else None
+    recorder = None
+    rrd_tmp = None
+    if (record and out is not None) or spawn or connect:
+        from validation.recording import RunRecorder
+
+        rrd_tmp = tmp_name(out / RECORDING) if (record and out is not None) else None
+        plan = (setup.hand.line.start, setup.hand.line.end) if setup.hand else (None, None)
+        recorder = RunRecorder(f"freefloat/{scenario.name}", setup.lm.mj, rrd_path=rrd_tmp,
+                               spawn=spawn, connect_url=connect, plan_start=plan[0],
+                               plan_end=plan[1])
+    t0 = time.perf_counter()
+    with _StopFlag() as stop:
+        analysis: Analysis | None = None
+
+        def on_progress(k: int) -> None:
+            nonlocal analysis
+            if progress is not None:
+                progress(_bar(k, setup, time.perf_counter() - t0))
+            if recorder is not None and (spawn or connect) and k % BATCH_STEPS == 0:
+                analysis = analysis or Analysis(setup, raw_holder[0])
+                recorder.log_samples(analysis.process(k))
+
+        raw_holder: list = []
+        # the buffers must exist before the progress callback can analyse them
+        raw = simulate(setup, stop=stop, on_progress=on_progress,
+                       progress_every=max(1, min(BATCH_STEPS, setup.n_steps // 50 or 1)),
+                       _holder=raw_holder)
+        wall_sim = time.perf_counter() - t0
+        analysis = analysis or Analysis(setup, raw)
+        new = analysis.process(raw.steps)
+        checks = analysis.checks()
+        if stop.stop and raw.status == "completed":
+            raw.status, raw.reason = "interrupted", f"{stop.signal} after the last step"
+        if recorder is not None:
+            recorder.log_samples(new) if (spawn or connect) else recorder.log_samples(
+                analysis.columns())
+            recorder.close()
+    wall = time.perf_counter() - t0
+    cols = analysis.columns()
+    summary = _summary(setup, raw, checks, wall, wall_sim, analysis)
+    if out is not None:
+        meta = {"scenario": scenario.name, "status": raw.status}
+        write_parquet(out / TIMESERIES, cols, meta)
+        if rrd_tmp is not None:
+            with atomic_path(out / RECORDING) as tmp:
+                rrd_tmp.replace(tmp)
+        summary["outputs"] = {"dir": str(out), "summary": SUMMARY, "timeseries": TIMESERIES,
+                              "recording": RECORDING if rrd_tmp is not None else None}
+        write_json(out / SUMMARY, summary)  # last: its presence marks a finished write
+    return RunResult(summary, checks, out, cols)
+
+
+def _bar(k: int, setup: RunSetup, elapsed: float) -> str:
+    frac = k / setup.n_steps
+    n = int(30 * frac)
+    return (f"\r  [{'#' * n}{'.' * (30 - n)}] {100 * frac:5.1f}%  t = {k * setup.dt:7.3f} / "
+            f"{setup.scenario.duration:g} s  ({elapsed:5.1f} s wall)")
+
+
+def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: float,
+             analysis: Analysis) -> dict:
+    s = setup.scenario
+    lm = setup.lm
+    passed = raw.status == "completed" and all(c.passed for c in checks)
+    out = {
+        "scenario": s.name,
+        "description": s.description,
+        "scenario_file": str(s.path) if s.path else None,
+        "model_file": str(lm.path),
+        "model_sha256": lm.sha256,
+        "versions": versions(),
+        "parameters": setup.parameters(),
+        "status": raw.status,
+        "reason": raw.reason,
+        "t_end": raw.t_stop,
+        "checks": {c.name: c.to_json() for c in checks},
+        "passed": passed,
+        "steps": int(raw.steps),
+        "samples": len(analysis.columns().get("t", [])),
+        "wall_time_s": wall,
+        "simulation_wall_time_s": wall_sim,
+        "steps_per_second": raw.steps / wall_sim if wall_sim > 0 else None,
+        "real_time_factor": raw.steps * setup.dt / wall_sim if wall_sim > 0 else None,
+    }
+    if raw.status == "diverged":
+        out["diverged"] = {"t": raw.t_stop, "cause": raw.reason}
+    if getattr(analysis, "reference_values", None):
+        out["reference_values"] = analysis.reference_values
+    if raw.sigma_cmd:
+        out["singular_intervals"] = _singular_intervals(setup, raw, analysis)
+    return out
+
+
+def _singular_intervals(setup: RunSetup, raw, analysis: Analysis) -> list[dict]:
+    """Intervals where the controller's singularity measure was below its DLS threshold, with
+    the worst tracking error recorded inside each."""
+    import numpy as np
+
+    thr = setup.scenario.controller.sigma_threshold
+    arr = np.array(raw.sigma_cmd)
+    below = arr[:, 1] < thr
+    cols = analysis.columns()
+    out = []
+    i = 0
+    while i < len(below):
+        if not below[i]:
+            i += 1
+            continue
+        j = i
+        while j + 1 < len(below) and below[j + 1]:
+            j += 1
+        t0, t1 = float(arr[i, 0]), float(arr[j, 0])
+        worst = None
+        if "track_err" in cols:
+            sel = (cols["t"] >= t0) & (cols["t"] <= t1 + setup.ctrl_dt)
+            worst = float(cols["track_err"][sel].max()) if sel.any() else None
+        out.append({"t_start": t0, "t_end": t1, "sigma_min": float(arr[i:j + 1, 1].min()),
+                    "max_damping": float(np.sqrt(arr[i:j + 1, 2].max())),
+                    "worst_tracking_error": worst})
+        i = j + 1
+    return out
+
+
+def print_progress(msg: str) -> None:
+    """Progress-bar sink for the CLI (stderr)."""
+    sys.stderr.write(msg)
+    sys.stderr.flush()

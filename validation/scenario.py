@@ -1,0 +1,432 @@
+"""Declarative scenario files (TOML): schema, parsing, validation, the shipped registry.
+
+A scenario is data; :func:`load_scenario` turns a file into a frozen :class:`Scenario` or raises
+:class:`ScenarioError` naming the file, the key (``[section] key``), its line, what is allowed
+and the fix. See ``validation/scenarios/*.toml`` for documented examples.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from validation.errors import ScenarioError
+
+INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
+CONTROLLERS = ("gjm_rmrc", "gjm_rac", "fixed_base_rmrc", "prescribed")
+PROFILES = ("quintic", "cycloidal", "trapezoidal")
+TASKS = ("position", "pose")
+NULLSPACES = ("none", "min_base_rotation")
+
+#: check name -> (unit, meaning). A check passes if value <= tolerance, except ``*_min`` checks
+#: (value >= tolerance), which assert that an effect is really there.
+CHECKS: dict[str, tuple[str, str]] = {
+    "linear_momentum": ("kg m/s", "max |p(t) - p(0)|"),
+    "angular_momentum": ("N m s", "max |L(t) - L(0)| about the system CoM"),
+    "linear_momentum_rel": ("1", "max |p - p0| / max |momentum the joints exchange|"),
+    "angular_momentum_rel": ("1", "max |L - L0| / max |momentum the joints exchange|"),
+    "com_drift": ("m", "max |CoM(t) - CoM(0) - p0 t / M|"),
+    "base_position_com_model": ("m", "max |base position - CoM-constraint prediction (a)|"),
+    "base_position_momentum_model": ("m", "max |base position - momentum-model prediction (b)|"),
+    "base_attitude_momentum_model": ("rad", "max base attitude angle to prediction (b)"),
+    "ee_velocity_model": ("m/s", "max |J* qd + drift - MuJoCo ee velocity|"),
+    "tracking_error": ("m", "max |ee - planned line point| during and after the motion"),
+    "tracking_error_min": ("m", "max tracking error must be AT LEAST this (contrast runs)"),
+    "closed_form_base_angle": ("rad", "max |base angle - closed form| (planar 1-DOF)"),
+    "loop_base_rotation": ("rad", "|net base rotation - quadrature reference| (planar loop)"),
+    "loop_base_rotation_min": ("rad", "net base rotation of the loop must be AT LEAST this"),
+    "spin_rate": ("rad/s", "max |base spin - L / I_system| with joints held"),
+    "sigma_min_floor": ("1", "min singularity measure must stay ABOVE this (value >= tol)"),
+}
+
+_SCHEMA: dict[str, dict[str, tuple[type | tuple[type, ...], bool]]] = {
+    # section -> key -> (types, required)
+    "": {"name": (str, True), "description": (str, True), "model": (str, True),
+         "ee_site": (str, False), "duration": ((int, float), True),
+         "physics": (dict, False), "initial": (dict, False), "controller": (dict, True),
+         "trajectory": (dict, False), "prescribed": (dict, False), "record": (dict, False),
+         "checks": (dict, False)},
+    "physics": {"timestep": ((int, float), False), "integrator": (str, False)},
+    "initial": {"keyframe": (str, False), "joints": (list, False), "joint_rates": (list, False),
+                "base_twist": (list, False), "momentum": (list, False)},
+    "controller": {"type": (str, True), "rate": ((int, float), False), "task": (str, False),
+                   "gain_position": ((int, float), False),
+                   "gain_orientation": ((int, float), False), "kp": ((int, float), False),
+                   "kv": ((int, float), False), "qd_max": ((int, float, list), False),
+                   "sigma_threshold": ((int, float), False),
+                   "damping_max": ((int, float), False), "nullspace": (str, False),
+                   "joint_gain": ((int, float), False)},
+    "trajectory": {"start_time": ((int, float), False), "duration": ((int, float), True),
+                   "end": (list, False), "offset": (list, False), "profile": (str, False),
+                   "accel_fraction": ((int, float), False),
+                   "orientation_offset": (list, False)},
+    "prescribed": {"start_time": ((int, float), False), "q1": (list, False),
+                   "waypoints": (list, False), "segment_duration": ((int, float), True),
+                   "profile": (str, False), "accel_fraction": ((int, float), False)},
+    "record": {"rate": ((int, float), False)},
+}
+
+
+@dataclass(frozen=True)
+class Physics:
+    """timestep [s] (None: the model's), integrator (None: the model's)."""
+
+    timestep: float | None = None
+    integrator: str | None = None
+
+
+@dataclass(frozen=True)
+class Initial:
+    """Initial state: keyframe and/or joint angles [rad], joint rates [rad/s], base twist
+    (world-aligned [m/s, rad/s]) or system momentum [kg m/s, N m s] (mutually exclusive)."""
+
+    keyframe: str | None = "home"
+    joints: tuple[float, ...] | None = None
+    joint_rates: tuple[float, ...] | None = None
+    base_twist: tuple[float, ...] | None = None
+    momentum: tuple[float, ...] | None = None
+
+
+@dataclass(frozen=True)
+class Controller:
+    """Controller settings (units: gains [1/s], kp [1/s^2], kv [1/s], qd_max [rad/s])."""
+
+    type: str
+    rate: float | None = None  # [Hz]; None = physics rate
+    task: str = "position"
+    gain_position: float = 2.0
+    gain_orientation: float = 2.0
+    kp: float = 4.0
+    kv: float = 4.0
+    qd_max: float | tuple[float, ...] | None = None
+    sigma_threshold: float = 0.05
+    damping_max: float = 0.05
+    nullspace: str = "none"
+    joint_gain: float = 5.0
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Straight line of the end effector from where it is at ``start_time`` [s] to ``end`` or
+    ``start + offset`` [m] (world), in ``duration`` [s]."""
+
+    duration: float
+    start_time: float = 0.0
+    end: tuple[float, float, float] | None = None
+    offset: tuple[float, float, float] | None = None
+    profile: str = "quintic"
+    accel_fraction: float = 0.25
+    orientation_offset: tuple[float, float, float] | None = None
+
+
+@dataclass(frozen=True)
+class Prescribed:
+    """Joint-space motion: straight line to ``q1`` or through ``waypoints`` [rad], each segment
+    lasting ``segment_duration`` [s], starting at ``start_time`` [s]."""
+
+    segment_duration: float
+    start_time: float = 0.0
+    q1: tuple[float, ...] | None = None
+    waypoints: tuple[tuple[float, ...], ...] | None = None
+    profile: str = "quintic"
+    accel_fraction: float = 0.25
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario. ``path`` is the file it came from (or None)."""
+
+    name: str
+    description: str
+    model: str
+    duration: float
+    controller: Controller
+    ee_site: str = "ee"
+    physics: Physics = field(default_factory=Physics)
+    initial: Initial = field(default_factory=Initial)
+    trajectory: Trajectory | None = None
+    prescribed: Prescribed | None = None
+    record_rate: float | None = None  # [Hz]; None = physics rate
+    checks: dict[str, float] = field(default_factory=dict)
+    path: Path | None = None
+
+    def model_path(self) -> Path:
+        """The model file: a shipped model name or a path relative to the scenario file."""
+        from models import MODELS_DIR
+
+        p = Path(self.model)
+        if p.suffix == ".xml":
+            if not p.is_absolute() and self.path is not None:
+                p = self.path.parent / p
+            return p
+        return MODELS_DIR / f"{self.model}.xml"
+
+    def with_overrides(self, timestep: float | None = None, integrator: str | None = None,
+                       duration: float | None = None) -> Scenario:
+        """A copy with command-line overrides, validated like the file's values."""
+        src = "command line"
+        ph = self.physics
+        if timestep is not None:
+            _positive(src, "physics", "timestep", timestep, "[s]")
+            ph = replace(ph, timestep=float(timestep))
+        if integrator is not None:
+            _choice(src, "physics", "integrator", integrator, INTEGRATORS)
+            ph = replace(ph, integrator=integrator)
+        out = replace(self, physics=ph)
+        if duration is not None:
+            _positive(src, "", "duration", duration, "[s]")
+            out = replace(out, duration=float(duration))
+        return out
+
+
+# ------------------------------------------------------------------ helpers
+def _where(section: str, key: str) -> str:
+    return f"{section}.{key}" if section else key
+
+
+def _line(text: str, section: str, key: str) -> str:
+    """' (line N)' of ``key = `` inside ``[section]`` of the TOML text, or ''."""
+    start = 0
+    if section:
+        m = re.search(rf"^\s*\[{re.escape(section)}\]\s*$", text, re.M)
+        if not m:
+            return ""
+        start = m.end()
+    m = re.compile(rf"^\s*{re.escape(key)}\s*=", re.M).search(text, start)
+    if not m:
+        return ""
+    if not section and (s := re.search(r"^\s*\[", text, re.M)) and s.start() < m.start():
+        return ""
+    return f" (line {text.count(chr(10), 0, m.start()) + 1})"
+
+
+def _type_name(t: type | tuple[type, ...]) -> str:
+    names = {int: "number", float: "number", str: "string", list: "array", dict: "table"}
+    ts = t if isinstance(t, tuple) else (t,)
+    return " or ".join(dict.fromkeys(names[x] for x in ts))
+
+
+def _positive(path: str, section: str, key: str, value: float, unit: str) -> None:
+    if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+        raise ScenarioError(path, _where(section, key), f"must be a positive number {unit}, "
+                            f"got {value!r}.", "use a value > 0.")
+
+
+def _choice(path: str, section: str, key: str, value: str, allowed: tuple[str, ...]) -> None:
+    if value not in allowed:
+        close = difflib.get_close_matches(value, allowed, n=1)
+        hint = f" Did you mean {close[0]!r}?" if close else ""
+        raise ScenarioError(path, _where(section, key), f"{value!r} is not allowed; allowed: "
+                            f"{', '.join(allowed)}.{hint}")
+
+
+def _floats(path: str, section: str, key: str, value: Any, length: int | None = None
+            ) -> tuple[float, ...]:
+    if not isinstance(value, list) or not all(
+            isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+            for x in value):
+        raise ScenarioError(path, _where(section, key), f"must be an array of finite numbers, "
+                            f"got {value!r}.")
+    if length is not None and len(value) != length:
+        raise ScenarioError(path, _where(section, key), f"must have {length} numbers, got "
+                            f"{len(value)}.")
+    return tuple(float(x) for x in value)
+
+
+def _check_keys(path: str, text: str, section: str, table: dict[str, Any]) -> None:
+    schema = _SCHEMA[section]
+    for key, value in table.items():
+        if key not in schema:
+            close = difflib.get_close_matches(key, list(schema), n=1)
+            hint = f" Did you mean {close[0]!r}?" if close else ""
+            raise ScenarioError(path, _where(section, key) + _line(text, section, key),
+                                f"unknown key.{hint} Allowed keys"
+                                f"{' in [' + section + ']' if section else ''}: "
+                                f"{', '.join(schema)}.")
+        types, _ = schema[key]
+        ok = isinstance(value, types) and not isinstance(value, bool)
+        if not ok:
+            raise ScenarioError(path, _where(section, key) + _line(text, section, key),
+                                f"must be a {_type_name(types)}, got {type(value).__name__} "
+                                f"{value!r}.")
+    for key, (_, required) in schema.items():
+        if required and key not in table:
+            raise ScenarioError(path, _where(section, key), "missing required key.",
+                                f"add `{key} = ...`"
+                                f"{' under [' + section + ']' if section else ''}.")
+
+
+# ------------------------------------------------------------------ parsing
+def parse_scenario(text: str, path: str | Path = "<string>") -> Scenario:
+    """Parse and validate scenario TOML ``text`` (``path`` for messages and relative models)."""
+    sp = str(path)
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(sp, "", f"TOML syntax error: {exc}.",
+                            "fix the TOML at that line.") from exc
+    _check_keys(sp, text, "", raw)
+    for sec in ("physics", "initial", "controller", "trajectory", "prescribed", "record"):
+        if sec in raw:
+            _check_keys(sp, text, sec, raw[sec])
+    _positive(sp, "", "duration", raw["duration"], "[s]")
+
+    ph = raw.get("physics", {})
+    if "timestep" in ph:
+        _positive(sp, "physics", "timestep", ph["timestep"], "[s]")
+    if "integrator" in ph:
+        _choice(sp, "physics", "integrator", ph["integrator"], INTEGRATORS)
+    physics = Physics(ph.get("timestep"), ph.get("integrator"))
+
+    ini = raw.get("initial", {})
+    if "base_twist" in ini and "momentum" in ini:
+        raise ScenarioError(sp, "initial.momentum", "give either base_twist or momentum, not "
+                            "both (each determines the other).")
+    initial = Initial(
+        keyframe=ini.get("keyframe", None if "joints" in ini else "home"),
+        joints=_floats(sp, "initial", "joints", ini["joints"]) if "joints" in ini else None,
+        joint_rates=_floats(sp, "initial", "joint_rates", ini["joint_rates"])
+        if "joint_rates" in ini else None,
+        base_twist=_floats(sp, "initial", "base_twist", ini["base_twist"], 6)
+        if "base_twist" in ini else None,
+        momentum=_floats(sp, "initial", "momentum", ini["momentum"], 6)
+        if "momentum" in ini else None,
+    )
+
+    c = raw["controller"]
+    _choice(sp, "controller", "type", c["type"], CONTROLLERS)
+    for k in ("rate",):
+        if k in c:
+            _positive(sp, "controller", k, c[k], "[Hz]")
+    for k in ("gain_position", "gain_orientation", "kp", "kv", "sigma_threshold", "damping_max",
+              "joint_gain"):
+        if k in c and not (math.isfinite(c[k]) and c[k] >= 0):
+            raise ScenarioError(sp, "controller." + k + _line(text, "controller", k),
+                                f"must be >= 0, got {c[k]!r}.")
+    if "task" in c:
+        _choice(sp, "controller", "task", c["task"], TASKS)
+    if "nullspace" in c:
+        _choice(sp, "controller", "nullspace", c["nullspace"], NULLSPACES)
+    qd_max = c.get("qd_max")
+    if isinstance(qd_max, list):
+        qd_max = _floats(sp, "controller", "qd_max", qd_max)
+    if qd_max is not None and min(qd_max if isinstance(qd_max, tuple) else (qd_max,)) <= 0:
+        raise ScenarioError(sp, "controller.qd_max", f"must be > 0 [rad/s], got {qd_max!r}.")
+    controller = Controller(**{k: v for k, v in c.items() if k != "qd_max"}, qd_max=qd_max)
+
+    trajectory = None
+    if "trajectory" in raw:
+        t = raw["trajectory"]
+        _positive(sp, "trajectory", "duration", t["duration"], "[s]")
+        if ("end" in t) == ("offset" in t):
+            raise ScenarioError(sp, "trajectory.end", "give exactly one of `end` or `offset` "
+                                "[m, world].")
+        if "profile" in t:
+            _choice(sp, "trajectory", "profile", t["profile"], PROFILES)
+        if t.get("start_time", 0) < 0:
+            raise ScenarioError(sp, "trajectory.start_time", "must be >= 0 [s].")
+        trajectory = Trajectory(
+            duration=float(t["duration"]), start_time=float(t.get("start_time", 0.0)),
+            end=_floats(sp, "trajectory", "end", t["end"], 3) if "end" in t else None,
+            offset=_floats(sp, "trajectory", "offset", t["offset"], 3) if "offset" in t
+            else None,
+            profile=t.get("profile", "quintic"),
+            accel_fraction=float(t.get("accel_fraction", 0.25)),
+            orientation_offset=_floats(sp, "trajectory", "orientation_offset",
+                                       t["orientation_offset"], 3)
+            if "orientation_offset" in t else None)
+
+    prescribed = None
+    if "prescribed" in raw:
+        p = raw["prescribed"]
+        _positive(sp, "prescribed", "segment_duration", p["segment_duration"], "[s]")
+        if ("q1" in p) == ("waypoints" in p):
+            raise ScenarioError(sp, "prescribed.q1", "give exactly one of `q1` (joint line) or "
+                                "`waypoints` (joint path) [rad].")
+        if "profile" in p:
+            _choice(sp, "prescribed", "profile", p["profile"], PROFILES)
+        wps = None
+        if "waypoints" in p:
+            if not isinstance(p["waypoints"], list) or len(p["waypoints"]) < 1:
+                raise ScenarioError(sp, "prescribed.waypoints", "must be a non-empty array of "
+                                    "joint-angle arrays [rad].")
+            wps = tuple(_floats(sp, "prescribed", f"waypoints[{i}]", w)
+                        for i, w in enumerate(p["waypoints"]))
+        prescribed = Prescribed(
+            segment_duration=float(p["segment_duration"]),
+            start_time=float(p.get("start_time", 0.0)),
+            q1=_floats(sp, "prescribed", "q1", p["q1"]) if "q1" in p else None,
+            waypoints=wps, profile=p.get("profile", "quintic"),
+            accel_fraction=float(p.get("accel_fraction", 0.25)))
+
+    ctype = controller.type
+    if ctype == "prescribed" and prescribed is None:
+        raise ScenarioError(sp, "prescribed", "controller type 'prescribed' needs a "
+                            "[prescribed] table (q1 or waypoints, segment_duration).")
+    if ctype != "prescribed" and trajectory is None:
+        raise ScenarioError(sp, "trajectory", f"controller type {ctype!r} needs a [trajectory] "
+                            "table (duration and end or offset).")
+
+    rec = raw.get("record", {})
+    if "rate" in rec:
+        _positive(sp, "record", "rate", rec["rate"], "[Hz]")
+
+    checks = {}
+    for k, v in raw.get("checks", {}).items():
+        if k not in CHECKS:
+            close = difflib.get_close_matches(k, list(CHECKS), n=1)
+            hint = f" Did you mean {close[0]!r}?" if close else ""
+            raise ScenarioError(sp, "checks." + k + _line(text, "checks", k),
+                                f"unknown check.{hint} Allowed: {', '.join(CHECKS)}.")
+        if not (isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+                and v >= 0):
+            raise ScenarioError(sp, "checks." + k + _line(text, "checks", k),
+                                f"tolerance must be a number >= 0 [{CHECKS[k][0]}], got {v!r}.")
+        checks[k] = float(v)
+
+    return Scenario(name=raw["name"], description=raw["description"], model=raw["model"],
+                    duration=float(raw["duration"]), controller=controller,
+                    ee_site=raw.get("ee_site", "ee"), physics=physics, initial=initial,
+                    trajectory=trajectory, prescribed=prescribed,
+                    record_rate=float(rec["rate"]) if "rate" in rec else None, checks=checks,
+                    path=Path(path) if sp != "<string>" else None)
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError as exc:
+        raise ScenarioError(str(p), "", "scenario file not found.",
+                            "give a file path or a shipped name (freefloat list).") from exc
+    except (UnicodeDecodeError, IsADirectoryError) as exc:
+        raise ScenarioError(str(p), "", f"cannot read it as UTF-8 text: {exc}.") from exc
+    return parse_scenario(text, p)
+
+
+def shipped_scenarios() -> dict[str, Path]:
+    """Shipped scenario name -> file (``validation/scenarios/<name>.toml``)."""
+    root = resources.files("validation.scenarios")
+    return {Path(str(f)).stem: Path(str(f)) for f in sorted(root.iterdir(), key=str)
+            if str(f).endswith(".toml")}
+
+
+def resolve_scenario(name_or_file: str) -> Scenario:
+    """A shipped scenario by name, or a scenario file by path."""
+    shipped = shipped_scenarios()
+    if name_or_file in shipped:
+        return load_scenario(shipped[name_or_file])
+    p = Path(name_or_file)
+    if p.suffix == ".toml" or p.exists():
+        return load_scenario(p)
+    close = difflib.get_close_matches(name_or_file, list(shipped), n=1)
+    hint = f" Did you mean {close[0]!r}?" if close else ""
+    raise ScenarioError(name_or_file, "", f"no such scenario.{hint} Shipped: "
+                        f"{', '.join(shipped)}; or give a .toml path.")

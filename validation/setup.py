@@ -1,0 +1,227 @@
+"""From a :class:`Scenario` to everything a run needs: model, timing, initial state, controller.
+
+All validation that needs the model happens here, before the first step: rates that do not
+divide the physics rate, joint vectors of the wrong length, unknown keyframes, a hand line that
+leaves the arm's reach.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from controller.conventions import FREE_NV
+from controller.rmrc import DampedInverse, ResolvedAccelerationController, ResolvedRateController
+from controller.trajectory import OrientationPath, SpeedProfile, StraightLine
+from validation import mj_adapter
+from validation.errors import ScenarioError
+from validation.loader import LoadedModel, load_model
+from validation.references import HandLine, JointPath
+from validation.scenario import Scenario
+
+_INTEGRATOR = {"RK4": mujoco.mjtIntegrator.mjINT_RK4, "Euler": mujoco.mjtIntegrator.mjINT_EULER,
+               "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+               "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}
+_RATE_RTOL = 1e-9  # physics/control rate ratio must be an integer to this relative precision
+
+
+@dataclass
+class RunSetup:
+    """A prepared run (mutable MjData ``d`` is at the initial state)."""
+
+    scenario: Scenario
+    lm: LoadedModel
+    d: mujoco.MjData
+    dt: float  # [s]
+    integrator: str
+    n_steps: int
+    ctrl_every: int  # physics steps per control update
+    rec_every: int  # physics steps per recorded sample
+    h0: np.ndarray  # initial momentum [p; L_G] (6,), world, from MuJoCo
+    hand: HandLine | None = None
+    orientation: OrientationPath | None = None
+    joint_path: JointPath | None = None
+    rate_ctl: ResolvedRateController | None = None
+    acc_ctl: ResolvedAccelerationController | None = None
+    act_ids: np.ndarray | None = None
+
+    @property
+    def ctrl_dt(self) -> float:
+        """Control period [s]."""
+        return self.ctrl_every * self.dt
+
+    def parameters(self) -> dict:
+        """Parameters as run (for summary.json)."""
+        s = self.scenario
+        out = {"timestep": self.dt, "integrator": self.integrator, "duration": s.duration,
+               "steps": self.n_steps, "control_rate": 1.0 / self.ctrl_dt,
+               "record_rate": 1.0 / (self.rec_every * self.dt), "controller": vars(s.controller),
+               "initial": vars(s.initial), "initial_momentum": self.h0.tolist(),
+               "ee_site": s.ee_site}
+        if s.trajectory is not None:
+            out["trajectory"] = vars(s.trajectory)
+            out["line_start"] = self.hand.line.start.tolist()
+            out["line_end"] = self.hand.line.end.tolist()
+        if s.prescribed is not None:
+            out["prescribed"] = vars(s.prescribed)
+        return out
+
+
+def _divisor(path: str, key: str, dt: float, rate: float | None) -> int:
+    if rate is None:
+        return 1
+    ratio = 1.0 / (rate * dt)
+    k = round(ratio)
+    if k < 1 or abs(ratio - k) > _RATE_RTOL * ratio:
+        raise ScenarioError(path, key, f"{rate:g} Hz does not divide the physics rate "
+                            f"{1 / dt:g} Hz (ratio {ratio:.6g}).",
+                            "use the physics rate divided by an integer, e.g. "
+                            f"{1 / dt / max(k, 1):g} Hz.")
+    return k
+
+
+def _vector(path: str, key: str, value: tuple[float, ...] | None, n: int) -> np.ndarray | None:
+    if value is None:
+        return None
+    if len(value) != n:
+        raise ScenarioError(path, key, f"has {len(value)} values but the model has {n} joints.")
+    return np.array(value)
+
+
+def _reach(lm: LoadedModel, d: mujoco.MjData) -> tuple[np.ndarray, float]:
+    """(first joint anchor [m], max distance from it to the ee site [m]): an upper bound of the
+    workspace from the sum of link lengths along the chain."""
+    m = lm.mj
+    sid = lm.mj_ee_site_id
+    b = int(m.site_bodyid[sid])
+    total = float(np.linalg.norm(m.site_pos[sid]))
+    base = int(m.jnt_bodyid[0])
+    first = b
+    while m.body_parentid[b] != base and b != base:
+        total += float(np.linalg.norm(m.body_pos[b]))
+        b = int(m.body_parentid[b])
+        first = b
+    return d.xanchor[m.body_jntadr[first]].copy(), total
+
+
+def prepare(scenario: Scenario) -> RunSetup:
+    """Load the model, apply the scenario's physics, set the initial state, build the controller."""
+    s = scenario
+    sp = str(s.path or s.name)
+    lm = load_model(s.model_path(), s.ee_site)
+    m = lm.mj
+    if s.physics.timestep is not None:
+        m.opt.timestep = s.physics.timestep
+    if s.physics.integrator is not None:
+        m.opt.integrator = _INTEGRATOR[s.physics.integrator]
+    dt = float(m.opt.timestep)
+    integrator = {int(v): k for k, v in _INTEGRATOR.items()}.get(int(m.opt.integrator))
+    if integrator is None:
+        raise ScenarioError(sp, "physics.integrator", f"the model's integrator "
+                            f"{mujoco.mjtIntegrator(m.opt.integrator).name} is not supported.",
+                            f"set one of {', '.join(_INTEGRATOR)}.")
+    n_steps = round(s.duration / dt)
+    if n_steps < 1:
+        raise ScenarioError(sp, "duration", f"{s.duration} s is shorter than one timestep "
+                            f"({dt} s).")
+    ctrl_every = _divisor(sp, "controller.rate", dt, s.controller.rate)
+    rec_every = _divisor(sp, "record.rate", dt, s.record_rate)
+    n = lm.n
+    if np.any(lm.actuator_of_joint < 0):
+        missing = [nm for nm, a in zip(lm.joint_names, lm.actuator_of_joint, strict=True) if a < 0]
+        raise ScenarioError(sp, "model", f"joints {missing} have no actuator; the harness drives "
+                            "every joint with a velocity servo.",
+                            "add <velocity joint=... kv=...> actuators to the model.")
+
+    # ---- initial state
+    d = mujoco.MjData(m)
+    ini = s.initial
+    if ini.keyframe is not None:
+        kid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, ini.keyframe)
+        if kid < 0:
+            keys = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_KEY, i) for i in range(m.nkey)]
+            raise ScenarioError(sp, "initial.keyframe", f"the model has no keyframe "
+                                f"{ini.keyframe!r}; it has: {', '.join(map(str, keys)) or 'none'}.")
+        mujoco.mj_resetDataKeyframe(m, d, kid)
+    joints = _vector(sp, "initial.joints", ini.joints, n)
+    if joints is not None:
+        d.qpos[lm.mj_qpos_adr] = joints
+    rates = _vector(sp, "initial.joint_rates", ini.joint_rates, n)
+    if rates is not None:
+        d.qvel[lm.mj_dof_adr] = rates
+    if ini.base_twist is not None:
+        tw = np.array(ini.base_twist)
+        mujoco.mj_forward(m, d)
+        R = d.xmat[m.jnt_bodyid[0]].reshape(3, 3)
+        d.qvel[0:3], d.qvel[3:6] = tw[:3], R.T @ tw[3:]
+    mujoco.mj_forward(m, d)
+    if ini.momentum is not None:
+        A = mj_adapter.momentum_matrix(m, d)
+        h = np.array(ini.momentum)
+        d.qvel[:FREE_NV] = np.linalg.solve(A[:, :FREE_NV], h - A[:, FREE_NV:] @ d.qvel[FREE_NV:])
+        mujoco.mj_forward(m, d)
+    d.ctrl[:] = 0.0
+    d.ctrl[lm.actuator_of_joint] = d.qvel[lm.mj_dof_adr]  # servos start matched: no kick
+    p, L = mj_adapter.momentum(m, d)
+    setup = RunSetup(s, lm, d, dt, integrator, n_steps, ctrl_every, rec_every, np.r_[p, L],
+                     act_ids=lm.actuator_of_joint.copy())
+
+    # ---- controller and reference
+    c = s.controller
+    if c.type == "prescribed":
+        pr = s.prescribed
+        q0 = d.qpos[lm.mj_qpos_adr].copy()
+        if pr.q1 is not None:
+            wps = [q0, _vector(sp, "prescribed.q1", pr.q1, n)]
+        else:
+            wps = [q0] + [_vector(sp, f"prescribed.waypoints[{i}]", w, n)
+                          for i, w in enumerate(pr.waypoints)]
+        _check_joint_range(sp, lm, np.array(wps))
+        setup.joint_path = JointPath(np.array(wps), pr.segment_duration, pr.start_time,
+                                     SpeedProfile(pr.profile, pr.accel_fraction))
+        return setup
+
+    tr = s.trajectory
+    p_ee = d.site_xpos[lm.mj_ee_site_id].copy()
+    end = np.array(tr.end) if tr.end is not None else p_ee + np.array(tr.offset)
+    anchor, reach = _reach(lm, d)
+    if np.linalg.norm(end - anchor) > reach:
+        raise ScenarioError(sp, "trajectory.end", f"the line ends at {end.round(3).tolist()} m, "
+                            f"{np.linalg.norm(end - anchor):.3f} m from the arm's first joint, "
+                            f"beyond its reach of {reach:.3f} m.",
+                            "choose an end point inside the workspace.")
+    profile = SpeedProfile(tr.profile, tr.accel_fraction)
+    setup.hand = HandLine(StraightLine(p_ee, end, tr.duration, profile), tr.start_time)
+    if c.task == "pose":
+        R0 = d.site_xmat[lm.mj_ee_site_id].reshape(3, 3).copy()
+        R1 = None
+        if tr.orientation_offset is not None:
+            import pinocchio as pin
+
+            R1 = pin.exp3(np.array(tr.orientation_offset)) @ R0
+        setup.orientation = OrientationPath(R0, R1, tr.duration, profile)
+    rate = ResolvedRateController(
+        lm.robot, task=c.task,
+        jacobian="fixed_base" if c.type == "fixed_base_rmrc" else "generalized",
+        gain_position=c.gain_position, gain_orientation=c.gain_orientation,
+        dls=DampedInverse(c.sigma_threshold, c.damping_max), qd_max=c.qd_max,
+        nullspace=None if c.nullspace == "none" else c.nullspace,
+        momentum=setup.h0.copy())
+    if c.type == "gjm_rac":
+        setup.acc_ctl = ResolvedAccelerationController(rate, kp=c.kp, kv=c.kv)
+    setup.rate_ctl = rate
+    return setup
+
+
+def _check_joint_range(path: str, lm: LoadedModel, wps: np.ndarray) -> None:
+    m = lm.mj
+    for j, (nm, jid) in enumerate(zip(lm.joint_names, range(1, m.njnt), strict=True)):
+        if m.jnt_limited[jid]:
+            lo, hi = m.jnt_range[jid]
+            bad = (wps[:, j] < lo) | (wps[:, j] > hi)
+            if bad.any():
+                raise ScenarioError(path, "prescribed", f"joint {nm!r} is asked to reach "
+                                    f"{wps[bad, j].tolist()} rad, outside its range "
+                                    f"[{lo:g}, {hi:g}] rad.", "keep waypoints inside the range.")
