@@ -76,6 +76,8 @@ quat_wxyz_to_rerun = quat_wxyz_to_xyzw
 def quat_wxyz_to_matrix(quat_wxyz: np.ndarray) -> np.ndarray:
     """Rotation matrix of a unit quaternion (w, x, y, z); (..., 4) -> (..., 3, 3)."""
     q = np.asarray(quat_wxyz, dtype=float)
+    if q.ndim == 1:  # hot path (one state): Python floats avoid ~20 small numpy operations
+        return np.array(_matrix_rows(*q.tolist()))
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     R = np.empty((*q.shape[:-1], 3, 3))
     R[..., 0, 0] = 1 - 2 * (y * y + z * z)
@@ -88,6 +90,20 @@ def quat_wxyz_to_matrix(quat_wxyz: np.ndarray) -> np.ndarray:
     R[..., 2, 1] = 2 * (y * z + w * x)
     R[..., 2, 2] = 1 - 2 * (x * x + y * y)
     return R
+
+
+def _matrix_rows(w: float, x: float, y: float, z: float) -> tuple:
+    return ((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+            (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+            (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
+
+
+def _rotate(w: float, x: float, y: float, z: float, v: list) -> list:
+    """R(q) v with Python floats (v' = v + 2 w (u x v) + 2 u x (u x v), u = (x, y, z))."""
+    a, b, c = v
+    tx, ty, tz = 2 * (y * c - z * b), 2 * (z * a - x * c), 2 * (x * b - y * a)
+    return [a + w * tx + y * tz - z * ty, b + w * ty + z * tx - x * tz,
+            c + w * tz + x * ty - y * tx]
 
 
 def matrix_to_quat_wxyz(R: np.ndarray) -> np.ndarray:
@@ -131,12 +147,11 @@ def quat_wxyz_to_euler_zyx(quat_wxyz: np.ndarray) -> np.ndarray:
 def state_from_mj(qpos: np.ndarray, qvel: np.ndarray) -> RobotState:
     """RobotState from MuJoCo ``qpos``/``qvel`` (free joint first, then the n joints)."""
     quat = np.array(qpos[3:7], dtype=float)
-    R = quat_wxyz_to_matrix(quat)
     return RobotState(
         p_world_base=np.array(qpos[0:3], dtype=float),
         quat_world_base=quat,
         v_world_base=np.array(qvel[0:3], dtype=float),
-        w_world_base=R @ qvel[3:6],
+        w_world_base=np.array(_rotate(*quat.tolist(), qvel[3:6].tolist())),
         q=np.array(qpos[FREE_NQ:], dtype=float),
         qd=np.array(qvel[FREE_NV:], dtype=float),
     )

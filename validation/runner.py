@@ -103,7 +103,7 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
 
         rrd_tmp = tmp_name(out / RECORDING) if (record and out is not None) else None
         plan = (setup.hand.line.start, setup.hand.line.end) if setup.hand else (None, None)
-        recorder = RunRecorder(f"freefloat/{scenario.name}", setup.lm.mj, rrd_path=rrd_tmp,
+        recorder = RunRecorder(f"freefloat-{scenario.name}", setup.lm.mj, rrd_path=rrd_tmp,
                                spawn=spawn, connect_url=connect, plan_start=plan[0],
                                plan_end=plan[1])
     t0 = time.perf_counter()

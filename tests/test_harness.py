@@ -1,0 +1,106 @@
+"""The validation harness end to end: every shipped scenario passes with RK4, and its three
+outputs (summary.json, timeseries.parquet, recording.rrd) agree with each other."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from validation.outputs import RECORDING, SUMMARY, TIMESERIES
+from validation.recording import read_scalar_column, read_transform
+from validation.runner import run_scenario
+from validation.scenario import resolve_scenario, shipped_scenarios
+
+SHIPPED = sorted(shipped_scenarios())
+FLOAT32_ATOL = 1e-6  # Rerun stores Transform3D as float32: ~6e-8 relative of a few-metre pose
+CONTRAST_FACTOR = 50  # fixed-base tracking error must exceed J*'s by this factor (measured ~390)
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """Each shipped scenario run once, outputs written (shared by the tests below)."""
+    root = tmp_path_factory.mktemp("runs")
+    return {name: run_scenario(resolve_scenario(name), root / name) for name in SHIPPED}
+
+
+def test_required_scenarios_shipped():
+    for name in ("seed-line", "seed-line-fixed-base", "planar-1dof-sweep", "planar-2dof-loop",
+                 "seed-momentum"):
+        assert name in SHIPPED
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_scenario_passes_with_rk4(runs, name):
+    res = runs[name]
+    s = res.summary
+    failed = {k: c for k, c in s["checks"].items() if not c["passed"]}
+    assert s["status"] == "completed", s["reason"]
+    assert not failed, failed
+    assert s["passed"] is True
+    assert s["parameters"]["integrator"] == "RK4"
+    assert len(s["checks"]) >= 5
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_outputs_agree(runs, name):
+    res = runs[name]
+    out = res.out_dir
+    summary = json.loads((out / SUMMARY).read_text())
+    table = pq.read_table(out / TIMESERIES).to_pydict()
+    cols = {k: np.asarray(v) for k, v in table.items()}
+    # the summary's contract
+    for key in ("scenario", "scenario_file", "model_file", "model_sha256", "versions",
+                "parameters", "checks", "passed", "steps", "wall_time_s", "steps_per_second"):
+        assert key in summary
+    assert set(summary["versions"]) >= {"python", "mujoco", "pin", "rerun-sdk", "numpy",
+                                        "freefloat"}
+    for c in summary["checks"].values():
+        assert set(c) >= {"value", "tolerance", "unit", "passed"}
+    assert summary["samples"] == len(cols["t"])
+    # the parquet's contract
+    joints = res.summary["parameters"]
+    for pre, axes in (("base_pos", "xyz"), ("base_quat", "wxyz"), ("ee_pos", "xyz"),
+                      ("lin_mom", "xyz"), ("ang_mom", "xyz"), ("com", "xyz"),
+                      ("pred_base_pos", "xyz"), ("pred_base_quat", "wxyz")):
+        for a in axes:
+            assert f"{pre}_{a}" in cols
+    assert "sigma_min" in cols and "t" in cols
+    assert any(k.startswith("q_joint") for k in cols) and any(k.startswith("qd_") for k in cols)
+    if joints.get("trajectory"):
+        assert all(f"ee_ref_{a}" in cols for a in "xyz")
+    # summary values recomputed from the parquet
+    chk = summary["checks"]
+    if "tracking_error" in chk:
+        assert chk["tracking_error"]["value"] == pytest.approx(cols["track_err"].max(), rel=1e-12)
+    if "base_attitude_momentum_model" in chk:
+        assert chk["base_attitude_momentum_model"]["value"] == pytest.approx(
+            cols["base_att_err"].max(), rel=1e-12)
+    # the recording against the parquet: base pose (float32) and momentum (float64)
+    rrd = out / RECORDING
+    t_ns, trans, quat_xyzw = read_transform(rrd, "world/base")
+    want_ns = np.round(cols["t"] * 1e9).astype(np.int64)
+    np.testing.assert_array_equal(t_ns, want_ns)
+    base = np.stack([cols[f"base_pos_{a}"] for a in "xyz"], axis=1)
+    np.testing.assert_allclose(trans, base, atol=FLOAT32_ATOL)
+    q = np.stack([cols[f"base_quat_{a}"] for a in "xyzw"], axis=1)
+    np.testing.assert_allclose(quat_xyzw, q, atol=FLOAT32_ATOL)
+    t2, lz = read_scalar_column(rrd, "plots/momentum/Lz")
+    np.testing.assert_array_equal(t2, want_ns)
+    np.testing.assert_array_equal(lz, cols["ang_mom_err_z"])
+
+
+def test_fixed_base_contrast(runs):
+    gjm = runs["seed-line"].summary["checks"]["tracking_error"]["value"]
+    fixed = runs["seed-line-fixed-base"].summary["checks"]["tracking_error_min"]["value"]
+    print(f"tracking error: J* {gjm * 1e3:.3f} mm, fixed-base {fixed * 1e3:.1f} mm, "
+          f"factor {fixed / gjm:.0f}")
+    assert fixed > CONTRAST_FACTOR * gjm
+
+
+def test_no_temporary_files_left(runs):
+    for res in runs.values():
+        assert sorted(p.name for p in res.out_dir.iterdir()) == sorted(
+            [SUMMARY, TIMESERIES, RECORDING])
