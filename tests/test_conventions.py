@@ -283,7 +283,7 @@ def offset_model(tmp_path_factory):
 
 
 def test_robot_state_velocities_are_mujocos(offset_model, rng):
-    """w_world_base = MuJoCo's base angular velocity in world; v_world_base = its origin velocity."""
+    """w_world_base = MuJoCo's base angular velocity (world); v_world_base = its origin's."""
     m, _ = offset_model
     d = mujoco.MjData(m)
     base, site = m.body("base").id, m.site("base_site").id

@@ -82,10 +82,14 @@ def _name(m: mujoco.MjModel, obj: mujoco.mjtObj, i: int) -> str:
 
 
 def _compile(path: Path) -> tuple[mujoco.MjModel, str]:
-    if not path.exists():
-        raise ModelError(str(path), "", "model file not found.",
+    if not path.is_file():
+        what = "is a directory, not a model file" if path.is_dir() else "model file not found"
+        raise ModelError(str(path), "", f"{what}.",
                          "pass an existing .xml path or a shipped model name (see models/).")
-    raw = path.read_bytes()
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ModelError(str(path), "", f"cannot read the file: {exc.strerror}.") from exc
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
@@ -157,9 +161,13 @@ def _check_contacts(m: mujoco.MjModel, path: str, text: str) -> None:
                          "checks).")
     can = (m.geom_contype[:, None] & m.geom_conaffinity[None, :]) != 0
     can = can | can.T
-    same = m.geom_bodyid[:, None] == m.geom_bodyid[None, :]
-    pb = m.body_parentid[m.geom_bodyid]
-    parent_child = (pb[:, None] == m.geom_bodyid[None, :]) | (pb[None, :] == m.geom_bodyid[:, None])
+    # MuJoCo's filters act on weld groups (bodies joined without a joint count as one) and
+    # never exempt a pair whose parent is the world (docs: Computation, collision detection).
+    w = m.body_weldid[m.geom_bodyid]
+    pw = m.body_weldid[m.body_parentid[w]]
+    same = w[:, None] == w[None, :]
+    parent_child = (((pw[:, None] == w[None, :]) | (pw[None, :] == w[:, None]))
+                    & (w[:, None] != 0) & (w[None, :] != 0))
     filt = not (m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_FILTERPARENT)
     mask = can & ~same & ~(parent_child & filt)
     if mask.any():

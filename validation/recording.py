@@ -26,9 +26,12 @@ Reading back (tests, reports): :func:`read_scalar_column` and :func:`read_transf
 
 from __future__ import annotations
 
+import logging
 import os
 import pathlib
+import socket
 import time
+import urllib.parse
 from dataclasses import dataclass
 
 import mujoco
@@ -60,6 +63,8 @@ _POINT_RADIUS = 0.06  # [m] markers for the current ee, planned point and system
 _MAX_VISIBLE_GROUP = 2  # MuJoCo's viewer shows geom groups 0-2; 3+ is collision by convention
 MIN_SEND = 1000  # samples per send: 7 us/sample at 1000, 50 us/sample at 100 (4-body model)
 MAX_HOLD = 0.2  # [s] wall time: a live viewer never lags more than this behind the run
+FLUSH_TIMEOUT = 5.0  # [s] close() waits at most this long for a viewer to take the data
+_CONNECT_TIMEOUT = 1.0  # [s] to reach a --connect viewer before giving up
 _SPAWN_PORT = 9876  # Rerun's default viewer port
 _SPAWN_URL = f"rerun+http://127.0.0.1:{_SPAWN_PORT}/proxy"
 _MJ_DEFAULT_RGBA = np.array([0.5, 0.5, 0.5, 1.0], dtype=np.float32)  # geom rgba if unset
@@ -116,6 +121,24 @@ _POS, _QUAT = ("x", "y", "z"), ("w", "x", "y", "z")
 def has_display() -> bool:
     """Whether a viewer window can open here (an X11 or Wayland display is set)."""
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def check_viewer_reachable(url: str) -> None:
+    """Raise :class:`UsageError` unless something listens at the gRPC ``url``'s host:port.
+
+    Without this, an absent viewer costs ~5 s at start and ~10 s at close (data dropped).
+    """
+    parsed = urllib.parse.urlparse(url)
+    if not parsed.scheme.startswith("rerun") or parsed.hostname is None:
+        raise UsageError(f"--connect {url!r}: not a Rerun gRPC URL; use e.g. {_SPAWN_URL}")
+    port = parsed.port or _SPAWN_PORT
+    try:
+        socket.create_connection((parsed.hostname, port), timeout=_CONNECT_TIMEOUT).close()
+    except OSError as e:
+        raise UsageError(f"--connect {url}: no Rerun viewer listening at {parsed.hostname}:{port} "
+                         f"({e}); start one with `rerun` (or `rerun --serve-grpc`) first, or "
+                         "drop --connect and open the .rrd later with `freefloat view RUN_DIR`"
+                         ) from e
 
 
 def joint_series(mj_model: mujoco.MjModel) -> tuple[Series, ...]:
@@ -201,6 +224,8 @@ class RunRecorder:
             return
         if spawn and not has_display():
             raise UsageError(NO_DISPLAY_MESSAGE)
+        if connect_url is not None:
+            check_viewer_reachable(connect_url)
 
         self._model = mj_model
         self._ghost_logged = False  # predicted-base geometry, logged with the first prediction
@@ -211,12 +236,12 @@ class RunRecorder:
         sinks: list[rr.FileSink | rr.GrpcSink] = []
         if rrd_path is not None:
             sinks.append(rr.FileSink(str(rrd_path)))
-        if spawn:
-            rr.spawn(port=_SPAWN_PORT, connect=False)  # the viewer only; connected below
+        rec = rr.RecordingStream(app_id)
+        if spawn:  # the viewer process only (or reuse one on the port); connected below
+            rec.spawn(port=_SPAWN_PORT, connect=False)
             sinks.append(rr.GrpcSink(_SPAWN_URL))
         if connect_url is not None and not (spawn and connect_url == _SPAWN_URL):
             sinks.append(rr.GrpcSink(connect_url))
-        rec = rr.RecordingStream(app_id)
         rec.set_sinks(*sinks, default_blueprint=blueprint)
         self._rec = rec
         self._log_static(mj_model, plan_start, plan_end)
@@ -334,7 +359,10 @@ class RunRecorder:
             return
         self._send()
         rec, self._rec = self._rec, None
-        rec.flush()
+        try:  # the default timeout (1e38 s) hangs forever when a viewer is absent
+            rec.flush(timeout_sec=FLUSH_TIMEOUT)
+        except RuntimeError as e:  # a viewer that never took the data; the file sink is fine
+            logging.getLogger(__name__).warning("Rerun viewer stream incomplete: %s", e)
         rec.disconnect()
 
     def __enter__(self) -> RunRecorder:
