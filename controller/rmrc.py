@@ -16,6 +16,7 @@ velocity (reaction null space, Nenchev & Yoshida) or follow a joint-rate prefere
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -57,12 +58,58 @@ class DampedInverse:
 
     def solve(self, J: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, float, float]:
         """(x = J^T (J J^T + lambda^2 I)^-1 u, sigma_min, lambda^2) for J (m, n), m <= n."""
-        JJt = J @ J.T
-        sigma_min = float(np.sqrt(max(np.linalg.eigvalsh(JJt)[0], 0.0)))
+        if J.shape[0] == 3:  # position task: closed-form 3x3 algebra in Python floats
+            JJt = J @ J.T
+            A = JJt.tolist()
+            lo, mid, hi = _sym3_eigs(A)
+            if mid < _TRIG_RELIABLE * hi:  # two small eigenvalues: closed form loses digits
+                lo = float(np.linalg.eigvalsh(JJt)[0])
+            sigma_min = math.sqrt(max(lo, 0.0))
+            lam2 = self.damping_sq(sigma_min)
+            y = _solve3(A, lam2, u.tolist())
+            return J.T @ np.array(y), sigma_min, lam2
+        # J = U S V^T  =>  J^T (J J^T + l^2 I)^-1 u = V diag(s / (s^2 + l^2)) U^T u
+        U, sv, Vt = np.linalg.svd(J, full_matrices=False)
+        sigma_min = float(sv[-1])
         lam2 = self.damping_sq(sigma_min)
-        if lam2:
-            JJt = JJt + lam2 * np.eye(J.shape[0])
-        return J.T @ np.linalg.solve(JJt, u), sigma_min, lam2
+        return Vt.T @ (sv / (sv * sv + lam2) * (U.T @ u)), sigma_min, lam2
+
+
+_TRIG_RELIABLE = 1e-3  # mid/largest eigenvalue ratio below which the closed form loses digits
+
+
+def _sym3_eigs(A: list) -> tuple[float, float, float]:
+    """Eigenvalues (smallest, middle, largest) of a symmetric 3x3 matrix. The two largest come
+    from the trigonometric method (Smith 1961); the smallest as det(A) / (largest * middle),
+    which stays accurate (relative ~eps * cond) where the trigonometric one would lose digits."""
+    (a, b, c), (_, d, e), (_, _, f) = A
+    p1 = b * b + c * c + e * e
+    q = (a + d + f) / 3.0
+    p2 = (a - q) ** 2 + (d - q) ** 2 + (f - q) ** 2 + 2.0 * p1
+    if p2 <= 1e-300:
+        return q, q, q
+    p = math.sqrt(p2 / 6.0)
+    ba, bd, bf = (a - q) / p, (d - q) / p, (f - q) / p
+    bb, bc, be = b / p, c / p, e / p
+    r = 0.5 * (ba * (bd * bf - be * be) - bb * (bb * bf - be * bc) + bc * (bb * be - bd * bc))
+    phi = math.acos(min(1.0, max(-1.0, r))) / 3.0
+    hi = q + 2.0 * p * math.cos(phi)
+    lo = q + 2.0 * p * math.cos(phi + 2.0 * math.pi / 3.0)
+    mid = 3.0 * q - hi - lo
+    det = a * (d * f - e * e) - b * (b * f - e * c) + c * (b * e - d * c)
+    return (det / (hi * mid) if mid > 0 else lo), mid, hi
+
+
+def _solve3(A: list, lam2: float, u: list) -> list:
+    """(A + lam2 I)^-1 u for a symmetric 3x3 A (adjugate / determinant, Python floats)."""
+    (a, b, c), (_, d, e), (_, _, f) = A
+    a, d, f = a + lam2, d + lam2, f + lam2
+    c00, c01, c02 = d * f - e * e, c * e - b * f, b * e - c * d
+    c11, c12, c22 = a * f - c * c, b * c - a * e, a * d - b * b
+    det = a * c00 + b * c01 + c * c02
+    x, y, z = u
+    return [(c00 * x + c01 * y + c02 * z) / det, (c01 * x + c11 * y + c12 * z) / det,
+            (c02 * x + c12 * y + c22 * z) / det]
 
 
 class RateCommand(NamedTuple):
@@ -166,9 +213,18 @@ class ResolvedRateController:
                 kin: FreeFloatingKinematics | None = None) -> RateCommand:
         """Joint-rate command tracking (p_des [m], v_des [m/s]) and, for pose tasks,
         (R_des, w_des [rad/s]); world frame. ``kin`` may pass precomputed kinematics."""
-        kin = kin if kin is not None else self.robot.kinematics(state, self.momentum)
-        J, drift = self.task_jacobian(kin)
-        e = self.task_error(kin, p_des, R_des)
+        m = self.rows
+        if kin is None and self.momentum is not None and self.jacobian == "generalized" \
+                and self.nullspace is None:  # lean path of the control loop
+            J6, d6, p_ee, R_ee = self.robot.task_terms(state, self.momentum)
+            J, drift = J6[:m], d6[:m]
+            e = p_des - p_ee
+            if m == 6:
+                e = np.r_[e, orientation_error(R_des if R_des is not None else R_ee, R_ee)]
+        else:
+            kin = kin if kin is not None else self.robot.kinematics(state, self.momentum)
+            J, drift = self.task_jacobian(kin)
+            e = self.task_error(kin, p_des, R_des)
         xd = v_des if self.task == "position" else np.r_[v_des, np.zeros(3) if w_des is None
                                                          else w_des]
         gains = self.gain_position if self.task == "position" else np.r_[

@@ -62,14 +62,13 @@ class FreeFloatingKinematics(NamedTuple):
     p_world_com: np.ndarray
 
 
-def _shift_rows(J: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """In place, move (6, k) twists [v; w] from a point to the point at offset ``r`` [m]:
-    ``v += w x r`` (i.e. apply X = [[I, -[r]x], [0, I]]). Scalar-row arithmetic, no temporaries."""
-    a = J[3:6]
-    J[0] += r[2] * a[1] - r[1] * a[2]  # -(r x w) = w x r
-    J[1] += r[0] * a[2] - r[2] * a[0]
-    J[2] += r[1] * a[0] - r[0] * a[1]
-    return J
+def _shift_matrix(r: np.ndarray) -> np.ndarray:
+    """X = [[I, -[r]x], [0, I]] (6, 6): moves a twist [v; w] to the point at offset r [m]
+    (v' = v + w x r). Built from Python floats: one allocation instead of ~10 numpy ops."""
+    x, y, z = r.tolist()
+    return np.array(((1.0, 0.0, 0.0, 0.0, z, -y), (0.0, 1.0, 0.0, -z, 0.0, x),
+                     (0.0, 0.0, 1.0, y, -x, 0.0), (0.0, 0.0, 0.0, 1.0, 0.0, 0.0),
+                     (0.0, 0.0, 0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.0, 0.0, 0.0, 1.0)))
 
 
 class FreeFloatingRobot:
@@ -144,31 +143,38 @@ class FreeFloatingRobot:
         d = self.data
         h = d.hg.vector.copy() if momentum is None else np.asarray(momentum, dtype=float)
         Ig_inv = d.Ig.inverse()  # 6x6, [lin; ang] at the CoM, world axes
-        B = Ig_inv @ d.Ag[:, FREE_NV:]  # CoM-twist per unit qd if the arm moved alone
-        hb = Ig_inv @ h
         J = pin.getFrameJacobian(self.model, d, self.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
         oMf = d.oMf[self.ee_frame_id]
         p_ee = oMf.translation.copy()
         p_com = d.com[0].copy()
-        p_base = d.oMi[1].translation
-        J_fixed = J[:, FREE_NV:].copy()
-        # ee twist = J_fixed qd + X_eeG (hb - B qd)
-        J_star = J_fixed - _shift_rows(B.copy(), p_ee - p_com)
-        J_base = -_shift_rows(B, p_base - p_com)
-        ee_drift = _shift_rows(hb.reshape(6, 1).copy(), p_ee - p_com).ravel()
-        base_drift = _shift_rows(hb.reshape(6, 1), p_base - p_com).ravel()
-        return FreeFloatingKinematics(J_star, J_fixed, J_base, ee_drift, base_drift, h,
-                                      p_ee, oMf.rotation.copy(), p_com)
+        Me = _shift_matrix(p_ee - p_com) @ Ig_inv  # momentum -> rigid twist at the ee
+        Mb = _shift_matrix(state.p_world_base - p_com) @ Ig_inv  # ... at the base origin
+        Am = d.Ag[:, FREE_NV:]
+        J_fixed = J[:, FREE_NV:]
+        # twist of P = J_P,m qd + X_PG I_G^-1 (h - A_m qd)
+        return FreeFloatingKinematics(J_fixed - Me @ Am, J_fixed.copy(), -(Mb @ Am), Me @ h,
+                                      Mb @ h, h, p_ee, oMf.rotation.copy(), p_com)
+
+    def task_terms(self, state: RobotState, momentum: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Lean path for the control loop: (J* (6, n), ee_drift (6,), p_world_ee, R_world_ee)
+        for a known momentum h (6,); same definitions as :meth:`kinematics`."""
+        self._centroidal(state)
+        d = self.data
+        J = pin.getFrameJacobian(self.model, d, self.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
+        oMf = d.oMf[self.ee_frame_id]
+        p_ee = oMf.translation.copy()
+        Me = _shift_matrix(p_ee - d.com[0]) @ d.Ig.inverse()
+        return J[:, FREE_NV:] - Me @ d.Ag[:, FREE_NV:], Me @ momentum, p_ee, oMf.rotation
 
     def generalized_jacobian(self, state: RobotState) -> np.ndarray:
         """J* (6, n): end-effector twist [linear; angular] (world-aligned, at the frame origin) per
         unit joint rate, for a free-floating system with zero momentum. Fast path."""
         self._centroidal(state)
         d = self.data
-        B = d.Ig.inverse() @ d.Ag[:, FREE_NV:]
         J = pin.getFrameJacobian(self.model, d, self.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
-        r = d.oMf[self.ee_frame_id].translation - d.com[0]
-        return J[:, FREE_NV:] - _shift_rows(B, r)
+        X = _shift_matrix(d.oMf[self.ee_frame_id].translation - d.com[0])
+        return J[:, FREE_NV:] - (X @ d.Ig.inverse()) @ d.Ag[:, FREE_NV:]
 
     def base_frame_maps(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Momentum-model maps in the base frame at joint angles ``q`` (base at identity pose).
@@ -185,10 +191,9 @@ class FreeFloatingRobot:
         qq[FREE_NQ:] = q
         pin.ccrba(self.model, self.data, qq, self._v)
         d = self.data
-        D = d.Ig.inverse()
         com_b = d.com[0].copy()
-        _shift_rows(D, -com_b)  # from the CoM to the base origin (at 0)
-        return -D @ d.Ag[:, FREE_NV:], D, com_b
+        D = _shift_matrix(-com_b) @ d.Ig.inverse()  # from the CoM to the base origin (at 0)
+        return -(D @ d.Ag[:, FREE_NV:]), D, com_b
 
     def fixed_base_jacobian(self, state: RobotState) -> np.ndarray:
         """(6, n) Jacobian of the end-effector frame with the base held still (world-aligned)."""

@@ -9,6 +9,7 @@ the end (at rest).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,6 +45,8 @@ class SpeedProfile:
 
     def __call__(self, tau: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(s, ds/dtau, d2s/dtau2) at ``tau`` (clipped to [0, 1]; derivatives 0 outside)."""
+        if isinstance(tau, float | int):
+            return self.scalar(float(tau))
         t = np.asarray(tau, dtype=float)
         inside = (t > 0) & (t < 1)
         x = np.clip(t, 0.0, 1.0)
@@ -65,6 +68,27 @@ class SpeedProfile:
             ds = np.where(x < a, acc * x, np.where(x <= 1 - a, vmax, acc * (1 - x)))
             dds = np.where(x < a, acc, np.where(x <= 1 - a, 0.0, -acc))
         return s, np.where(inside, ds, 0.0), np.where(inside, dds, 0.0)
+
+    def scalar(self, x: float) -> tuple[float, float, float]:
+        """Same as calling with a scalar, in Python floats (the control loop's hot path)."""
+        if x <= 0.0:
+            return 0.0, 0.0, 0.0
+        if x >= 1.0:
+            return 1.0, 0.0, 0.0
+        if self.kind == "quintic":
+            return (x**3 * (10 - 15 * x + 6 * x * x), 30 * x * x * (1 - x) ** 2,
+                    60 * x * (1 - x) * (1 - 2 * x))
+        if self.kind == "cycloidal":
+            w = 2 * math.pi * x
+            return x - math.sin(w) / (2 * math.pi), 1 - math.cos(w), 2 * math.pi * math.sin(w)
+        a = self.accel_fraction
+        vmax = 1.0 / (1.0 - a)
+        acc = vmax / a
+        if x < a:
+            return 0.5 * acc * x * x, acc * x, acc
+        if x <= 1 - a:
+            return 0.5 * acc * a * a + vmax * (x - a), vmax, 0.0
+        return 1 - 0.5 * acc * (1 - x) ** 2, acc * (1 - x), -acc
 
 
 @dataclass(frozen=True)
@@ -90,9 +114,12 @@ class StraightLine:
     def __call__(self, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(position [m], velocity [m/s], acceleration [m/s^2]) at time(s) ``t`` [s]; shape
         (3,) for scalar t, (k, 3) for an array of k times."""
-        s, ds, dds = self.profile(np.asarray(t, dtype=float) / self.duration)
         d = self.end - self.start
         T = self.duration
+        if isinstance(t, float | int):
+            s, ds, dds = self.profile.scalar(float(t) / T)
+            return self.start + s * d, (ds / T) * d, (dds / T**2) * d
+        s, ds, dds = self.profile(np.asarray(t, dtype=float) / T)
         s, ds, dds = (np.asarray(x)[..., None] for x in (s, ds, dds))
         return self.start + s * d, ds / T * d, dds / T**2 * d
 

@@ -201,3 +201,15 @@ def test_font_covers_printable_ascii() -> None:
     needed = "0123456789abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ .-+()[]/=,:_^|"
     assert len({FONT[c].tobytes() for c in needed}) == len(needed)
     assert text_size("1e-3", 2) == ((6 * 4 - 1) * 2, 18)
+
+
+def test_label_stride_is_a_round_number_and_keeps_labels_apart() -> None:
+    from validation.plotpng import _grid_decades, _label_stride
+
+    for n, span, label in [(2, 600, 30), (12, 300, 30), (600, 300, 30), (600, 200, 9)]:
+        k = _label_stride(n, span, label)
+        assert int(str(k)[0]) in (1, 2, 5) and set(str(k)[1:]) <= {"0"}
+        assert k * span / n >= label + 12
+    assert _label_stride(2, 600, 30) == 1
+    assert _grid_decades(-3, 0, 600, 1) == [-3, -2, -1, 0]
+    assert _grid_decades(-300, 300, 300, 100) == list(range(-300, 301, 100))

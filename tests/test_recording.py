@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import socket
 import time
 
 import mujoco
@@ -85,8 +86,8 @@ def synthetic_columns(m: mujoco.MjModel, k: np.ndarray) -> dict[str, np.ndarray]
         cols[f"ee_ref_{a}"] = ref[:, j]
         cols[f"com_{a}"] = np.full(n, 0.1 * j)
         cols[f"pred_base_pos_{a}"] = base[:, j] + 1e-3
-        cols[f"lin_mom_{a}"] = 1e-12 * np.sin(t + j)
-        cols[f"ang_mom_{a}"] = 1e-11 * np.cos(t + j)
+        cols[f"lin_mom_err_{a}"] = 1e-12 * np.sin(t + j)
+        cols[f"ang_mom_err_{a}"] = 1e-11 * np.cos(t + j)
     for j, a in enumerate("wxyz"):
         cols[f"base_quat_{a}"] = quat[:, j]
         cols[f"pred_base_quat_{a}"] = quat[:, j]
@@ -165,8 +166,8 @@ def test_base_transform_round_trip(recorded):
 
 def test_momentum_scalars_exact(recorded):
     path, batches = recorded
-    for entity, column in (("px", "lin_mom_x"), ("py", "lin_mom_y"), ("pz", "lin_mom_z"),
-                           ("Lx", "ang_mom_x"), ("Ly", "ang_mom_y"), ("Lz", "ang_mom_z")):
+    for entity, column in (("px", "lin_mom_err_x"), ("py", "lin_mom_err_y"), ("pz", "lin_mom_err_z"),
+                           ("Lx", "ang_mom_err_x"), ("Ly", "ang_mom_err_y"), ("Lz", "ang_mom_err_z")):
         _, values = read_scalar_column(path, f"plots/momentum/{entity}")
         np.testing.assert_array_equal(values, concat(batches, column))  # float64, bit-exact
     _, q2 = read_scalar_column(path, "plots/joint_angles/joint2")
@@ -221,7 +222,7 @@ def test_held_back_batches_survive_buffer_reuse(tmp_path, model, recorded):
     pos = np.column_stack([concat(batches, f"body_link2_pos_{a}") for a in "xyz"])
     np.testing.assert_allclose(trans, pos, rtol=F32_RTOL, atol=F32_ATOL)
     _, lz = read_scalar_column(tmp_path / "c.rrd", "plots/momentum/Lz")
-    np.testing.assert_array_equal(lz, concat(batches, "ang_mom_z"))
+    np.testing.assert_array_equal(lz, concat(batches, "ang_mom_err_z"))
 
 
 def test_missing_optional_columns_do_not_crash(tmp_path, model):
@@ -252,3 +253,47 @@ def test_spawn_without_display_raises_quickly(monkeypatch, tmp_path, model):
     with pytest.raises(UsageError, match=r"--spawn needs a display .*xvfb-run"):
         RunRecorder("spawn", model, rrd_path=tmp_path / "x.rrd", spawn=True)
     assert time.perf_counter() - t0 < 1.0  # [s] a real headless spawn stalls ~16 s
+
+
+def test_connect_without_viewer_raises_quickly(tmp_path, model):
+    with socket.socket() as s:  # a port nobody listens on (bound, then released)
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    t0 = time.perf_counter()
+    with pytest.raises(UsageError, match=rf"no Rerun viewer listening at 127\.0\.0\.1:{port}"):
+        RunRecorder("connect", model, rrd_path=tmp_path / "x.rrd",
+                    connect_url=f"rerun+http://127.0.0.1:{port}/proxy")
+    assert time.perf_counter() - t0 < 2.0  # [s] an absent viewer otherwise costs ~15 s
+    assert not (tmp_path / "x.rrd").exists()
+
+
+SHAPES_MJCF = """
+<mujoco>
+  <asset>
+    <mesh name="tetra" vertex="0 0 0  1 0 0  0 1 0  0 0 1"/>
+  </asset>
+  <worldbody>
+    <body name="b">
+      <freejoint/>
+      <geom name="s" type="sphere" size="0.1"/>
+      <geom name="c" type="cylinder" size="0.1 0.3" pos="1 0 0"/>
+      <geom name="e" type="ellipsoid" size="0.1 0.2 0.3" pos="0 1 0"/>
+      <geom name="m" type="mesh" mesh="tetra" rgba="1 0 0 1"/>
+      <geom name="collision" type="box" size="1 1 1" group="3"/>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def test_every_geom_type_is_drawn(tmp_path):
+    m = mujoco.MjModel.from_xml_string(SHAPES_MJCF)
+    path = tmp_path / "shapes.rrd"
+    RunRecorder("shapes", m, rrd_path=path).close()
+    expected = {"s": "Ellipsoids3D:half_sizes", "c": "Cylinders3D:lengths",
+                "e": "Ellipsoids3D:half_sizes", "m": "Mesh3D:triangle_indices"}
+    for geom, component in expected.items():
+        assert component in static_row(path, f"/world/b/geom_{geom}"), geom
+    np.testing.assert_allclose(static_row(path, "/world/b/geom_e")["Ellipsoids3D:half_sizes"][0],
+                               [0.1, 0.2, 0.3], rtol=F32_RTOL)
+    assert static_row(path, "/world/b/geom_collision") == {}  # group 3: collision, hidden

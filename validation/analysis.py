@@ -191,6 +191,9 @@ class Analysis:
             vals["tracking_error"] = _max(cols["track_err"])
             vals["tracking_error_min"] = vals["tracking_error"]
         vals["spin_rate"] = _max(cols["spin_err"])
+        qd_cols = [v for k, v in cols.items() if k.startswith("qd_")]
+        vals["max_joint_rate"] = _max(np.max(np.abs(np.stack(qd_cols)), axis=0)) if qd_cols \
+            else np.nan
         vals["sigma_min_floor"] = float(np.min(cols["sigma_min"])) if len(t) else np.nan
         if self.planar is not None:
             lm = s.lm

@@ -380,9 +380,18 @@ def _decades(values: Sequence[np.ndarray]) -> tuple[int, int]:
 
 
 def _label_stride(n_decades: int, span_px: float, label_px: float) -> int:
-    """Label every k-th decade so that labels of size ``label_px`` keep apart."""
-    per_decade = span_px / n_decades
-    return max(1, math.ceil((label_px + 12) / per_decade))
+    """Label every k-th decade (k in 1, 2, 5, 10, 20, ...) so labels of ``label_px`` keep apart."""
+    need = (label_px + 12) / (span_px / n_decades)
+    stride = 1
+    while stride < need:
+        stride = stride * 5 // 2 if str(stride)[0] == "2" else stride * 2
+    return stride
+
+
+def _grid_decades(lo: int, hi: int, span_px: float, stride: int) -> list[int]:
+    """Decades that get a gridline and tick: all of them unless they would be under 8 px apart."""
+    step = 1 if span_px / (hi - lo) >= 8 else stride
+    return [d for d in range(lo, hi + 1) if d % step == 0]
 
 
 def _tick_label(decade: int) -> str:
@@ -450,22 +459,24 @@ def loglog_plot(
         for d in range(ylo, yhi):
             for m in minor:
                 _fill_rect(img, left, round(py(d + m)), right, round(py(d + m)), MINOR_GRID)
-    for d in range(xlo, xhi + 1):
+    xtick_w = max(text_size(_tick_label(d), s)[0] for d in range(xlo, xhi + 1))
+    xstride = _label_stride(xhi - xlo, plot_w, xtick_w)
+    ystride = _label_stride(yhi - ylo, plot_h, char_h)
+    xgrid = _grid_decades(xlo, xhi, plot_w, xstride)
+    ygrid = _grid_decades(ylo, yhi, plot_h, ystride)
+    for d in xgrid:
         _fill_rect(img, round(px(d)), top, round(px(d)), bottom, MAJOR_GRID)
-    for d in range(ylo, yhi + 1):
+    for d in ygrid:
         _fill_rect(img, left, round(py(d)), right, round(py(d)), MAJOR_GRID)
 
     # Frame, ticks and tick labels.
     _rect_outline(img, left, top, right, bottom, FOREGROUND)
-    xtick_w = max(text_size(_tick_label(d), s)[0] for d in range(xlo, xhi + 1))
-    xstride = _label_stride(xhi - xlo, plot_w, xtick_w)
-    ystride = _label_stride(yhi - ylo, plot_h, char_h)
-    for d in range(xlo, xhi + 1):
+    for d in xgrid:
         x = round(px(d))
         _fill_rect(img, x, bottom + 1, x, bottom + 5, FOREGROUND)
         if d % xstride == 0:
             _draw_text(img, _tick_label(d), x, bottom + 8, ha="center", va="top")
-    for d in range(ylo, yhi + 1):
+    for d in ygrid:
         y = round(py(d))
         _fill_rect(img, left - 5, y, left - 1, y, FOREGROUND)
         if d % ystride == 0:

@@ -59,18 +59,19 @@ class BasePrediction:
         self.y = (*map(float, p0), *map(float, quat0))
         self._last: tuple | None = None  # (t, q, qd, maps) of the last sample
 
-    def _twist(self, maps: tuple, qd: np.ndarray, quat: tuple[float, ...]
-               ) -> tuple[float, ...]:
+    def _twist(self, maps: tuple, qd: np.ndarray, quat: tuple[float, ...] | None
+               ) -> list[float]:
+        """Base twist [v; w] (base axes) at one node; ``quat`` only matters if h != 0."""
         Jb, D, _ = maps
-        tw = Jb @ qd
-        if not self.zero_momentum:
-            R = quat_wxyz_to_matrix(np.array(quat))
-            tw = tw + D @ np.r_[R.T @ self.h[:3], R.T @ self.h[3:]]
-        return tuple(tw.tolist())
+        if self.zero_momentum:
+            return (Jb @ qd).tolist()
+        R = quat_wxyz_to_matrix(np.array(quat))
+        return (Jb @ qd + D @ np.r_[R.T @ self.h[:3], R.T @ self.h[3:]]).tolist()
 
-    def _f(self, y: tuple[float, ...], maps: tuple, qd: np.ndarray) -> tuple[float, ...]:
+    def _f(self, y: tuple[float, ...], tw: list[float] | None, maps: tuple, qd: np.ndarray
+           ) -> tuple[float, ...]:
         quat = y[3:]
-        v = self._twist(maps, qd, quat)
+        v = tw if tw is not None else self._twist(maps, qd, quat)
         return (*_rot(*quat, v[:3]), *_qmul_omega(*quat, *v[3:]))
 
     def advance(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray
@@ -80,6 +81,7 @@ class BasePrediction:
         com_b (k, 3)) of prediction (b) and the CoM-seen-from-base used by (a)."""
         k = len(t)
         P, Q, C = np.empty((k, 3)), np.empty((k, 4)), np.empty((k, 3))
+        zero = self.zero_momentum
         for i in range(k):
             maps1 = self.robot.base_frame_maps(q[i])
             if self._last is not None:
@@ -89,17 +91,22 @@ class BasePrediction:
                 qdm = 1.5 * (q[i] - q0) / h - 0.25 * (qd0 + qd[i])
                 mapsm = self.robot.base_frame_maps(qm)
                 y = self.y
-                k1 = self._f(y, maps0, qd0)
-                k2 = self._f(tuple(a + 0.5 * h * b for a, b in zip(y, k1, strict=True)), mapsm,
-                             qdm)
-                k3 = self._f(tuple(a + 0.5 * h * b for a, b in zip(y, k2, strict=True)), mapsm,
-                             qdm)
-                k4 = self._f(tuple(a + h * b for a, b in zip(y, k3, strict=True)), maps1, qd[i])
+                # with zero momentum the twist does not depend on the attitude: 3 nodes only
+                tw0, twm, tw1 = ((self._twist(mp, qq, None) for mp, qq in
+                                  ((maps0, qd0), (mapsm, qdm), (maps1, qd[i]))) if zero
+                                 else (None, None, None))
+                k1 = self._f(y, tw0, maps0, qd0)
+                k2 = self._f(tuple(a + 0.5 * h * b for a, b in zip(y, k1, strict=True)), twm,
+                             mapsm, qdm)
+                k3 = self._f(tuple(a + 0.5 * h * b for a, b in zip(y, k2, strict=True)), twm,
+                             mapsm, qdm)
+                k4 = self._f(tuple(a + h * b for a, b in zip(y, k3, strict=True)), tw1, maps1,
+                             qd[i])
                 y = tuple(a + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4)
                           for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4, strict=True))
                 n = math.sqrt(y[3] ** 2 + y[4] ** 2 + y[5] ** 2 + y[6] ** 2)
                 self.y = (*y[:3], y[3] / n, y[4] / n, y[5] / n, y[6] / n)
-            self._last = (float(t[i]), q[i].copy(), qd[i].copy(), maps1)
+            self._last = (float(t[i]), q[i], qd[i], maps1)
             P[i], Q[i], C[i] = self.y[:3], self.y[3:], maps1[2]
         return P, Q, C
 

@@ -17,15 +17,17 @@ SI units, see :meth:`RunRecorder.log_samples`) plus the MjModel's geometry, logg
 =================================  ==========================================================
 
 Timelines: ``sim_time`` (duration, simulated seconds) and ``sample`` (recorded sample index).
-Samples are sent with ``send_columns`` (one call per entity and batch), never one ``rr.log``
-per sample, which would cost ~50x a physics step. Time stamps are rounded to integer ns
-(``TimeColumn`` truncates float seconds, which would put ``k*dt`` on neighbouring ns).
+Samples are sent with ``send_columns`` (one call per entity, batches of >= ``MIN_SEND``
+samples), never one ``rr.log`` per sample, which would cost ~50x a physics step. Time stamps
+are rounded to integer ns (``TimeColumn`` truncates float seconds, which would put ``k*dt`` on
+neighbouring ns).
 
 Reading back (tests, reports): :func:`read_scalar_column` and :func:`read_transform`.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import logging
 import os
 import pathlib
@@ -111,8 +113,8 @@ FIXED_SERIES = (
     *(Series(f"plots/base_position/{a}", f"base_disp_{a}", f"{a} [m]", c) for a, c in _XYZ),
     Series("plots/base_vs_prediction/position_err", "base_pos_err", "position error [m]", _RED),
     Series("plots/base_vs_prediction/attitude_err", "base_att_err", "attitude error [rad]", _BLUE),
-    *(Series(f"plots/momentum/p{a}", f"lin_mom_{a}", f"p_{a} [kg m/s]", c) for a, c in _XYZ),
-    *(Series(f"plots/momentum/L{a}", f"ang_mom_{a}", f"L_{a} [N m s]", c) for a, c in _XYZ),
+    *(Series(f"plots/momentum/p{a}", f"lin_mom_err_{a}", f"p_{a} [kg m/s]", c) for a, c in _XYZ),
+    *(Series(f"plots/momentum/L{a}", f"ang_mom_err_{a}", f"L_{a} [N m s]", c) for a, c in _XYZ),
 )
 
 _POS, _QUAT = ("x", "y", "z"), ("w", "x", "y", "z")
@@ -121,6 +123,19 @@ _POS, _QUAT = ("x", "y", "z"), ("w", "x", "y", "z")
 def has_display() -> bool:
     """Whether a viewer window can open here (an X11 or Wayland display is set)."""
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def viewer_executable() -> str | None:
+    """The viewer binary shipped in the rerun-sdk wheel (package ``rerun_cli``), or None.
+
+    Spawning looks up ``rerun`` on PATH otherwise, which misses the venv's copy when the
+    harness runs as ``.venv/bin/freefloat`` without an activated venv.
+    """
+    spec = importlib.util.find_spec("rerun_cli")
+    if spec is None or spec.origin is None:
+        return None
+    exe = pathlib.Path(spec.origin).with_name("rerun")
+    return str(exe) if exe.is_file() else None
 
 
 def check_viewer_reachable(url: str) -> None:
@@ -238,7 +253,8 @@ class RunRecorder:
             sinks.append(rr.FileSink(str(rrd_path)))
         rec = rr.RecordingStream(app_id)
         if spawn:  # the viewer process only (or reuse one on the port); connected below
-            rec.spawn(port=_SPAWN_PORT, connect=False)
+            rr.spawn(port=_SPAWN_PORT, connect=False, executable_path=viewer_executable(),
+                     recording=rec)
             sinks.append(rr.GrpcSink(_SPAWN_URL))
         if connect_url is not None and not (spawn and connect_url == _SPAWN_URL):
             sinks.append(rr.GrpcSink(connect_url))
@@ -287,6 +303,8 @@ class RunRecorder:
         """
         if self._rec is None:
             return
+        if "t" not in cols:
+            raise ValueError(f"log_samples needs a 't' column [s]; got {sorted(cols)[:8]}...")
         n = np.shape(cols["t"])[0]
         for key, value in cols.items():
             if np.shape(value) != (n,):

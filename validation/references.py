@@ -18,6 +18,8 @@ class HandLine:
 
     def __call__(self, t: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(p [m], v [m/s], a [m/s^2]) in world at time(s) t [s]."""
+        if isinstance(t, float | int):
+            return self.line(float(t) - self.start_time)
         return self.line(np.asarray(t) - self.start_time)
 
     @property

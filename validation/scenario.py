@@ -43,12 +43,20 @@ CHECKS: dict[str, tuple[str, str]] = {
     "loop_base_rotation_min": ("rad", "net base rotation of the loop must be AT LEAST this"),
     "spin_rate": ("rad/s", "max |base spin - L / I_system| with joints held"),
     "sigma_min_floor": ("1", "min singularity measure must stay ABOVE this (value >= tol)"),
+    "max_joint_rate": ("rad/s", "max |qd| of any joint (DLS keeps rates bounded)"),
 }
+#: checks that assume no external force; meaningless when contacts are allowed
+MOMENTUM_CHECKS = ("linear_momentum", "angular_momentum", "linear_momentum_rel",
+                   "angular_momentum_rel", "com_drift", "base_position_com_model",
+                   "base_position_momentum_model", "base_attitude_momentum_model",
+                   "ee_velocity_model", "closed_form_base_angle", "loop_base_rotation",
+                   "spin_rate")
 
 _SCHEMA: dict[str, dict[str, tuple[type | tuple[type, ...], bool]]] = {
     # section -> key -> (types, required)
     "": {"name": (str, True), "description": (str, True), "model": (str, True),
          "ee_site": (str, False), "duration": ((int, float), True),
+         "allow_contacts": (bool, False),
          "physics": (dict, False), "initial": (dict, False), "controller": (dict, True),
          "trajectory": (dict, False), "prescribed": (dict, False), "record": (dict, False),
          "checks": (dict, False)},
@@ -155,6 +163,7 @@ class Scenario:
     record_rate: float | None = None  # [Hz]; None = physics rate
     checks: dict[str, float] = field(default_factory=dict)
     path: Path | None = None
+    allow_contacts: bool = False  # opt-in: contacts allowed, momentum checks refused
 
     def model_path(self) -> Path:
         """The model file: a shipped model name or a path relative to the scenario file."""
@@ -250,7 +259,7 @@ def _check_keys(path: str, text: str, section: str, table: dict[str, Any]) -> No
                                 f"{' in [' + section + ']' if section else ''}: "
                                 f"{', '.join(schema)}.")
         types, _ = schema[key]
-        ok = isinstance(value, types) and not isinstance(value, bool)
+        ok = isinstance(value, types) and (types is bool or not isinstance(value, bool))
         if not ok:
             raise ScenarioError(path, _where(section, key) + _line(text, section, key),
                                 f"must be a {_type_name(types)}, got {type(value).__name__} "
@@ -389,13 +398,20 @@ def parse_scenario(text: str, path: str | Path = "<string>") -> Scenario:
             raise ScenarioError(sp, "checks." + k + _line(text, "checks", k),
                                 f"tolerance must be a number >= 0 [{CHECKS[k][0]}], got {v!r}.")
         checks[k] = float(v)
+    allow_contacts = raw.get("allow_contacts", False)
+    if allow_contacts and (bad := [k for k in checks if k in MOMENTUM_CHECKS]):
+        raise ScenarioError(sp, "checks." + bad[0] + _line(text, "checks", bad[0]),
+                            "allow_contacts = true: contacts are external/impulsive forces, so "
+                            "momentum-based checks cannot hold.",
+                            f"remove {', '.join(bad)} or set allow_contacts = false.")
 
     return Scenario(name=raw["name"], description=raw["description"], model=raw["model"],
                     duration=float(raw["duration"]), controller=controller,
                     ee_site=raw.get("ee_site", "ee"), physics=physics, initial=initial,
                     trajectory=trajectory, prescribed=prescribed,
                     record_rate=float(rec["rate"]) if "rate" in rec else None, checks=checks,
-                    path=Path(path) if sp != "<string>" else None)
+                    path=Path(path) if sp != "<string>" else None,
+                    allow_contacts=allow_contacts)
 
 
 def load_scenario(path: str | Path) -> Scenario:

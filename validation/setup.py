@@ -110,7 +110,7 @@ def prepare(scenario: Scenario) -> RunSetup:
     """Load the model, apply the scenario's physics, set the initial state, build the controller."""
     s = scenario
     sp = str(s.path or s.name)
-    lm = load_model(s.model_path(), s.ee_site)
+    lm = load_model(s.model_path(), s.ee_site, allow_contacts=s.allow_contacts)
     m = lm.mj
     if s.physics.timestep is not None:
         m.opt.timestep = s.physics.timestep
