@@ -263,14 +263,27 @@ class ResolvedAccelerationController:
     kv: float = 4.0
     fd_step: float = 1e-5
 
-    def _task_velocity(self, state: RobotState) -> tuple[np.ndarray, FreeFloatingKinematics]:
-        kin = self.rate.robot.kinematics(state, self.rate.momentum)
+    def __post_init__(self) -> None:
+        if not (self.kp >= 0 and self.kv >= 0):
+            raise ControllerError(f"RAC gains kp [1/s^2], kv [1/s] must be >= 0, got {self.kp}, "
+                                  f"{self.kv}")
+        if not self.fd_step > 0:
+            raise ControllerError(f"fd_step must be > 0 [s], got {self.fd_step}")
+
+    def _task_velocity(self, state: RobotState, h: np.ndarray | None = None
+                       ) -> tuple[np.ndarray, FreeFloatingKinematics]:
+        kin = self.rate.robot.kinematics(state, self.rate.momentum if h is None else h)
         J, d = self.rate.task_jacobian(kin)
         return J @ state.qd + d, kin
 
     def bias(self, state: RobotState) -> np.ndarray:
-        """c = d/dt(J qd + d) at qdd = 0, by a central difference in time."""
+        """c = d/dt(J qd + d) at qdd = 0, by a central difference in time.
+
+        The momentum is held at its value at ``state`` along the difference: the shifted states
+        keep the original velocities, which would not carry the same momentum."""
         h = self.fd_step
+        mom = self.rate.momentum if self.rate.momentum is not None else \
+            self.rate.robot.momentum(state)
         out = []
         for sgn in (1.0, -1.0):
             dt = sgn * h
@@ -280,7 +293,7 @@ class ResolvedAccelerationController:
             s1 = state._replace(p_world_base=state.p_world_base + state.v_world_base * dt,
                                 quat_world_base=np.r_[quat[3], quat[:3]],
                                 q=state.q + state.qd * dt)
-            out.append(self._task_velocity(s1)[0])
+            out.append(self._task_velocity(s1, mom)[0])
         return (out[0] - out[1]) / (2 * h)
 
     def command(self, state: RobotState, p_des: np.ndarray, v_des: np.ndarray,

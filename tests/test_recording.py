@@ -166,8 +166,8 @@ def test_base_transform_round_trip(recorded):
 
 def test_momentum_scalars_exact(recorded):
     path, batches = recorded
-    for entity, column in (("px", "lin_mom_err_x"), ("py", "lin_mom_err_y"), ("pz", "lin_mom_err_z"),
-                           ("Lx", "ang_mom_err_x"), ("Ly", "ang_mom_err_y"), ("Lz", "ang_mom_err_z")):
+    for entity, column in [(f"p{a}", f"lin_mom_err_{a}") for a in "xyz"] + \
+            [(f"L{a}", f"ang_mom_err_{a}") for a in "xyz"]:
         _, values = read_scalar_column(path, f"plots/momentum/{entity}")
         np.testing.assert_array_equal(values, concat(batches, column))  # float64, bit-exact
     _, q2 = read_scalar_column(path, "plots/joint_angles/joint2")
