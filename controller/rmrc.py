@@ -9,8 +9,9 @@ ignores the base motion: the contrast the paper's method removes; it also ignore
 the task Jacobian falls below a threshold (Nakamura & Hanafusa 1986, Maciejewski & Klein 1988):
 ``lambda^2 = lambda_max^2 (1 - (sigma_min / sigma_0)^2)`` for sigma_min < sigma_0, else 0.
 Rates are limited by scaling the whole command, which keeps its direction (so the hand stays on
-the line, only slower). Tasks: ``"position"`` (3 rows) or ``"pose"`` (6 rows, orientation error
-``log(R_des R^T)`` on SO(3)). For redundant arms a null-space term can minimise the base angular
+the line, only slower). Tasks: ``"position"`` (3 rows), ``"planar"`` (x, y only: planar arms
+whose z row is identically zero) or ``"pose"`` (6 rows, orientation error ``log(R_des R^T)`` on
+SO(3)). For redundant arms a null-space term can minimise the base angular
 velocity (reaction null space, Nenchev & Yoshida) or follow a joint-rate preference.
 """
 
@@ -28,7 +29,8 @@ from controller.errors import ControllerError
 from controller.robot import FreeFloatingKinematics, FreeFloatingRobot
 from controller.trajectory import orientation_error
 
-TASKS = ("position", "pose")
+TASKS = ("position", "pose", "planar")
+_ROWS = {"position": 3, "pose": 6, "planar": 2}
 JACOBIANS = ("generalized", "fixed_base")
 NULLSPACE = (None, "min_base_rotation")
 
@@ -143,7 +145,7 @@ class ResolvedRateController:
 
     Args:
         robot: the analytic model.
-        task: ``"position"`` or ``"pose"``.
+        task: ``"position"``, ``"planar"`` (world x, y) or ``"pose"``.
         jacobian: ``"generalized"`` (J*, base free) or ``"fixed_base"`` (contrast).
         gain_position: K on the position error [1/s].
         gain_orientation: K on the orientation error [1/s] (pose task).
@@ -173,7 +175,7 @@ class ResolvedRateController:
         if self.nullspace not in NULLSPACE:
             raise ControllerError(f"nullspace {self.nullspace!r} unknown; allowed: None, "
                                   "'min_base_rotation'")
-        m = 3 if self.task == "position" else 6
+        m = _ROWS[self.task]
         if self.nullspace and self.robot.n <= m:
             raise ControllerError(f"a null-space term needs a redundant arm: n = {self.robot.n}"
                                   f" joints for a {m}-row task")
@@ -189,8 +191,8 @@ class ResolvedRateController:
 
     @property
     def rows(self) -> int:
-        """Task rows: 3 (position) or 6 (pose)."""
-        return 3 if self.task == "position" else 6
+        """Task rows: 3 (position), 2 (planar) or 6 (pose)."""
+        return _ROWS[self.task]
 
     def task_jacobian(self, kin: FreeFloatingKinematics) -> tuple[np.ndarray, np.ndarray]:
         """(J (m, n), drift d (m,)) of the task, per the chosen Jacobian."""
@@ -202,7 +204,7 @@ class ResolvedRateController:
     def task_error(self, kin: FreeFloatingKinematics, p_des: np.ndarray,
                    R_des: np.ndarray | None) -> np.ndarray:
         """e = [p_des - p; log(R_des R^T)] (position [m], orientation [rad], world)."""
-        e = p_des - kin.p_world_ee
+        e = (p_des - kin.p_world_ee)[:min(self.rows, 3)]
         if self.task == "pose":
             R = R_des if R_des is not None else kin.R_world_ee
             e = np.r_[e, orientation_error(R, kin.R_world_ee)]
@@ -218,16 +220,15 @@ class ResolvedRateController:
                 and self.nullspace is None:  # lean path of the control loop
             J6, d6, p_ee, R_ee = self.robot.task_terms(state, self.momentum)
             J, drift = J6[:m], d6[:m]
-            e = p_des - p_ee
+            e = (p_des - p_ee)[:min(m, 3)]
             if m == 6:
                 e = np.r_[e, orientation_error(R_des if R_des is not None else R_ee, R_ee)]
         else:
             kin = kin if kin is not None else self.robot.kinematics(state, self.momentum)
             J, drift = self.task_jacobian(kin)
             e = self.task_error(kin, p_des, R_des)
-        xd = v_des if self.task == "position" else np.r_[v_des, np.zeros(3) if w_des is None
-                                                         else w_des]
-        gains = self.gain_position if self.task == "position" else np.r_[
+        xd = v_des[:m] if m < 6 else np.r_[v_des, np.zeros(3) if w_des is None else w_des]
+        gains = self.gain_position if m < 6 else np.r_[
             np.full(3, self.gain_position), np.full(3, self.gain_orientation)]
         u = xd + gains * e - drift
         qd, sigma_min, lam2 = self.dls.solve(J, u)
@@ -305,8 +306,8 @@ class ResolvedAccelerationController:
         xd, kin = self._task_velocity(state)
         J, _ = r.task_jacobian(kin)
         e = r.task_error(kin, p_des, R_des)
-        if r.task == "position":
-            xd_des, xdd_des = v_des, a_des
+        if r.rows < 6:
+            xd_des, xdd_des = v_des[:r.rows], a_des[:r.rows]
         else:
             z = np.zeros(3)
             xd_des = np.r_[v_des, z if w_des is None else w_des]

@@ -96,7 +96,7 @@ class Analysis:
         spin_err = np.empty(k_rec)
         xpos = np.empty((k_rec, nb, 3))
         xquat = np.empty((k_rec, nb, 4))
-        rows = 3 if s.scenario.controller.task == "position" else 6
+        rows = {"position": 3, "planar": 2, "pose": 6}[s.scenario.controller.task]
         for i, k in enumerate(rec):
             self._set(k)
             p, L = mj_adapter.momentum(m, d)

@@ -21,7 +21,7 @@ from validation.errors import ScenarioError
 INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
 CONTROLLERS = ("gjm_rmrc", "gjm_rac", "fixed_base_rmrc", "prescribed")
 PROFILES = ("quintic", "cycloidal", "trapezoidal")
-TASKS = ("position", "pose")
+TASKS = ("position", "pose", "planar")
 NULLSPACES = ("none", "min_base_rotation")
 
 #: check name -> (unit, meaning). A check passes if value <= tolerance, except ``*_min`` checks
