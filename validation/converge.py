@@ -28,16 +28,17 @@ from validation.scenario import resolve_scenario
 
 INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
 CONTROL_RATE = 100.0  # [Hz] fixed command refresh (see module docstring)
-LADDER = (2, 4, 8, 16)  # physics steps per control period
-LADDER_QUICK = (2, 4, 8)
+LADDER = (1, 2, 4, 8)  # physics steps per control period: dt = 10, 5, 2.5, 1.25 ms
+LADDER_QUICK = (1, 2, 4)
 REFERENCE_STEPS = 64  # finest RK4: 64 steps per control period
-FLOOR = 1e-13  # errors below this are round-off, excluded from the slope fit
+FLOOR = 1e-13  # [rad or SI] round-off floor of the attitude (~1e-14 here): excluded from fits
 
 
-def _run(sc, steps_per_ctrl: int, integrator: str) -> dict[str, np.ndarray]:
+def _run(sc, steps_per_ctrl: int, integrator: str, hold: bool = True) -> dict[str, np.ndarray]:
     dt = 1.0 / (CONTROL_RATE * steps_per_ctrl)
     s = replace(sc.with_overrides(timestep=dt, integrator=integrator),
-                controller=replace(sc.controller, rate=CONTROL_RATE), record_rate=CONTROL_RATE)
+                controller=replace(sc.controller, rate=CONTROL_RATE if hold else None),
+                record_rate=CONTROL_RATE)
     res = run_scenario(s, write=False, record=False)
     if res.summary["status"] != "completed":
         return {"status": res.summary["status"], "reason": res.summary["reason"]}
@@ -58,21 +59,23 @@ def slope(dts: list[float], errs: list[float]) -> float:
 
 
 def convergence_table(name_or_file: str, duration: float | None = None, quick: bool = False,
-                      integrators: tuple[str, ...] = INTEGRATORS) -> dict:
-    """Run the ladder and return the table (see the module docstring)."""
+                      integrators: tuple[str, ...] = INTEGRATORS, hold: bool = True) -> dict:
+    """Run the ladder and return the table (see the module docstring). ``hold=False`` refreshes
+    the command every physics step instead (the contrast that shows the hold's O(dt))."""
     sc = resolve_scenario(name_or_file)
     if duration is not None:
         sc = sc.with_overrides(duration=duration)
     sc = replace(sc, checks={})
-    ref = _run(sc, REFERENCE_STEPS, "RK4")
+    ref = _run(sc, REFERENCE_STEPS, "RK4", hold)
     ladder = LADDER_QUICK if quick else LADDER
-    table = {"scenario": sc.name, "duration": sc.duration, "control_rate": CONTROL_RATE,
+    table = {"scenario": sc.name, "duration": sc.duration,
+             "control_rate": CONTROL_RATE if hold else "physics rate",
              "reference": {"integrator": "RK4", "timestep": 1 / (CONTROL_RATE * REFERENCE_STEPS)},
              "integrators": {}}
     for integ in integrators:
         rows = []
         for k in ladder:
-            r = _run(sc, k, integ)
+            r = _run(sc, k, integ, hold)
             dt = 1.0 / (CONTROL_RATE * k)
             if r["status"] != "completed":
                 rows.append({"timestep": dt, "status": r["status"], "reason": r["reason"],
