@@ -62,13 +62,14 @@ class FreeFloatingKinematics(NamedTuple):
     p_world_com: np.ndarray
 
 
-def _shift_matrix(r: np.ndarray) -> np.ndarray:
+def _shift_matrix(r: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """X = [[I, -[r]x], [0, I]] (6, 6): moves a twist [v; w] to the point at offset r [m]
-    (v' = v + w x r). Built from Python floats: one allocation instead of ~10 numpy ops."""
+    (v' = v + w x r). With ``out`` (an identity buffer, reused) only the 6 entries of -[r]x are
+    written: ~0.8 us instead of ~4 us for a fresh array."""
     x, y, z = r.tolist()
-    return np.array(((1.0, 0.0, 0.0, 0.0, z, -y), (0.0, 1.0, 0.0, -z, 0.0, x),
-                     (0.0, 0.0, 1.0, y, -x, 0.0), (0.0, 0.0, 0.0, 1.0, 0.0, 0.0),
-                     (0.0, 0.0, 0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.0, 0.0, 0.0, 1.0)))
+    X = np.eye(6) if out is None else out
+    X[0, 4], X[0, 5], X[1, 3], X[1, 5], X[2, 3], X[2, 4] = z, -y, -z, x, y, -x
+    return X
 
 
 class FreeFloatingRobot:
@@ -103,7 +104,7 @@ class FreeFloatingRobot:
         self.total_mass = float(sum(model.inertias[i].mass for i in range(1, model.njoints)))
         self._q = pin.neutral(model)
         self._v = np.zeros(model.nv)
-        self._zero_h = np.zeros(6)
+        self._X = np.eye(6)  # shift-matrix buffer, overwritten by every call (see _shift_matrix)
 
     @classmethod
     def from_mjcf(cls, path: str | Path, ee_frame: str = "ee") -> FreeFloatingRobot:
@@ -147,8 +148,8 @@ class FreeFloatingRobot:
         oMf = d.oMf[self.ee_frame_id]
         p_ee = oMf.translation.copy()
         p_com = d.com[0].copy()
-        Me = _shift_matrix(p_ee - p_com) @ Ig_inv  # momentum -> rigid twist at the ee
-        Mb = _shift_matrix(state.p_world_base - p_com) @ Ig_inv  # ... at the base origin
+        Me = _shift_matrix(p_ee - p_com, self._X) @ Ig_inv  # momentum -> rigid twist at the ee
+        Mb = _shift_matrix(state.p_world_base - p_com, self._X) @ Ig_inv  # ... at the base origin
         Am = d.Ag[:, FREE_NV:]
         J_fixed = J[:, FREE_NV:]
         # twist of P = J_P,m qd + X_PG I_G^-1 (h - A_m qd)
@@ -164,7 +165,7 @@ class FreeFloatingRobot:
         J = pin.getFrameJacobian(self.model, d, self.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
         oMf = d.oMf[self.ee_frame_id]
         p_ee = oMf.translation.copy()
-        Me = _shift_matrix(p_ee - d.com[0]) @ d.Ig.inverse()
+        Me = _shift_matrix(p_ee - d.com[0], self._X) @ d.Ig.inverse()
         return J[:, FREE_NV:] - Me @ d.Ag[:, FREE_NV:], Me @ momentum, p_ee, oMf.rotation
 
     def generalized_jacobian(self, state: RobotState) -> np.ndarray:
@@ -173,7 +174,7 @@ class FreeFloatingRobot:
         self._centroidal(state)
         d = self.data
         J = pin.getFrameJacobian(self.model, d, self.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
-        X = _shift_matrix(d.oMf[self.ee_frame_id].translation - d.com[0])
+        X = _shift_matrix(d.oMf[self.ee_frame_id].translation - d.com[0], self._X)
         return J[:, FREE_NV:] - (X @ d.Ig.inverse()) @ d.Ag[:, FREE_NV:]
 
     def base_frame_maps(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -192,7 +193,7 @@ class FreeFloatingRobot:
         pin.ccrba(self.model, self.data, qq, self._v)
         d = self.data
         com_b = d.com[0].copy()
-        D = _shift_matrix(-com_b) @ d.Ig.inverse()  # from the CoM to the base origin (at 0)
+        D = _shift_matrix(-com_b, self._X) @ d.Ig.inverse()  # CoM -> base origin (at 0)
         return -(D @ d.Ag[:, FREE_NV:]), D, com_b
 
     def fixed_base_jacobian(self, state: RobotState) -> np.ndarray:

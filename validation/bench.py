@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
-from controller.conventions import state_from_mj
+from controller.conventions import pin_q_from_state_into, state_from_mj
 from models import model_path
 from validation.loader import load_model
 from validation.runner import run_scenario
@@ -80,14 +80,13 @@ def measure(short: bool = False) -> dict:
     res["gjm_us"] = _median_us(lambda: robot.generalized_jacobian(state), calls, reps)
     zero = np.zeros(6)
     res["kinematics_us"] = _median_us(lambda: robot.kinematics(state, zero), calls, reps)
-    Ag = pin.computeCentroidalMap(pm, pdata, q)
 
-    def naive() -> np.ndarray:
+    def naive() -> np.ndarray:  # same input (a RobotState) as the controller's J*
+        pin_q_from_state_into(state, q)
         A = pin.computeCentroidalMap(pm, pdata, q)
         J = pin.getFrameJacobian(pm, pdata, fid, pin.LOCAL_WORLD_ALIGNED)
         return J[:, 6:] - J[:, :6] @ np.linalg.solve(A[:, :6], A[:, 6:])
 
-    del Ag
     res["gjm_naive_numpy_us"] = _median_us(naive, calls, reps)
     res["state_from_mj_us"] = _median_us(lambda: state_from_mj(d.qpos, d.qvel), calls, reps)
 
@@ -95,13 +94,18 @@ def measure(short: bool = False) -> dict:
     if short:
         sc = sc.with_overrides(duration=1.5)
     runs = 1 if short else 3
+    import pyarrow.parquet  # noqa: F401  (import costs are start-up, measured below, not loop)
+
+    import validation.recording  # noqa: F401
     for label, record in (("on", True), ("off", False)):
         per_step, walls = [], []
-        for _ in range(runs):
+        for rep in range(runs + 1):  # the first is a warm-up (caches, lazy initialisation)
             with tempfile.TemporaryDirectory() as tmp:
                 t0 = time.perf_counter()
                 r = run_scenario(sc, Path(tmp) / "run", record=record)
                 wall = time.perf_counter() - t0
+            if rep == 0:
+                continue
             walls.append(wall)
             per_step.append(wall / r.summary["steps"] * 1e6)
         res[f"loop_recording_{label}_us"] = statistics.median(per_step)

@@ -40,6 +40,22 @@ def _rot(qw: float, qx: float, qy: float, qz: float, v: tuple[float, float, floa
             z + qw * tz + qx * ty - qy * tx)
 
 
+def _omega_matrix(w: np.ndarray) -> np.ndarray:
+    """(k, 4, 4) matrices A with A quat = 0.5 quat (x) (0, w) for (k, 3) body rates w."""
+    x, y, z = w[:, 0], w[:, 1], w[:, 2]
+    o = np.zeros_like(x)
+    W = np.stack([np.stack([o, -x, -y, -z], -1), np.stack([x, o, z, -y], -1),
+                  np.stack([y, -z, o, x], -1), np.stack([z, y, -x, o], -1)], axis=1)
+    return 0.5 * W
+
+
+def _rot_v(quat: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Vectorised :func:`_rot`: R(quat) v for (k, 4) quaternions (w, x, y, z) and (k, 3) v."""
+    w, u = quat[:, :1], quat[:, 1:]
+    tt = 2 * np.cross(u, v)
+    return v + w * tt + np.cross(u, tt)
+
+
 class BasePrediction:
     """Prediction (a) and (b) along a sampled joint trajectory, computed incrementally.
 
@@ -79,6 +95,70 @@ class BasePrediction:
         """Feed the next physics samples (t (k,), q (k, n), qd (k, n)); the first call's first
         sample is the initial state. Returns for these samples (p_pred (k, 3), quat_pred (k, 4),
         com_b (k, 3)) of prediction (b) and the CoM-seen-from-base used by (a)."""
+        if self.zero_momentum:
+            return self._advance_zero_momentum(t, q, qd)
+        return self._advance_general(t, q, qd)
+
+    def _advance_zero_momentum(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray,
+                               maps: list | None = None
+                               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Same RK4 as :meth:`_advance_general`, vectorised over steps. With h = 0 the base
+        twist (base axes) depends on (q, qd) only, so the attitude ODE quat' = A(t) quat is
+        linear: each RK4 step is a 4x4 matrix M_k built from the three nodes' twists, and the
+        only sequential work is quat_{k+1} = M_k quat_k (normalising at the end is exact, the
+        map being linear). Positions are then explicit sums over the RK4 stages."""
+        k = len(t)
+        maps = maps if maps is not None else [self.robot.base_frame_maps(qi) for qi in q]
+        C = np.array([mp[2] for mp in maps])
+        if self._last is None:  # very first sample: the initial state itself
+            self._last = (float(t[0]), q[0], qd[0], maps[0])
+            P, Q = np.empty((k, 3)), np.empty((k, 4))
+            P[0], Q[0] = self.y[:3], self.y[3:]
+            if k == 1:
+                return P, Q, C
+            p_rest, q_rest, _ = self._advance_zero_momentum(t[1:], q[1:], qd[1:], maps[1:])
+            P[1:], Q[1:] = p_rest, q_rest
+            return P, Q, C
+        t0, q0, qd0, maps0 = self._last
+        T = np.r_[t0, t]
+        Qa, QDa = np.vstack([q0, q]), np.vstack([qd0, qd])
+        Jb = np.array([maps0[0]] + [mp[0] for mp in maps])  # (k+1, 6, n)
+        h = np.diff(T)[:, None]
+        qm = 0.5 * (Qa[:-1] + Qa[1:]) + h / 8 * (QDa[:-1] - QDa[1:])
+        qdm = 1.5 * (Qa[1:] - Qa[:-1]) / h - 0.25 * (QDa[:-1] + QDa[1:])
+        Jm = np.array([self.robot.base_frame_maps(x)[0] for x in qm])
+        tw = np.einsum("kij,kj->ki", Jb, QDa)  # (k+1, 6) at the sample nodes
+        twm = np.einsum("kij,kj->ki", Jm, qdm)  # (k, 6) at the midpoints
+        A0, Am, A1 = _omega_matrix(tw[:-1, 3:]), _omega_matrix(twm[:, 3:]), _omega_matrix(
+            tw[1:, 3:])
+        eye = np.eye(4)
+        hh = h[:, :, None]
+        S2 = eye + 0.5 * hh * A0
+        K2 = Am @ S2
+        S3 = eye + 0.5 * hh * K2
+        K3 = Am @ S3
+        S4 = eye + hh * K3
+        K4 = A1 @ S4
+        M = eye + hh / 6 * (A0 + 2 * K2 + 2 * K3 + K4)
+        quat = np.empty((k + 1, 4))
+        quat[0] = self.y[3:]
+        for i in range(k):
+            quat[i + 1] = M[i] @ quat[i]
+        quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+        qs = quat[:-1]
+        v0, vm, v1 = tw[:-1, :3], twm[:, :3], tw[1:, :3]
+        dp = (_rot_v(qs, v0) + 2 * _rot_v(np.einsum("kij,kj->ki", S2, qs), vm)
+              + 2 * _rot_v(np.einsum("kij,kj->ki", S3, qs), vm)
+              + _rot_v(np.einsum("kij,kj->ki", S4, qs), v1))
+        P = np.asarray(self.y[:3]) + np.cumsum(h / 6 * dp, axis=0)
+        Q = quat[1:]
+        self.y = (*P[-1].tolist(), *Q[-1].tolist())
+        self._last = (float(t[-1]), q[-1], qd[-1], maps[-1])
+        return P, Q, C
+
+    def _advance_general(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Step by step RK4 (any momentum: the twist then depends on the attitude)."""
         k = len(t)
         P, Q, C = np.empty((k, 3)), np.empty((k, 4)), np.empty((k, 3))
         zero = self.zero_momentum
