@@ -49,7 +49,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     res = run_scenario(sc, Path(args.out) if args.out else None, spawn=args.spawn,
                        connect=args.connect, progress=None if args.quiet else print_progress)
     if not args.quiet:
-        sys.stderr.write("\n")
+        if sys.stderr.isatty() and res.summary["wall_time_s"] > 2.0:
+            sys.stderr.write("\n")
         _print_checks(res.summary)
         print(f"  outputs: {res.out_dir}  ({res.summary['steps']} steps, "
               f"{res.summary['wall_time_s']:.2f} s wall, "

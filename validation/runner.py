@@ -33,6 +33,7 @@ from validation.setup import RunSetup, prepare
 from validation.simulate import simulate
 
 BATCH_STEPS = 2000  # physics steps between analysis/recording batches (live viewer refresh)
+PROGRESS_AFTER_S = 2.0  # [s] wall: shorter runs show no progress bar
 
 
 @dataclass
@@ -112,8 +113,9 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
 
         def on_progress(k: int) -> None:
             nonlocal analysis
-            if progress is not None:
-                progress(_bar(k, setup, time.perf_counter() - t0))
+            elapsed = time.perf_counter() - t0
+            if progress is not None and elapsed > PROGRESS_AFTER_S:
+                progress(_bar(k, setup, elapsed))
             if recorder is not None and (spawn or connect) and k % BATCH_STEPS == 0:
                 analysis = analysis or Analysis(setup, raw_holder[0])
                 recorder.log_samples(analysis.process(k))
@@ -220,6 +222,7 @@ def _singular_intervals(setup: RunSetup, raw, analysis: Analysis) -> list[dict]:
 
 
 def print_progress(msg: str) -> None:
-    """Progress-bar sink for the CLI (stderr)."""
-    sys.stderr.write(msg)
-    sys.stderr.flush()
+    """Progress-bar sink for the CLI: stderr, only when it is a terminal."""
+    if sys.stderr.isatty():
+        sys.stderr.write(msg)
+        sys.stderr.flush()
