@@ -116,7 +116,10 @@ def _make_command(setup: RunSetup) -> Callable:
             p, v, a = hand(t)
             R, w, dw = orient(t - hand.start_time) if orient is not None else (None, None, None)
             cmd = acc.command(state_from_mj(qpos, qvel), p, v, a, R, w, dw)
-            qd_cmd[:] = qvel[v_adr] + cmd.qd * dtc  # integrate qdd over one control period
+            # integrate the commanded acceleration into the rate command the servos track (an
+            # integrator state: restarting from the measured rate would scale the acceleration
+            # the servo delivers by dt / tau, i.e. to ~1 %)
+            qd_cmd[:] += cmd.qd * dtc
             raw.sigma_cmd.append((t, cmd.sigma_min, cmd.damping_sq, cmd.scale))
             return qd_cmd
 
