@@ -60,14 +60,18 @@ def simulate(setup: RunSetup, stop: Callable[[], bool] | None = None,
     ctrl_every = setup.ctrl_every
     command = _make_command(setup)
     warn = d.warning
-    t_prev = d.time
+    t_prev = t0 = d.time
+    dt = setup.dt
+    half_dt = 0.5 * dt
     for k in range(N):
         if k % ctrl_every == 0:
             d.ctrl[act] = command(d.time, d.qpos, d.qvel, q_adr, v_adr, raw)
         raw.ctrl[k] = d.ctrl
         mujoco.mj_step(m, d)
         raw.t[k + 1], raw.qpos[k + 1], raw.qvel[k + 1] = d.time, d.qpos, d.qvel
-        if d.time <= t_prev or any(warn[w].number for w in _FATAL_WARNINGS):
+        # On a bad qpos/qvel/qacc MuJoCo warns and resets the data (time back to 0), so a
+        # clock off its schedule catches every fatal warning at the cost of one comparison.
+        if abs(d.time - (t0 + (k + 1) * dt)) > half_dt:
             fired = [mujoco.mjtWarning(w).name for w in _FATAL_WARNINGS if warn[w].number]
             raw.status, raw.t_stop = "diverged", float(t_prev)
             raw.reason = (f"MuJoCo warning {', '.join(fired) or 'state reset'} after "
@@ -76,6 +80,11 @@ def simulate(setup: RunSetup, stop: Callable[[], bool] | None = None,
             return raw
         t_prev = d.time
         if (k + 1) % progress_every == 0:
+            if any(warn[w].number for w in _FATAL_WARNINGS):
+                raw.status, raw.t_stop, raw.steps = "diverged", float(t_prev), k + 1
+                raw.reason = "MuJoCo warning " + ", ".join(
+                    mujoco.mjtWarning(w).name for w in _FATAL_WARNINGS if warn[w].number)
+                return raw
             qv = raw.qvel[k + 1]
             if not np.all(np.isfinite(qv)) or np.max(np.abs(qv)) > QVEL_LIMIT:
                 raw.status, raw.t_stop = "diverged", float(d.time)
