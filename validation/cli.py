@@ -174,6 +174,9 @@ def main(argv: list[str] | None = None) -> int:
     except FreefloatError as exc:
         print(f"freefloat: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except KeyboardInterrupt:  # before a run installed its handler: nothing was written
+        print("freefloat: interrupted before the run started; nothing written", file=sys.stderr)
+        return EXIT_FAIL
 
 
 if __name__ == "__main__":

@@ -144,6 +144,59 @@ def _check_tree(m: mujoco.MjModel, path: str, text: str) -> None:
                          "remove the <equality> section.")
 
 
+_FINITE_FIELDS = (  # (MjModel field, object type, what to call it)
+    ("body_pos", mujoco.mjtObj.mjOBJ_BODY, "body", "pos"),
+    ("body_quat", mujoco.mjtObj.mjOBJ_BODY, "body", "quat"),
+    ("body_ipos", mujoco.mjtObj.mjOBJ_BODY, "body", "inertial pos"),
+    ("body_mass", mujoco.mjtObj.mjOBJ_BODY, "body", "mass"),
+    ("body_inertia", mujoco.mjtObj.mjOBJ_BODY, "body", "inertia"),
+    ("jnt_axis", mujoco.mjtObj.mjOBJ_JOINT, "joint", "axis"),
+    ("jnt_pos", mujoco.mjtObj.mjOBJ_JOINT, "joint", "pos"),
+    ("site_pos", mujoco.mjtObj.mjOBJ_SITE, "site", "pos"),
+    ("site_quat", mujoco.mjtObj.mjOBJ_SITE, "site", "quat"),
+    ("geom_pos", mujoco.mjtObj.mjOBJ_GEOM, "geom", "pos"),
+    ("geom_quat", mujoco.mjtObj.mjOBJ_GEOM, "geom", "quat"),
+    ("jnt_range", mujoco.mjtObj.mjOBJ_JOINT, "joint", "range"),
+    ("key_qpos", mujoco.mjtObj.mjOBJ_KEY, "key", "qpos"),
+    ("key_qvel", mujoco.mjtObj.mjOBJ_KEY, "key", "qvel"),
+    ("key_ctrl", mujoco.mjtObj.mjOBJ_KEY, "key", "ctrl"),
+    ("geom_size", mujoco.mjtObj.mjOBJ_GEOM, "geom", "size"),
+    ("actuator_gainprm", mujoco.mjtObj.mjOBJ_ACTUATOR, "actuator", "gain"),
+    ("actuator_biasprm", mujoco.mjtObj.mjOBJ_ACTUATOR, "actuator", "bias"),
+)
+
+
+_NON_FINITE_ATTR = re.compile(r"""(\w+)\s*=\s*["'][^"']*?\b(nan|[+-]?inf(inity)?)\b""",
+                              re.IGNORECASE)
+
+
+def _check_finite(m: mujoco.MjModel, path: str, text: str) -> None:
+    # MuJoCo accepts 'nan'/'inf' in attributes with only a printed warning, and some of them
+    # (an inertial pos, say) vanish from the compiled model yet poison the simulation.
+    hit = _NON_FINITE_ATTR.search(text)
+    if hit:
+        line = text.count("\n", 0, hit.start()) + 1
+        tag = text.rfind("<", 0, hit.start())
+        elem = re.match(r"<\s*(\w+)", text[tag:]) if tag >= 0 else None
+        raise ModelError(path, f"{elem.group(1) if elem else 'element'} attribute "
+                         f"'{hit.group(1)}' (line {line})", f"contains {hit.group(2)!r}.",
+                         "give finite numbers (no nan/inf).")
+    ts = float(m.opt.timestep)
+    if not (np.isfinite(ts) and ts > 0):
+        raise ModelError(path, f"option/timestep{_line_of(text, 'option')}",
+                         f"timestep is {ts:g} s; it must be a positive finite number.",
+                         'set e.g. <option timestep="0.001"/>.')
+    for field, obj, kind, attr in _FINITE_FIELDS:
+        arr = np.asarray(getattr(m, field))
+        bad = ~np.isfinite(arr.reshape(len(arr), -1)).all(axis=1) if len(arr) else []
+        if np.any(bad):
+            i = int(np.argmax(bad))
+            nm = _name(m, obj, i)
+            raise ModelError(path, f"{kind} '{nm}'{_line_of(text, kind, nm)}",
+                             f"its {attr} is not finite ({arr[i].tolist()}).",
+                             "give finite numbers (no nan/inf).")
+
+
 def _check_gravity(m: mujoco.MjModel, path: str, text: str) -> None:
     if np.any(m.opt.gravity != 0):
         g = " ".join(f"{x:g}" for x in m.opt.gravity)
@@ -223,6 +276,7 @@ def load_model(path: str | Path, ee_site: str = "ee", allow_contacts: bool = Fal
     path = Path(path)
     m, text = _compile(path)
     sp = str(path)
+    _check_finite(m, sp, text)
     _check_tree(m, sp, text)
     _check_gravity(m, sp, text)
     if not allow_contacts:

@@ -74,8 +74,10 @@ class _StopFlag:
         return self
 
     def __exit__(self, *exc) -> None:
+        # After an interrupt the caller only reports and exits: further signals are ignored so
+        # that a repeated Ctrl-C cannot cut that short (the process is about to end anyway).
         for s, h in self._old.items():
-            signal.signal(s, h)
+            signal.signal(s, signal.SIG_IGN if self.stop else h)
 
 
 def prepare_out_dir(out: Path | None, scenario_name: str) -> Path:
@@ -86,7 +88,11 @@ def prepare_out_dir(out: Path | None, scenario_name: str) -> Path:
         raise UsageError(f"{out}: output directory exists and is not empty; refusing to "
                          "overwrite an earlier run. Give a new --out DIR or omit --out (a new "
                          "runs/<scenario>-<timestamp> directory is made).")
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"{out}: cannot create the output directory ({exc.strerror}). Give "
+                         "--out a writable directory path.") from exc
     return out
 
 
@@ -97,44 +103,56 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
     ``write`` is False. ``record`` writes the Rerun file; ``spawn``/``connect`` stream live."""
     setup = prepare(scenario)
     out = prepare_out_dir(out_dir, scenario.name) if write else None
+    rrd_tmp = tmp_name(out / RECORDING) if (record and out is not None) else None
+    # The handler stays installed until the last file is written: a second Ctrl-C during the
+    # writes must not abort them (the loop has stopped already; the writes take ~0.1 s).
+    with _StopFlag() as stop:
+        try:
+            return _run(setup, out, rrd_tmp, stop, spawn, connect, progress)
+        except BaseException:
+            if rrd_tmp is not None:
+                rrd_tmp.unlink(missing_ok=True)
+            raise
+
+
+def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFlag, spawn: bool,
+         connect: str | None, progress: Callable[[str], None] | None) -> RunResult:
+    scenario = setup.scenario
     recorder = None
-    rrd_tmp = None
-    if (record and out is not None) or spawn or connect:
+    if rrd_tmp is not None or spawn or connect:
         from validation.recording import RunRecorder
 
-        rrd_tmp = tmp_name(out / RECORDING) if (record and out is not None) else None
         plan = (setup.hand.line.start, setup.hand.line.end) if setup.hand else (None, None)
         recorder = RunRecorder(f"freefloat-{scenario.name}", setup.lm.mj, rrd_path=rrd_tmp,
                                spawn=spawn, connect_url=connect, plan_start=plan[0],
                                plan_end=plan[1])
     t0 = time.perf_counter()
-    with _StopFlag() as stop:
-        analysis: Analysis | None = None
+    analysis: Analysis | None = None
+    raw_holder: list = []
 
-        def on_progress(k: int) -> None:
-            nonlocal analysis
-            elapsed = time.perf_counter() - t0
-            if progress is not None and elapsed > PROGRESS_AFTER_S:
-                progress(_bar(k, setup, elapsed))
-            if recorder is not None and (spawn or connect) and k % BATCH_STEPS == 0:
-                analysis = analysis or Analysis(setup, raw_holder[0])
-                recorder.log_samples(analysis.process(k))
+    def on_progress(k: int) -> None:
+        nonlocal analysis
+        elapsed = time.perf_counter() - t0
+        if progress is not None and elapsed > PROGRESS_AFTER_S:
+            progress(_bar(k, setup, elapsed))
+        if recorder is not None and (spawn or connect) and k % BATCH_STEPS == 0:
+            analysis = analysis or Analysis(setup, raw_holder[0])
+            recorder.log_samples(analysis.process(k))
 
-        raw_holder: list = []
-        # the buffers must exist before the progress callback can analyse them
-        raw = simulate(setup, stop=stop, on_progress=on_progress,
-                       progress_every=max(1, min(BATCH_STEPS, setup.n_steps // 50 or 1)),
-                       _holder=raw_holder)
-        wall_sim = time.perf_counter() - t0
-        analysis = analysis or Analysis(setup, raw)
-        new = analysis.process(raw.steps)
-        checks = analysis.checks()
-        if stop.stop and raw.status == "completed":
-            raw.status, raw.reason = "interrupted", f"{stop.signal} after the last step"
-        if recorder is not None:
-            recorder.log_samples(new) if (spawn or connect) else recorder.log_samples(
-                analysis.columns())
-            recorder.close()
+    # the buffers must exist before the progress callback can analyse them
+    raw = simulate(setup, stop=stop, on_progress=on_progress,
+                   progress_every=max(1, min(BATCH_STEPS, setup.n_steps // 50 or 1)),
+                   _holder=raw_holder)
+    wall_sim = time.perf_counter() - t0
+    _trim_to_finite(raw)
+    analysis = analysis or Analysis(setup, raw)
+    new = analysis.process(raw.steps)
+    checks = analysis.checks()
+    if stop.stop and raw.status == "completed":
+        raw.status, raw.reason = "interrupted", f"{stop.signal} after the last step"
+    if recorder is not None:
+        recorder.log_samples(new if (spawn or connect) else analysis.columns())
+        recorder.close()
     wall = time.perf_counter() - t0
     cols = analysis.columns()
     summary = _summary(setup, raw, checks, wall, wall_sim, analysis)
@@ -148,6 +166,21 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
                               "recording": RECORDING if rrd_tmp is not None else None}
         write_json(out / SUMMARY, summary)  # last: its presence marks a finished write
     return RunResult(summary, checks, out, cols)
+
+
+def _trim_to_finite(raw) -> None:
+    """Keep only the samples before the first non-finite state (a diverged run's tail)."""
+    import numpy as np
+
+    n = raw.steps + 1
+    ok = np.isfinite(raw.qpos[:n]).all(axis=1) & np.isfinite(raw.qvel[:n]).all(axis=1)
+    if not ok.all():
+        first = int(np.argmin(ok))
+        raw.steps = max(first - 1, 0)
+        if raw.status != "diverged":
+            raw.status = "diverged"
+            raw.t_stop = float(raw.t[raw.steps])
+            raw.reason = f"non-finite state at t = {raw.t[first]:.6g} s"
 
 
 def _bar(k: int, setup: RunSetup, elapsed: float) -> str:

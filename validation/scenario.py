@@ -176,6 +176,14 @@ class Scenario:
             return p
         return MODELS_DIR / f"{self.model}.xml"
 
+    def where(self, key: str) -> str:
+        """``section.key (line N)`` of a dotted key in the scenario file (for later errors)."""
+        section, _, name = key.rpartition(".")
+        text = ""
+        if self.path is not None and self.path.is_file():
+            text = self.path.read_text(encoding="utf-8", errors="replace")
+        return key + _line(text, section, name.split("[")[0])
+
     def with_overrides(self, timestep: float | None = None, integrator: str | None = None,
                        duration: float | None = None) -> Scenario:
         """A copy with command-line overrides, validated like the file's values."""
@@ -216,36 +224,50 @@ def _line(text: str, section: str, key: str) -> str:
 
 
 def _type_name(t: type | tuple[type, ...]) -> str:
-    names = {int: "number", float: "number", str: "string", list: "array", dict: "table"}
+    names = {int: "number", float: "number", str: "string", list: "array", dict: "table",
+             bool: "boolean (true or false)"}
     ts = t if isinstance(t, tuple) else (t,)
     return " or ".join(dict.fromkeys(names[x] for x in ts))
 
 
-def _positive(path: str, section: str, key: str, value: float, unit: str) -> None:
+def _positive(path: str, section: str, key: str, value: float, unit: str, text: str = ""
+              ) -> None:
     if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-        raise ScenarioError(path, _where(section, key), f"must be a positive number {unit}, "
+        raise ScenarioError(path, _where(section, key) + _line(text, section, key),
+                            f"must be a positive number {unit}, "
                             f"got {value!r}.", "use a value > 0.")
 
 
-def _choice(path: str, section: str, key: str, value: str, allowed: tuple[str, ...]) -> None:
+def _choice(path: str, section: str, key: str, value: str, allowed: tuple[str, ...],
+            text: str = "") -> None:
     if value not in allowed:
         close = difflib.get_close_matches(value, allowed, n=1)
         hint = f" Did you mean {close[0]!r}?" if close else ""
-        raise ScenarioError(path, _where(section, key), f"{value!r} is not allowed; allowed: "
+        raise ScenarioError(path, _where(section, key) + _line(text, section, key),
+                            f"{value!r} is not allowed; allowed: "
                             f"{', '.join(allowed)}.{hint}")
 
 
-def _floats(path: str, section: str, key: str, value: Any, length: int | None = None
-            ) -> tuple[float, ...]:
+def _floats(path: str, section: str, key: str, value: Any, length: int | None = None,
+            text: str = "") -> tuple[float, ...]:
+    where = _where(section, key) + _line(text, section, key.split("[")[0])
     if not isinstance(value, list) or not all(
             isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
             for x in value):
-        raise ScenarioError(path, _where(section, key), f"must be an array of finite numbers, "
-                            f"got {value!r}.")
+        raise ScenarioError(path, where, f"must be an array of finite numbers, got {value!r}.")
     if length is not None and len(value) != length:
-        raise ScenarioError(path, _where(section, key), f"must have {length} numbers, got "
-                            f"{len(value)}.")
+        raise ScenarioError(path, where, f"must have {length} numbers, got {len(value)}.")
     return tuple(float(x) for x in value)
+
+
+def _accel_fraction(path: str, text: str, section: str, table: dict[str, Any]) -> float:
+    a = table.get("accel_fraction", 0.25)
+    if not (math.isfinite(a) and 0 < a <= 0.5):
+        raise ScenarioError(path,
+                            f"{section}.accel_fraction{_line(text, section, 'accel_fraction')}",
+                            f"must be in (0, 0.5] (the fraction of the duration spent "
+                            f"accelerating at each end), got {a!r}.", "use e.g. 0.25.")
+    return float(a)
 
 
 def _check_keys(path: str, text: str, section: str, table: dict[str, Any]) -> None:
@@ -284,13 +306,13 @@ def parse_scenario(text: str, path: str | Path = "<string>") -> Scenario:
     for sec in ("physics", "initial", "controller", "trajectory", "prescribed", "record"):
         if sec in raw:
             _check_keys(sp, text, sec, raw[sec])
-    _positive(sp, "", "duration", raw["duration"], "[s]")
+    _positive(sp, "", "duration", raw["duration"], "[s]", text=text)
 
     ph = raw.get("physics", {})
     if "timestep" in ph:
-        _positive(sp, "physics", "timestep", ph["timestep"], "[s]")
+        _positive(sp, "physics", "timestep", ph["timestep"], "[s]", text=text)
     if "integrator" in ph:
-        _choice(sp, "physics", "integrator", ph["integrator"], INTEGRATORS)
+        _choice(sp, "physics", "integrator", ph["integrator"], INTEGRATORS, text=text)
     physics = Physics(ph.get("timestep"), ph.get("integrator"))
 
     ini = raw.get("initial", {})
@@ -299,32 +321,37 @@ def parse_scenario(text: str, path: str | Path = "<string>") -> Scenario:
                             "both (each determines the other).")
     initial = Initial(
         keyframe=ini.get("keyframe", None if "joints" in ini else "home"),
-        joints=_floats(sp, "initial", "joints", ini["joints"]) if "joints" in ini else None,
-        joint_rates=_floats(sp, "initial", "joint_rates", ini["joint_rates"])
+        joints=_floats(sp, "initial", "joints", ini["joints"], text=text)
+        if "joints" in ini else None,
+        joint_rates=_floats(sp, "initial", "joint_rates", ini["joint_rates"], text=text)
         if "joint_rates" in ini else None,
-        base_twist=_floats(sp, "initial", "base_twist", ini["base_twist"], 6)
+        base_twist=_floats(sp, "initial", "base_twist", ini["base_twist"], 6, text=text)
         if "base_twist" in ini else None,
-        momentum=_floats(sp, "initial", "momentum", ini["momentum"], 6)
+        momentum=_floats(sp, "initial", "momentum", ini["momentum"], 6, text=text)
         if "momentum" in ini else None,
     )
 
     c = raw["controller"]
-    _choice(sp, "controller", "type", c["type"], CONTROLLERS)
+    _choice(sp, "controller", "type", c["type"], CONTROLLERS, text=text)
     for k in ("rate",):
         if k in c:
-            _positive(sp, "controller", k, c[k], "[Hz]")
+            _positive(sp, "controller", k, c[k], "[Hz]", text=text)
     for k in ("gain_position", "gain_orientation", "kp", "kv", "sigma_threshold", "damping_max",
               "joint_gain"):
         if k in c and not (math.isfinite(c[k]) and c[k] >= 0):
             raise ScenarioError(sp, "controller." + k + _line(text, "controller", k),
                                 f"must be >= 0, got {c[k]!r}.")
     if "task" in c:
-        _choice(sp, "controller", "task", c["task"], TASKS)
+        _choice(sp, "controller", "task", c["task"], TASKS, text=text)
     if "nullspace" in c:
-        _choice(sp, "controller", "nullspace", c["nullspace"], NULLSPACES)
+        _choice(sp, "controller", "nullspace", c["nullspace"], NULLSPACES, text=text)
     qd_max = c.get("qd_max")
     if isinstance(qd_max, list):
-        qd_max = _floats(sp, "controller", "qd_max", qd_max)
+        qd_max = _floats(sp, "controller", "qd_max", qd_max, text=text)
+        if not qd_max:
+            raise ScenarioError(sp, "controller.qd_max" + _line(text, "controller", "qd_max"),
+                                "is an empty array.", "give one limit [rad/s] per joint, or "
+                                "a single number for all joints.")
     if qd_max is not None and min(qd_max if isinstance(qd_max, tuple) else (qd_max,)) <= 0:
         raise ScenarioError(sp, "controller.qd_max", f"must be > 0 [rad/s], got {qd_max!r}.")
     controller = Controller(**{k: v for k, v in c.items() if k != "qd_max"}, qd_max=qd_max)
@@ -332,47 +359,47 @@ def parse_scenario(text: str, path: str | Path = "<string>") -> Scenario:
     trajectory = None
     if "trajectory" in raw:
         t = raw["trajectory"]
-        _positive(sp, "trajectory", "duration", t["duration"], "[s]")
+        _positive(sp, "trajectory", "duration", t["duration"], "[s]", text=text)
         if ("end" in t) == ("offset" in t):
             raise ScenarioError(sp, "trajectory.end", "give exactly one of `end` or `offset` "
                                 "[m, world].")
         if "profile" in t:
-            _choice(sp, "trajectory", "profile", t["profile"], PROFILES)
+            _choice(sp, "trajectory", "profile", t["profile"], PROFILES, text=text)
         if t.get("start_time", 0) < 0:
             raise ScenarioError(sp, "trajectory.start_time", "must be >= 0 [s].")
         trajectory = Trajectory(
             duration=float(t["duration"]), start_time=float(t.get("start_time", 0.0)),
-            end=_floats(sp, "trajectory", "end", t["end"], 3) if "end" in t else None,
-            offset=_floats(sp, "trajectory", "offset", t["offset"], 3) if "offset" in t
+            end=_floats(sp, "trajectory", "end", t["end"], 3, text=text) if "end" in t else None,
+            offset=_floats(sp, "trajectory", "offset", t["offset"], 3, text=text) if "offset" in t
             else None,
             profile=t.get("profile", "quintic"),
-            accel_fraction=float(t.get("accel_fraction", 0.25)),
+            accel_fraction=_accel_fraction(sp, text, "trajectory", t),
             orientation_offset=_floats(sp, "trajectory", "orientation_offset",
-                                       t["orientation_offset"], 3)
+                                       t["orientation_offset"], 3, text=text)
             if "orientation_offset" in t else None)
 
     prescribed = None
     if "prescribed" in raw:
         p = raw["prescribed"]
-        _positive(sp, "prescribed", "segment_duration", p["segment_duration"], "[s]")
+        _positive(sp, "prescribed", "segment_duration", p["segment_duration"], "[s]", text=text)
         if ("q1" in p) == ("waypoints" in p):
             raise ScenarioError(sp, "prescribed.q1", "give exactly one of `q1` (joint line) or "
                                 "`waypoints` (joint path) [rad].")
         if "profile" in p:
-            _choice(sp, "prescribed", "profile", p["profile"], PROFILES)
+            _choice(sp, "prescribed", "profile", p["profile"], PROFILES, text=text)
         wps = None
         if "waypoints" in p:
             if not isinstance(p["waypoints"], list) or len(p["waypoints"]) < 1:
                 raise ScenarioError(sp, "prescribed.waypoints", "must be a non-empty array of "
                                     "joint-angle arrays [rad].")
-            wps = tuple(_floats(sp, "prescribed", f"waypoints[{i}]", w)
+            wps = tuple(_floats(sp, "prescribed", f"waypoints[{i}]", w, text=text)
                         for i, w in enumerate(p["waypoints"]))
         prescribed = Prescribed(
             segment_duration=float(p["segment_duration"]),
             start_time=float(p.get("start_time", 0.0)),
-            q1=_floats(sp, "prescribed", "q1", p["q1"]) if "q1" in p else None,
+            q1=_floats(sp, "prescribed", "q1", p["q1"], text=text) if "q1" in p else None,
             waypoints=wps, profile=p.get("profile", "quintic"),
-            accel_fraction=float(p.get("accel_fraction", 0.25)))
+            accel_fraction=_accel_fraction(sp, text, "prescribed", p))
 
     ctype = controller.type
     if ctype == "prescribed" and prescribed is None:
@@ -384,7 +411,7 @@ def parse_scenario(text: str, path: str | Path = "<string>") -> Scenario:
 
     rec = raw.get("record", {})
     if "rate" in rec:
-        _positive(sp, "record", "rate", rec["rate"], "[Hz]")
+        _positive(sp, "record", "rate", rec["rate"], "[Hz]", text=text)
 
     checks = {}
     for k, v in raw.get("checks", {}).items():

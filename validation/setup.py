@@ -25,6 +25,7 @@ _INTEGRATOR = {"RK4": mujoco.mjtIntegrator.mjINT_RK4, "Euler": mujoco.mjtIntegra
                "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
                "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}
 _RATE_RTOL = 1e-9  # physics/control rate ratio must be an integer to this relative precision
+MAX_BUFFER_BYTES = 2 * 2**30  # the physics-rate buffers of one run; beyond it, refuse up front
 
 
 @dataclass
@@ -70,6 +71,7 @@ class RunSetup:
 
 
 def _divisor(path: str, key: str, dt: float, rate: float | None) -> int:
+    """Physics steps per period of ``rate`` [Hz]; refuses a rate that does not divide 1/dt."""
     if rate is None:
         return 1
     ratio = 1.0 / (rate * dt)
@@ -82,11 +84,13 @@ def _divisor(path: str, key: str, dt: float, rate: float | None) -> int:
     return k
 
 
-def _vector(path: str, key: str, value: tuple[float, ...] | None, n: int) -> np.ndarray | None:
+def _vector(sc: Scenario, key: str, value: tuple[float, ...] | None, n: int
+            ) -> np.ndarray | None:
     if value is None:
         return None
     if len(value) != n:
-        raise ScenarioError(path, key, f"has {len(value)} values but the model has {n} joints.")
+        raise ScenarioError(str(sc.path or sc.name), sc.where(key), f"has {len(value)} values "
+                            f"but the model has {n} joints.", f"give {n} values, one per joint.")
     return np.array(value)
 
 
@@ -117,6 +121,9 @@ def prepare(scenario: Scenario) -> RunSetup:
     if s.physics.integrator is not None:
         m.opt.integrator = _INTEGRATOR[s.physics.integrator]
     dt = float(m.opt.timestep)
+    if not (np.isfinite(dt) and dt > 0):
+        raise ScenarioError(sp, "physics.timestep", f"the timestep is {dt:g} s.",
+                            "set a positive timestep in [physics] or in the model.")
     integrator = {int(v): k for k, v in _INTEGRATOR.items()}.get(int(m.opt.integrator))
     if integrator is None:
         raise ScenarioError(sp, "physics.integrator", f"the model's integrator "
@@ -126,8 +133,14 @@ def prepare(scenario: Scenario) -> RunSetup:
     if n_steps < 1:
         raise ScenarioError(sp, "duration", f"{s.duration} s is shorter than one timestep "
                             f"({dt} s).")
-    ctrl_every = _divisor(sp, "controller.rate", dt, s.controller.rate)
-    rec_every = _divisor(sp, "record.rate", dt, s.record_rate)
+    buf_bytes = (n_steps + 1) * (1 + m.nq + m.nv + m.nu) * 8
+    if buf_bytes > MAX_BUFFER_BYTES:
+        raise ScenarioError(sp, "physics.timestep", f"{s.duration:g} s at a timestep of {dt:g} s "
+                            f"is {n_steps:.3g} steps ({buf_bytes / 2**30:.1f} GiB of buffers, "
+                            f"limit {MAX_BUFFER_BYTES / 2**30:.0f} GiB).",
+                            "use a larger timestep or a shorter duration.")
+    ctrl_every = _divisor(sp, s.where("controller.rate"), dt, s.controller.rate)
+    rec_every = _divisor(sp, s.where("record.rate"), dt, s.record_rate)
     n = lm.n
     if np.any(lm.actuator_of_joint < 0):
         missing = [nm for nm, a in zip(lm.joint_names, lm.actuator_of_joint, strict=True) if a < 0]
@@ -142,13 +155,13 @@ def prepare(scenario: Scenario) -> RunSetup:
         kid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, ini.keyframe)
         if kid < 0:
             keys = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_KEY, i) for i in range(m.nkey)]
-            raise ScenarioError(sp, "initial.keyframe", f"the model has no keyframe "
+            raise ScenarioError(sp, s.where("initial.keyframe"), f"the model has no keyframe "
                                 f"{ini.keyframe!r}; it has: {', '.join(map(str, keys)) or 'none'}.")
         mujoco.mj_resetDataKeyframe(m, d, kid)
-    joints = _vector(sp, "initial.joints", ini.joints, n)
+    joints = _vector(s, "initial.joints", ini.joints, n)
     if joints is not None:
         d.qpos[lm.mj_qpos_adr] = joints
-    rates = _vector(sp, "initial.joint_rates", ini.joint_rates, n)
+    rates = _vector(s, "initial.joint_rates", ini.joint_rates, n)
     if rates is not None:
         d.qvel[lm.mj_dof_adr] = rates
     if ini.base_twist is not None:
@@ -174,9 +187,9 @@ def prepare(scenario: Scenario) -> RunSetup:
         pr = s.prescribed
         q0 = d.qpos[lm.mj_qpos_adr].copy()
         if pr.q1 is not None:
-            wps = [q0, _vector(sp, "prescribed.q1", pr.q1, n)]
+            wps = [q0, _vector(s, "prescribed.q1", pr.q1, n)]
         else:
-            wps = [q0] + [_vector(sp, f"prescribed.waypoints[{i}]", w, n)
+            wps = [q0] + [_vector(s, f"prescribed.waypoints[{i}]", w, n)
                           for i, w in enumerate(pr.waypoints)]
         _check_joint_range(sp, lm, np.array(wps))
         setup.joint_path = JointPath(np.array(wps), pr.segment_duration, pr.start_time,
@@ -188,7 +201,8 @@ def prepare(scenario: Scenario) -> RunSetup:
     end = np.array(tr.end) if tr.end is not None else p_ee + np.array(tr.offset)
     anchor, reach = _reach(lm, d)
     if np.linalg.norm(end - anchor) > reach:
-        raise ScenarioError(sp, "trajectory.end", f"the line ends at {end.round(3).tolist()} m, "
+        raise ScenarioError(sp, s.where("trajectory.end" if tr.end else "trajectory.offset"),
+                            f"the line ends at {end.round(3).tolist()} m, "
                             f"{np.linalg.norm(end - anchor):.3f} m from the arm's first joint, "
                             f"beyond its reach of {reach:.3f} m.",
                             "choose an end point inside the workspace.")
@@ -202,6 +216,10 @@ def prepare(scenario: Scenario) -> RunSetup:
 
             R1 = pin.exp3(np.array(tr.orientation_offset)) @ R0
         setup.orientation = OrientationPath(R0, R1, tr.duration, profile)
+    if isinstance(c.qd_max, tuple) and len(c.qd_max) != n:
+        raise ScenarioError(sp, "controller.qd_max", f"has {len(c.qd_max)} limits but the model "
+                            f"has {n} joints.", "give one limit [rad/s] per joint, or a single "
+                            "number for all.")
     rate = ResolvedRateController(
         lm.robot, task=c.task,
         jacobian="fixed_base" if c.type == "fixed_base_rmrc" else "generalized",
