@@ -329,8 +329,8 @@ def test_contacts_opt_in_refuses_momentum_checks(tmp_path, check):
 
 
 def test_allow_contacts_of_the_wrong_type_is_refused(tmp_path):
-    """BUG: ``allow_contacts = "yes"`` raised KeyError in scenario._type_name (bool is missing
-    from its names table) -> traceback, exit 1."""
+    """Regression: ``allow_contacts = "yes"`` raised KeyError in scenario._type_name (bool was
+    missing from its names table): traceback, exit 1."""
     p, _ = run_case(tmp_path, VALID_MJCF, scenario(top='allow_contacts = "yes"'))
     assert_refused(p, r"\[allow_contacts \(line 5\)\] must be a (boolean|bool|true or false)")
 
@@ -345,17 +345,17 @@ def test_allow_contacts_of_the_wrong_type_is_refused(tmp_path):
 ], ids=["body-pos", "joint-axis", "site-pos", "actuator-kv", "option-timestep",
         "base-inertial-pos"])
 def test_non_finite_model_values_are_refused(tmp_path, old, new):
-    """BUG: the loader accepts NaN/inf in the model; the run then crashes (numpy LinAlgError in
-    analysis.py or ValueError in setup.py round(nan)) with a traceback, exit 1, and leaves
-    ``.recording.rrd.<pid>.tmp`` behind."""
+    """Regression: the loader accepted NaN/inf in the model; the run then crashed (numpy
+    LinAlgError in analysis.py, or ValueError from setup.py's round(nan)) with a traceback,
+    exit 1, leaving ``.recording.rrd.<pid>.tmp`` behind."""
     p, out = run_case(tmp_path, sub(VALID_MJCF, old, new), scenario())  # no [physics]
     assert_refused(p, r"robot\.xml", r"(?i)(nan|inf|finite)")
     assert not out.exists() or temporaries(out) == []
 
 
 def test_model_timestep_not_positive_names_the_timestep(tmp_path):
-    """Unclear message: a model timestep of -0.001 s is blamed on ``[duration]`` ("0.2 s is
-    shorter than one timestep (-0.001 s)") instead of naming the timestep and the fix."""
+    """Regression (unclear message): a model timestep of -0.001 s was blamed on ``[duration]``
+    ("0.2 s is shorter than one timestep (-0.001 s)"), not on the timestep, with no fix."""
     p, _ = run_case(tmp_path, sub(VALID_MJCF, 'timestep="0.001"', 'timestep="-0.001"'),
                     scenario())
     msg = assert_refused(p, r"timestep")
@@ -534,8 +534,8 @@ def test_bad_scenario_is_refused_before_running(tmp_path, capsys, toml, args, pa
 ], ids=["negative-duration", "zero-timestep", "unknown-integrator", "negative-segment",
         "short-vector"])
 def test_value_errors_give_the_line(tmp_path, capsys, old, new, key):
-    """Unclear message: only unknown keys and wrong types give ``[key (line N)]``; a bad value
-    of a key that is in the file (scenario.py ``_positive``, ``_choice``, ``_floats``) gives
+    """Regression (unclear message): only unknown keys and wrong types gave ``[key (line N)]``;
+    a bad value of a key in the file (scenario.py ``_positive``, ``_choice``, ``_floats``) gave
     ``[key]`` without the line the contract asks for."""
     text = sub(shipped("planar-1dof-sweep"), old, new)
     s = tmp_path / "s.toml"
@@ -550,9 +550,9 @@ def test_value_errors_give_the_line(tmp_path, capsys, old, new, key):
     ("[]", r"\[controller\.qd_max\]"),
 ], ids=["wrong-length", "empty"])
 def test_qd_max_vector_is_validated(tmp_path, value, pattern):
-    """BUG: ``qd_max = [1, 1, 1]`` on the 2-joint planar model crashes in
-    controller/rmrc.py (np.broadcast_to ValueError, traceback, exit 1); ``qd_max = []`` crashes
-    in scenario.py (``min()`` of an empty sequence)."""
+    """Regression: ``qd_max = [1, 1, 1]`` on the 2-joint planar model crashed in
+    controller/rmrc.py (np.broadcast_to ValueError, traceback, exit 1); ``qd_max = []`` in
+    scenario.py (``min()`` of an empty sequence)."""
     sing = shipped("planar-2dof-singular")
     p, _ = run_case(tmp_path, None, sub(sing, "damping_max = 0.1",
                                         f"damping_max = 0.1\nqd_max = {value}"))
@@ -561,9 +561,9 @@ def test_qd_max_vector_is_validated(tmp_path, value, pattern):
 
 @pytest.mark.parametrize("section", ["trajectory", "prescribed"])
 def test_accel_fraction_out_of_range_names_file_and_key(tmp_path, section):
-    """Unclear message: ``accel_fraction = 2.0`` gives "trapezoidal accel_fraction must be in
-    (0, 0.5], got 2.0" (a ControllerError from controller/trajectory.py) without the file, the
-    key or the fix."""
+    """Regression (unclear message): ``accel_fraction = 2.0`` gave "trapezoidal accel_fraction
+    must be in (0, 0.5], got 2.0" (a ControllerError from controller/trajectory.py) without the
+    file, the key or the fix."""
     text = shipped("planar-2dof-singular" if section == "trajectory" else "planar-1dof-sweep")
     old = ('profile = "quintic"\n' if section == "trajectory"
            else 'profile = "quintic"\n\n[checks]')
@@ -573,10 +573,10 @@ def test_accel_fraction_out_of_range_names_file_and_key(tmp_path, section):
 
 
 def test_huge_step_count_is_refused_before_allocating(tmp_path):
-    """BUG: ``--timestep 1e-9`` on a 9-s scenario (9e9 steps) reaches simulate.py's buffer
-    allocation: numpy MemoryError traceback, exit 1, ``.recording.rrd.<pid>.tmp`` left. (Where
-    the kernel overcommits memory the allocation may succeed and the run would go on for
-    hours: the short timeout turns that into a failure too.)"""
+    """Regression: ``--timestep 1e-9`` on a 9-s scenario (9e9 steps) reached simulate.py's
+    buffer allocation: numpy MemoryError traceback, exit 1, ``.recording.rrd.<pid>.tmp`` left.
+    (Where the kernel overcommits memory the allocation may succeed and the run would go on
+    for hours: the short timeout turns that into a failure too.)"""
     out = tmp_path / "out"
     p = freefloat("run", "planar-1dof-sweep", "--quiet", "--timestep", "1e-9", "--out", str(out),
                   timeout=REFUSAL_TIMEOUT)
@@ -746,8 +746,8 @@ _NUMERIC_ATTR = re.compile(r'\b(pos|axis|kv|size|fromto|range)="([^"]*)"')
 @PROFILE
 @given(data=st.data())
 def test_property_non_finite_model_value_is_refused(scratch, data):
-    """BUG (see test_non_finite_model_values_are_refused): NaN / inf / 1e300 in a position,
-    axis, size or gain is loaded as if valid."""
+    """Regression (see test_non_finite_model_values_are_refused): NaN / inf in a position,
+    axis, size, range or gain was loaded as if valid."""
     ms = list(_NUMERIC_ATTR.finditer(VALID_MJCF))
     m = data.draw(st.sampled_from(ms))
     vals = m.group(2).split()
@@ -844,7 +844,8 @@ _VALUES = ["0", "-1", "1e300", "nan", "inf", '"x"', "true", "[]", "[1.0]", "[1.0
 @given(name=st.sampled_from(sorted(_SHIPPED_TEXTS)), data=st.data())
 def test_property_added_key_never_escapes_as_another_exception(scratch, name, data):
     """Any schema key, added (or replaced) with a value of any type or sign: a ScenarioError /
-    FreefloatError or a valid setup. BUG found here: ``qd_max``, ``allow_contacts``."""
+    FreefloatError or a valid setup. (It found the ``qd_max`` and ``allow_contacts``
+    crashes.)"""
     text = _SHIPPED_TEXTS[name]
     section = data.draw(st.sampled_from(["", "physics", "initial", "controller"]))
     key = data.draw(st.sampled_from(sorted(k for k, (t, _) in _SCHEMA[section].items()
@@ -994,9 +995,9 @@ def test_interrupted_run_exits_1_and_keeps_consistent_outputs(tmp_path, sig):
 
 
 def test_repeated_ctrl_c_still_leaves_consistent_outputs(tmp_path):
-    """BUG: runner.run_scenario restores the default SIGINT/SIGTERM handlers when its
-    ``with _StopFlag()`` block ends, before writing the outputs. A second Ctrl-C during the
-    writes raises KeyboardInterrupt (traceback, exit -2; SIGTERM: killed, exit -15) and leaves
+    """Regression: runner.run_scenario restored the default SIGINT/SIGTERM handlers when its
+    ``with _StopFlag()`` block ended, before writing the outputs. A second Ctrl-C during the
+    writes raised KeyboardInterrupt (traceback, exit -2; SIGTERM: killed, exit -15) and left
     only ``.recording.rrd.<pid>.tmp``: no summary, no parquet, the samples lost."""
     out = tmp_path / "out"
     proc = _start_long_run(out)
@@ -1039,8 +1040,8 @@ def test_out_that_is_a_file_is_refused_untouched(tmp_path):
 
 @pytest.mark.parametrize("where", ["under-a-file", "unwritable"])
 def test_out_that_cannot_be_created_is_refused(tmp_path, where):
-    """BUG: runner.prepare_out_dir calls ``out.mkdir`` unguarded: ``--out file.txt/run`` gives
-    a NotADirectoryError traceback (exit 1), ``--out /proc/x`` a FileNotFoundError one."""
+    """Regression: runner.prepare_out_dir called ``out.mkdir`` unguarded: ``--out file.txt/run``
+    gave a NotADirectoryError traceback (exit 1), ``--out /proc/x`` a FileNotFoundError one."""
     (tmp_path / "file.txt").write_text("")
     out = tmp_path / "file.txt" / "run" if where == "under-a-file" else Path("/proc/freefloat")
     p = freefloat("run", "planar-1dof-sweep", "--quiet", "--duration", "0.2", "--out", str(out))

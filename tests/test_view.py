@@ -24,11 +24,13 @@ def test_view_renders_a_saved_run(tmp_path):
     sc = resolve_scenario("planar-1dof-sweep").with_overrides(duration=1.0)
     res = run_scenario(sc, tmp_path / "run")
     shot = tmp_path / "shot.png"
-    p = subprocess.run(["xvfb-run", "-a", FREEFLOAT, "view", str(res.out_dir), "--screenshot",
+    p = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1280x1024x24", FREEFLOAT, "view",
+                        str(res.out_dir), "--screenshot",
                         str(shot)], capture_output=True, text=True, timeout=180)
     assert p.returncode == 0, p.stderr[-2000:]
     w, h = read_png_size(shot)
-    assert w >= 640 and h >= 480
+    # --window-size is in logical points; the viewer may render at 1x or 2x pixels per point
+    assert (w, h) in ((1600, 1000), (3200, 2000))
     assert shot.stat().st_size > 20_000  # a rendered scene, not an empty frame
 
 

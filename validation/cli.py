@@ -100,7 +100,7 @@ def _cmd_view(args: argparse.Namespace) -> int:
                          "shot.png`, or copy the .rrd to a machine with a display.")
     cmd = [viewer, str(rrd)]
     if args.screenshot:
-        cmd += ["--screenshot-to", args.screenshot]
+        cmd += ["--screenshot-to", args.screenshot, "--window-size", args.window_size]
     return subprocess.call(cmd)
 
 
@@ -148,6 +148,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("view", help="open a saved recording in the Rerun viewer")
     p.add_argument("target", help="run directory or .rrd file")
     p.add_argument("--screenshot", metavar="PNG", help="render to a PNG and exit (under xvfb)")
+    p.add_argument("--window-size", default="1600x1000", help="screenshot size (default "
+                   "%(default)s)")
     p.set_defaults(func=_cmd_view)
     p = sub.add_parser("converge", help="timestep/integrator convergence study of a scenario")
     p.add_argument("scenario")
