@@ -177,3 +177,22 @@ def test_view_directory_without_a_recording_exits_2(tmp_path):
     no_traceback(p)
     assert p.returncode == 2
     assert f"{tmp_path / RECORDING}: no recording there" in p.stderr
+
+
+def test_followups_of_the_reliability_review(tmp_path):
+    """Small message fixes: an --out that is a file says so; a case-only typo in a choice gets
+    a suggestion; a model path with another extension is read as a path, not a shipped name."""
+    from validation.errors import ScenarioError
+    from validation.scenario import parse_scenario
+
+    f = tmp_path / "notes.txt"
+    f.write_text("keep\n")
+    p = subprocess.run([FREEFLOAT, "run", "planar-1dof-sweep", "--quiet", "--out", str(f)],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and "names an existing file" in p.stderr
+    text = (Path(__file__).parents[1] / "validation/scenarios/planar-1dof-sweep.toml").read_text()
+    with pytest.raises(ScenarioError, match=r"Did you mean 'RK4'\?"):
+        parse_scenario(text.replace('integrator = "RK4"', 'integrator = "rk4"'))
+    sc = parse_scenario(text.replace('model = "planar_1dof"', 'model = "robot.mjcf"'),
+                        tmp_path / "s.toml")
+    assert sc.model_path() == tmp_path / "robot.mjcf"

@@ -84,7 +84,10 @@ def prepare_out_dir(out: Path | None, scenario_name: str) -> Path:
     """The output directory: new, or existing and empty. Never overwrite an earlier run."""
     if out is None:
         out = default_run_dir(scenario_name)
-    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"{out}: --out names an existing file, not a directory; refusing to "
+                         "touch it. Give a new --out DIR.")
+    if out.exists() and any(out.iterdir()):
         raise UsageError(f"{out}: output directory exists and is not empty; refusing to "
                          "overwrite an earlier run. Give a new --out DIR or omit --out (a new "
                          "runs/<scenario>-<timestamp> directory is made).")
@@ -150,6 +153,8 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
     checks = analysis.checks()
     if stop.stop and raw.status == "completed":
         raw.status, raw.reason = "interrupted", f"{stop.signal} after the last step"
+    elif raw.status == "interrupted" and stop.signal:
+        raw.reason = f"{raw.reason} by {stop.signal}"
     if recorder is not None:
         recorder.log_samples(new if (spawn or connect) else analysis.columns())
         recorder.close()

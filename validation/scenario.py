@@ -170,7 +170,7 @@ class Scenario:
         from models import MODELS_DIR
 
         p = Path(self.model)
-        if p.suffix == ".xml":
+        if p.suffix or len(p.parts) > 1:  # a path (any extension or a directory part)
             if not p.is_absolute() and self.path is not None:
                 p = self.path.parent / p
             return p
@@ -241,8 +241,9 @@ def _positive(path: str, section: str, key: str, value: float, unit: str, text: 
 def _choice(path: str, section: str, key: str, value: str, allowed: tuple[str, ...],
             text: str = "") -> None:
     if value not in allowed:
-        close = difflib.get_close_matches(value, allowed, n=1)
-        hint = f" Did you mean {close[0]!r}?" if close else ""
+        folded = {a.casefold(): a for a in allowed}
+        close = difflib.get_close_matches(value.casefold(), list(folded), n=1)
+        hint = f" Did you mean {folded[close[0]]!r}?" if close else ""
         raise ScenarioError(path, _where(section, key) + _line(text, section, key),
                             f"{value!r} is not allowed; allowed: "
                             f"{', '.join(allowed)}.{hint}")
