@@ -166,7 +166,8 @@ class FreeFloatingRobot:
         oMf = d.oMf[self.ee_frame_id]
         p_ee = oMf.translation.copy()
         Me = _shift_matrix(p_ee - d.com[0], self._X) @ d.Ig.inverse()
-        return J[:, FREE_NV:] - Me @ d.Ag[:, FREE_NV:], Me @ momentum, p_ee, oMf.rotation
+        drift = Me @ momentum if momentum.any() else np.zeros(6)
+        return J[:, FREE_NV:] - Me @ d.Ag[:, FREE_NV:], drift, p_ee, oMf.rotation
 
     def generalized_jacobian(self, state: RobotState) -> np.ndarray:
         """J* (6, n): end-effector twist [linear; angular] (world-aligned, at the frame origin) per
@@ -195,6 +196,28 @@ class FreeFloatingRobot:
         com_b = d.com[0].copy()
         D = _shift_matrix(-com_b, self._X) @ d.Ig.inverse()  # CoM -> base origin (at 0)
         return -(D @ d.Ag[:, FREE_NV:]), D, com_b
+
+    def base_frame_maps_batch(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`base_frame_maps` at k joint configurations Q (k, n): (J_base_b (k, 6, n),
+        D_b (k, 6, 6), com_b (k, 3)). Only ccrba runs per configuration (plus three copies);
+        the 6x6 algebra is vectorised over k."""
+        k, n = Q.shape
+        Iginv, Am, com = np.empty((k, 6, 6)), np.empty((k, 6, n)), np.empty((k, 3))
+        qq, m, d, v = self._q, self.model, self.data, self._v
+        qq[:7] = (0, 0, 0, 0, 0, 0, 1)
+        for i in range(k):
+            qq[FREE_NQ:] = Q[i]
+            Ag = pin.ccrba(m, d, qq, v)
+            Iginv[i] = d.Ig.inverse()
+            Am[i] = Ag[:, FREE_NV:]
+            com[i] = d.com[0]
+        x, y, z = -com[:, 0], -com[:, 1], -com[:, 2]  # shift to the base origin: r = -com_b
+        o = np.zeros(k)
+        T = np.stack([np.stack([o, z, -y], -1), np.stack([-z, o, x], -1),
+                      np.stack([y, -x, o], -1)], axis=1)  # -[r]x, as in _shift_matrix
+        D = Iginv.copy()
+        D[:, :3] += T @ Iginv[:, 3:]
+        return -(D @ Am), D, com
 
     def fixed_base_jacobian(self, state: RobotState) -> np.ndarray:
         """(6, n) Jacobian of the end-effector frame with the base held still (world-aligned)."""

@@ -108,7 +108,9 @@ class BasePrediction:
         only sequential work is quat_{k+1} = M_k quat_k (normalising at the end is exact, the
         map being linear). Positions are then explicit sums over the RK4 stages."""
         k = len(t)
-        maps = maps if maps is not None else [self.robot.base_frame_maps(qi) for qi in q]
+        if maps is None:
+            Jn, Dn, Cn = self.robot.base_frame_maps_batch(np.asarray(q))
+            maps = list(zip(Jn, Dn, Cn, strict=True))
         C = np.array([mp[2] for mp in maps])
         if self._last is None:  # very first sample: the initial state itself
             self._last = (float(t[0]), q[0], qd[0], maps[0])
@@ -126,7 +128,7 @@ class BasePrediction:
         h = np.diff(T)[:, None]
         qm = 0.5 * (Qa[:-1] + Qa[1:]) + h / 8 * (QDa[:-1] - QDa[1:])
         qdm = 1.5 * (Qa[1:] - Qa[:-1]) / h - 0.25 * (QDa[:-1] + QDa[1:])
-        Jm = np.array([self.robot.base_frame_maps(x)[0] for x in qm])
+        Jm = self.robot.base_frame_maps_batch(qm)[0]
         tw = np.einsum("kij,kj->ki", Jb, QDa)  # (k+1, 6) at the sample nodes
         twm = np.einsum("kij,kj->ki", Jm, qdm)  # (k, 6) at the midpoints
         A0, Am, A1 = _omega_matrix(tw[:-1, 3:]), _omega_matrix(twm[:, 3:]), _omega_matrix(
