@@ -93,26 +93,29 @@ def measure(short: bool = False) -> dict:
     sc = resolve_scenario(SCENARIO)
     if short:
         sc = sc.with_overrides(duration=1.5)
-    runs = 1 if short else 3
+    runs = 1 if short else 5
     import pyarrow.parquet  # noqa: F401  (import costs are start-up, measured below, not loop)
 
     import validation.recording  # noqa: F401
-    for label, record in (("on", True), ("off", False)):
-        per_step, walls = [], []
-        for rep in range(runs + 1):  # the first is a warm-up (caches, lazy initialisation)
+
+    per_step: dict[str, list[float]] = {"on": [], "off": []}
+    walls: dict[str, list[float]] = {"on": [], "off": []}
+    for rep in range(runs + 1):  # interleaved on/off (drift cancels); the first is a warm-up
+        for label, record in (("on", True), ("off", False)):
             with tempfile.TemporaryDirectory() as tmp:
                 t0 = time.perf_counter()
                 r = run_scenario(sc, Path(tmp) / "run", record=record)
                 wall = time.perf_counter() - t0
-            if rep == 0:
-                continue
-            walls.append(wall)
-            per_step.append(wall / r.summary["steps"] * 1e6)
-        res[f"loop_recording_{label}_us"] = statistics.median(per_step)
-        res[f"scenario_wall_recording_{label}_s"] = statistics.median(walls)
-        res["real_time_factor"] = r.summary["steps"] * r.summary["parameters"]["timestep"] / \
-            statistics.median(walls)
+            if rep:
+                walls[label].append(wall)
+                per_step[label].append(wall / r.summary["steps"] * 1e6)
+    for label in ("on", "off"):
+        res[f"loop_recording_{label}_us"] = statistics.median(per_step[label])
+        res[f"scenario_wall_recording_{label}_s"] = statistics.median(walls[label])
+    res["real_time_factor"] = r.summary["steps"] * r.summary["parameters"]["timestep"] / \
+        res["scenario_wall_recording_on_s"]
     res["startup_s"] = _startup(1 if short else 3)
+    res["cli_run_seed_line_s"] = _cli_run(1 if short else 3)
     rk4 = res["mj_step_rk4_us"]
     res["loop_ratio"] = res["loop_recording_on_us"] / rk4
     res["loop_ratio_recording_off"] = res["loop_recording_off_us"] / rk4
@@ -133,6 +136,19 @@ def _startup(reps: int) -> float:
     return statistics.median(out)
 
 
+def _cli_run(reps: int) -> float:
+    """Seconds for ``freefloat run seed-line`` as a user types it: start to exit."""
+    exe = str(Path(sys.executable).with_name("freefloat"))
+    out = []
+    for _ in range(reps):
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            subprocess.run([exe, "run", SCENARIO, "--quiet", "--out", str(Path(tmp) / "r")],
+                           check=True, capture_output=True)
+            out.append(time.perf_counter() - t0)
+    return statistics.median(out)
+
+
 def run_bench(args: argparse.Namespace) -> int:
     """CLI entry: print the table (or one JSON object with --json)."""
     res = measure(short=args.short)
@@ -146,7 +162,8 @@ def run_bench(args: argparse.Namespace) -> int:
     for k, v in res.items():
         if k.endswith("_us"):
             print(f"{k:40s} {v:10.2f} us {v / rk4:8.2f}")
-    for k in ("scenario_wall_recording_on_s", "scenario_wall_recording_off_s", "startup_s"):
+    for k in ("scenario_wall_recording_on_s", "scenario_wall_recording_off_s", "startup_s",
+              "cli_run_seed_line_s"):
         print(f"{k:40s} {res[k]:10.3f} s")
     print(f"{'real_time_factor':40s} {res['real_time_factor']:10.1f}")
     print(f"{'recording_overhead':40s} {100 * res['recording_overhead']:9.1f} %")
