@@ -458,8 +458,8 @@ def load_scenario(path: str | Path) -> Scenario:
 def shipped_scenarios() -> dict[str, Path]:
     """Shipped scenario name -> file (``validation/scenarios/<name>.toml``)."""
     root = resources.files("validation.scenarios")
-    return {Path(str(f)).stem: Path(str(f)) for f in sorted(root.iterdir(), key=str)
-            if str(f).endswith(".toml")}
+    files = [Path(str(f)) for f in root.iterdir() if str(f).endswith(".toml")]
+    return {p.stem: p for p in sorted(files, key=lambda p: p.stem)}
 
 
 def resolve_scenario(name_or_file: str) -> Scenario:
