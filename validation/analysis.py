@@ -36,6 +36,8 @@ class Analysis:
         self.robot = lm.robot
         self._next_step = 0  # next physics step to feed the prediction
         self._next_rec = 0  # next physics step index to record
+        self._pred_buf: dict[int, tuple] = {}  # prediction at recorded steps not yet sampled
+        self.reference_values: dict[str, float] = {}  # closed-form / quadrature figures
         self.cols: dict[str, list[np.ndarray]] = {}
         self.body_names = [mujoco.mj_id2name(self.m, mujoco.mjtObj.mjOBJ_BODY, b) or f"body{b}"
                            for b in range(1, self.m.nbody)]
@@ -43,9 +45,7 @@ class Analysis:
         self._set(0)
         self.com0 = self.d.subtree_com[0].copy()
         self.pred = BasePrediction(self.robot, p0, q0, setup.h0, self.com0)
-        self._com_b_rec: list[np.ndarray] = []
         self._exchanged = np.zeros(2)  # max |A_m qd| linear, angular
-        self._base_angle: list[float] = []
         self.planar = None
         if "closed_form_base_angle" in setup.scenario.checks or \
                 "loop_base_rotation" in setup.scenario.checks or \
@@ -67,7 +67,6 @@ class Analysis:
             ks = np.arange(self._next_step, upto + 1)
             P, Q, C = self.pred.advance(raw.t[ks], raw.qpos[ks][:, lm.mj_qpos_adr],
                                         raw.qvel[ks][:, lm.mj_dof_adr])
-            self._pred_buf = getattr(self, "_pred_buf", {})
             for k, p, q, c in zip(ks, P, Q, C, strict=True):
                 if k % s.rec_every == 0:
                     self._pred_buf[int(k)] = (p, q, c)

@@ -14,7 +14,6 @@ the same piecewise-smooth ODE, and each scheme shows its own order.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from dataclasses import replace
 from pathlib import Path
@@ -122,8 +121,3 @@ def run_convergence(args: argparse.Namespace) -> int:
               f"{v['momentum_order']:.2f}")
     print(f"wrote {out / 'convergence.json'} and {out / 'convergence.png'}")
     return 0
-
-
-def dump(table: dict) -> str:
-    """The table as JSON text."""
-    return json.dumps(table, indent=2)

@@ -222,7 +222,7 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
     }
     if raw.status == "diverged":
         out["diverged"] = {"t": raw.t_stop, "cause": raw.reason}
-    if getattr(analysis, "reference_values", None):
+    if analysis.reference_values:
         out["reference_values"] = analysis.reference_values
     if raw.sigma_cmd:
         out["singular_intervals"] = _singular_intervals(setup, raw, analysis)
