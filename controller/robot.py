@@ -105,6 +105,7 @@ class FreeFloatingRobot:
         self._q = pin.neutral(model)
         self._v = np.zeros(model.nv)
         self._X = np.eye(6)  # shift-matrix buffer, overwritten by every call (see _shift_matrix)
+        self._M = np.empty((6, 6))  # X I_G^-1 buffer of the fast path
 
     @classmethod
     def from_mjcf(cls, path: str | Path, ee_frame: str = "ee") -> FreeFloatingRobot:
@@ -171,12 +172,20 @@ class FreeFloatingRobot:
 
     def generalized_jacobian(self, state: RobotState) -> np.ndarray:
         """J* (6, n): end-effector twist [linear; angular] (world-aligned, at the frame origin) per
-        unit joint rate, for a free-floating system with zero momentum. Fast path."""
-        self._centroidal(state)
-        d = self.data
+        unit joint rate, for a free-floating system with zero momentum. Fast path.
+
+        J* does not depend on the base position (only on relative positions), so only the
+        attitude and the joint angles are written into the configuration."""
+        q, d = self._q, self.data
+        qw = state.quat_world_base
+        q[3:6] = qw[1:]
+        q[6] = qw[0]
+        q[FREE_NQ:] = state.q
+        Ag = pin.ccrba(self.model, d, q, self._v)
         J = pin.getFrameJacobian(self.model, d, self.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
         X = _shift_matrix(d.oMf[self.ee_frame_id].translation - d.com[0], self._X)
-        return J[:, FREE_NV:] - (X @ d.Ig.inverse()) @ d.Ag[:, FREE_NV:]
+        np.matmul(X, d.Ig.inverse(), out=self._M)
+        return J[:, FREE_NV:] - self._M @ Ag[:, FREE_NV:]
 
     def base_frame_maps(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Momentum-model maps in the base frame at joint angles ``q`` (base at identity pose).
