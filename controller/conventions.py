@@ -143,6 +143,19 @@ def quat_wxyz_to_euler_zyx(quat_wxyz: np.ndarray) -> np.ndarray:
     return np.stack([roll, pitch, yaw], axis=-1)
 
 
+def mj_base_pose(qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(p_world_base [m] (..., 3), quat_world_base wxyz (..., 4)) of MuJoCo qpos (..., nq)."""
+    qpos = np.asarray(qpos)
+    return qpos[..., 0:3], qpos[..., 3:FREE_NQ]
+
+
+def planar_yaw(quat_wxyz: np.ndarray) -> np.ndarray:
+    """Unwrapped rotation angle [rad] about world z of (k, 4) wxyz quaternions that rotate about
+    z only (planar models: x = y = 0), 2 atan2(z, w)."""
+    q = np.asarray(quat_wxyz)
+    return np.unwrap(2 * np.arctan2(q[..., 3], q[..., 0]))
+
+
 # ---------------------------------------------------------------- MuJoCo <-> RobotState
 def state_from_mj(qpos: np.ndarray, qvel: np.ndarray) -> RobotState:
     """RobotState from MuJoCo ``qpos``/``qvel`` (free joint first, then the n joints)."""
@@ -188,9 +201,12 @@ def state_from_pin(q: np.ndarray, v: np.ndarray) -> RobotState:
     )
 
 
-def pin_q_from_state_into(state: RobotState, q_out: np.ndarray) -> np.ndarray:
-    """Write Pinocchio ``q`` of ``state`` into a preallocated ``q_out`` (no allocation)."""
-    q_out[0:3] = state.p_world_base
+def pin_q_from_state_into(state: RobotState, q_out: np.ndarray, with_position: bool = True
+                          ) -> np.ndarray:
+    """Write Pinocchio ``q`` of ``state`` into a preallocated ``q_out`` (no allocation).
+    ``with_position=False`` leaves the base position as it is (for position-invariant maps)."""
+    if with_position:
+        q_out[0:3] = state.p_world_base
     qw = state.quat_world_base
     q_out[3:6] = qw[1:4]
     q_out[6] = qw[0]

@@ -9,10 +9,11 @@ ignores the base motion: the contrast the paper's method removes; it also ignore
 the task Jacobian falls below a threshold (Nakamura & Hanafusa 1986, Maciejewski & Klein 1988):
 ``lambda^2 = lambda_max^2 (1 - (sigma_min / sigma_0)^2)`` for sigma_min < sigma_0, else 0.
 Rates are limited by scaling the whole command, which keeps its direction (so the hand stays on
-the line, only slower). Tasks: ``"position"`` (3 rows), ``"planar"`` (x, y only: planar arms
-whose z row is identically zero) or ``"pose"`` (6 rows, orientation error ``log(R_des R^T)`` on
-SO(3)). For redundant arms a null-space term can minimise the base angular
-velocity (reaction null space, Nenchev & Yoshida) or follow a joint-rate preference.
+the line, only slower) when the momentum is zero; with a drift term d the scaled command gives
+the hand s (xd + K e) + (1 - s) d, i.e. the uncompensated part of the drift leaks in.
+Tasks: ``"position"`` (3 rows), ``"planar"`` (x, y only: planar arms whose z row is identically
+zero) or ``"pose"`` (6 rows, orientation error ``log(R_des R^T)`` on SO(3)). For redundant arms a
+null-space term can minimise the base angular velocity (reaction null space, Nenchev & Yoshida).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from controller.conventions import RobotState, quat_wxyz_to_matrix
+from controller.conventions import RobotState, matrix_to_quat_wxyz, quat_wxyz_to_matrix
 from controller.errors import ControllerError
 from controller.robot import FreeFloatingKinematics, FreeFloatingRobot
 from controller.trajectory import orientation_error
@@ -290,9 +291,8 @@ class ResolvedAccelerationController:
             dt = sgn * h
             R = quat_wxyz_to_matrix(state.quat_world_base)
             R1 = pin.exp3(state.w_world_base * dt) @ R
-            quat = pin.Quaternion(R1).coeffs()  # xyzw
             s1 = state._replace(p_world_base=state.p_world_base + state.v_world_base * dt,
-                                quat_world_base=np.r_[quat[3], quat[:3]],
+                                quat_world_base=matrix_to_quat_wxyz(R1),
                                 q=state.q + state.qd * dt)
             out.append(self._task_velocity(s1, mom)[0])
         return (out[0] - out[1]) / (2 * h)

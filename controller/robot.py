@@ -177,10 +177,7 @@ class FreeFloatingRobot:
         J* does not depend on the base position (only on relative positions), so only the
         attitude and the joint angles are written into the configuration."""
         q, d = self._q, self.data
-        qw = state.quat_world_base
-        q[3:6] = qw[1:]
-        q[6] = qw[0]
-        q[FREE_NQ:] = state.q
+        pin_q_from_state_into(state, q, with_position=False)
         Ag = pin.ccrba(self.model, d, q, self._v)
         J = pin.getFrameJacobian(self.model, d, self.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
         X = _shift_matrix(d.oMf[self.ee_frame_id].translation - d.com[0], self._X)
@@ -194,8 +191,9 @@ class FreeFloatingRobot:
             J_base_b: (6, n) base twist [v at base origin; w] (base axes) per unit joint rate.
             D_b: (6, 6) base twist per unit momentum h_b = [p; L_G] expressed in base axes.
             com_b: (3,) system CoM relative to the base origin, base axes [m].
-        So, for base attitude R and world momentum h: v_base_world = R (J_base_b qd +
-        D_b blockdiag(R^T, R^T) h), and the CoM constraint reads p_base = p_com - R com_b.
+        So, for base attitude R and world momentum h, the world-aligned base twist is
+        blockdiag(R, R) (J_base_b qd + D_b blockdiag(R^T, R^T) h), and the CoM constraint reads
+        p_base = p_com - R com_b.
         """
         qq = self._q
         qq[:7] = (0, 0, 0, 0, 0, 0, 1)

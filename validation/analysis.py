@@ -12,7 +12,14 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from controller.conventions import quat_wxyz_to_euler_zyx, state_from_mj
+from controller.conventions import (
+    FREE_NV,
+    mj_base_pose,
+    planar_yaw,
+    quat_wxyz_to_euler_zyx,
+    state_from_mj,
+)
+from controller.trajectory import orientation_error
 from validation import mj_adapter
 from validation.checks import Check, make_check
 from validation.closed_forms import PlanarChain
@@ -41,7 +48,7 @@ class Analysis:
         self.cols: dict[str, list[np.ndarray]] = {}
         self.body_names = [mujoco.mj_id2name(self.m, mujoco.mjtObj.mjOBJ_BODY, b) or f"body{b}"
                            for b in range(1, self.m.nbody)]
-        p0, q0 = raw.qpos[0, :3], raw.qpos[0, 3:7]
+        p0, q0 = mj_base_pose(raw.qpos[0])
         self._set(0)
         self.com0 = self.d.subtree_com[0].copy()
         self.pred = BasePrediction(self.robot, p0, q0, setup.h0, self.com0)
@@ -93,6 +100,7 @@ class Analysis:
         ee_pred = np.empty((k_rec, 6))
         sig = np.empty(k_rec)
         spin_err = np.empty(k_rec)
+        ori_err = np.full(k_rec, np.nan)
         xpos = np.empty((k_rec, nb, 3))
         xquat = np.empty((k_rec, nb, 4))
         rows = {"position": 3, "planar": 2, "pose": 6}[s.scenario.controller.task]
@@ -104,12 +112,16 @@ class Analysis:
             ee[i] = d.site_xpos[lm.mj_ee_site_id]
             ee_tw[i] = mj_adapter.site_twist(m, d, lm.mj_ee_site_id)
             xpos[i], xquat[i] = d.xpos[1:], d.xquat[1:]
+            if s.orientation is not None:
+                R_des = s.orientation(float(t[i]) - s.hand.start_time)[0]
+                R_ee = d.site_xmat[lm.mj_ee_site_id].reshape(3, 3)
+                ori_err[i] = np.linalg.norm(orientation_error(R_des, R_ee))
             st = state_from_mj(raw.qpos[k], raw.qvel[k])
             kin = self.robot.kinematics(st, s.h0)
             ee_pred[i] = kin.J_star @ st.qd + kin.ee_drift
             sv = np.linalg.svd(kin.J_star[:rows], compute_uv=False)
             sig[i] = sv[-1]
-            Am = self.robot.data.Ag[:, 6:] @ st.qd  # momentum the joints alone inject
+            Am = self.robot.data.Ag[:, FREE_NV:] @ st.qd  # momentum the joints alone inject
             self._exchanged = np.maximum(self._exchanged, [np.linalg.norm(Am[:3]),
                                                            np.linalg.norm(Am[3:])])
             # rigid-body closed form: w = I_G^-1 L (exact when the joints are held)
@@ -120,8 +132,8 @@ class Analysis:
         C = np.array([self._pred_buf[k][2] for k in rec])
         for k in rec:
             del self._pred_buf[k]
-        base_pos, base_quat = raw.qpos[rec, :3], raw.qpos[rec, 3:7]
-        pred_a = self.pred.com_constraint(t, base_quat, C)
+        base_pos, base_quat = mj_base_pose(raw.qpos[rec])
+        pred_a = self.pred.com_constraint(t - raw.t[0], Q, C)
         out: dict[str, np.ndarray] = {"t": t}
         _put(out, "base_pos", base_pos, XYZ)
         _put(out, "base_quat", base_quat, WXYZ)
@@ -134,6 +146,8 @@ class Analysis:
             ref, vref, _ = s.hand(t)
             _put(out, "ee_ref", ref, XYZ)
             out["track_err"] = np.linalg.norm(ee - ref, axis=1)
+            if s.orientation is not None:
+                out["ee_ori_err"] = ori_err
             out["ee_ref_speed"] = np.linalg.norm(vref, axis=1)
         out["ee_speed"] = np.linalg.norm(ee_tw[:, :3], axis=1)
         _put(out, "ee_vel", ee_tw[:, :3], XYZ)
@@ -155,7 +169,7 @@ class Analysis:
         eul = quat_wxyz_to_euler_zyx(base_quat)
         for i, nm in enumerate(("roll", "pitch", "yaw")):
             out[f"base_euler_{nm}"] = eul[:, i]
-        _put(out, "base_disp", base_pos - raw.qpos[0, :3], XYZ)
+        _put(out, "base_disp", base_pos - mj_base_pose(raw.qpos[0])[0], XYZ)
         for b, nm in enumerate(self.body_names):
             _put(out, f"body_{nm}_pos", xpos[:, b], XYZ)
             _put(out, f"body_{nm}_quat", xquat[:, b], WXYZ)
@@ -179,7 +193,7 @@ class Analysis:
         ex = self._exchanged
         vals["linear_momentum_rel"] = vals["linear_momentum"] / ex[0] if ex[0] > 0 else np.nan
         vals["angular_momentum_rel"] = vals["angular_momentum"] / ex[1] if ex[1] > 0 else np.nan
-        com_pred = self.com0 + np.outer(t, s.h0[:3] / self.robot.total_mass)
+        com_pred = self.com0 + np.outer(t - raw.t[0], s.h0[:3] / self.robot.total_mass)
         vals["com_drift"] = _max(np.linalg.norm(stack("com") - com_pred, axis=1))
         vals["base_position_com_model"] = _max(cols["base_pos_com_err"])
         vals["base_position_momentum_model"] = _max(cols["base_pos_err"])
@@ -189,6 +203,8 @@ class Analysis:
         if "track_err" in cols:
             vals["tracking_error"] = _max(cols["track_err"])
             vals["tracking_error_min"] = vals["tracking_error"]
+        if "ee_ori_err" in cols:
+            vals["orientation_tracking_error"] = _max(cols["ee_ori_err"])
         vals["spin_rate"] = _max(cols["spin_err"])
         qd_cols = [v for k, v in cols.items() if k.startswith("qd_")]
         vals["max_joint_rate"] = _max(np.max(np.abs(np.stack(qd_cols)), axis=0)) if qd_cols \
@@ -199,7 +215,7 @@ class Analysis:
             n = raw.steps + 1
             q = raw.qpos[:n][:, lm.mj_qpos_adr]
             qd = raw.qvel[:n][:, lm.mj_dof_adr]
-            yaw = np.unwrap(2 * np.arctan2(raw.qpos[:n, 6], raw.qpos[:n, 3]))
+            yaw = planar_yaw(mj_base_pose(raw.qpos[:n])[1])
             yaw = yaw - yaw[0]
             if "closed_form_base_angle" in want:
                 ref = self.planar.base_angle_1dof(q[:, 0], q[0, 0])

@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
-from controller.conventions import pin_q_from_state_into, state_from_mj
+from controller.conventions import FREE_NV, pin_q_from_state_into, state_from_mj
 from models import model_path
 from validation.loader import load_model
 from validation.runner import run_scenario
@@ -85,7 +85,8 @@ def measure(short: bool = False) -> dict:
         pin_q_from_state_into(state, q)
         A = pin.computeCentroidalMap(pm, pdata, q)
         J = pin.getFrameJacobian(pm, pdata, fid, pin.LOCAL_WORLD_ALIGNED)
-        return J[:, 6:] - J[:, :6] @ np.linalg.solve(A[:, :6], A[:, 6:])
+        b, j = slice(0, FREE_NV), slice(FREE_NV, None)
+        return J[:, j] - J[:, b] @ np.linalg.solve(A[:, b], A[:, j])
 
     res["gjm_naive_numpy_us"] = _median_us(naive, calls, reps)
     res["state_from_mj_us"] = _median_us(lambda: state_from_mj(d.qpos, d.qvel), calls, reps)

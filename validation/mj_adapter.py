@@ -10,7 +10,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from controller.conventions import RobotState, state_from_mj
+from controller.conventions import FREE_NV, RobotState, state_from_mj
 
 
 def robot_state(d: mujoco.MjData) -> RobotState:
@@ -53,7 +53,9 @@ def generalized_jacobian_mj(m: mujoco.MjModel, d: mujoco.MjData, site_id: int) -
     matrix playing H (zero momentum). The reference route that does not use Pinocchio."""
     A = momentum_matrix(m, d)
     J = site_jacobian(m, d, site_id)
-    return J[:, 6:] - J[:, :6] @ np.linalg.solve(A[:, :6], A[:, 6:])
+    b = slice(0, FREE_NV)
+    m_ = slice(FREE_NV, None)
+    return J[:, m_] - J[:, b] @ np.linalg.solve(A[:, b], A[:, m_])
 
 
 def full_mass_matrix(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:

@@ -74,7 +74,7 @@ def versions() -> dict[str, str]:
 
 
 def default_run_dir(scenario_name: str, root: Path = Path("runs")) -> Path:
-    """``runs/<scenario>-<UTC timestamp>``; a numeric suffix if it exists already."""
+    """``runs/<scenario>-<local timestamp>``; a numeric suffix if it exists already."""
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
     base = root / f"{scenario_name}-{stamp}"
     cand, i = base, 1

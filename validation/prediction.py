@@ -1,7 +1,9 @@
 """Analytic prediction of the base drift along the joint trajectory MuJoCo actually produced.
 
 (a) CoM constraint: with total linear momentum p the system CoM moves as c0 + p t / M, so
-    p_base(t) = c0 + p t / M - R_base(t) com_b(q(t))   (com_b: CoM seen from the base, base axes).
+    p_base(t) = c0 + p t / M - R_base(t) com_b(q(t))   (com_b: CoM seen from the base, base axes),
+    with R_base the attitude predicted by (b): a prediction of the base position that uses none
+    of MuJoCo's base state (with MuJoCo's attitude it would only restate the CoM drift).
 (b) Momentum model: the base twist is a function of (q, qd, R_base) and the conserved momentum h:
     [v; w]_base = J_base_b(q) qd + D_b(q) blockdiag(R^T, R^T) h (base axes, see
     :meth:`controller.robot.FreeFloatingRobot.base_frame_maps`); integrated for the base pose with
@@ -192,11 +194,12 @@ class BasePrediction:
             P[i], Q[i], C[i] = self.y[:3], self.y[3:], maps1[2]
         return P, Q, C
 
-    def com_constraint(self, t: np.ndarray, quat_sim: np.ndarray, com_b: np.ndarray
+    def com_constraint(self, t: np.ndarray, quat: np.ndarray, com_b: np.ndarray
                        ) -> np.ndarray:
-        """Prediction (a): base position [m] (k, 3) from the CoM moving as c0 + p t / M, using
-        the simulated base attitudes quat_sim (k, 4) and com_b (k, 3)."""
-        R = quat_wxyz_to_matrix(quat_sim)
+        """Prediction (a): base position [m] (k, 3) from the CoM moving as c0 + p t / M, for
+        base attitudes quat (k, 4) (wxyz; the harness passes prediction (b)'s) and com_b (k, 3);
+        t [s] from the start of the run."""
+        R = quat_wxyz_to_matrix(quat)
         com = self.com0 + np.outer(t, self.h[:3] / self.robot.total_mass)
         return com - np.einsum("kij,kj->ki", R, com_b)
 

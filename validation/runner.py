@@ -132,15 +132,17 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
     t0 = time.perf_counter()
     analysis: Analysis | None = None
     raw_holder: list = []
+    last_batch = 0
 
     def on_progress(k: int) -> None:
-        nonlocal analysis
+        nonlocal analysis, last_batch
         elapsed = time.perf_counter() - t0
         if progress is not None and elapsed > PROGRESS_AFTER_S:
             progress(_bar(k, setup, elapsed))
-        if recorder is not None and (spawn or connect) and k % BATCH_STEPS == 0:
+        if recorder is not None and (spawn or connect) and k - last_batch >= BATCH_STEPS:
             analysis = analysis or Analysis(setup, raw_holder[0])
             recorder.log_samples(analysis.process(k))
+            last_batch = k
 
     # the buffers must exist before the progress callback can analyse them
     raw = simulate(setup, stop=stop, on_progress=on_progress,

@@ -38,6 +38,7 @@ CHECKS: dict[str, tuple[str, str]] = {
     "ee_velocity_model": ("m/s", "max |J* qd + drift - MuJoCo ee velocity|"),
     "tracking_error": ("m", "max |ee - planned line point| during and after the motion"),
     "tracking_error_min": ("m", "max tracking error must be AT LEAST this (contrast runs)"),
+    "orientation_tracking_error": ("rad", "max |log(R_des R_ee^T)| (pose tasks)"),
     "closed_form_base_angle": ("rad", "max |base angle - closed form| (planar 1-DOF)"),
     "loop_base_rotation": ("rad", "|net base rotation - quadrature reference| (planar loop)"),
     "loop_base_rotation_min": ("rad", "net base rotation of the loop must be AT LEAST this"),
@@ -121,8 +122,8 @@ class Controller:
 
 @dataclass(frozen=True)
 class Trajectory:
-    """Straight line of the end effector from where it is at ``start_time`` [s] to ``end`` or
-    ``start + offset`` [m] (world), in ``duration`` [s]."""
+    """Straight line of the end effector from where it is at t = 0 (held until ``start_time``
+    [s]) to ``end`` or ``start + offset`` [m] (world), in ``duration`` [s]."""
 
     duration: float
     start_time: float = 0.0
@@ -403,6 +404,10 @@ def parse_scenario(text: str, path: str | Path = "<string>") -> Scenario:
             accel_fraction=_accel_fraction(sp, text, "prescribed", p))
 
     ctype = controller.type
+    if ctype == "gjm_rac" and controller.nullspace != "none":
+        raise ScenarioError(sp, "controller.nullspace" + _line(text, "controller", "nullspace"),
+                            "the resolved-acceleration controller has no null-space term.",
+                            "remove nullspace, or use type = \"gjm_rmrc\".")
     if ctype == "prescribed" and prescribed is None:
         raise ScenarioError(sp, "prescribed", "controller type 'prescribed' needs a "
                             "[prescribed] table (q1 or waypoints, segment_duration).")
@@ -426,6 +431,9 @@ def parse_scenario(text: str, path: str | Path = "<string>") -> Scenario:
             raise ScenarioError(sp, "checks." + k + _line(text, "checks", k),
                                 f"tolerance must be a number >= 0 [{CHECKS[k][0]}], got {v!r}.")
         checks[k] = float(v)
+    if "orientation_tracking_error" in checks and controller.task != "pose":
+        raise ScenarioError(sp, "checks.orientation_tracking_error", "needs task = \"pose\" "
+                            "(only pose tasks have an orientation reference).")
     allow_contacts = raw.get("allow_contacts", False)
     if allow_contacts and (bad := [k for k in checks if k in MOMENTUM_CHECKS]):
         raise ScenarioError(sp, "checks." + bad[0] + _line(text, "checks", bad[0]),

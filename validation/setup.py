@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from controller.conventions import FREE_NV
+from controller.conventions import FREE_NV, state_from_mj, state_to_mj
 from controller.rmrc import DampedInverse, ResolvedAccelerationController, ResolvedRateController
 from controller.trajectory import OrientationPath, SpeedProfile, StraightLine
 from validation import mj_adapter
@@ -166,9 +166,8 @@ def prepare(scenario: Scenario) -> RunSetup:
         d.qvel[lm.mj_dof_adr] = rates
     if ini.base_twist is not None:
         tw = np.array(ini.base_twist)
-        mujoco.mj_forward(m, d)
-        R = d.xmat[m.jnt_bodyid[0]].reshape(3, 3)
-        d.qvel[0:3], d.qvel[3:6] = tw[:3], R.T @ tw[3:]
+        st = state_from_mj(d.qpos, d.qvel)._replace(v_world_base=tw[:3], w_world_base=tw[3:])
+        d.qvel[:] = state_to_mj(st)[1]
     mujoco.mj_forward(m, d)
     if ini.momentum is not None:
         A = mj_adapter.momentum_matrix(m, d)
@@ -177,7 +176,13 @@ def prepare(scenario: Scenario) -> RunSetup:
         mujoco.mj_forward(m, d)
     d.ctrl[:] = 0.0
     d.ctrl[lm.actuator_of_joint] = d.qvel[lm.mj_dof_adr]  # servos start matched: no kick
+    d.time = 0.0  # a keyframe may carry a time; every reference here is relative to the start
     p, L = mj_adapter.momentum(m, d)
+    if "closed_form_base_angle" in s.checks and np.any(np.r_[p, L] != 0):
+        raise ScenarioError(sp, s.where("checks.closed_form_base_angle"), "the 1-DOF closed "
+                            "form assumes zero momentum, but the initial state has "
+                            f"[p; L] = {np.r_[p, L].round(9).tolist()}.",
+                            "start at rest, or use base_attitude_momentum_model instead.")
     setup = RunSetup(s, lm, d, dt, integrator, n_steps, ctrl_every, rec_every, np.r_[p, L],
                      act_ids=lm.actuator_of_joint.copy())
 

@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 
 from controller.conventions import state_from_mj
+from controller.rmrc import _limit
 from validation.setup import RunSetup
 
 _WARN = mujoco.mjtWarning
@@ -48,6 +49,12 @@ def simulate(setup: RunSetup, stop: Callable[[], bool] | None = None,
 
     ``on_progress(k)`` is called every ``progress_every`` steps; ``_holder`` (a list) receives the
     buffers before the first step, so that callback can analyse them while the run goes on."""
+    return _simulate(setup, stop, on_progress, progress_every, _holder)
+
+
+def _simulate(setup: RunSetup, stop: Callable[[], bool] | None = None,
+             on_progress: Callable[[int], None] | None = None, progress_every: int = 1000,
+             _holder: list | None = None) -> RawRun:
     m, d, lm = setup.lm.mj, setup.d, setup.lm
     N = setup.n_steps
     raw = RawRun(np.empty(N + 1), np.empty((N + 1, m.nq)), np.empty((N + 1, m.nv)),
@@ -82,6 +89,7 @@ def simulate(setup: RunSetup, stop: Callable[[], bool] | None = None,
         if (k + 1) % progress_every == 0:
             if any(warn[w].number for w in _FATAL_WARNINGS):
                 raw.status, raw.t_stop, raw.steps = "diverged", float(t_prev), k + 1
+                raw.ctrl[k + 1] = d.ctrl
                 raw.reason = "MuJoCo warning " + ", ".join(
                     mujoco.mjtWarning(w).name for w in _FATAL_WARNINGS if warn[w].number)
                 return raw
@@ -91,11 +99,13 @@ def simulate(setup: RunSetup, stop: Callable[[], bool] | None = None,
                 raw.reason = (f"velocities exploded (max |qvel| = {np.max(np.abs(qv)):.3g}) at "
                               f"t = {d.time:.6g} s")
                 raw.steps = k + 1
+                raw.ctrl[k + 1] = d.ctrl
                 return raw
             if on_progress is not None:
                 on_progress(k + 1)
         if stop is not None and stop():
             raw.status, raw.t_stop, raw.steps = "interrupted", float(d.time), k + 1
+            raw.ctrl[k + 1] = d.ctrl  # the command in force at the last kept sample
             raw.reason = f"interrupted at t = {d.time:.6g} s"
             return raw
     raw.status, raw.steps, raw.t_stop = "completed", N, float(d.time)
@@ -129,7 +139,9 @@ def _make_command(setup: RunSetup) -> Callable:
             # integrator state: restarting from the measured rate would scale the acceleration
             # the servo delivers by dt / tau, i.e. to ~1 %)
             qd_cmd[:] += cmd.qd * dtc
-            raw.sigma_cmd.append((t, cmd.sigma_min, cmd.damping_sq, cmd.scale))
+            qd_lim, scale = _limit(qd_cmd, acc.rate.qd_max)  # same rate limits as RMRC
+            qd_cmd[:] = qd_lim
+            raw.sigma_cmd.append((t, cmd.sigma_min, cmd.damping_sq, scale))
             return qd_cmd
 
         return rac
