@@ -104,3 +104,22 @@ def test_no_temporary_files_left(runs):
     for res in runs.values():
         assert sorted(p.name for p in res.out_dir.iterdir()) == sorted(
             [SUMMARY, TIMESERIES, RECORDING])
+
+
+def test_momentum_model_checks_can_fail(monkeypatch):
+    """The prediction checks are tight enough to catch a lower-order prediction: with a linear
+    (second-order) midpoint instead of the Hermite one, the momentum-model checks of seed-line
+    must fail (errors 2e-9 m / 7e-9 rad against bounds of 1e-12)."""
+    import validation.prediction as pred
+
+    def linear_midpoint(q0, q1, qd0, qd1, h):
+        return 0.5 * (q0 + q1), (q1 - q0) / h
+
+    monkeypatch.setattr(pred, "hermite_midpoint", linear_midpoint)
+    res = run_scenario(resolve_scenario("seed-line"), write=False, record=False)
+    chk = res.summary["checks"]
+    print({k: chk[k]["value"] for k in ("base_position_momentum_model",
+                                        "base_attitude_momentum_model")})
+    assert not chk["base_position_momentum_model"]["passed"]
+    assert not chk["base_attitude_momentum_model"]["passed"]
+    assert not res.passed

@@ -220,7 +220,7 @@ def test_spin_rate_with_joints_held():
     base angular velocity is w = I_G^-1 L (I_G the system inertia about the CoM), checked against
     MuJoCo at t = 0 (exact: the joints have not moved yet) and against the controller's momentum
     term (kinematics(state, h).base_drift, which includes the arm's small servo-compliance
-    motion through J_base qd) at every sample."""
+    motion through J_base qd) every 0.5 s."""
     res = run_scenario(resolve_scenario("seed-momentum"), write=False, record=False)
     from validation.setup import prepare
 
@@ -231,14 +231,7 @@ def test_spin_rate_with_joints_held():
     Ig = robot.data.Ig.inertia
     w_closed = np.linalg.solve(Ig, setup.h0[3:])
     assert np.linalg.norm(st.w_world_base - w_closed) <= 1e-12 * np.linalg.norm(w_closed)
-    c = res.columns
     worst = 0.0
-    for i in range(0, len(c["t"]), 50):
-        qpos = np.r_[[c[f"base_pos_{a}"][i] for a in "xyz"],
-                     [c[f"base_quat_{a}"][i] for a in "wxyz"],
-                     [c[f"q_joint{j}"][i] for j in (1, 2, 3)]]
-        # base twist is not in the parquet: rebuild MuJoCo's from the run's raw state instead
-        del qpos
     from validation.simulate import simulate
 
     raw = simulate(prepare(resolve_scenario("seed-momentum")))

@@ -139,6 +139,8 @@ class PlanarChain:
         f0 = rate(q[0], qd[0])
         for k in range(len(t) - 1):
             h = t[k + 1] - t[k]
+            # same interpolant as validation.prediction.hermite_midpoint, written out here so
+            # that this reference shares no code with what it checks
             qm = 0.5 * (q[k] + q[k + 1]) + h / 8 * (qd[k] - qd[k + 1])
             qdm = 1.5 * (q[k + 1] - q[k]) / h - 0.25 * (qd[k] + qd[k + 1])
             f1 = rate(q[k + 1], qd[k + 1])

@@ -42,6 +42,14 @@ def _rot(qw: float, qx: float, qy: float, qz: float, v: tuple[float, float, floa
             z + qw * tz + qx * ty - qy * tx)
 
 
+def hermite_midpoint(q0: np.ndarray, q1: np.ndarray, qd0: np.ndarray, qd1: np.ndarray,
+                     h: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(q, qd) at the middle of a step of length h [s] from the cubic Hermite interpolant of the
+    end samples: q is O(h^4) accurate, qd O(h^3)."""
+    return (0.5 * (q0 + q1) + h / 8 * (qd0 - qd1),
+            1.5 * (q1 - q0) / h - 0.25 * (qd0 + qd1))
+
+
 def _omega_matrix(w: np.ndarray) -> np.ndarray:
     """(k, 4, 4) matrices A with A quat = 0.5 quat (x) (0, w) for (k, 3) body rates w."""
     x, y, z = w[:, 0], w[:, 1], w[:, 2]
@@ -128,8 +136,7 @@ class BasePrediction:
         Qa, QDa = np.vstack([q0, q]), np.vstack([qd0, qd])
         Jb = np.array([maps0[0]] + [mp[0] for mp in maps])  # (k+1, 6, n)
         h = np.diff(T)[:, None]
-        qm = 0.5 * (Qa[:-1] + Qa[1:]) + h / 8 * (QDa[:-1] - QDa[1:])
-        qdm = 1.5 * (Qa[1:] - Qa[:-1]) / h - 0.25 * (QDa[:-1] + QDa[1:])
+        qm, qdm = hermite_midpoint(Qa[:-1], Qa[1:], QDa[:-1], QDa[1:], h)
         Jm = self.robot.base_frame_maps_batch(qm)[0]
         tw = np.einsum("kij,kj->ki", Jb, QDa)  # (k+1, 6) at the sample nodes
         twm = np.einsum("kij,kj->ki", Jm, qdm)  # (k, 6) at the midpoints
@@ -171,8 +178,7 @@ class BasePrediction:
             if self._last is not None:
                 t0, q0, qd0, maps0 = self._last
                 h = float(t[i] - t0)
-                qm = 0.5 * (q0 + q[i]) + h / 8 * (qd0 - qd[i])
-                qdm = 1.5 * (q[i] - q0) / h - 0.25 * (qd0 + qd[i])
+                qm, qdm = hermite_midpoint(q0, q[i], qd0, qd[i], h)
                 mapsm = self.robot.base_frame_maps(qm)
                 y = self.y
                 # with zero momentum the twist does not depend on the attitude: 3 nodes only
