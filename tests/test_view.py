@@ -49,3 +49,52 @@ def test_view_missing_recording(tmp_path):
                        text=True, timeout=60)
     assert p.returncode == 2
     assert "no recording" in p.stderr
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_connect_streams_the_run_to_a_running_viewer(tmp_path):
+    """`freefloat run --connect URL` streams live to a running Rerun server (here `rerun --save`,
+    which receives over gRPC and writes what arrives): the live stream holds the same base
+    transforms as the run's own recording.rrd."""
+    import signal
+    import socket
+    import time
+
+    import numpy as np
+
+    from validation.recording import read_transform
+
+    port = _free_port()
+    live = tmp_path / "live.rrd"
+    rerun = str(Path(sys.executable).with_name("rerun"))
+    srv = subprocess.Popen([rerun, "--port", str(port), "--save", str(live)],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            with socket.socket() as s:
+                if s.connect_ex(("127.0.0.1", port)) == 0:
+                    break
+            time.sleep(0.1)
+        out = tmp_path / "run"
+        p = subprocess.run([FREEFLOAT, "run", "planar-1dof-sweep", "--quiet", "--duration", "2",
+                            "--out", str(out), "--connect",
+                            f"rerun+http://127.0.0.1:{port}/proxy"],
+                           capture_output=True, text=True, timeout=120)
+        assert p.returncode == 0, p.stderr[-2000:]
+        time.sleep(1.0)  # let the server write what it received
+    finally:
+        srv.send_signal(signal.SIGTERM)
+        srv.wait(timeout=30)
+    t_live, x_live, _ = read_transform(live, "world/base")
+    t_file, x_file, _ = read_transform(out / "recording.rrd", "world/base")
+    assert len(t_file) == 2001
+    np.testing.assert_array_equal(t_live, t_file)
+    np.testing.assert_array_equal(x_live, x_file)

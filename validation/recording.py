@@ -301,7 +301,7 @@ class RunRecorder:
         time have accumulated, or at :meth:`close`: every ``send_columns`` call costs ~150 us,
         ~35 calls per send.
         """
-        if self._rec is None:
+        if self._rec is None or not cols:  # nothing to log (e.g. no new samples in a batch)
             return
         if "t" not in cols:
             raise ValueError(f"log_samples needs a 't' column [s]; got {sorted(cols)[:8]}...")
