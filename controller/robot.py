@@ -105,6 +105,13 @@ class FreeFloatingRobot:
         self._q = pin.neutral(model)
         self._v = np.zeros(model.nv)
         self._X = np.eye(6)  # shift-matrix buffer, overwritten by every call (see _shift_matrix)
+        # Views into Pinocchio's data (they follow every ccrba / frame update in place; the
+        # storage is allocated once by createData): reading them costs no pybind crossing.
+        d = self.data
+        self._com_view = d.com[0]
+        self._p_ee_view = d.oMf[self.ee_frame_id].translation
+        self._Agm_view = d.Ag[:, FREE_NV:]
+        self._Ig_ref = d.Ig  # the composite inertia object itself, updated by ccrba
         self._M = np.empty((6, 6))  # X I_G^-1 buffer of the fast path
 
     @classmethod
@@ -164,11 +171,11 @@ class FreeFloatingRobot:
         self._centroidal(state)
         d = self.data
         J = pin.getFrameJacobian(self.model, d, self.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
-        oMf = d.oMf[self.ee_frame_id]
-        p_ee = oMf.translation.copy()
-        Me = _shift_matrix(p_ee - d.com[0], self._X) @ d.Ig.inverse()
+        p_ee = self._p_ee_view.copy()
+        Me = _shift_matrix(p_ee - self._com_view, self._X) @ self._Ig_ref.inverse()
         drift = Me @ momentum if momentum.any() else np.zeros(6)
-        return J[:, FREE_NV:] - Me @ d.Ag[:, FREE_NV:], drift, p_ee, oMf.rotation
+        return (J[:, FREE_NV:] - Me @ self._Agm_view, drift, p_ee,
+                d.oMf[self.ee_frame_id].rotation)
 
     def generalized_jacobian(self, state: RobotState) -> np.ndarray:
         """J* (6, n): end-effector twist [linear; angular] (world-aligned, at the frame origin) per
@@ -178,11 +185,11 @@ class FreeFloatingRobot:
         attitude and the joint angles are written into the configuration."""
         q, d = self._q, self.data
         pin_q_from_state_into(state, q, with_position=False)
-        Ag = pin.ccrba(self.model, d, q, self._v)
+        pin.ccrba(self.model, d, q, self._v)
         J = pin.getFrameJacobian(self.model, d, self.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
-        X = _shift_matrix(d.oMf[self.ee_frame_id].translation - d.com[0], self._X)
-        np.matmul(X, d.Ig.inverse(), out=self._M)
-        return J[:, FREE_NV:] - self._M @ Ag[:, FREE_NV:]
+        X = _shift_matrix(self._p_ee_view - self._com_view, self._X)
+        np.matmul(X, self._Ig_ref.inverse(), out=self._M)
+        return J[:, FREE_NV:] - self._M @ self._Agm_view
 
     def base_frame_maps(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Momentum-model maps in the base frame at joint angles ``q`` (base at identity pose).
