@@ -289,8 +289,9 @@ def _model_cases() -> list:
         ("armature", sub(v, JOINT2, JOINT2.replace("/>", ' armature="0.1"/>')), ok,
          [rf"joint 'joint2' \(line {line_of(v, JOINT2)}\): has armature=0\.1"]),
         ("missing-ee-site", v, scenario(top='ee_site = "tool"'),
-         [r"robot\.xml: site 'tool': the end-effector site does not exist; available sites: "
-          r"base_site, ee\.", r"Fix: "]),
+         [r"s\.toml: \[ee_site \(line \d+\)\] names site 'tool', which .*robot\.xml does not "
+          r"have: the end-effector site does not exist; available sites: base_site, ee\.",
+          r"Fix: "]),
         ("joint-without-actuator", no_act, ok,
          [r"s\.toml: \[model\] joints \['joint2'\] have no actuator", r"Fix: add <velocity"]),
     ]
@@ -501,8 +502,8 @@ def _scenario_cases() -> list:
         ("negative-start-time", sub(sing, "start_time = 0.5", "start_time = -0.5"), [],
          [r"\[trajectory\.start_time\] must be >= 0 \[s\]"]),
         ("unknown-ee-site", sub(sweep, "duration = 9.0", 'ee_site = "tip"\nduration = 9.0'), [],
-         [r"planar_1dof\.xml: site 'tip': the end-effector site does not exist; available "
-          r"sites: base_site, ee\."]),
+         [r"\[ee_site \(line \d+\)\] names site 'tip', which .*planar_1dof\.xml does not "
+          r"have: the end-effector site does not exist; available sites: base_site, ee\."]),
         ("utf16-file", None, [], [r"s\.toml: (TOML syntax error|cannot read it as UTF-8)"]),
     ]
 

@@ -16,7 +16,7 @@ from controller.conventions import FREE_NV, state_from_mj, state_to_mj
 from controller.rmrc import DampedInverse, ResolvedAccelerationController, ResolvedRateController
 from controller.trajectory import OrientationPath, SpeedProfile, StraightLine
 from validation import mj_adapter
-from validation.errors import ScenarioError
+from validation.errors import ModelError, ScenarioError
 from validation.loader import LoadedModel, load_model
 from validation.references import HandLine, JointPath
 from validation.scenario import Scenario
@@ -114,7 +114,15 @@ def prepare(scenario: Scenario) -> RunSetup:
     """Load the model, apply the scenario's physics, set the initial state, build the controller."""
     s = scenario
     sp = str(s.path or s.name)
-    lm = load_model(s.model_path(), s.ee_site, allow_contacts=s.allow_contacts)
+    try:
+        lm = load_model(s.model_path(), s.ee_site, allow_contacts=s.allow_contacts)
+    except ModelError as exc:
+        if exc.element != f"site '{s.ee_site}'" or s.path is None:
+            raise
+        raise ScenarioError(sp, s.where("ee_site"), f"names site {s.ee_site!r}, which "
+                            f"{exc.path} does not have: {exc.problem}",
+                            "set ee_site to an existing site, or add the site to the model."
+                            ) from exc
     m = lm.mj
     if s.physics.timestep is not None:
         m.opt.timestep = s.physics.timestep
