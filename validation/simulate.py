@@ -70,12 +70,17 @@ def _simulate(setup: RunSetup, stop: Callable[[], bool] | None = None,
     t_prev = t0 = d.time
     dt = setup.dt
     half_dt = 0.5 * dt
+    # Views into MjData (valid for its lifetime) and local names: each saves a lookup per step.
+    qpos, qvel, ctrl = d.qpos, d.qvel, d.ctrl
+    T, QP, QV, CT = raw.t, raw.qpos, raw.qvel, raw.ctrl
+    act_sel = _as_slice(act)
+    step = mujoco.mj_step
     for k in range(N):
         if k % ctrl_every == 0:
-            d.ctrl[act] = command(d.time, d.qpos, d.qvel, q_adr, v_adr, raw)
-        raw.ctrl[k] = d.ctrl
-        mujoco.mj_step(m, d)
-        raw.t[k + 1], raw.qpos[k + 1], raw.qvel[k + 1] = d.time, d.qpos, d.qvel
+            ctrl[act_sel] = command(d.time, qpos, qvel, q_adr, v_adr, raw)
+        CT[k] = ctrl
+        step(m, d)
+        T[k + 1], QP[k + 1], QV[k + 1] = d.time, qpos, qvel
         # On a bad qpos/qvel/qacc MuJoCo warns and resets the data (time back to 0), so a
         # clock off its schedule catches every fatal warning at the cost of one comparison.
         if abs(d.time - (t0 + (k + 1) * dt)) > half_dt:
@@ -111,6 +116,13 @@ def _simulate(setup: RunSetup, stop: Callable[[], bool] | None = None,
     raw.status, raw.steps, raw.t_stop = "completed", N, float(d.time)
     raw.ctrl[N] = d.ctrl
     return raw
+
+
+def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
+    """A contiguous ascending index array as a slice (cheaper to assign through), else itself."""
+    if len(idx) and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))):
+        return slice(int(idx[0]), int(idx[0]) + len(idx))
+    return idx
 
 
 def _make_command(setup: RunSetup) -> Callable:
