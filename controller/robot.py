@@ -175,7 +175,7 @@ class FreeFloatingRobot:
         Me = _shift_matrix(p_ee - self._com_view, self._X) @ self._Ig_ref.inverse()
         drift = Me @ momentum if momentum.any() else np.zeros(6)
         return (J[:, FREE_NV:] - Me @ self._Agm_view, drift, p_ee,
-                d.oMf[self.ee_frame_id].rotation)
+                d.oMf[self.ee_frame_id].rotation.copy())  # a copy: the view would change later
 
     def generalized_jacobian(self, state: RobotState) -> np.ndarray:
         """J* (6, n): end-effector twist [linear; angular] (world-aligned, at the frame origin) per
