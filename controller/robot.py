@@ -202,14 +202,8 @@ class FreeFloatingRobot:
         blockdiag(R, R) (J_base_b qd + D_b blockdiag(R^T, R^T) h), and the CoM constraint reads
         p_base = p_com - R com_b.
         """
-        qq = self._q
-        qq[:7] = (0, 0, 0, 0, 0, 0, 1)
-        qq[FREE_NQ:] = q
-        pin.ccrba(self.model, self.data, qq, self._v)
-        d = self.data
-        com_b = d.com[0].copy()
-        D = _shift_matrix(-com_b, self._X) @ d.Ig.inverse()  # CoM -> base origin (at 0)
-        return -(D @ d.Ag[:, FREE_NV:]), D, com_b
+        J, D, com = self.base_frame_maps_batch(np.asarray(q, dtype=float).reshape(1, -1))
+        return J[0], D[0], com[0]
 
     def base_frame_maps_batch(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`base_frame_maps` at k joint configurations Q (k, n): (J_base_b (k, 6, n),

@@ -19,6 +19,7 @@ from controller.conventions import (
     quat_wxyz_to_euler_zyx,
     state_from_mj,
 )
+from controller.robot import singularity_measures
 from controller.trajectory import orientation_error
 from validation import mj_adapter
 from validation.checks import Check, make_check
@@ -46,6 +47,7 @@ class Analysis:
         self._pred_buf: dict[int, tuple] = {}  # prediction at recorded steps not yet sampled
         self.reference_values: dict[str, float] = {}  # closed-form / quadrature figures
         self.cols: dict[str, list[np.ndarray]] = {}
+        self._columns: dict[str, np.ndarray] | None = None  # cache of columns()
         self.body_names = [mujoco.mj_id2name(self.m, mujoco.mjtObj.mjOBJ_BODY, b) or f"body{b}"
                            for b in range(1, self.m.nbody)]
         p0, q0 = mj_base_pose(raw.qpos[0])
@@ -85,6 +87,7 @@ class Analysis:
         out = self._samples(rec)
         for key, v in out.items():
             self.cols.setdefault(key, []).append(v)
+        self._columns = None
         return out
 
     def _samples(self, rec: list[int]) -> dict[str, np.ndarray]:
@@ -119,8 +122,7 @@ class Analysis:
             st = state_from_mj(raw.qpos[k], raw.qvel[k])
             kin = self.robot.kinematics(st, s.h0)
             ee_pred[i] = kin.J_star @ st.qd + kin.ee_drift
-            sv = np.linalg.svd(kin.J_star[:rows], compute_uv=False)
-            sig[i] = sv[-1]
+            sig[i] = singularity_measures(kin.J_star[:rows])[0]
             Am = self.robot.data.Ag[:, FREE_NV:] @ st.qd  # momentum the joints alone inject
             self._exchanged = np.maximum(self._exchanged, [np.linalg.norm(Am[:3]),
                                                            np.linalg.norm(Am[3:])])
@@ -176,8 +178,10 @@ class Analysis:
         return out
 
     def columns(self) -> dict[str, np.ndarray]:
-        """All recorded samples so far, one array per column."""
-        return {k: np.concatenate(v) for k, v in self.cols.items()}
+        """All recorded samples so far, one array per column (concatenated once per batch)."""
+        if self._columns is None:
+            self._columns = {k: np.concatenate(v) for k, v in self.cols.items()}
+        return self._columns
 
     def checks(self) -> list[Check]:
         """Evaluate the scenario's checks on everything recorded (and the physics-rate data)."""

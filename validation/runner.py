@@ -14,6 +14,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from validation.analysis import Analysis
 from validation.checks import Check
 from validation.errors import UsageError
@@ -177,8 +179,6 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
 
 def _trim_to_finite(raw) -> None:
     """Keep only the samples before the first non-finite state (a diverged run's tail)."""
-    import numpy as np
-
     n = raw.steps + 1
     ok = np.isfinite(raw.qpos[:n]).all(axis=1) & np.isfinite(raw.qvel[:n]).all(axis=1)
     if not ok.all():
@@ -234,8 +234,6 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
 def _singular_intervals(setup: RunSetup, raw, analysis: Analysis) -> list[dict]:
     """Intervals where the controller's singularity measure was below its DLS threshold, with
     the worst tracking error recorded inside each."""
-    import numpy as np
-
     thr = setup.scenario.controller.sigma_threshold
     arr = np.array(raw.sigma_cmd)
     below = arr[:, 1] < thr

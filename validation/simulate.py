@@ -84,19 +84,17 @@ def _simulate(setup: RunSetup, stop: Callable[[], bool] | None = None,
         # On a bad qpos/qvel/qacc MuJoCo warns and resets the data (time back to 0), so a
         # clock off its schedule catches every fatal warning at the cost of one comparison.
         if abs(d.time - (t0 + (k + 1) * dt)) > half_dt:
-            fired = [mujoco.mjtWarning(w).name for w in _FATAL_WARNINGS if warn[w].number]
             raw.status, raw.t_stop = "diverged", float(t_prev)
-            raw.reason = (f"MuJoCo warning {', '.join(fired) or 'state reset'} after "
+            raw.reason = (f"MuJoCo warning {', '.join(_fired(warn)) or 'state reset'} after "
                           f"t = {t_prev:.6g} s (step {k + 1}): the integration is unstable")
             raw.steps = k  # the last valid sample is the state before the bad step
             return raw
         t_prev = d.time
         if (k + 1) % progress_every == 0:
-            if any(warn[w].number for w in _FATAL_WARNINGS):
+            if fired := _fired(warn):
                 raw.status, raw.t_stop, raw.steps = "diverged", float(t_prev), k + 1
                 raw.ctrl[k + 1] = d.ctrl
-                raw.reason = "MuJoCo warning " + ", ".join(
-                    mujoco.mjtWarning(w).name for w in _FATAL_WARNINGS if warn[w].number)
+                raw.reason = "MuJoCo warning " + ", ".join(fired)
                 return raw
             qv = raw.qvel[k + 1]
             if not np.all(np.isfinite(qv)) or np.max(np.abs(qv)) > QVEL_LIMIT:
@@ -116,6 +114,11 @@ def _simulate(setup: RunSetup, stop: Callable[[], bool] | None = None,
     raw.status, raw.steps, raw.t_stop = "completed", N, float(d.time)
     raw.ctrl[N] = d.ctrl
     return raw
+
+
+def _fired(warn) -> list[str]:
+    """Names of the fatal MuJoCo warnings (bad qpos / qvel / qacc) that have fired."""
+    return [mujoco.mjtWarning(w).name for w in _FATAL_WARNINGS if warn[w].number]
 
 
 def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
