@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import sys
 
-from validation.cli import main
+from freefloat.validation.cli import main
 
 if __name__ == "__main__":
     sys.exit(main(["bench", *sys.argv[1:]]))

@@ -5,7 +5,7 @@ Depends on numpy and Pinocchio only, never on MuJoCo: it consumes a :class:`Robo
 it unchanged.
 """
 
-from controller.conventions import RobotState
-from controller.errors import ControllerError, FrameError, FreefloatError, ModelError
+from freefloat.controller.conventions import RobotState
+from freefloat.controller.errors import ControllerError, FrameError, FreefloatError, ModelError
 
 __all__ = ["ControllerError", "FrameError", "FreefloatError", "ModelError", "RobotState"]

@@ -25,10 +25,10 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from controller.conventions import RobotState, matrix_to_quat_wxyz, quat_wxyz_to_matrix
-from controller.errors import ControllerError
-from controller.robot import FreeFloatingKinematics, FreeFloatingRobot
-from controller.trajectory import orientation_error
+from freefloat.controller.conventions import RobotState, matrix_to_quat_wxyz, quat_wxyz_to_matrix
+from freefloat.controller.errors import ControllerError
+from freefloat.controller.robot import FreeFloatingKinematics, FreeFloatingRobot
+from freefloat.controller.trajectory import orientation_error
 
 TASKS = ("position", "pose", "planar")
 _ROWS = {"position": 3, "pose": 6, "planar": 2}

@@ -24,14 +24,14 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from controller.conventions import (
+from freefloat.controller.conventions import (
     FREE_NQ,
     FREE_NV,
     RobotState,
     pin_q_from_state_into,
     state_to_pin,
 )
-from controller.errors import FrameError, ModelError
+from freefloat.controller.errors import FrameError, ModelError
 
 
 class FreeFloatingKinematics(NamedTuple):

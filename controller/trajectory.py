@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from controller.errors import ControllerError
+from freefloat.controller.errors import ControllerError
 
 PROFILES = ("trapezoidal", "quintic", "cycloidal")
 

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from validation.loader import LoadedModel, load_model
+from freefloat.validation.loader import LoadedModel, load_model
 
 MASS_RANGE = (0.5, 50.0)  # [kg] body masses, sampled log-uniformly
 GYRATION_RANGE = (0.05, 0.6)  # [m] radius of gyration: principal inertia ~ mass * r^2

@@ -18,10 +18,10 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-import models
-from validation.outputs import RECORDING, SUMMARY, TIMESERIES
-from validation.recording import read_transform
-from validation.scenario import load_scenario, shipped_scenarios
+from freefloat import models
+from freefloat.validation.outputs import RECORDING, SUMMARY, TIMESERIES
+from freefloat.validation.recording import read_transform
+from freefloat.validation.scenario import load_scenario, shipped_scenarios
 
 FREEFLOAT = str(Path(sys.executable).with_name("freefloat"))
 CLI_TIMEOUT = 120  # [s] wall: the longest run here (planar-1dof-sweep, 9000 steps) takes ~2 s
@@ -182,8 +182,8 @@ def test_view_directory_without_a_recording_exits_2(tmp_path):
 def test_followups_of_the_reliability_review(tmp_path):
     """Small message fixes: an --out that is a file says so; a case-only typo in a choice gets
     a suggestion; a model path with another extension is read as a path, not a shipped name."""
-    from validation.errors import ScenarioError
-    from validation.scenario import parse_scenario
+    from freefloat.validation.errors import ScenarioError
+    from freefloat.validation.scenario import parse_scenario
 
     f = tmp_path / "notes.txt"
     f.write_text("keep\n")

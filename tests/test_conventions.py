@@ -11,7 +11,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from controller.conventions import (
+from freefloat.controller.conventions import (
     FREE_NQ,
     FREE_NV,
     RobotState,

@@ -13,9 +13,9 @@ import json
 
 import pytest
 
-from validation.cli import main
-from validation.converge import convergence_table
-from validation.plotpng import read_png_size
+from freefloat.validation.cli import main
+from freefloat.validation.converge import convergence_table
+from freefloat.validation.plotpng import read_png_size
 
 RK4_BAND = (3.6, 4.4)  # about 4 where servo dynamics allow (measured 4.06-4.12)
 FIRST_ORDER_BAND = (0.9, 1.15)  # Euler, implicit, implicitfast (measured 0.99-1.05)

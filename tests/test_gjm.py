@@ -19,10 +19,10 @@ from chains import load_chain, random_chain, random_quat
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from controller.robot import singularity_measures
-from models import model_path, shipped_models
-from validation.loader import LoadedModel, load_model
-from validation.mj_adapter import (
+from freefloat.controller.robot import singularity_measures
+from freefloat.models import model_path, shipped_models
+from freefloat.validation.loader import LoadedModel, load_model
+from freefloat.validation.mj_adapter import (
     generalized_jacobian_mj,
     momentum,
     momentum_matrix,

@@ -9,10 +9,10 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from validation.outputs import RECORDING, SUMMARY, TIMESERIES
-from validation.recording import read_scalar_column, read_transform
-from validation.runner import run_scenario
-from validation.scenario import resolve_scenario, shipped_scenarios
+from freefloat.validation.outputs import RECORDING, SUMMARY, TIMESERIES
+from freefloat.validation.recording import read_scalar_column, read_transform
+from freefloat.validation.runner import run_scenario
+from freefloat.validation.scenario import resolve_scenario, shipped_scenarios
 
 SHIPPED = sorted(shipped_scenarios())
 FLOAT32_ATOL = 1e-6  # Rerun stores Transform3D as float32: ~6e-8 relative of a few-metre pose
@@ -110,7 +110,7 @@ def test_momentum_model_checks_can_fail(monkeypatch):
     """The prediction checks are tight enough to catch a lower-order prediction: with a linear
     (second-order) midpoint instead of the Hermite one, the momentum-model checks of seed-line
     must fail (errors 2e-9 m / 7e-9 rad against bounds of 1e-12)."""
-    import validation.prediction as pred
+    import freefloat.validation.prediction as pred
 
     def linear_midpoint(q0, q1, qd0, qd1, h):
         return 0.5 * (q0 + q1), (q1 - q0) / h

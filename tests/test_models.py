@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 
-import models
+from freefloat import models
 
 MODELS = models.shipped_models()
 IDS = [p.stem for p in MODELS]
@@ -133,5 +133,5 @@ def test_each_model_is_documented(model):
 
 def test_models_are_package_data():
     """importlib.resources finds the XML files (what an installed, non-editable copy uses)."""
-    files = {f.name for f in resources.files("models").iterdir()}
+    files = {f.name for f in resources.files("freefloat.models").iterdir()}
     assert {p.name for p in MODELS} | {"README.md"} <= files

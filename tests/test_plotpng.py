@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from validation.plotpng import (
+from freefloat.validation.plotpng import (
     FONT,
     PALETTE,
     PNG_SIGNATURE,
@@ -167,7 +167,7 @@ def test_failed_write_leaves_old_file_and_no_temporary(tmp_path: Path, monkeypat
     def boom(src, dst):
         raise OSError("disk full")
 
-    monkeypatch.setattr("validation.plotpng.os.replace", boom)
+    monkeypatch.setattr("freefloat.validation.plotpng.os.replace", boom)
     with pytest.raises(OSError, match="disk full"):
         write_png(out, np.zeros((4, 5, 3), dtype=np.uint8))
     assert out.read_bytes() == b"old"
@@ -204,7 +204,7 @@ def test_font_covers_printable_ascii() -> None:
 
 
 def test_label_stride_is_a_round_number_and_keeps_labels_apart() -> None:
-    from validation.plotpng import _grid_decades, _label_stride
+    from freefloat.validation.plotpng import _grid_decades, _label_stride
 
     for n, span, label in [(2, 600, 30), (12, 300, 30), (600, 300, 30), (600, 200, 9)]:
         k = _label_stride(n, span, label)

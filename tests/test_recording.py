@@ -12,9 +12,9 @@ import pyarrow as pa
 import pytest
 from rerun.chunk import RrdReader
 
-from controller.conventions import quat_wxyz_to_matrix, quat_wxyz_to_rerun
-from validation.errors import UsageError
-from validation.recording import RunRecorder, read_scalar_column, read_transform
+from freefloat.controller.conventions import quat_wxyz_to_matrix, quat_wxyz_to_rerun
+from freefloat.validation.errors import UsageError
+from freefloat.validation.recording import RunRecorder, read_scalar_column, read_transform
 
 MJCF = """
 <mujoco model="two_link">

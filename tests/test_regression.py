@@ -12,10 +12,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller.conventions import state_from_mj
-from validation.closed_forms import PlanarChain
-from validation.runner import run_scenario
-from validation.scenario import parse_scenario, resolve_scenario
+from freefloat.controller.conventions import state_from_mj
+from freefloat.validation.closed_forms import PlanarChain
+from freefloat.validation.runner import run_scenario
+from freefloat.validation.scenario import parse_scenario, resolve_scenario
 
 CLOSED_FORM_TOL = 1e-9  # [rad] issue bound; RK4 at 1e-3 gives ~3e-11
 LOOP_TOL = 1e-7  # [rad] issue bound; RK4 + Hermite-Simpson quadrature give ~2e-11
@@ -83,7 +83,7 @@ def test_planar_1dof_closed_form(one_dof_runs, profile):
 
 
 def res_model(res):
-    from validation.loader import load_model
+    from freefloat.validation.loader import load_model
 
     return load_model(res.summary["model_file"]).mj
 
@@ -138,8 +138,8 @@ def _quadrature(res) -> tuple[np.ndarray, np.ndarray]:
 
 def _planned(waypoints: list, chain: PlanarChain) -> float:
     """Net base rotation along the planned joint path (quadrature, 1 ms samples)."""
-    from controller.trajectory import SpeedProfile
-    from validation.references import JointPath
+    from freefloat.controller.trajectory import SpeedProfile
+    from freefloat.validation.references import JointPath
 
     path = JointPath(np.array([START, *waypoints]), LOOP_SEG, 0.0, SpeedProfile("quintic"))
     t = np.arange(0, path.end_time + 1e-9, 1e-3)
@@ -222,7 +222,7 @@ def test_spin_rate_with_joints_held():
     term (kinematics(state, h).base_drift, which includes the arm's small servo-compliance
     motion through J_base qd) every 0.5 s."""
     res = run_scenario(resolve_scenario("seed-momentum"), write=False, record=False)
-    from validation.setup import prepare
+    from freefloat.validation.setup import prepare
 
     setup = prepare(resolve_scenario("seed-momentum"))
     robot, d = setup.lm.robot, setup.d
@@ -232,7 +232,7 @@ def test_spin_rate_with_joints_held():
     w_closed = np.linalg.solve(Ig, setup.h0[3:])
     assert np.linalg.norm(st.w_world_base - w_closed) <= 1e-12 * np.linalg.norm(w_closed)
     worst = 0.0
-    from validation.simulate import simulate
+    from freefloat.validation.simulate import simulate
 
     raw = simulate(prepare(resolve_scenario("seed-momentum")))
     for k in range(0, raw.steps + 1, 500):

@@ -29,14 +29,14 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from controller.errors import FreefloatError
-from validation.cli import main as cli_main
-from validation.errors import ModelError, ScenarioError
-from validation.loader import load_model
-from validation.outputs import RECORDING, SUMMARY, TIMESERIES, default_run_dir
-from validation.recording import read_transform
-from validation.scenario import _SCHEMA, CHECKS, MOMENTUM_CHECKS, parse_scenario
-from validation.setup import prepare
+from freefloat.controller.errors import FreefloatError
+from freefloat.validation.cli import main as cli_main
+from freefloat.validation.errors import ModelError, ScenarioError
+from freefloat.validation.loader import load_model
+from freefloat.validation.outputs import RECORDING, SUMMARY, TIMESERIES, default_run_dir
+from freefloat.validation.recording import read_transform
+from freefloat.validation.scenario import _SCHEMA, CHECKS, MOMENTUM_CHECKS, parse_scenario
+from freefloat.validation.setup import prepare
 
 FREEFLOAT = str(Path(sys.executable).with_name("freefloat"))
 SCENARIOS_DIR = Path(__file__).resolve().parents[1] / "validation" / "scenarios"

@@ -18,14 +18,14 @@ import pinocchio as pin
 import pytest
 from chains import load_chain, random_chain, random_unit
 
-from controller.conventions import RobotState, matrix_to_quat_wxyz
-from controller.errors import ControllerError
-from controller.rmrc import DampedInverse, ResolvedAccelerationController, ResolvedRateController
-from controller.robot import FreeFloatingRobot
-from controller.trajectory import OrientationPath, SpeedProfile, StraightLine, orientation_error
-from models import model_path
-from validation.loader import LoadedModel, load_model
-from validation.mj_adapter import (
+from freefloat.controller.conventions import RobotState, matrix_to_quat_wxyz
+from freefloat.controller.errors import ControllerError
+from freefloat.controller.rmrc import DampedInverse, ResolvedAccelerationController, ResolvedRateController
+from freefloat.controller.robot import FreeFloatingRobot
+from freefloat.controller.trajectory import OrientationPath, SpeedProfile, StraightLine, orientation_error
+from freefloat.models import model_path
+from freefloat.validation.loader import LoadedModel, load_model
+from freefloat.validation.mj_adapter import (
     full_mass_matrix,
     momentum,
     momentum_matrix,

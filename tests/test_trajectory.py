@@ -8,8 +8,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from controller.errors import ControllerError
-from controller.trajectory import (
+from freefloat.controller.errors import ControllerError
+from freefloat.controller.trajectory import (
     PROFILES,
     OrientationPath,
     SpeedProfile,

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import pytest
 
-from validation.plotpng import read_png_size
-from validation.runner import run_scenario
-from validation.scenario import resolve_scenario
+from freefloat.validation.plotpng import read_png_size
+from freefloat.validation.runner import run_scenario
+from freefloat.validation.scenario import resolve_scenario
 
 FREEFLOAT = str(Path(sys.executable).with_name("freefloat"))
 
@@ -69,7 +69,7 @@ def test_connect_streams_the_run_to_a_running_viewer(tmp_path):
 
     import numpy as np
 
-    from validation.recording import read_transform
+    from freefloat.validation.recording import read_transform
 
     port = _free_port()
     live = tmp_path / "live.rrd"

@@ -12,21 +12,21 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from controller.conventions import (
+from freefloat.controller.conventions import (
     FREE_NV,
     mj_base_pose,
     planar_yaw,
     quat_wxyz_to_euler_zyx,
     state_from_mj,
 )
-from controller.robot import singularity_measures
-from controller.trajectory import orientation_error
-from validation import mj_adapter
-from validation.checks import Check, make_check
-from validation.closed_forms import PlanarChain
-from validation.prediction import BasePrediction, quat_angle
-from validation.setup import RunSetup
-from validation.simulate import RawRun
+from freefloat.controller.robot import singularity_measures
+from freefloat.controller.trajectory import orientation_error
+from freefloat.validation import mj_adapter
+from freefloat.validation.checks import Check, make_check
+from freefloat.validation.closed_forms import PlanarChain
+from freefloat.validation.prediction import BasePrediction, quat_angle
+from freefloat.validation.setup import RunSetup
+from freefloat.validation.simulate import RawRun
 
 XYZ = ("x", "y", "z")
 WXYZ = ("w", "x", "y", "z")

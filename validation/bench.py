@@ -21,18 +21,18 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
-from controller.conventions import FREE_NV, pin_q_from_state_into, state_from_mj
-from models import model_path
-from validation.loader import load_model
-from validation.runner import run_scenario
-from validation.scenario import resolve_scenario
+from freefloat.controller.conventions import FREE_NV, pin_q_from_state_into, state_from_mj
+from freefloat.models import model_path
+from freefloat.validation.loader import load_model
+from freefloat.validation.runner import run_scenario
+from freefloat.validation.scenario import resolve_scenario
 
 SCENARIO = "seed-line"
 _STARTUP_SNIPPET = """
 import time, sys
 t0 = float(sys.argv[1])
-from validation.scenario import resolve_scenario
-from validation.setup import prepare
+from freefloat.validation.scenario import resolve_scenario
+from freefloat.validation.setup import prepare
 import mujoco
 s = prepare(resolve_scenario("seed-line"))
 mujoco.mj_step(s.lm.mj, s.d)
@@ -97,7 +97,7 @@ def measure(short: bool = False) -> dict:
     runs = 1 if short else 5
     import pyarrow.parquet  # noqa: F401  (import costs are start-up, measured below, not loop)
 
-    import validation.recording  # noqa: F401
+    import freefloat.validation.recording  # noqa: F401
 
     per_step: dict[str, list[float]] = {"on": [], "off": []}
     walls: dict[str, list[float]] = {"on": [], "off": []}

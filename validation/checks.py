@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from validation.scenario import CHECKS
+from freefloat.validation.scenario import CHECKS
 
 
 @dataclass(frozen=True)

@@ -13,13 +13,13 @@ import subprocess
 import sys
 from pathlib import Path
 
-from controller.errors import FreefloatError
+from freefloat.controller.errors import FreefloatError
 
 EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
-    from validation.scenario import load_scenario, shipped_scenarios
+    from freefloat.validation.scenario import load_scenario, shipped_scenarios
 
     for name, path in shipped_scenarios().items():
         print(f"{name:24s} {load_scenario(path).description}")
@@ -27,7 +27,7 @@ def _cmd_list(args: argparse.Namespace) -> int:
 
 
 def _scenario(args: argparse.Namespace):
-    from validation.scenario import resolve_scenario
+    from freefloat.validation.scenario import resolve_scenario
 
     return resolve_scenario(args.scenario).with_overrides(
         timestep=args.timestep, integrator=args.integrator, duration=args.duration)
@@ -43,7 +43,7 @@ def _print_checks(summary: dict) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from validation.runner import print_progress, run_scenario
+    from freefloat.validation.runner import print_progress, run_scenario
 
     sc = _scenario(args)
     res = run_scenario(sc, Path(args.out) if args.out else None, spawn=args.spawn,
@@ -59,8 +59,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
-    from validation.runner import run_scenario
-    from validation.scenario import load_scenario, shipped_scenarios
+    from freefloat.validation.runner import run_scenario
+    from freefloat.validation.scenario import load_scenario, shipped_scenarios
 
     root = Path(args.out) if args.out else None
     rows, ok = [], True
@@ -84,8 +84,8 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
-    from validation.errors import UsageError
-    from validation.outputs import RECORDING
+    from freefloat.validation.errors import UsageError
+    from freefloat.validation.outputs import RECORDING
 
     p = Path(args.target)
     rrd = p / RECORDING if p.is_dir() else p
@@ -105,13 +105,13 @@ def _cmd_view(args: argparse.Namespace) -> int:
 
 
 def _cmd_converge(args: argparse.Namespace) -> int:
-    from validation.converge import run_convergence
+    from freefloat.validation.converge import run_convergence
 
     return run_convergence(args)
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from validation.bench import run_bench
+    from freefloat.validation.bench import run_bench
 
     return run_bench(args)
 

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from validation.errors import ModelError
+from freefloat.validation.errors import ModelError
 
 
 @dataclass(frozen=True)

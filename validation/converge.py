@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from validation.outputs import write_json
-from validation.prediction import quat_angle
-from validation.runner import run_scenario
-from validation.scenario import resolve_scenario
+from freefloat.validation.outputs import write_json
+from freefloat.validation.prediction import quat_angle
+from freefloat.validation.runner import run_scenario
+from freefloat.validation.scenario import resolve_scenario
 
 INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
 CONTROL_RATE = 100.0  # [Hz] fixed command refresh (see module docstring)
@@ -95,7 +95,7 @@ def convergence_table(name_or_file: str, duration: float | None = None, quick: b
 
 def run_convergence(args: argparse.Namespace) -> int:
     """CLI entry: print the table, write convergence.json and convergence.png."""
-    from validation.plotpng import loglog_plot
+    from freefloat.validation.plotpng import loglog_plot
 
     table = convergence_table(args.scenario, args.duration, args.quick)
     out = Path(args.out) if args.out else Path("runs") / f"converge-{table['scenario']}"

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from controller.errors import ControllerError, FrameError, FreefloatError, ModelError
+from freefloat.controller.errors import ControllerError, FrameError, FreefloatError, ModelError
 
 
 class ScenarioError(FreefloatError):

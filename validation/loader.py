@@ -23,9 +23,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from controller.conventions import FREE_NQ, FREE_NV
-from controller.robot import FreeFloatingRobot
-from validation.errors import ModelError
+from freefloat.controller.conventions import FREE_NQ, FREE_NV
+from freefloat.controller.robot import FreeFloatingRobot
+from freefloat.validation.errors import ModelError
 
 _FREE, _BALL, _SLIDE, _HINGE = (int(mujoco.mjtJoint.mjJNT_FREE), int(mujoco.mjtJoint.mjJNT_BALL),
                               int(mujoco.mjtJoint.mjJNT_SLIDE), int(mujoco.mjtJoint.mjJNT_HINGE))

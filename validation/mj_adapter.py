@@ -10,7 +10,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from controller.conventions import FREE_NV, RobotState, state_from_mj
+from freefloat.controller.conventions import FREE_NV, RobotState, state_from_mj
 
 
 def robot_state(d: mujoco.MjData) -> RobotState:

@@ -18,8 +18,8 @@ import math
 
 import numpy as np
 
-from controller.conventions import quat_wxyz_to_matrix
-from controller.robot import FreeFloatingRobot
+from freefloat.controller.conventions import quat_wxyz_to_matrix
+from freefloat.controller.robot import FreeFloatingRobot
 
 
 def _qmul_omega(qw: float, qx: float, qy: float, qz: float, wx: float, wy: float, wz: float

@@ -43,8 +43,8 @@ import rerun as rr
 import rerun.blueprint as rrb
 from rerun.chunk import RrdReader
 
-from controller.conventions import quat_wxyz_to_rerun
-from validation.errors import UsageError
+from freefloat.controller.conventions import quat_wxyz_to_rerun
+from freefloat.validation.errors import UsageError
 
 TIMELINE = "sim_time"  # duration timeline [s], stored as integer ns
 SEQUENCE = "sample"  # recorded sample index, consecutive over batches

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.trajectory import SpeedProfile, StraightLine
+from freefloat.controller.trajectory import SpeedProfile, StraightLine
 
 
 @dataclass(frozen=True)

@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from validation.analysis import Analysis
-from validation.checks import Check
-from validation.errors import UsageError
-from validation.outputs import (
+from freefloat.validation.analysis import Analysis
+from freefloat.validation.checks import Check
+from freefloat.validation.errors import UsageError
+from freefloat.validation.outputs import (
     RECORDING,
     SUMMARY,
     TIMESERIES,
@@ -30,9 +30,9 @@ from validation.outputs import (
     write_json,
     write_parquet,
 )
-from validation.scenario import Scenario
-from validation.setup import RunSetup, prepare
-from validation.simulate import simulate
+from freefloat.validation.scenario import Scenario
+from freefloat.validation.setup import RunSetup, prepare
+from freefloat.validation.simulate import simulate
 
 BATCH_STEPS = 2000  # physics steps between analysis/recording batches (live viewer refresh)
 PROGRESS_AFTER_S = 2.0  # [s] wall: shorter runs show no progress bar
@@ -125,7 +125,7 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
     scenario = setup.scenario
     recorder = None
     if rrd_tmp is not None or spawn or connect:
-        from validation.recording import RunRecorder
+        from freefloat.validation.recording import RunRecorder
 
         plan = (setup.hand.line.start, setup.hand.line.end) if setup.hand else (None, None)
         recorder = RunRecorder(f"freefloat-{scenario.name}", setup.lm.mj, rrd_path=rrd_tmp,

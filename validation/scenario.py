@@ -16,7 +16,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from validation.errors import ScenarioError
+from freefloat.validation.errors import ScenarioError
 
 INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
 CONTROLLERS = ("gjm_rmrc", "gjm_rac", "fixed_base_rmrc", "prescribed")
@@ -168,7 +168,7 @@ class Scenario:
 
     def model_path(self) -> Path:
         """The model file: a shipped model name or a path relative to the scenario file."""
-        from models import MODELS_DIR
+        from freefloat.models import MODELS_DIR
 
         p = Path(self.model)
         if p.suffix or len(p.parts) > 1:  # a path (any extension or a directory part)
@@ -465,7 +465,7 @@ def load_scenario(path: str | Path) -> Scenario:
 
 def shipped_scenarios() -> dict[str, Path]:
     """Shipped scenario name -> file (``validation/scenarios/<name>.toml``)."""
-    root = resources.files("validation.scenarios")
+    root = resources.files("freefloat.validation.scenarios")
     files = [Path(str(f)) for f in root.iterdir() if str(f).endswith(".toml")]
     return {p.stem: p for p in sorted(files, key=lambda p: p.stem)}
 

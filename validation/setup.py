@@ -12,14 +12,14 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from controller.conventions import FREE_NV, state_from_mj, state_to_mj
-from controller.rmrc import DampedInverse, ResolvedAccelerationController, ResolvedRateController
-from controller.trajectory import OrientationPath, SpeedProfile, StraightLine
-from validation import mj_adapter
-from validation.errors import ModelError, ScenarioError
-from validation.loader import LoadedModel, load_model
-from validation.references import HandLine, JointPath
-from validation.scenario import Scenario
+from freefloat.controller.conventions import FREE_NV, state_from_mj, state_to_mj
+from freefloat.controller.rmrc import DampedInverse, ResolvedAccelerationController, ResolvedRateController
+from freefloat.controller.trajectory import OrientationPath, SpeedProfile, StraightLine
+from freefloat.validation import mj_adapter
+from freefloat.validation.errors import ModelError, ScenarioError
+from freefloat.validation.loader import LoadedModel, load_model
+from freefloat.validation.references import HandLine, JointPath
+from freefloat.validation.scenario import Scenario
 
 _INTEGRATOR = {"RK4": mujoco.mjtIntegrator.mjINT_RK4, "Euler": mujoco.mjtIntegrator.mjINT_EULER,
                "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,

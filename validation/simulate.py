@@ -15,9 +15,9 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from controller.conventions import state_from_mj
-from controller.rmrc import _limit
-from validation.setup import RunSetup
+from freefloat.controller.conventions import state_from_mj
+from freefloat.controller.rmrc import _limit
+from freefloat.validation.setup import RunSetup
 
 _WARN = mujoco.mjtWarning
 _FATAL_WARNINGS = (int(_WARN.mjWARN_BADQACC), int(_WARN.mjWARN_BADQPOS), int(_WARN.mjWARN_BADQVEL))
