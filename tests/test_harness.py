@@ -8,7 +8,6 @@ import json
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-
 from freefloat.validation.outputs import RECORDING, SUMMARY, TIMESERIES
 from freefloat.validation.recording import read_scalar_column, read_transform
 from freefloat.validation.runner import run_scenario

@@ -10,11 +10,10 @@ import mujoco
 import numpy as np
 import pyarrow as pa
 import pytest
-from rerun.chunk import RrdReader
-
 from freefloat.controller.conventions import quat_wxyz_to_matrix, quat_wxyz_to_rerun
 from freefloat.validation.errors import UsageError
 from freefloat.validation.recording import RunRecorder, read_scalar_column, read_transform
+from rerun.chunk import RrdReader
 
 MJCF = """
 <mujoco model="two_link">

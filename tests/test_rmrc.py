@@ -17,12 +17,20 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from chains import load_chain, random_chain, random_unit
-
 from freefloat.controller.conventions import RobotState, matrix_to_quat_wxyz
 from freefloat.controller.errors import ControllerError
-from freefloat.controller.rmrc import DampedInverse, ResolvedAccelerationController, ResolvedRateController
+from freefloat.controller.rmrc import (
+    DampedInverse,
+    ResolvedAccelerationController,
+    ResolvedRateController,
+)
 from freefloat.controller.robot import FreeFloatingRobot
-from freefloat.controller.trajectory import OrientationPath, SpeedProfile, StraightLine, orientation_error
+from freefloat.controller.trajectory import (
+    OrientationPath,
+    SpeedProfile,
+    StraightLine,
+    orientation_error,
+)
 from freefloat.models import model_path
 from freefloat.validation.loader import LoadedModel, load_model
 from freefloat.validation.mj_adapter import (

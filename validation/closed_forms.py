@@ -31,7 +31,6 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-
 from freefloat.validation.errors import ModelError
 
 

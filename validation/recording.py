@@ -41,10 +41,9 @@ import numpy as np
 import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
-from rerun.chunk import RrdReader
-
 from freefloat.controller.conventions import quat_wxyz_to_rerun
 from freefloat.validation.errors import UsageError
+from rerun.chunk import RrdReader
 
 TIMELINE = "sim_time"  # duration timeline [s], stored as integer ns
 SEQUENCE = "sample"  # recorded sample index, consecutive over batches

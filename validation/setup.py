@@ -11,9 +11,12 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-
 from freefloat.controller.conventions import FREE_NV, state_from_mj, state_to_mj
-from freefloat.controller.rmrc import DampedInverse, ResolvedAccelerationController, ResolvedRateController
+from freefloat.controller.rmrc import (
+    DampedInverse,
+    ResolvedAccelerationController,
+    ResolvedRateController,
+)
 from freefloat.controller.trajectory import OrientationPath, SpeedProfile, StraightLine
 from freefloat.validation import mj_adapter
 from freefloat.validation.errors import ModelError, ScenarioError
