@@ -73,10 +73,10 @@ def test_outputs_agree(runs, name):
     # summary values recomputed from the parquet
     chk = summary["checks"]
     if "tracking_error" in chk:
-        assert chk["tracking_error"]["value"] == pytest.approx(cols["track_err"].max(), rel=1e-12)
+        assert chk["tracking_error"]["value"] == pytest.approx(cols["tracking_error"].max(), rel=1e-12)
     if "base_attitude_momentum_model" in chk:
         assert chk["base_attitude_momentum_model"]["value"] == pytest.approx(
-            cols["base_att_err"].max(), rel=1e-12)
+            cols["base_attitude_momentum_model"].max(), rel=1e-12)
     # the recording against the parquet: base pose (float32) and momentum (float64)
     rrd = out / RECORDING
     t_ns, trans, quat_xyzw = read_transform(rrd, "world/base")

@@ -94,9 +94,9 @@ def synthetic_columns(m: mujoco.MjModel, k: np.ndarray) -> dict[str, np.ndarray]
         cols[f"q_{name}"] = q[:, j]
         cols[f"qd_{name}"] = np.gradient(q[:, j], DT)
     cols |= {"sigma_min": 0.5 + 0.1 * np.cos(t), "ee_speed": np.abs(np.sin(t)),
-             "ee_ref_speed": np.abs(np.sin(t + 0.01)), "track_err": 1e-4 * np.abs(np.cos(t)),
+             "ee_ref_speed": np.abs(np.sin(t + 0.01)), "tracking_error": 1e-4 * np.abs(np.cos(t)),
              "base_euler_roll": 0.1 * t, "base_euler_pitch": 0.2 * t, "base_euler_yaw": 0.3 * t,
-             "base_pos_err": 1e-3 * np.ones(n), "base_att_err": 1e-5 * t,
+             "base_position_momentum_model": 1e-3 * np.ones(n), "base_attitude_momentum_model": 1e-5 * t,
              "unknown_extra_column": np.zeros(n)}
     return cols
 

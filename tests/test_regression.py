@@ -196,7 +196,7 @@ def test_seed_com_fixed_and_base_follows_com_constraint(seed_runs):
     c = seed_runs[0].columns
     com = np.stack([c[f"com_{a}"] for a in "xyz"], axis=1)
     drift = np.max(np.linalg.norm(com - com[0], axis=1))
-    base_err = np.max(c["base_pos_com_err"])
+    base_err = np.max(c["base_position_com_model"])
     disp = np.max(np.linalg.norm(np.stack([c[f"base_disp_{a}"] for a in "xyz"], 1), axis=1))
     print(f"CoM drift {drift:.2e} m, base vs CoM constraint {base_err:.2e} m, base moved "
           f"{disp:.3f} m")
@@ -207,7 +207,7 @@ def test_seed_com_fixed_and_base_follows_com_constraint(seed_runs):
 def test_seed_thesis(seed_runs):
     """With J* RMRC the hand stays on the straight line; with the fixed-base Jacobian (a
     controller that ignores the base motion) it does not."""
-    gjm, fixed = (np.max(r.columns["track_err"]) for r in seed_runs)
+    gjm, fixed = (np.max(r.columns["tracking_error"]) for r in seed_runs)
     print(f"max tracking error: J* {gjm * 1e3:.3f} mm, fixed-base {fixed * 1e3:.1f} mm")
     assert gjm <= SEED_TRACK_TOL
     assert fixed > 0.05

@@ -101,7 +101,7 @@ class Analysis:
         ee_tw = np.empty((k_rec, 6))
         ee_pred = np.empty((k_rec, 6))
         sig = np.empty(k_rec)
-        spin_err = np.empty(k_rec)
+        spin_rate = np.empty(k_rec)
         ori_err = np.full(k_rec, np.nan)
         xpos = np.empty((k_rec, nb, 3))
         xquat = np.empty((k_rec, nb, 4))
@@ -127,7 +127,7 @@ class Analysis:
                                                            np.linalg.norm(Am[3:])])
             # rigid-body closed form: w = I_G^-1 L (exact when the joints are held)
             Ig = self.robot.data.Ig.inertia
-            spin_err[i] = np.linalg.norm(st.w_world_base - np.linalg.solve(Ig, s.h0[3:]))
+            spin_rate[i] = np.linalg.norm(st.w_world_base - np.linalg.solve(Ig, s.h0[3:]))
         P = np.array([self._pred_buf[k][0] for k in rec])
         Q = np.array([self._pred_buf[k][1] for k in rec])
         C = np.array([self._pred_buf[k][2] for k in rec])
@@ -146,9 +146,9 @@ class Analysis:
         if s.hand is not None:
             ref, vref, _ = s.hand(t)
             _put(out, "ee_ref", ref, XYZ)
-            out["track_err"] = np.linalg.norm(ee - ref, axis=1)
+            out["tracking_error"] = np.linalg.norm(ee - ref, axis=1)
             if s.orientation is not None:
-                out["ee_ori_err"] = ori_err
+                out["orientation_tracking_error"] = ori_err
             out["ee_ref_speed"] = np.linalg.norm(vref, axis=1)
         out["ee_speed"] = np.linalg.norm(ee_tw[:, :3], axis=1)
         _put(out, "ee_vel", ee_tw[:, :3], XYZ)
@@ -163,10 +163,10 @@ class Analysis:
         _put(out, "pred_base_quat", Q, WXYZ)
         _put(out, "pred_com_base_pos", pred_a, XYZ)
         out["sigma_min"] = sig
-        out["spin_err"] = spin_err
-        out["base_pos_err"] = np.linalg.norm(base_pos - P, axis=1)
-        out["base_pos_com_err"] = np.linalg.norm(base_pos - pred_a, axis=1)
-        out["base_att_err"] = quat_angle(base_quat, Q)
+        out["spin_rate"] = spin_rate
+        out["base_position_momentum_model"] = np.linalg.norm(base_pos - P, axis=1)
+        out["base_position_com_model"] = np.linalg.norm(base_pos - pred_a, axis=1)
+        out["base_attitude_momentum_model"] = quat_angle(base_quat, Q)
         eul = quat_wxyz_to_euler_zyx(base_quat)
         for i, nm in enumerate(("roll", "pitch", "yaw")):
             out[f"base_euler_{nm}"] = eul[:, i]
@@ -198,17 +198,17 @@ class Analysis:
         vals["angular_momentum_rel"] = vals["angular_momentum"] / ex[1] if ex[1] > 0 else np.nan
         com_pred = self.com0 + np.outer(t - raw.t[0], s.h0[:3] / self.robot.total_mass)
         vals["com_drift"] = _max(np.linalg.norm(stack("com") - com_pred, axis=1))
-        vals["base_position_com_model"] = _max(cols["base_pos_com_err"])
-        vals["base_position_momentum_model"] = _max(cols["base_pos_err"])
-        vals["base_attitude_momentum_model"] = _max(cols["base_att_err"])
+        vals["base_position_com_model"] = _max(cols["base_position_com_model"])
+        vals["base_position_momentum_model"] = _max(cols["base_position_momentum_model"])
+        vals["base_attitude_momentum_model"] = _max(cols["base_attitude_momentum_model"])
         vals["ee_velocity_model"] = _max(np.linalg.norm(stack("ee_vel") - stack("ee_vel_pred"),
                                                         axis=1))
-        if "track_err" in cols:
-            vals["tracking_error"] = _max(cols["track_err"])
+        if "tracking_error" in cols:
+            vals["tracking_error"] = _max(cols["tracking_error"])
             vals["tracking_error_min"] = vals["tracking_error"]
-        if "ee_ori_err" in cols:
-            vals["orientation_tracking_error"] = _max(cols["ee_ori_err"])
-        vals["spin_rate"] = _max(cols["spin_err"])
+        if "orientation_tracking_error" in cols:
+            vals["orientation_tracking_error"] = _max(cols["orientation_tracking_error"])
+        vals["spin_rate"] = _max(cols["spin_rate"])
         qd_cols = [v for k, v in cols.items() if k.startswith("qd_")]
         vals["max_joint_rate"] = _max(np.max(np.abs(np.stack(qd_cols)), axis=0)) if qd_cols \
             else np.nan

@@ -104,14 +104,14 @@ PANELS = (  # paper figures: Fig. 4 ee speed, Fig. 5 joints, Fig. 6 attitude, Fi
 FIXED_SERIES = (
     Series("plots/ee_speed/actual", "ee_speed", "actual", _BLUE),
     Series("plots/ee_speed/planned", "ee_ref_speed", "planned", _ORANGE),
-    Series("plots/tracking_error", "track_err", "tracking error [m]", _RED),
+    Series("plots/tracking_error", "tracking_error", "tracking error [m]", _RED),
     Series("plots/sigma_min", "sigma_min", "sigma_min", _PURPLE),
     Series("plots/base_attitude/roll", "base_euler_roll", "roll [rad]", _RED),
     Series("plots/base_attitude/pitch", "base_euler_pitch", "pitch [rad]", _GREEN),
     Series("plots/base_attitude/yaw", "base_euler_yaw", "yaw [rad]", _BLUE),
     *(Series(f"plots/base_position/{a}", f"base_disp_{a}", f"{a} [m]", c) for a, c in _XYZ),
-    Series("plots/base_vs_prediction/position_err", "base_pos_err", "position error [m]", _RED),
-    Series("plots/base_vs_prediction/attitude_err", "base_att_err", "attitude error [rad]", _BLUE),
+    Series("plots/base_vs_prediction/position_err", "base_position_momentum_model", "position error [m]", _RED),
+    Series("plots/base_vs_prediction/attitude_err", "base_attitude_momentum_model", "attitude error [rad]", _BLUE),
     *(Series(f"plots/momentum/p{a}", f"lin_mom_err_{a}", f"p_{a} [kg m/s]", c) for a, c in _XYZ),
     *(Series(f"plots/momentum/L{a}", f"ang_mom_err_{a}", f"L_{a} [N m s]", c) for a, c in _XYZ),
 )

@@ -248,9 +248,9 @@ def _singular_intervals(setup: RunSetup, raw, analysis: Analysis) -> list[dict]:
             j += 1
         t0, t1 = float(arr[i, 0]), float(arr[j, 0])
         worst = None
-        if "track_err" in cols:
+        if "tracking_error" in cols:
             sel = (cols["t"] >= t0) & (cols["t"] <= t1 + setup.ctrl_dt)
-            worst = float(cols["track_err"][sel].max()) if sel.any() else None
+            worst = float(cols["tracking_error"][sel].max()) if sel.any() else None
         out.append({"t_start": t0, "t_end": t1, "sigma_min": float(arr[i:j + 1, 1].min()),
                     "max_damping": float(np.sqrt(arr[i:j + 1, 2].max())),
                     "worst_tracking_error": worst})
