@@ -24,6 +24,7 @@ from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
+
 from freefloat.controller.conventions import RobotState, matrix_to_quat_wxyz, quat_wxyz_to_matrix
 from freefloat.controller.errors import ControllerError
 from freefloat.controller.robot import FreeFloatingKinematics, FreeFloatingRobot

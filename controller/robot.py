@@ -23,6 +23,7 @@ from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
+
 from freefloat.controller.conventions import (
     FREE_NQ,
     FREE_NV,

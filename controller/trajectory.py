@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+
 from freefloat.controller.errors import ControllerError
 
 PROFILES = ("trapezoidal", "quintic", "cycloidal")

@@ -19,6 +19,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
+
 from freefloat.validation.loader import LoadedModel, load_model
 
 MASS_RANGE = (0.5, 50.0)  # [kg] body masses, sampled log-uniformly

@@ -17,11 +17,11 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+
+from freefloat import models
 from freefloat.validation.outputs import RECORDING, SUMMARY, TIMESERIES
 from freefloat.validation.recording import read_transform
 from freefloat.validation.scenario import load_scenario, shipped_scenarios
-
-from freefloat import models
 
 FREEFLOAT = str(Path(sys.executable).with_name("freefloat"))
 CLI_TIMEOUT = 120  # [s] wall: the longest run here (planar-1dof-sweep, 9000 steps) takes ~2 s

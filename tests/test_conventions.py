@@ -10,6 +10,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
+
 from freefloat.controller.conventions import (
     FREE_NQ,
     FREE_NV,

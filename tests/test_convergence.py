@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 
 import pytest
+
 from freefloat.validation.cli import main
 from freefloat.validation.converge import convergence_table
 from freefloat.validation.plotpng import read_png_size

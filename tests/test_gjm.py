@@ -16,6 +16,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from chains import load_chain, random_chain, random_quat
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
 from freefloat.controller.robot import singularity_measures
 from freefloat.models import model_path, shipped_models
 from freefloat.validation.loader import LoadedModel, load_model
@@ -27,8 +30,6 @@ from freefloat.validation.mj_adapter import (
     site_jacobian,
     site_twist,
 )
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 N_STATES = 100  # random states per shipped model
 GJM_RTOL = 1e-10  # both routes are a 6x6 solve of well-conditioned matrices: ~1e-14 expected

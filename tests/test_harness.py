@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+
 from freefloat.validation.outputs import RECORDING, SUMMARY, TIMESERIES
 from freefloat.validation.recording import read_scalar_column, read_transform
 from freefloat.validation.runner import run_scenario
@@ -73,7 +74,8 @@ def test_outputs_agree(runs, name):
     # summary values recomputed from the parquet
     chk = summary["checks"]
     if "tracking_error" in chk:
-        assert chk["tracking_error"]["value"] == pytest.approx(cols["tracking_error"].max(), rel=1e-12)
+        assert chk["tracking_error"]["value"] == pytest.approx(cols["tracking_error"].max(),
+                                                               rel=1e-12)
     if "base_attitude_momentum_model" in chk:
         assert chk["base_attitude_momentum_model"]["value"] == pytest.approx(
             cols["base_attitude_momentum_model"].max(), rel=1e-12)

@@ -16,12 +16,12 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
+
+from freefloat import models
 from freefloat.controller.conventions import mj_to_pin_q
 from freefloat.controller.errors import FreefloatError
 from freefloat.validation.errors import ModelError
 from freefloat.validation.loader import LoadedModel, load_model
-
-from freefloat import models
 
 SEED = 3  # fixed: random states of the valid-load checks
 N_STATES = 20  # random states per valid model for the index-mapping check

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from freefloat.validation.plotpng import (
     FONT,
     PALETTE,

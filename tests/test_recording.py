@@ -10,10 +10,11 @@ import mujoco
 import numpy as np
 import pyarrow as pa
 import pytest
+from rerun.chunk import RrdReader
+
 from freefloat.controller.conventions import quat_wxyz_to_matrix, quat_wxyz_to_rerun
 from freefloat.validation.errors import UsageError
 from freefloat.validation.recording import RunRecorder, read_scalar_column, read_transform
-from rerun.chunk import RrdReader
 
 MJCF = """
 <mujoco model="two_link">
@@ -96,7 +97,8 @@ def synthetic_columns(m: mujoco.MjModel, k: np.ndarray) -> dict[str, np.ndarray]
     cols |= {"sigma_min": 0.5 + 0.1 * np.cos(t), "ee_speed": np.abs(np.sin(t)),
              "ee_ref_speed": np.abs(np.sin(t + 0.01)), "tracking_error": 1e-4 * np.abs(np.cos(t)),
              "base_euler_roll": 0.1 * t, "base_euler_pitch": 0.2 * t, "base_euler_yaw": 0.3 * t,
-             "base_position_momentum_model": 1e-3 * np.ones(n), "base_attitude_momentum_model": 1e-5 * t,
+             "base_position_momentum_model": 1e-3 * np.ones(n),
+             "base_attitude_momentum_model": 1e-5 * t,
              "unknown_extra_column": np.zeros(n)}
     return cols
 

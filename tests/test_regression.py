@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from freefloat.controller.conventions import state_from_mj
 from freefloat.validation.closed_forms import PlanarChain
 from freefloat.validation.runner import run_scenario

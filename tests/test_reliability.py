@@ -26,6 +26,9 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
 from freefloat.controller.errors import FreefloatError
 from freefloat.validation.cli import main as cli_main
 from freefloat.validation.errors import ModelError, ScenarioError
@@ -34,8 +37,6 @@ from freefloat.validation.outputs import RECORDING, SUMMARY, TIMESERIES, default
 from freefloat.validation.recording import read_transform
 from freefloat.validation.scenario import _SCHEMA, CHECKS, MOMENTUM_CHECKS, parse_scenario
 from freefloat.validation.setup import prepare
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
 
 FREEFLOAT = str(Path(sys.executable).with_name("freefloat"))
 SCENARIOS_DIR = Path(__file__).resolve().parents[1] / "validation" / "scenarios"

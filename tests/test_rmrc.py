@@ -17,6 +17,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from chains import load_chain, random_chain, random_unit
+
 from freefloat.controller.conventions import RobotState, matrix_to_quat_wxyz
 from freefloat.controller.errors import ControllerError
 from freefloat.controller.rmrc import (

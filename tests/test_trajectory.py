@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+
 from freefloat.controller.errors import ControllerError
 from freefloat.controller.trajectory import (
     PROFILES,

@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import pytest
+
 from freefloat.validation.plotpng import read_png_size
 from freefloat.validation.runner import run_scenario
 from freefloat.validation.scenario import resolve_scenario
@@ -67,6 +68,7 @@ def test_connect_streams_the_run_to_a_running_viewer(tmp_path):
     import time
 
     import numpy as np
+
     from freefloat.validation.recording import read_transform
 
     port = _free_port()

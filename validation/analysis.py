@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+
 from freefloat.controller.conventions import (
     FREE_NV,
     mj_base_pose,

@@ -20,6 +20,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pinocchio as pin
+
 from freefloat.controller.conventions import FREE_NV, pin_q_from_state_into, state_from_mj
 from freefloat.models import model_path
 from freefloat.validation.loader import load_model
@@ -94,8 +95,9 @@ def measure(short: bool = False) -> dict:
     if short:
         sc = sc.with_overrides(duration=1.5)
     runs = 1 if short else 5
-    import freefloat.validation.recording  # noqa: F401
     import pyarrow.parquet  # noqa: F401  (import costs are start-up, measured below, not loop)
+
+    import freefloat.validation.recording  # noqa: F401
 
     per_step: dict[str, list[float]] = {"on": [], "off": []}
     walls: dict[str, list[float]] = {"on": [], "off": []}

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+
 from freefloat.validation.errors import ModelError
 
 

@@ -19,6 +19,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+
 from freefloat.validation.outputs import write_json
 from freefloat.validation.prediction import quat_angle
 from freefloat.validation.runner import run_scenario

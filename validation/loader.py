@@ -22,6 +22,7 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+
 from freefloat.controller.conventions import FREE_NQ, FREE_NV
 from freefloat.controller.robot import FreeFloatingRobot
 from freefloat.validation.errors import ModelError

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+
 from freefloat.controller.conventions import FREE_NV, RobotState, state_from_mj
 
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
 from freefloat.controller.conventions import quat_wxyz_to_matrix
 from freefloat.controller.robot import FreeFloatingRobot
 

@@ -41,9 +41,10 @@ import numpy as np
 import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
+from rerun.chunk import RrdReader
+
 from freefloat.controller.conventions import quat_wxyz_to_rerun
 from freefloat.validation.errors import UsageError
-from rerun.chunk import RrdReader
 
 TIMELINE = "sim_time"  # duration timeline [s], stored as integer ns
 SEQUENCE = "sample"  # recorded sample index, consecutive over batches
@@ -110,8 +111,10 @@ FIXED_SERIES = (
     Series("plots/base_attitude/pitch", "base_euler_pitch", "pitch [rad]", _GREEN),
     Series("plots/base_attitude/yaw", "base_euler_yaw", "yaw [rad]", _BLUE),
     *(Series(f"plots/base_position/{a}", f"base_disp_{a}", f"{a} [m]", c) for a, c in _XYZ),
-    Series("plots/base_vs_prediction/position_err", "base_position_momentum_model", "position error [m]", _RED),
-    Series("plots/base_vs_prediction/attitude_err", "base_attitude_momentum_model", "attitude error [rad]", _BLUE),
+    Series("plots/base_vs_prediction/position_err", "base_position_momentum_model",
+           "position error [m]", _RED),
+    Series("plots/base_vs_prediction/attitude_err", "base_attitude_momentum_model",
+           "attitude error [rad]", _BLUE),
     *(Series(f"plots/momentum/p{a}", f"lin_mom_err_{a}", f"p_{a} [kg m/s]", c) for a, c in _XYZ),
     *(Series(f"plots/momentum/L{a}", f"ang_mom_err_{a}", f"L_{a} [N m s]", c) for a, c in _XYZ),
 )

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
 from freefloat.validation.analysis import Analysis
 from freefloat.validation.checks import Check
 from freefloat.validation.errors import UsageError

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+
 from freefloat.controller.conventions import FREE_NV, state_from_mj, state_to_mj
 from freefloat.controller.rmrc import (
     DampedInverse,

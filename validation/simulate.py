@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+
 from freefloat.controller.conventions import state_from_mj
 from freefloat.controller.rmrc import _limit
 from freefloat.validation.setup import RunSetup
