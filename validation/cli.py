@@ -129,6 +129,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="freefloat", description="Physics validation harness for "
                                  "free-floating space robots (MuJoCo vs the generalized-Jacobian "
                                  "model). Exit codes: 0 pass, 1 a check failed, 2 bad input.")
+    from freefloat import __version__
+
+    ap.add_argument("--version", action="version", version=f"freefloat {__version__}")
     sub = ap.add_subparsers(dest="command", required=True)
     p = sub.add_parser("list", help="list shipped scenarios")
     p.set_defaults(func=_cmd_list)
