@@ -15,14 +15,14 @@ import numpy as np
 from freefloat.controller.conventions import (
     FREE_NV,
     mj_base_pose,
-    planar_yaw,
     quat_wxyz_to_euler_zyx,
     state_from_mj,
 )
 from freefloat.controller.robot import singularity_measures
 from freefloat.controller.trajectory import orientation_error
+from freefloat.validation import checks as registry
 from freefloat.validation import mj_adapter
-from freefloat.validation.checks import Check, make_check
+from freefloat.validation.checks import Check, RunData
 from freefloat.validation.closed_forms import PlanarChain
 from freefloat.validation.prediction import BasePrediction, quat_angle
 from freefloat.validation.setup import RunSetup
@@ -55,11 +55,12 @@ class Analysis:
         self.com0 = self.d.subtree_com[0].copy()
         self.pred = BasePrediction(self.robot, p0, q0, setup.h0, self.com0)
         self._exchanged = np.zeros(2)  # max |A_m qd| linear, angular
+        self.tolerances = registry.planned(setup.scenario, setup)
+        self._spin = "spin_rate" in self.tolerances  # the rigid spin only where it is checked
         self.planar = None
-        if "closed_form_base_angle" in setup.scenario.checks or \
-                "loop_base_rotation" in setup.scenario.checks or \
-                "loop_base_rotation_min" in setup.scenario.checks:
+        if any(n in self.tolerances for n in registry.planar.NEEDS_PLANAR):
             self.planar = PlanarChain.from_mujoco(self.m)
+        self._base_body = int(self.m.jnt_bodyid[0])
 
     def _set(self, k: int) -> None:
         d = self.d
@@ -102,7 +103,10 @@ class Analysis:
         ee_tw = np.empty((k_rec, 6))
         ee_pred = np.empty((k_rec, 6))
         sig = np.empty(k_rec)
-        spin_rate = np.empty(k_rec)
+        spin_pred = np.empty((k_rec, 3))
+        base_tw = np.empty((k_rec, 6))
+        base_pred = np.empty((k_rec, 6))
+        h_cross = np.empty((k_rec, 2))
         ori_err = np.full(k_rec, np.nan)
         xpos = np.empty((k_rec, nb, 3))
         xquat = np.empty((k_rec, nb, 4))
@@ -114,6 +118,7 @@ class Analysis:
             com[i] = d.subtree_com[0]
             ee[i] = d.site_xpos[lm.mj_ee_site_id]
             ee_tw[i] = mj_adapter.site_twist(m, d, lm.mj_ee_site_id)
+            base_tw[i] = mj_adapter.body_twist(m, d, self._base_body)
             xpos[i], xquat[i] = d.xpos[1:], d.xquat[1:]
             if s.orientation is not None:
                 R_des = s.orientation(float(t[i]) - s.hand.start_time)[0]
@@ -122,13 +127,16 @@ class Analysis:
             st = state_from_mj(raw.qpos[k], raw.qvel[k])
             kin = self.robot.kinematics(st, s.h0)
             ee_pred[i] = kin.J_star @ st.qd + kin.ee_drift
+            base_pred[i] = kin.J_base @ st.qd + kin.base_drift
             sig[i] = singularity_measures(kin.J_star[:rows])[0]
             Am = self.robot.data.Ag[:, FREE_NV:] @ st.qd  # momentum the joints alone inject
             self._exchanged = np.maximum(self._exchanged, [np.linalg.norm(Am[:3]),
                                                            np.linalg.norm(Am[3:])])
-            # rigid-body closed form: w = I_G^-1 L (exact when the joints are held)
-            Ig = self.robot.data.Ig.inertia
-            spin_rate[i] = np.linalg.norm(st.w_world_base - np.linalg.solve(Ig, s.h0[3:]))
+            if self._spin:  # rigid-body closed form: w = I_G^-1 L (exact when joints are held)
+                spin_pred[i] = np.linalg.solve(self.robot.data.Ig.inertia, s.h0[3:])
+            # Pinocchio's momentum of the very state the controller received, vs MuJoCo's
+            dh = self.robot.momentum(st) - mom[i]
+            h_cross[i] = np.linalg.norm(dh[:3]), np.linalg.norm(dh[3:])
         P = np.array([self._pred_buf[k][0] for k in rec])
         Q = np.array([self._pred_buf[k][1] for k in rec])
         C = np.array([self._pred_buf[k][2] for k in rec])
@@ -163,8 +171,15 @@ class Analysis:
         _put(out, "pred_base_pos", P, XYZ)
         _put(out, "pred_base_quat", Q, WXYZ)
         _put(out, "pred_com_base_pos", pred_a, XYZ)
+        _put(out, "base_vel", base_tw[:, :3], XYZ)
+        _put(out, "base_angvel", base_tw[:, 3:], XYZ)
+        _put(out, "base_vel_pred", base_pred[:, :3], XYZ)
+        _put(out, "base_angvel_pred", base_pred[:, 3:], XYZ)
+        out["lin_mom_cross_engine"] = h_cross[:, 0]
+        out["ang_mom_cross_engine"] = h_cross[:, 1]
         out["sigma_min"] = sig
-        out["spin_rate"] = spin_rate
+        if self._spin:
+            _put(out, "spin_pred", spin_pred, XYZ)
         out["base_position_momentum_model"] = np.linalg.norm(base_pos - P, axis=1)
         out["base_position_com_model"] = np.linalg.norm(base_pos - pred_a, axis=1)
         out["base_attitude_momentum_model"] = quat_angle(base_quat, Q)
@@ -183,65 +198,20 @@ class Analysis:
             self._columns = {k: np.concatenate(v) for k, v in self.cols.items()}
         return self._columns
 
+    def run_data(self) -> RunData:
+        """Everything recorded so far, as the checks registry reads it."""
+        return RunData(self.columns(), self.setup.scenario, self.setup, self.raw,
+                       self._exchanged.copy(), self.com0, self.planar)
+
     def checks(self) -> list[Check]:
-        """Evaluate the scenario's checks on everything recorded (and the physics-rate data)."""
-        s, raw = self.setup, self.raw
-        cols = self.columns()
-        want = s.scenario.checks
-        vals: dict[str, float] = {}
-        stack = lambda p: np.stack([cols[f"{p}_{a}"] for a in XYZ], axis=1)  # noqa: E731
-        t = cols["t"]
-        dp, dL = stack("lin_mom_err"), stack("ang_mom_err")
-        vals["linear_momentum"] = _max(np.linalg.norm(dp, axis=1))
-        vals["angular_momentum"] = _max(np.linalg.norm(dL, axis=1))
-        ex = self._exchanged
-        vals["linear_momentum_rel"] = vals["linear_momentum"] / ex[0] if ex[0] > 0 else np.nan
-        vals["angular_momentum_rel"] = vals["angular_momentum"] / ex[1] if ex[1] > 0 else np.nan
-        com_pred = self.com0 + np.outer(t - raw.t[0], s.h0[:3] / self.robot.total_mass)
-        vals["com_drift"] = _max(np.linalg.norm(stack("com") - com_pred, axis=1))
-        vals["base_position_com_model"] = _max(cols["base_position_com_model"])
-        vals["base_position_momentum_model"] = _max(cols["base_position_momentum_model"])
-        vals["base_attitude_momentum_model"] = _max(cols["base_attitude_momentum_model"])
-        vals["ee_velocity_model"] = _max(np.linalg.norm(stack("ee_vel") - stack("ee_vel_pred"),
-                                                        axis=1))
-        if "tracking_error" in cols:
-            vals["tracking_error"] = _max(cols["tracking_error"])
-            vals["tracking_error_min"] = vals["tracking_error"]
-        if "orientation_tracking_error" in cols:
-            vals["orientation_tracking_error"] = _max(cols["orientation_tracking_error"])
-        vals["spin_rate"] = _max(cols["spin_rate"])
-        qd_cols = [v for k, v in cols.items() if k.startswith("qd_")]
-        vals["max_joint_rate"] = _max(np.max(np.abs(np.stack(qd_cols)), axis=0)) if qd_cols \
-            else np.nan
-        vals["sigma_min_floor"] = float(np.min(cols["sigma_min"])) if len(t) else np.nan
-        if self.planar is not None:
-            lm = s.lm
-            n = raw.steps + 1
-            q = raw.qpos[:n][:, lm.mj_qpos_adr]
-            qd = raw.qvel[:n][:, lm.mj_dof_adr]
-            yaw = planar_yaw(mj_base_pose(raw.qpos[:n])[1])
-            yaw = yaw - yaw[0]
-            if "closed_form_base_angle" in want:
-                ref = self.planar.base_angle_1dof(q[:, 0], q[0, 0])
-                vals["closed_form_base_angle"] = _max(np.abs(yaw - ref))
-                self.reference_values = {"closed_form_final_base_angle": float(ref[-1]),
-                                         "mujoco_final_base_angle": float(yaw[-1])}
-            if "loop_base_rotation" in want or "loop_base_rotation_min" in want:
-                ref = self.planar.base_angle_quadrature(raw.t[:n], q, qd, L=float(s.h0[5]))
-                vals["loop_base_rotation"] = abs(float(yaw[-1] - ref[-1]))
-                vals["loop_base_rotation_min"] = abs(float(yaw[-1]))
-                self.reference_values = {"quadrature_net_base_rotation": float(ref[-1]),
-                                         "mujoco_net_base_rotation": float(yaw[-1])}
-        out = []
-        for name, tol in want.items():
-            out.append(make_check(name, vals.get(name, np.nan), tol))
+        """Evaluate the run's checks (the scenario's and the applicable defaults) on everything
+        recorded and on the physics-rate buffers."""
+        data = self.run_data()
+        out = registry.evaluate(data, self.tolerances)
+        self.reference_values = data.references
         return out
 
 
 def _put(out: dict, prefix: str, arr: np.ndarray, names: tuple[str, ...]) -> None:
     for i, a in enumerate(names):
         out[f"{prefix}_{a}"] = np.ascontiguousarray(arr[:, i])
-
-
-def _max(x: np.ndarray) -> float:
-    return float(np.max(x)) if len(x) else float("nan")

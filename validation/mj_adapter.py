@@ -33,6 +33,14 @@ def site_twist(m: mujoco.MjModel, d: mujoco.MjData, site_id: int) -> np.ndarray:
     return np.r_[res[3:], res[:3]]
 
 
+def body_twist(m: mujoco.MjModel, d: mujoco.MjData, body_id: int) -> np.ndarray:
+    """(6,) twist [v; w] of a body frame, world-aligned, linear part at the body frame origin
+    (``xpos``). Reordered from MuJoCo's [w; v] like :func:`site_twist`."""
+    res = np.zeros(6)
+    mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, body_id, res, 0)
+    return np.r_[res[3:], res[:3]]
+
+
 def site_jacobian(m: mujoco.MjModel, d: mujoco.MjData, site_id: int) -> np.ndarray:
     """(6, nv) site Jacobian [jacp; jacr] acting on MuJoCo ``qvel``."""
     jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))

@@ -16,6 +16,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from freefloat.validation.checks import CHECKS, MOMENTUM_CHECKS, why_not
 from freefloat.validation.errors import ScenarioError
 
 INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
@@ -23,35 +24,6 @@ CONTROLLERS = ("gjm_rmrc", "gjm_rac", "fixed_base_rmrc", "prescribed")
 PROFILES = ("quintic", "cycloidal", "trapezoidal")
 TASKS = ("position", "pose", "planar")
 NULLSPACES = ("none", "min_base_rotation")
-
-#: check name -> (unit, meaning). A check passes if value <= tolerance, except ``*_min`` checks
-#: (value >= tolerance), which assert that an effect is really there.
-CHECKS: dict[str, tuple[str, str]] = {
-    "linear_momentum": ("kg m/s", "max |p(t) - p(0)|"),
-    "angular_momentum": ("N m s", "max |L(t) - L(0)| about the system CoM"),
-    "linear_momentum_rel": ("1", "max |p - p0| / max |momentum the joints exchange|"),
-    "angular_momentum_rel": ("1", "max |L - L0| / max |momentum the joints exchange|"),
-    "com_drift": ("m", "max |CoM(t) - CoM(0) - p0 t / M|"),
-    "base_position_com_model": ("m", "max |base position - CoM-constraint prediction (a)|"),
-    "base_position_momentum_model": ("m", "max |base position - momentum-model prediction (b)|"),
-    "base_attitude_momentum_model": ("rad", "max base attitude angle to prediction (b)"),
-    "ee_velocity_model": ("m/s", "max |J* qd + drift - MuJoCo ee velocity|"),
-    "tracking_error": ("m", "max |ee - planned line point| during and after the motion"),
-    "tracking_error_min": ("m", "max tracking error must be AT LEAST this (contrast runs)"),
-    "orientation_tracking_error": ("rad", "max |log(R_des R_ee^T)| (pose tasks)"),
-    "closed_form_base_angle": ("rad", "max |base angle - closed form| (planar 1-DOF)"),
-    "loop_base_rotation": ("rad", "|net base rotation - quadrature reference| (planar loop)"),
-    "loop_base_rotation_min": ("rad", "net base rotation of the loop must be AT LEAST this"),
-    "spin_rate": ("rad/s", "max |base spin - L / I_system| with joints held"),
-    "sigma_min_floor": ("1", "min singularity measure must stay ABOVE this (value >= tol)"),
-    "max_joint_rate": ("rad/s", "max |qd| of any joint (DLS keeps rates bounded)"),
-}
-#: checks that assume no external force; meaningless when contacts are allowed
-MOMENTUM_CHECKS = ("linear_momentum", "angular_momentum", "linear_momentum_rel",
-                   "angular_momentum_rel", "com_drift", "base_position_com_model",
-                   "base_position_momentum_model", "base_attitude_momentum_model",
-                   "ee_velocity_model", "closed_form_base_angle", "loop_base_rotation",
-                   "spin_rate")
 
 _SCHEMA: dict[str, dict[str, tuple[type | tuple[type, ...], bool]]] = {
     # section -> key -> (types, required)
@@ -165,6 +137,7 @@ class Scenario:
     checks: dict[str, float] = field(default_factory=dict)
     path: Path | None = None
     allow_contacts: bool = False  # opt-in: contacts allowed, momentum checks refused
+    checks_off: frozenset[str] = frozenset()  # default checks switched off (`name = false`)
 
     def model_path(self) -> Path:
         """The model file: a shipped model name or a path relative to the scenario file."""
@@ -419,35 +392,39 @@ def parse_scenario(text: str, path: str | Path = "<string>") -> Scenario:
     if "rate" in rec:
         _positive(sp, "record", "rate", rec["rate"], "[Hz]", text=text)
 
-    checks = {}
+    checks, checks_off = {}, set()
     for k, v in raw.get("checks", {}).items():
         if k not in CHECKS:
             close = difflib.get_close_matches(k, list(CHECKS), n=1)
             hint = f" Did you mean {close[0]!r}?" if close else ""
             raise ScenarioError(sp, "checks." + k + _line(text, "checks", k),
                                 f"unknown check.{hint} Allowed: {', '.join(CHECKS)}.")
+        if v is False:  # a default check switched off explicitly
+            checks_off.add(k)
+            continue
         if not (isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
                 and v >= 0):
             raise ScenarioError(sp, "checks." + k + _line(text, "checks", k),
-                                f"tolerance must be a number >= 0 [{CHECKS[k][0]}], got {v!r}.")
+                                f"tolerance must be a number >= 0 [{CHECKS[k].unit}], got "
+                                f"{v!r}.", "give a tolerance, or `false` to switch a default "
+                                "check off.")
         checks[k] = float(v)
-    if "orientation_tracking_error" in checks and controller.task != "pose":
-        raise ScenarioError(sp, "checks.orientation_tracking_error", "needs task = \"pose\" "
-                            "(only pose tasks have an orientation reference).")
     allow_contacts = raw.get("allow_contacts", False)
-    if allow_contacts and (bad := [k for k in checks if k in MOMENTUM_CHECKS]):
-        raise ScenarioError(sp, "checks." + bad[0] + _line(text, "checks", bad[0]),
-                            "allow_contacts = true: contacts are external/impulsive forces, so "
-                            "momentum-based checks cannot hold.",
-                            f"remove {', '.join(bad)} or set allow_contacts = false.")
 
-    return Scenario(name=raw["name"], description=raw["description"], model=raw["model"],
-                    duration=float(raw["duration"]), controller=controller,
-                    ee_site=raw.get("ee_site", "ee"), physics=physics, initial=initial,
-                    trajectory=trajectory, prescribed=prescribed,
-                    record_rate=float(rec["rate"]) if "rate" in rec else None, checks=checks,
-                    path=Path(path) if sp != "<string>" else None,
-                    allow_contacts=allow_contacts)
+    sc = Scenario(name=raw["name"], description=raw["description"], model=raw["model"],
+                  duration=float(raw["duration"]), controller=controller,
+                  ee_site=raw.get("ee_site", "ee"), physics=physics, initial=initial,
+                  trajectory=trajectory, prescribed=prescribed,
+                  record_rate=float(rec["rate"]) if "rate" in rec else None, checks=checks,
+                  path=Path(path) if sp != "<string>" else None,
+                  allow_contacts=allow_contacts, checks_off=frozenset(checks_off))
+    for k in checks:
+        if (why := why_not(k, sc)) is not None:
+            fix = (f"remove {', '.join(c for c in checks if c in MOMENTUM_CHECKS)} or set "
+                   "allow_contacts = false." if allow_contacts and k in MOMENTUM_CHECKS
+                   else f"remove {k} from [checks].")
+            raise ScenarioError(sp, "checks." + k + _line(text, "checks", k), why, fix)
+    return sc
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -19,6 +19,7 @@ from freefloat.controller.rmrc import (
     ResolvedRateController,
 )
 from freefloat.controller.trajectory import OrientationPath, SpeedProfile, StraightLine
+from freefloat.validation import checks as checks_registry
 from freefloat.validation import mj_adapter
 from freefloat.validation.errors import ModelError, ScenarioError
 from freefloat.validation.loader import LoadedModel, load_model
@@ -51,6 +52,8 @@ class RunSetup:
     rate_ctl: ResolvedRateController | None = None
     acc_ctl: ResolvedAccelerationController | None = None
     act_ids: np.ndarray | None = None
+    requested_dt: float = float("nan")  # [s] the scenario's timestep, else the model file's
+    requested_integrator: str = ""  # the scenario's integrator, else the model file's
 
     @property
     def ctrl_dt(self) -> float:
@@ -128,6 +131,10 @@ def prepare(scenario: Scenario) -> RunSetup:
                             "set ee_site to an existing site, or add the site to the model."
                             ) from exc
     m = lm.mj
+    file_integrator = {int(v): k for k, v in _INTEGRATOR.items()}.get(int(m.opt.integrator), "")
+    requested_dt = s.physics.timestep if s.physics.timestep is not None else float(
+        m.opt.timestep)
+    requested_integrator = s.physics.integrator or file_integrator
     if s.physics.timestep is not None:
         m.opt.timestep = s.physics.timestep
     if s.physics.integrator is not None:
@@ -190,13 +197,13 @@ def prepare(scenario: Scenario) -> RunSetup:
     d.ctrl[lm.actuator_of_joint] = d.qvel[lm.mj_dof_adr]  # servos start matched: no kick
     d.time = 0.0  # a keyframe may carry a time; every reference here is relative to the start
     p, L = mj_adapter.momentum(m, d)
-    if "closed_form_base_angle" in s.checks and np.any(np.r_[p, L] != 0):
-        raise ScenarioError(sp, s.where("checks.closed_form_base_angle"), "the 1-DOF closed "
-                            "form assumes zero momentum, but the initial state has "
-                            f"[p; L] = {np.r_[p, L].round(9).tolist()}.",
-                            "start at rest, or use base_attitude_momentum_model instead.")
     setup = RunSetup(s, lm, d, dt, integrator, n_steps, ctrl_every, rec_every, np.r_[p, L],
-                     act_ids=lm.actuator_of_joint.copy())
+                     act_ids=lm.actuator_of_joint.copy(), requested_dt=float(requested_dt),
+                     requested_integrator=requested_integrator)
+    for name in s.checks:  # the checks that need the loaded model and initial state to judge
+        if (why := checks_registry.why_not(name, s, setup)) is not None:
+            raise ScenarioError(sp, s.where(f"checks.{name}"), why,
+                                f"remove {name} from [checks], or change the scenario.")
 
     # ---- controller and reference
     c = s.controller

@@ -1,0 +1,215 @@
+"""What a check is: one declaration (:class:`CheckSpec`) and one result (:class:`Check`).
+
+A declaration says what is measured (name, unit, description), which way it must lie of its
+tolerance (:class:`Bound`), what it assumes about the run, when it cannot apply to a scenario, how
+it is evaluated on a run's samples (:class:`RunData`), and the corruption of those samples that
+must make it fail (its falsification: ``tests/test_check_falsification.py`` applies every one
+to a real run).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+XYZ = ("x", "y", "z")
+
+
+class Bound(enum.StrEnum):
+    """``max``: pass when value <= tolerance; ``min``: pass when value >= tolerance (an effect
+    that must really be there, e.g. a contrast run)."""
+
+    MAX = "max"
+    MIN = "min"
+
+
+#: assumptions a check may rest on (a scenario that breaks one cannot use the check)
+NO_EXTERNAL_FORCE = "no external force (no contacts): momentum is conserved"
+HAND_LINE = "a hand line ([trajectory])"
+POSE_TASK = "a pose task (orientation reference)"
+ZERO_MOMENTUM = "zero initial momentum"
+JOINTS_HELD = "joints held still"
+PLANAR_MODEL = "a planar chain (hinges about one axis)"
+DLS_CONTROLLER = "a J*-based task-space controller"
+
+
+@dataclass
+class RunData:
+    """Everything a check is evaluated on, after (or during) a run.
+
+    Attributes:
+        cols: recorded samples, one array per column (see ``validation/columns.py``), SI, world.
+        t: recorded times [s] from the start of the run (``cols["t"]``).
+        scenario: the scenario as run; ``setup`` the prepared run (model, dt, integrator, h0).
+        raw: the physics-rate buffers (``validation.simulate.RawRun``); rows 0..steps valid.
+        exchanged: max |momentum the joints alone inject| over the samples, (linear [kg m/s],
+            angular [N m s]): the scale against which conservation errors are judged.
+        com0: system CoM at t = 0 [m], world.
+        planar: the planar-chain reference (``validation.closed_forms.PlanarChain``) or None.
+        references: figures a check computes on the way (closed-form finals), for the summary.
+    """
+
+    cols: dict[str, np.ndarray]
+    scenario: Any
+    setup: Any
+    raw: Any
+    exchanged: np.ndarray
+    com0: np.ndarray
+    planar: Any = None
+    references: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def t(self) -> np.ndarray:
+        """Recorded sample times [s] (the run starts at 0)."""
+        return self.cols["t"]
+
+    def vec(self, prefix: str) -> np.ndarray:
+        """(k, 3) array of the columns ``<prefix>_x/y/z``."""
+        return np.stack([self.cols[f"{prefix}_{a}"] for a in XYZ], axis=1)
+
+    def with_cols(self, **changes: np.ndarray) -> RunData:
+        """A copy with some columns replaced (the originals are left untouched)."""
+        cols = dict(self.cols)
+        cols.update(changes)
+        return replace(self, cols=cols, references={})
+
+
+@dataclass(frozen=True)
+class Corruption:
+    """A realistic bug in the data a check reads, which the check must detect.
+
+    ``apply(data, tolerance)`` returns corrupted RunData; ``kind`` is one of ``wrong quantity``,
+    ``perturbed model``, ``lagged series``, ``non-finite``, ``stale read-out``."""
+
+    kind: str
+    description: str
+    apply: Callable[[RunData, float], RunData]
+
+
+@dataclass(frozen=True)
+class CheckSpec:
+    """The one declaration of a check.
+
+    Attributes:
+        name: the key in a scenario's ``[checks]`` table and in ``summary.json``.
+        unit: of the value and the tolerance.
+        bound: which side of the tolerance passes.
+        description: one line, what the value is.
+        assumes: the assumptions (constants above) the check rests on.
+        evaluate: RunData -> value (NaN when it cannot be computed: NaN never passes).
+        corruption: the falsification of this check.
+        inputs: the columns (or column prefixes) the evaluation reads.
+        why_not: (scenario, setup or None) -> reason the check cannot apply, or None. Called
+            while parsing (``setup`` None) and again once the model is loaded.
+        default: tolerance applied when a scenario does not list the check (None: only when
+            listed); ``default_reason`` says where that number comes from.
+    """
+
+    name: str
+    unit: str
+    bound: Bound
+    description: str
+    evaluate: Callable[[RunData], float]
+    corruption: Corruption
+    inputs: tuple[str, ...] = ()
+    assumes: tuple[str, ...] = ()
+    why_not: Callable[[Any, Any], str | None] = lambda scenario, setup: None
+    default: float | None = None
+    default_reason: str = ""
+
+    def make(self, value: float, tolerance: float) -> Check:
+        """The result of this check for ``value`` against ``tolerance``."""
+        return Check(self.name, float(value), float(tolerance), self.unit, self.description,
+                     self.bound)
+
+
+@dataclass(frozen=True)
+class Check:
+    """One evaluated check of a run. NaN and inf never pass."""
+
+    name: str
+    value: float
+    tolerance: float
+    unit: str
+    description: str = ""
+    bound: Bound = Bound.MAX
+
+    @property
+    def at_least(self) -> bool:
+        """True for checks that assert a lower bound."""
+        return self.bound is Bound.MIN
+
+    @property
+    def passed(self) -> bool:
+        """Whether the value is finite and on the right side of the tolerance."""
+        if not math.isfinite(self.value):
+            return False
+        return self.value >= self.tolerance if self.at_least else self.value <= self.tolerance
+
+    def to_json(self) -> dict:
+        """{value, tolerance, unit, passed, kind, description} for summary.json."""
+        return {"value": self.value, "tolerance": self.tolerance, "unit": self.unit,
+                "passed": self.passed, "kind": ">=" if self.at_least else "<=",
+                "description": self.description}
+
+
+# ------------------------------------------------------------------ shared evaluation helpers
+def max_or_nan(x: np.ndarray) -> float:
+    """max of x, NaN for no samples or any non-finite sample (np.max alone ignores nothing,
+    but an inf must not hide behind a larger finite value either)."""
+    x = np.asarray(x, dtype=float)
+    if not len(x) or not np.all(np.isfinite(x)):
+        return float("nan")
+    return float(np.max(x))
+
+
+def norms(a: np.ndarray) -> np.ndarray:
+    """Row norms of a (k, m) array."""
+    return np.linalg.norm(a, axis=1)
+
+
+def not_vacuous(value: float, signal: float) -> float:
+    """``value``, or NaN when it is exactly 0 although ``signal`` (what the compared quantities
+    should have been moved by) is not: two independent computations that agree bit for bit
+    mean one of them is a copy (a stale read-out, a prediction replaced by the measurement)."""
+    if value == 0.0 and signal > 0.0:
+        return float("nan")
+    return value
+
+
+# ------------------------------------------------------------------ shared corruptions
+def ramp(data: RunData, prefix: str, size: float, axes: tuple[str, ...] = XYZ) -> RunData:
+    """Add ``size * t / t_end`` to the columns ``<prefix>_<axis>`` (a slow leak)."""
+    t = data.t
+    s = t / t[-1] if len(t) and t[-1] > 0 else np.ones_like(t)
+    return data.with_cols(**{f"{prefix}_{a}": data.cols[f"{prefix}_{a}"] + size * s
+                             for a in axes})
+
+
+def scaled(data: RunData, col: str, factor: float, offset: float = 0.0) -> RunData:
+    """Replace column ``col`` by ``factor * col + offset``."""
+    return data.with_cols(**{col: factor * data.cols[col] + offset})
+
+
+def lagged(data: RunData, cols: tuple[str, ...], samples: int = 1) -> RunData:
+    """Shift columns by ``samples`` (the value of step k reported at step k + samples)."""
+    out = {}
+    for c in cols:
+        x = data.cols[c]
+        out[c] = np.r_[np.repeat(x[:1], samples), x[:-samples]] if len(x) > samples else x
+    return data.with_cols(**out)
+
+
+def nan_at_end(data: RunData, cols: tuple[str, ...]) -> RunData:
+    """Put a NaN in the last sample of each column (a non-finite read-out)."""
+    out = {}
+    for c in cols:
+        x = data.cols[c].astype(float, copy=True)
+        x[-1] = np.nan
+        out[c] = x
+    return data.with_cols(**out)

@@ -1,0 +1,116 @@
+"""The analytic model of the base drift and of the task-space velocity, against MuJoCo.
+
+(a) CoM constraint and (b) momentum model are integrated along MuJoCo's joint path (see
+``validation/prediction.py``); their errors are bounded by the physics' own integration error.
+The base reaction map ``J_base qd + base drift`` and ``J* qd + ee drift`` are static identities
+at each sample (machine precision times the conditioning).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from freefloat.validation.checks.base import (
+    NO_EXTERNAL_FORCE,
+    Bound,
+    CheckSpec,
+    Corruption,
+    RunData,
+    lagged,
+    max_or_nan,
+    norms,
+    not_vacuous,
+)
+from freefloat.validation.prediction import quat_angle
+
+WXYZ = ("w", "x", "y", "z")
+
+
+def _base_motion(d: RunData) -> float:
+    p = d.vec("base_pos")
+    return float(np.max(norms(p - p[:1]), initial=0.0))
+
+
+def _quat(d: RunData, prefix: str) -> np.ndarray:
+    return np.stack([d.cols[f"{prefix}_{a}"] for a in WXYZ], axis=1)
+
+
+def _pos_err(pred: str):
+    def f(d: RunData) -> float:
+        return not_vacuous(max_or_nan(norms(d.vec("base_pos") - d.vec(pred))), _base_motion(d))
+    return f
+
+
+def _att_err(d: RunData) -> float:
+    q = _quat(d, "base_quat")
+    moved = float(np.max(quat_angle(q, q[:1]), initial=0.0))
+    return not_vacuous(max_or_nan(quat_angle(q, _quat(d, "pred_base_quat"))), moved)
+
+
+def _vel_err(meas: str, pred: str):
+    def f(d: RunData) -> float:
+        m = d.vec(meas)
+        return not_vacuous(max_or_nan(norms(m - d.vec(pred))), float(np.max(norms(m),
+                                                                             initial=0.0)))
+    return f
+
+
+def _replaced_by_measurement(pred: str):
+    def f(d: RunData, tol: float) -> RunData:
+        return d.with_cols(**{f"{pred}_{a}": d.cols[f"base_pos_{a}"].copy() for a in "xyz"})
+    return f
+
+
+def _flipped(pred: str):
+    def f(d: RunData, tol: float) -> RunData:
+        return d.with_cols(**{f"{pred}_{a}": -d.cols[f"{pred}_{a}"] for a in "xyz"})
+    return f
+
+
+SPECS = (
+    CheckSpec(
+        "base_position_com_model", "m", Bound.MAX,
+        "max |base position - CoM-constraint prediction (a)|", _pos_err("pred_com_base_pos"),
+        Corruption("stale read-out", "prediction (a) replaced by MuJoCo's own base position "
+                   "(an exact zero is not an independent check)",
+                   _replaced_by_measurement("pred_com_base_pos")),
+        inputs=("base_pos", "pred_com_base_pos"), assumes=(NO_EXTERNAL_FORCE,)),
+    CheckSpec(
+        "base_position_momentum_model", "m", Bound.MAX,
+        "max |base position - momentum-model prediction (b)|", _pos_err("pred_base_pos"),
+        Corruption("lagged series", "prediction (b) one recorded sample late",
+                   lambda d, tol: lagged(d, tuple(f"pred_base_pos_{a}" for a in "xyz"))),
+        inputs=("base_pos", "pred_base_pos"), assumes=(NO_EXTERNAL_FORCE,)),
+    CheckSpec(
+        "base_attitude_momentum_model", "rad", Bound.MAX,
+        "max base attitude angle to prediction (b)", _att_err,
+        Corruption("lagged series", "predicted attitude one recorded sample late",
+                   lambda d, tol: lagged(d, tuple(f"pred_base_quat_{a}" for a in WXYZ))),
+        inputs=("base_quat", "pred_base_quat"), assumes=(NO_EXTERNAL_FORCE,)),
+    CheckSpec(
+        "ee_velocity_model", "m/s", Bound.MAX, "max |J* qd + drift - MuJoCo ee velocity|",
+        _vel_err("ee_vel", "ee_vel_pred"),
+        Corruption("lagged series", "J* qd one recorded sample late",
+                   lambda d, tol: lagged(d, tuple(f"ee_vel_pred_{a}" for a in "xyz"))),
+        inputs=("ee_vel", "ee_vel_pred"), assumes=(NO_EXTERNAL_FORCE,)),
+    CheckSpec(
+        "base_velocity_model", "m/s", Bound.MAX,
+        "max |J_base qd + base drift - MuJoCo base velocity| (linear, at the base origin)",
+        _vel_err("base_vel", "base_vel_pred"),
+        Corruption("wrong quantity", "the base reaction map's sign flipped",
+                   _flipped("base_vel_pred")),
+        inputs=("base_vel", "base_vel_pred"), assumes=(NO_EXTERNAL_FORCE,),
+        # a static identity per sample (the momentum map solved at the sampled state): the
+        # shipped runs measure <= 1e-14 m/s; 1e-9 leaves 1e5 of margin yet is 1e-7 of a
+        # typical base speed (cm/s)
+        default=1e-9, default_reason="static identity (J_base from the momentum map at each "
+        "sample; measured <= 1e-14 m/s)"),
+    CheckSpec(
+        "base_angular_velocity_model", "rad/s", Bound.MAX,
+        "max |angular part of J_base qd + base drift - MuJoCo base angular velocity|",
+        _vel_err("base_angvel", "base_angvel_pred"),
+        Corruption("wrong quantity", "the base reaction map's sign flipped",
+                   _flipped("base_angvel_pred")),
+        inputs=("base_angvel", "base_angvel_pred"), assumes=(NO_EXTERNAL_FORCE,),
+        default=1e-9, default_reason="static identity (measured <= 1e-14 rad/s)"),
+)
