@@ -11,8 +11,8 @@ import sys
 from pathlib import Path
 
 import pytest
+from matplotlib.image import imread
 
-from freefloat.validation.plotpng import read_png_size
 from freefloat.validation.runner import run_scenario
 from freefloat.validation.scenario import resolve_scenario
 
@@ -28,7 +28,7 @@ def test_view_renders_a_saved_run(tmp_path):
                         str(res.out_dir), "--screenshot",
                         str(shot)], capture_output=True, text=True, timeout=180)
     assert p.returncode == 0, p.stderr[-2000:]
-    w, h = read_png_size(shot)
+    h, w = imread(shot).shape[:2]
     # --window-size is in logical points; the viewer may render at 1x or 2x pixels per point
     assert (w, h) in ((1600, 1000), (3200, 2000))
     assert shot.stat().st_size > 20_000  # a rendered scene, not an empty frame

@@ -153,7 +153,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_view)
     p = sub.add_parser("converge", help="timestep/integrator convergence study of a scenario")
     p.add_argument("scenario")
-    p.add_argument("--out", help="output directory for convergence.json / convergence.png")
+    p.add_argument("--out", help="output directory for convergence.json and the figure "
+                   "convergence.<format> (default runs/converge-<scenario>)")
+    p.add_argument("--format", choices=["png", "svg", "pdf"], default="png",
+                   help="figure format (default %(default)s; svg/pdf are vector)")
     p.add_argument("--quick", action="store_true", help="shorter ladder (CI)")
     p.add_argument("--duration", type=float, help="duration override [s]")
     p.set_defaults(func=_cmd_converge)

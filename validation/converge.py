@@ -1,8 +1,11 @@
 """``freefloat converge``: a scenario at a ladder of timesteps and integrators.
 
-Per integrator and timestep: the error of the base attitude [rad] and of the momentum
-(|h(t) - h_ref(t)|, linear and angular together [SI]) against the finest RK4 run, maximised over
-the common recorded samples, and the observed order (least-squares slope in log-log).
+Per integrator and timestep, against the finest RK4 run and maximised over the common recorded
+samples: the error of the base attitude [rad], of the linear momentum |p - p_ref| [kg m/s], of
+the angular momentum |L - L_ref| [N m s], and of both stacked, |h - h_ref| with h = (p, L)
+(``momentum_error``, mixed units, kept for continuity); each with its observed order
+(least-squares slope in log-log). The figure (``convergence.png``, or ``--format svg|pdf``)
+draws one panel per quantity, with its unit.
 
 Why the control rate is held fixed: the velocity servos are commanded with a zero-order hold.
 If the command were refreshed every physics step, refining dt would also change the command
@@ -30,7 +33,12 @@ CONTROL_RATE = 100.0  # [Hz] fixed command refresh (see module docstring)
 LADDER = (1, 2, 4, 8)  # physics steps per control period: dt = 10, 5, 2.5, 1.25 ms
 LADDER_QUICK = (1, 2, 4)
 REFERENCE_STEPS = 64  # finest RK4: 64 steps per control period
-FLOOR = 1e-13  # [rad or SI] round-off floor of the attitude (~1e-14 here): excluded from fits
+FLOOR = 1e-13  # [rad, kg m/s, N m s] round-off floor (attitude ~1e-14 here): excluded from fits
+#: Table keys (``<key>_error`` per row, ``<key>_order`` per integrator), figure label and unit.
+QUANTITIES = (("attitude", "base attitude error", "rad"),
+              ("linear_momentum", "linear momentum error", "kg m/s"),
+              ("angular_momentum", "angular momentum error", "N m s"))
+ERROR_KEYS = ("attitude", "momentum", "linear_momentum", "angular_momentum")
 
 
 def _run(sc, steps_per_ctrl: int, integrator: str, hold: bool = True) -> dict[str, np.ndarray]:
@@ -77,47 +85,56 @@ def convergence_table(name_or_file: str, duration: float | None = None, quick: b
             r = _run(sc, k, integ, hold)
             dt = 1.0 / (CONTROL_RATE * k)
             if r["status"] != "completed":
-                rows.append({"timestep": dt, "status": r["status"], "reason": r["reason"],
-                             "attitude_error": math.nan, "momentum_error": math.nan})
+                rows.append({"timestep": dt, "status": r["status"], "reason": r["reason"]}
+                            | {f"{k}_error": math.nan for k in ERROR_KEYS})
                 continue
-            att = float(np.max(quat_angle(r["quat"], ref["quat"])))
-            mom = float(np.max(np.linalg.norm(r["h"] - ref["h"], axis=1)))
-            rows.append({"timestep": dt, "status": "completed", "attitude_error": att,
-                         "momentum_error": mom})
+            dh = r["h"] - ref["h"]
+            parts = {"momentum": dh, "linear_momentum": dh[:, :3], "angular_momentum": dh[:, 3:]}
+            rows.append({"timestep": dt, "status": "completed",
+                         "attitude_error": float(np.max(quat_angle(r["quat"], ref["quat"])))}
+                        | {f"{k}_error": float(np.max(np.linalg.norm(d, axis=1)))
+                           for k, d in parts.items()})
         dts = [r["timestep"] for r in rows]
-        table["integrators"][integ] = {
-            "rows": rows,
-            "attitude_order": slope(dts, [r["attitude_error"] for r in rows]),
-            "momentum_order": slope(dts, [r["momentum_error"] for r in rows]),
-        }
+        table["integrators"][integ] = {"rows": rows} | {
+            f"{k}_order": slope(dts, [r[f"{k}_error"] for r in rows]) for k in ERROR_KEYS}
     return table
 
 
-def run_convergence(args: argparse.Namespace) -> int:
-    """CLI entry: print the table, write convergence.json and convergence.png."""
-    from freefloat.validation.plotpng import loglog_plot
+def convergence_plot(table: dict, path: Path, fmt: str | None = None) -> Path:
+    """Draw ``table`` (from :func:`convergence_table`): one log-log panel per quantity of
+    :data:`QUANTITIES`, with the fitted orders in the legends; written atomically to ``path``."""
+    from freefloat.validation.plotting import Curve, Panel, convergence_figure, save_figure
 
+    panels = []
+    for key, quantity, unit in QUANTITIES:
+        curves = [Curve(integ, np.array([r["timestep"] for r in v["rows"]]),
+                        np.array([r[f"{key}_error"] for r in v["rows"]]), v[f"{key}_order"])
+                  for integ, v in table["integrators"].items()]
+        panels.append(Panel(key, quantity, unit, curves))
+    ref = table["reference"]
+    rate = table["control_rate"]
+    title = (f"convergence of {table['scenario']} over {table['duration']:g} s: max error vs "
+             f"{ref['integrator']} at dt = {ref['timestep']:.3g} s, command held at "
+             + (f"{rate:g} Hz" if isinstance(rate, float) else str(rate)))
+    return save_figure(convergence_figure(title, panels, floor=FLOOR), path, fmt)
+
+
+def run_convergence(args: argparse.Namespace) -> int:
+    """CLI entry: print the table, write convergence.json and convergence.<format>."""
+    fmt = getattr(args, "format", None) or "png"
     table = convergence_table(args.scenario, args.duration, args.quick)
     out = Path(args.out) if args.out else Path("runs") / f"converge-{table['scenario']}"
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "convergence.json", table)
-    series, slopes = [], {}
-    for integ, v in table["integrators"].items():
-        dts = np.array([r["timestep"] for r in v["rows"]])
-        att = np.array([r["attitude_error"] for r in v["rows"]])
-        series.append((f"{integ} attitude", dts, att))
-        slopes[f"{integ} attitude"] = v["attitude_order"]
-        series.append((f"{integ} momentum", dts, np.array([r["momentum_error"]
-                                                          for r in v["rows"]])))
-        slopes[f"{integ} momentum"] = v["momentum_order"]
-    loglog_plot(out / "convergence.png", series, title=f"convergence: {table['scenario']}",
-                xlabel="timestep [s]", ylabel="max error vs finest RK4", slopes=slopes)
-    print(f"{'integrator':14s} {'dt [s]':>10s} {'attitude [rad]':>15s} {'momentum [SI]':>14s}")
+    fig = convergence_plot(table, out / f"convergence.{fmt}", fmt)
+    print(f"{'integrator':14s} {'dt [s]':>10s} {'attitude [rad]':>15s} {'lin mom [kg m/s]':>17s} "
+          f"{'ang mom [N m s]':>16s}")
     for integ, v in table["integrators"].items():
         for r in v["rows"]:
             print(f"{integ:14s} {r['timestep']:10.3e} {r['attitude_error']:15.3e} "
-                  f"{r['momentum_error']:14.3e}")
-        print(f"{integ:14s} observed order: attitude {v['attitude_order']:.2f}, momentum "
-              f"{v['momentum_order']:.2f}")
-    print(f"wrote {out / 'convergence.json'} and {out / 'convergence.png'}")
+                  f"{r['linear_momentum_error']:17.3e} {r['angular_momentum_error']:16.3e}")
+        print(f"{integ:14s} observed order: attitude {v['attitude_order']:.2f}, linear momentum "
+              f"{v['linear_momentum_order']:.2f}, angular momentum "
+              f"{v['angular_momentum_order']:.2f} (both stacked: {v['momentum_order']:.2f})")
+    print(f"wrote {out / 'convergence.json'} and {fig}")
     return 0
