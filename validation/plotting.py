@@ -130,7 +130,7 @@ def loglog_panel(ax: Axes, panel: Panel, xlabel: str = "timestep [s]",
         return
     if floor is not None and ally.min() < 10 * floor:
         ax.axhline(floor, color="0.45", linestyle=(0, (4, 3)), linewidth=0.9, zorder=1.5,
-                   label="round-off floor (not fitted)", gid=f"{panel.key}-floor")
+                   label="round-off floor (points below not fitted)", gid=f"{panel.key}-floor")
     ticks = np.unique(allx)
     if 1 <= ticks.size <= 8:
         ax.xaxis.set_major_locator(FixedLocator(ticks))
