@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from freefloat.validation.analysis import Analysis
-from freefloat.validation.checks import Check
+from freefloat.validation.checks import Check, RunData
 from freefloat.validation.errors import UsageError
 from freefloat.validation.outputs import (
     RECORDING,
@@ -46,6 +46,7 @@ class RunResult:
     checks: list[Check]
     out_dir: Path | None
     columns: dict
+    data: RunData | None = None  # what the checks were evaluated on (samples, buffers, setup)
 
     @property
     def passed(self) -> bool:
@@ -174,7 +175,7 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
         summary["outputs"] = {"dir": str(out), "summary": SUMMARY, "timeseries": TIMESERIES,
                               "recording": RECORDING if rrd_tmp is not None else None}
         write_json(out / SUMMARY, summary)  # last: its presence marks a finished write
-    return RunResult(summary, checks, out, cols)
+    return RunResult(summary, checks, out, cols, analysis.run_data())
 
 
 def _trim_to_finite(raw) -> None:

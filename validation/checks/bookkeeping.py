@@ -33,7 +33,7 @@ def _integrator(d: RunData) -> float:
 def _time_axis(d: RunData) -> float:
     """max(|first recorded time|, |last physics time - duration|) [s] (a run cut short by a
     divergence or an interrupt fails it: it did not cover the scenario)."""
-    if not len(d.t):
+    if not len(d.t) or not np.all(np.isfinite(d.t)):
         return float("nan")
     t_end = float(d.raw.t[d.raw.steps])
     return max(abs(float(d.t[0])), abs(t_end - d.setup.n_steps * d.setup.requested_dt))

@@ -1,0 +1,118 @@
+"""Every check ships with its own falsification: on a real run of a shipped scenario the clean
+check passes, and the corruption its declaration names (a wrong quantity, a perturbed model, a
+lagged series, a stale read-out) makes it fail. A non-finite value in any input never passes.
+
+Why: a mutation study injected realistic bugs (a NaN made to pass, the angular-momentum check
+computed from the linear error, the base prediction replaced by MuJoCo's own measurement, a
+stale momentum read-out reporting an exact zero); the shipped checks passed them. Each
+corruption here is one of those bugs expressed on the data the check reads.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from freefloat.validation.checks import CHECKS, Bound, Check, planned
+from freefloat.validation.runner import run_scenario
+from freefloat.validation.scenario import load_scenario, shipped_scenarios
+
+#: checks no shipped scenario can exercise, and why
+NOT_EXERCISED = {
+    "orientation_tracking_error": "needs a pose task (6 task rows): no shipped arm has >= 6 "
+                                  "joints until the redundant-arm model lands",
+}
+
+
+def _scenario_for() -> dict[str, str]:
+    out: dict[str, str] = {}
+    for name, path in shipped_scenarios().items():
+        for check in planned(load_scenario(path)):
+            out.setdefault(check, name)
+    return out
+
+
+SCENARIO_FOR = _scenario_for()
+_RUNS: dict = {}
+
+
+def _run(name: str):
+    if name not in _RUNS:
+        _RUNS[name] = run_scenario(load_scenario(shipped_scenarios()[name]), write=False,
+                                   record=False)
+    return _RUNS[name]
+
+
+def test_every_check_is_exercised_by_a_shipped_scenario_or_says_why():
+    missing = set(CHECKS) - set(SCENARIO_FOR) - set(NOT_EXERCISED)
+    assert not missing, f"checks with neither a shipped scenario nor a reason: {missing}"
+    assert not set(NOT_EXERCISED) & set(SCENARIO_FOR), "remove exercised checks from the list"
+
+
+def _case(check: str):
+    if check in NOT_EXERCISED:
+        pytest.skip(NOT_EXERCISED[check])
+    res = _run(SCENARIO_FOR[check])
+    assert res.summary["status"] == "completed"
+    return res, CHECKS[check], res.summary["checks"][check]["tolerance"]
+
+
+@pytest.mark.parametrize("check", list(CHECKS))
+def test_clean_run_passes_and_the_corruption_fails(check):
+    res, spec, tol = _case(check)
+    clean = spec.make(spec.evaluate(res.data), tol)
+    assert clean.passed, clean
+    assert clean.value == res.summary["checks"][check]["value"]  # the summary's own figure
+    bad = spec.make(spec.evaluate(spec.corruption.apply(res.data, tol)), tol)
+    assert not bad.passed, (spec.corruption.description, bad)
+    # the corruption worked on a copy: the run's own data still gives the clean value
+    assert spec.evaluate(res.data) == clean.value
+
+
+def _nan_inputs(data, spec):
+    out, raw = {}, data.raw
+    for inp in spec.inputs:
+        if inp.startswith("raw "):
+            arr = getattr(raw, inp.split()[1]).copy()
+            arr[raw.steps] = np.nan
+            raw = replace(raw, **{inp.split()[1]: arr})
+            continue
+        for k, v in data.cols.items():
+            if k == inp or k.startswith(inp if inp.endswith("_") else inp + "_"):
+                x = v.astype(float, copy=True)
+                x[len(x) // 2] = np.nan
+                out[k] = x
+    return replace(data.with_cols(**out), raw=raw)
+
+
+@pytest.mark.parametrize("check", [c for c in CHECKS if CHECKS[c].inputs])
+def test_a_non_finite_input_never_passes(check):
+    res, spec, tol = _case(check)
+    value = spec.evaluate(_nan_inputs(res.data, spec))
+    assert not spec.make(value, tol).passed, value
+
+
+@pytest.mark.parametrize("bound", list(Bound))
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
+def test_non_finite_values_fail_either_bound(bound, value):
+    assert not Check("x", value, 1.0, "1", bound=bound).passed
+    assert not Check("x", value, math.inf, "1", bound=bound).passed
+
+
+def test_bounds_pass_on_the_right_side_only():
+    assert Check("x", 1.0, 1.0, "m").passed and not Check("x", 1.1, 1.0, "m").passed
+    assert Check("x", 1.0, 1.0, "m", bound=Bound.MIN).passed
+    assert not Check("x", 0.9, 1.0, "m", bound=Bound.MIN).passed
+
+
+def test_every_declaration_is_complete():
+    for name, spec in CHECKS.items():
+        assert spec.name == name and spec.unit and spec.description, name
+        assert spec.corruption.kind in ("wrong quantity", "perturbed model", "lagged series",
+                                        "non-finite", "stale read-out"), name
+        assert spec.corruption.description, name
+        if spec.default is not None:
+            assert spec.default_reason, f"{name}: a default tolerance needs its reason"
