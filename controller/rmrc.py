@@ -25,15 +25,16 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
+from freefloat.controller.choices import TASK_ROWS, Nullspace, Task, names
 from freefloat.controller.conventions import RobotState, matrix_to_quat_wxyz, quat_wxyz_to_matrix
 from freefloat.controller.errors import ControllerError
 from freefloat.controller.robot import FreeFloatingKinematics, FreeFloatingRobot
 from freefloat.controller.trajectory import orientation_error
 
-TASKS = ("position", "pose", "planar")
-_ROWS = {"position": 3, "pose": 6, "planar": 2}
+TASKS = names(Task)
+_ROWS = TASK_ROWS
 JACOBIANS = ("generalized", "fixed_base")
-NULLSPACE = (None, "min_base_rotation")
+NULLSPACE = (None, *(n for n in names(Nullspace) if n != Nullspace.NONE))
 
 
 @dataclass(frozen=True)
@@ -160,8 +161,8 @@ class ResolvedRateController:
     robot: FreeFloatingRobot
     task: str = "position"
     jacobian: str = "generalized"
-    gain_position: float = 1.0
-    gain_orientation: float = 1.0
+    gain_position: float = 2.0
+    gain_orientation: float = 2.0
     dls: DampedInverse = field(default_factory=DampedInverse)
     qd_max: np.ndarray | float | None = None
     nullspace: str | None = None

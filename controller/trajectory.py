@@ -15,9 +15,10 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from freefloat.controller.choices import Profile, names
 from freefloat.controller.errors import ControllerError
 
-PROFILES = ("trapezoidal", "quintic", "cycloidal")
+PROFILES = names(Profile)
 
 
 @dataclass(frozen=True)

@@ -116,3 +116,25 @@ def test_every_declaration_is_complete():
         assert spec.corruption.description, name
         if spec.default is not None:
             assert spec.default_reason, f"{name}: a default tolerance needs its reason"
+
+
+def test_scenario_defaults_are_the_controllers_own():
+    """One declaration per default: a scenario that omits a gain gets the controller's."""
+    from dataclasses import fields
+
+    from freefloat.controller.rmrc import (
+        DampedInverse,
+        ResolvedAccelerationController,
+        ResolvedRateController,
+    )
+    from freefloat.validation.scenario import Controller
+
+    c = Controller("gjm_rmrc")
+    checked = []
+    for cls in (ResolvedRateController, DampedInverse, ResolvedAccelerationController):
+        for f in fields(cls):
+            if hasattr(c, f.name) and isinstance(f.default, float):
+                assert getattr(c, f.name) == f.default, (cls.__name__, f.name)
+                checked.append(f.name)
+    assert {"gain_position", "gain_orientation", "kp", "kv", "sigma_threshold",
+            "damping_max"} <= set(checked)

@@ -134,7 +134,7 @@ def test_line_holds_outside_its_duration(profile: SpeedProfile) -> None:
 def test_line_rejects_bad_input() -> None:
     with pytest.raises(ControllerError, match="line duration must be > 0 s"):
         StraightLine(START, END, 0.0)
-    with pytest.raises(ControllerError, match="allowed: trapezoidal, quintic, cycloidal"):
+    with pytest.raises(ControllerError, match="allowed: quintic, cycloidal, trapezoidal"):
         SpeedProfile("linear")
     with pytest.raises(ControllerError, match=r"accel_fraction must be in \(0, 0.5\]"):
         SpeedProfile("trapezoidal", accel_fraction=0.6)

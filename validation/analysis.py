@@ -12,6 +12,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from freefloat.controller.choices import TASK_ROWS
 from freefloat.controller.conventions import (
     FREE_NV,
     mj_base_pose,
@@ -110,7 +111,7 @@ class Analysis:
         ori_err = np.full(k_rec, np.nan)
         xpos = np.empty((k_rec, nb, 3))
         xquat = np.empty((k_rec, nb, 4))
-        rows = {"position": 3, "planar": 2, "pose": 6}[s.scenario.controller.task]
+        rows = TASK_ROWS[s.scenario.controller.task]
         for i, k in enumerate(rec):
             self._set(k)
             p, L = mj_adapter.momentum(m, d)

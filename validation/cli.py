@@ -13,6 +13,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from freefloat.controller.choices import Integrator, names
 from freefloat.controller.errors import FreefloatError
 
 EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
@@ -118,7 +119,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 def _overrides(p: argparse.ArgumentParser, duration: bool = True) -> None:
     p.add_argument("--timestep", type=float, help="physics timestep override [s]")
-    p.add_argument("--integrator", choices=["RK4", "Euler", "implicit", "implicitfast"],
+    p.add_argument("--integrator", choices=names(Integrator),
                    help="integrator override")
     if duration:
         p.add_argument("--duration", type=float, help="duration override [s]")

@@ -23,12 +23,13 @@ from pathlib import Path
 
 import numpy as np
 
+from freefloat.controller.choices import Integrator, names
 from freefloat.validation.outputs import write_json
 from freefloat.validation.prediction import quat_angle
 from freefloat.validation.runner import run_scenario
 from freefloat.validation.scenario import resolve_scenario
 
-INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
+INTEGRATORS = names(Integrator)
 CONTROL_RATE = 100.0  # [Hz] fixed command refresh (see module docstring)
 LADDER = (1, 2, 4, 8)  # physics steps per control period: dt = 10, 5, 2.5, 1.25 ms
 LADDER_QUICK = (1, 2, 4)

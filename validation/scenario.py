@@ -11,19 +11,36 @@ import difflib
 import math
 import re
 import tomllib
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from freefloat.controller.choices import (
+    ControllerType,
+    Integrator,
+    Nullspace,
+    Profile,
+    Task,
+    names,
+)
+from freefloat.controller.rmrc import (
+    DampedInverse,
+    ResolvedAccelerationController,
+    ResolvedRateController,
+)
 from freefloat.validation.checks import CHECKS, MOMENTUM_CHECKS, why_not
 from freefloat.validation.errors import ScenarioError
 
-INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
-CONTROLLERS = ("gjm_rmrc", "gjm_rac", "fixed_base_rmrc", "prescribed")
-PROFILES = ("quintic", "cycloidal", "trapezoidal")
-TASKS = ("position", "pose", "planar")
-NULLSPACES = ("none", "min_base_rotation")
+INTEGRATORS = names(Integrator)
+CONTROLLERS = names(ControllerType)
+PROFILES = names(Profile)
+TASKS = names(Task)
+NULLSPACES = names(Nullspace)
+# The controllers' own defaults are the scenario's defaults (one declaration each)
+_RATE = {f.name: f.default for f in fields(ResolvedRateController)}
+_DLS = {f.name: f.default for f in fields(DampedInverse)}
+_RAC = {f.name: f.default for f in fields(ResolvedAccelerationController)}
 
 _SCHEMA: dict[str, dict[str, tuple[type | tuple[type, ...], bool]]] = {
     # section -> key -> (types, required)
@@ -81,13 +98,13 @@ class Controller:
     type: str
     rate: float | None = None  # [Hz]; None = physics rate
     task: str = "position"
-    gain_position: float = 2.0
-    gain_orientation: float = 2.0
-    kp: float = 4.0
-    kv: float = 4.0
+    gain_position: float = _RATE["gain_position"]
+    gain_orientation: float = _RATE["gain_orientation"]
+    kp: float = _RAC["kp"]
+    kv: float = _RAC["kv"]
     qd_max: float | tuple[float, ...] | None = None
-    sigma_threshold: float = 0.05
-    damping_max: float = 0.05
+    sigma_threshold: float = _DLS["sigma_threshold"]
+    damping_max: float = _DLS["damping_max"]
     nullspace: str = "none"
     joint_gain: float = 5.0
 

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from freefloat.controller.choices import Integrator
 from freefloat.controller.conventions import FREE_NV, state_from_mj, state_to_mj
 from freefloat.controller.rmrc import (
     DampedInverse,
@@ -26,9 +27,9 @@ from freefloat.validation.loader import LoadedModel, load_model
 from freefloat.validation.references import HandLine, JointPath
 from freefloat.validation.scenario import Scenario
 
-_INTEGRATOR = {"RK4": mujoco.mjtIntegrator.mjINT_RK4, "Euler": mujoco.mjtIntegrator.mjINT_EULER,
-               "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
-               "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}
+# the MuJoCo enum of each integrator name (mjINT_ + the name in upper case)
+_INTEGRATOR = {i.value: getattr(mujoco.mjtIntegrator, f"mjINT_{i.value.upper()}")
+               for i in Integrator}
 _RATE_RTOL = 1e-9  # physics/control rate ratio must be an integer to this relative precision
 MAX_BUFFER_BYTES = 2 * 2**30  # the physics-rate buffers of one run; beyond it, refuse up front
 
