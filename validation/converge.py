@@ -27,7 +27,7 @@ from freefloat.controller.choices import Integrator, names
 from freefloat.validation.outputs import write_json
 from freefloat.validation.prediction import quat_angle
 from freefloat.validation.runner import run_scenario
-from freefloat.validation.scenario import resolve_scenario
+from freefloat.validation.scenario import Record, resolve_scenario
 
 INTEGRATORS = names(Integrator)
 CONTROL_RATE = 100.0  # [Hz] fixed command refresh (see module docstring)
@@ -46,7 +46,7 @@ def _run(sc, steps_per_ctrl: int, integrator: str, hold: bool = True) -> dict[st
     dt = 1.0 / (CONTROL_RATE * steps_per_ctrl)
     s = replace(sc.with_overrides(timestep=dt, integrator=integrator),
                 controller=replace(sc.controller, rate=CONTROL_RATE if hold else None),
-                record_rate=CONTROL_RATE)
+                record=Record(rate=CONTROL_RATE))
     res = run_scenario(s, write=False, record=False)
     if res.summary["status"] != "completed":
         return {"status": res.summary["status"], "reason": res.summary["reason"]}

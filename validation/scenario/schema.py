@@ -1,0 +1,362 @@
+"""Declarative scenario files (TOML): every key declared once, as a dataclass field with its
+:class:`~freefloat.validation.scenario.keys.Key` (types, required, unit, rule, choices).
+
+:func:`parse_scenario` turns TOML text into a frozen :class:`Scenario` or raises
+:class:`ScenarioError` naming the file, the key (``[section.key (line N)]``), what is allowed and
+the fix. What one key cannot say alone (one of ``end``/``offset``, a controller type that needs
+a table) is checked after the keys, in :func:`_cross_checks`. See
+``validation/scenarios/*.toml`` for documented examples.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+from typing import Any
+
+from freefloat.controller.choices import ControllerType, Integrator, Nullspace, Profile, Task, names
+from freefloat.controller.rmrc import (
+    DampedInverse,
+    ResolvedAccelerationController,
+    ResolvedRateController,
+)
+from freefloat.validation.checks import CHECKS, MOMENTUM_CHECKS, why_not
+from freefloat.validation.errors import ScenarioError
+from freefloat.validation.scenario.keys import (
+    NUMBER,
+    Key,
+    at,
+    check_table,
+    convert,
+    floats,
+    key,
+    line_of,
+    section_schema,
+)
+
+INTEGRATORS = names(Integrator)
+CONTROLLERS = names(ControllerType)
+PROFILES = names(Profile)
+TASKS = names(Task)
+NULLSPACES = names(Nullspace)
+# The controllers' own defaults are the scenario's defaults (one declaration each)
+_RATE = {f.name: f.default for f in fields(ResolvedRateController)}
+_DLS = {f.name: f.default for f in fields(DampedInverse)}
+_RAC = {f.name: f.default for f in fields(ResolvedAccelerationController)}
+
+
+@dataclass(frozen=True)
+class Physics:
+    """timestep [s] (None: the model's), integrator (None: the model's)."""
+
+    timestep: float | None = key(None, types=NUMBER, unit="[s]", rule="positive")
+    integrator: str | None = key(None, types=str, rule="choice", choices=INTEGRATORS)
+
+
+@dataclass(frozen=True)
+class Initial:
+    """Initial state: keyframe and/or joint angles [rad], joint rates [rad/s], base twist
+    (world-aligned [m/s, rad/s]) or system momentum [kg m/s, N m s] (mutually exclusive)."""
+
+    keyframe: str | None = key("home", types=str, doc="model keyframe (default home, or none "
+                               "when joints are given)")
+    joints: tuple[float, ...] | None = key(None, types=list, unit="[rad]", rule="floats")
+    joint_rates: tuple[float, ...] | None = key(None, types=list, unit="[rad/s]", rule="floats")
+    base_twist: tuple[float, ...] | None = key(None, types=list, unit="[m/s, rad/s]",
+                                               rule="floats", length=6)
+    momentum: tuple[float, ...] | None = key(None, types=list, unit="[kg m/s, N m s]",
+                                             rule="floats", length=6)
+
+
+@dataclass(frozen=True)
+class Controller:
+    """Controller settings (units: gains [1/s], kp [1/s^2], kv [1/s], qd_max [rad/s])."""
+
+    type: str = key(types=str, required=True, rule="choice", choices=CONTROLLERS)
+    rate: float | None = key(None, types=NUMBER, unit="[Hz]", rule="positive",
+                             doc="control rate; None = the physics rate")
+    task: str = key("position", types=str, rule="choice", choices=TASKS)
+    gain_position: float = key(_RATE["gain_position"], types=NUMBER, unit="[1/s]", rule="nonneg")
+    gain_orientation: float = key(_RATE["gain_orientation"], types=NUMBER, unit="[1/s]",
+                                  rule="nonneg")
+    kp: float = key(_RAC["kp"], types=NUMBER, unit="[1/s^2]", rule="nonneg")
+    kv: float = key(_RAC["kv"], types=NUMBER, unit="[1/s]", rule="nonneg")
+    qd_max: float | tuple[float, ...] | None = key(None, types=(int, float, list),
+                                                   unit="[rad/s]")
+    sigma_threshold: float = key(_DLS["sigma_threshold"], types=NUMBER, rule="nonneg")
+    damping_max: float = key(_DLS["damping_max"], types=NUMBER, rule="nonneg")
+    nullspace: str = key("none", types=str, rule="choice", choices=NULLSPACES)
+    joint_gain: float = key(5.0, types=NUMBER, unit="[1/s]", rule="nonneg",
+                            doc="prescribed path: feedback on the joint error")
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Straight line of the end effector from where it is at t = 0 (held until ``start_time``
+    [s]) to ``end`` or ``start + offset`` [m] (world), in ``duration`` [s]."""
+
+    duration: float = key(types=NUMBER, required=True, unit="[s]", rule="positive")
+    start_time: float = key(0.0, types=NUMBER, unit="[s]")
+    end: tuple[float, float, float] | None = key(None, types=list, unit="[m]", rule="floats",
+                                                 length=3)
+    offset: tuple[float, float, float] | None = key(None, types=list, unit="[m]",
+                                                    rule="floats", length=3)
+    profile: str = key("quintic", types=str, rule="choice", choices=PROFILES)
+    accel_fraction: float = key(0.25, types=NUMBER, rule="fraction")
+    orientation_offset: tuple[float, float, float] | None = key(None, types=list, unit="[rad]",
+                                                                rule="floats", length=3)
+
+
+@dataclass(frozen=True)
+class Prescribed:
+    """Joint-space motion: straight line to ``q1`` or through ``waypoints`` [rad], each segment
+    lasting ``segment_duration`` [s], starting at ``start_time`` [s]."""
+
+    segment_duration: float = key(types=NUMBER, required=True, unit="[s]", rule="positive")
+    start_time: float = key(0.0, types=NUMBER, unit="[s]")
+    q1: tuple[float, ...] | None = key(None, types=list, unit="[rad]", rule="floats")
+    waypoints: tuple[tuple[float, ...], ...] | None = key(None, types=list, unit="[rad]")
+    profile: str = key("quintic", types=str, rule="choice", choices=PROFILES)
+    accel_fraction: float = key(0.25, types=NUMBER, rule="fraction")
+
+
+@dataclass(frozen=True)
+class Record:
+    """What is recorded: ``rate`` [Hz] of the samples (None: every physics step)."""
+
+    rate: float | None = key(None, types=NUMBER, unit="[Hz]", rule="positive")
+
+
+#: table name -> its section dataclass
+SECTIONS: dict[str, type] = {"physics": Physics, "initial": Initial, "controller": Controller,
+                             "trajectory": Trajectory, "prescribed": Prescribed,
+                             "record": Record}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario. ``path`` is the file it came from (or None)."""
+
+    name: str = key(types=str, required=True)
+    description: str = key(types=str, required=True)
+    model: str = key(types=str, required=True, doc="shipped model name or a path relative to "
+                     "the scenario file")
+    duration: float = key(types=NUMBER, required=True, unit="[s]", rule="positive")
+    controller: Controller = key(types=dict, required=True)
+    ee_site: str = key("ee", types=str)
+    physics: Physics = key(None, types=dict)
+    initial: Initial = key(None, types=dict)
+    trajectory: Trajectory | None = key(None, types=dict)
+    prescribed: Prescribed | None = key(None, types=dict)
+    record: Record = key(None, types=dict)
+    checks: dict[str, float] = key(None, types=dict, doc="check name = tolerance, or false")
+    path: Path | None = None
+    allow_contacts: bool = key(False, types=bool, doc="opt-in: contacts allowed, momentum "
+                               "checks refused")
+    checks_off: frozenset[str] = frozenset()  # default checks switched off (`name = false`)
+
+    def __post_init__(self) -> None:
+        # dataclass defaults of the table fields (a field() default cannot carry the metadata
+        # and a default_factory at once): fill them here, frozen or not
+        for name, default in (("physics", Physics), ("initial", Initial), ("record", Record),
+                              ("checks", dict)):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, default())
+
+    @property
+    def record_rate(self) -> float | None:
+        """Recording rate [Hz] (None: every physics step)."""
+        return self.record.rate
+
+    def model_path(self) -> Path:
+        """The model file: a shipped model name or a path relative to the scenario file."""
+        from freefloat.models import MODELS_DIR
+
+        p = Path(self.model)
+        if p.suffix or len(p.parts) > 1:  # a path (any extension or a directory part)
+            if not p.is_absolute() and self.path is not None:
+                p = self.path.parent / p
+            return p
+        return MODELS_DIR / f"{self.model}.xml"
+
+    def where(self, dotted: str) -> str:
+        """``section.key (line N)`` of a dotted key in the scenario file (for later errors)."""
+        section, _, name = dotted.rpartition(".")
+        text = ""
+        if self.path is not None and self.path.is_file():
+            text = self.path.read_text(encoding="utf-8", errors="replace")
+        return dotted + line_of(text, section, name.split("[")[0])
+
+    def with_overrides(self, timestep: float | None = None, integrator: str | None = None,
+                       duration: float | None = None) -> Scenario:
+        """A copy with command-line overrides, validated like the file's values."""
+        src = "command line"
+        ph = self.physics
+        k = section_schema(Physics)
+        if timestep is not None:
+            ph = replace(ph, timestep=convert(src, "", "physics", "timestep", k["timestep"],
+                                              timestep))
+        if integrator is not None:
+            ph = replace(ph, integrator=convert(src, "", "physics", "integrator",
+                                                k["integrator"], integrator))
+        out = replace(self, physics=ph)
+        if duration is not None:
+            out = replace(out, duration=convert(src, "", "", "duration",
+                                                section_schema(Scenario)["duration"], duration))
+        return out
+
+
+TOP: dict[str, Key] = section_schema(Scenario)
+
+
+# ------------------------------------------------------------------ parsing
+def _section(sp: str, text: str, name: str, table: dict[str, Any], skip: tuple[str, ...] = ()
+             ) -> dict[str, Any]:
+    """Each declared key's rule applied to the table's values (keys in ``skip`` left as given)."""
+    schema = section_schema(SECTIONS[name])
+    return {k: (v if k in skip else convert(sp, text, name, k, schema[k], v))
+            for k, v in table.items()}
+
+
+def parse_scenario(text: str, path: str | Path = "<string>") -> Scenario:
+    """Parse and validate scenario TOML ``text`` (``path`` for messages and relative models)."""
+    sp = str(path)
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(sp, "", f"TOML syntax error: {exc}.",
+                            "fix the TOML at that line.") from exc
+    check_table(sp, text, "", raw, TOP)
+    for sec, cls in SECTIONS.items():
+        if sec in raw:
+            check_table(sp, text, sec, raw[sec], section_schema(cls))
+    duration = convert(sp, text, "", "duration", TOP["duration"], raw["duration"])
+    physics = Physics(**_section(sp, text, "physics", raw.get("physics", {})))
+
+    ini = raw.get("initial", {})
+    if "base_twist" in ini and "momentum" in ini:
+        raise ScenarioError(sp, "initial.momentum", "give either base_twist or momentum, not "
+                            "both (each determines the other).")
+    initial = Initial(**{"keyframe": None if "joints" in ini else "home",
+                         **_section(sp, text, "initial", ini)})
+
+    c = raw["controller"]
+    cv = _section(sp, text, "controller", c, skip=("qd_max",))
+    qd_max = c.get("qd_max")
+    if isinstance(qd_max, list):
+        qd_max = floats(sp, "controller", "qd_max", qd_max, text=text)
+        if not qd_max:
+            raise ScenarioError(sp, at(text, "controller", "qd_max"), "is an empty array.",
+                                "give one limit [rad/s] per joint, or a single number for all "
+                                "joints.")
+    if qd_max is not None and min(qd_max if isinstance(qd_max, tuple) else (qd_max,)) <= 0:
+        raise ScenarioError(sp, "controller.qd_max", f"must be > 0 [rad/s], got {qd_max!r}.")
+    controller = Controller(**{**cv, "qd_max": qd_max})
+
+    trajectory = None
+    if "trajectory" in raw:
+        t = raw["trajectory"]
+        tv = _section(sp, text, "trajectory", t)
+        if ("end" in t) == ("offset" in t):
+            raise ScenarioError(sp, "trajectory.end", "give exactly one of `end` or `offset` "
+                                "[m, world].")
+        if t.get("start_time", 0) < 0:
+            raise ScenarioError(sp, "trajectory.start_time", "must be >= 0 [s].")
+        trajectory = Trajectory(**tv)
+
+    prescribed = None
+    if "prescribed" in raw:
+        p = raw["prescribed"]
+        pv = _section(sp, text, "prescribed", p, skip=("waypoints",))
+        if ("q1" in p) == ("waypoints" in p):
+            raise ScenarioError(sp, "prescribed.q1", "give exactly one of `q1` (joint line) or "
+                                "`waypoints` (joint path) [rad].")
+        if "waypoints" in p:
+            if not isinstance(p["waypoints"], list) or len(p["waypoints"]) < 1:
+                raise ScenarioError(sp, "prescribed.waypoints", "must be a non-empty array of "
+                                    "joint-angle arrays [rad].")
+            pv["waypoints"] = tuple(floats(sp, "prescribed", f"waypoints[{i}]", w, text=text)
+                                    for i, w in enumerate(p["waypoints"]))
+        prescribed = Prescribed(**pv)
+
+    _cross_checks(sp, text, controller, trajectory, prescribed)
+    record = Record(**_section(sp, text, "record", raw.get("record", {})))
+    checks, checks_off = _checks(sp, text, raw.get("checks", {}))
+    allow_contacts = raw.get("allow_contacts", False)
+    sc = Scenario(name=raw["name"], description=raw["description"], model=raw["model"],
+                  duration=duration, controller=controller, ee_site=raw.get("ee_site", "ee"),
+                  physics=physics, initial=initial, trajectory=trajectory,
+                  prescribed=prescribed, record=record, checks=checks,
+                  path=Path(path) if sp != "<string>" else None,
+                  allow_contacts=allow_contacts, checks_off=frozenset(checks_off))
+    for k in checks:
+        if (why := why_not(k, sc)) is not None:
+            fix = (f"remove {', '.join(c for c in checks if c in MOMENTUM_CHECKS)} or set "
+                   "allow_contacts = false." if allow_contacts and k in MOMENTUM_CHECKS
+                   else f"remove {k} from [checks].")
+            raise ScenarioError(sp, at(text, "checks", k), why, fix)
+    return sc
+
+
+def _cross_checks(sp: str, text: str, controller: Controller, trajectory: Trajectory | None,
+                  prescribed: Prescribed | None) -> None:
+    """What no single key can say: which tables a controller type needs, and what it allows."""
+    ctype = controller.type
+    if ctype == ControllerType.GJM_RAC and controller.nullspace != Nullspace.NONE:
+        raise ScenarioError(sp, at(text, "controller", "nullspace"),
+                            "the resolved-acceleration controller has no null-space term.",
+                            "remove nullspace, or use type = \"gjm_rmrc\".")
+    if ctype == ControllerType.PRESCRIBED and prescribed is None:
+        raise ScenarioError(sp, "prescribed", "controller type 'prescribed' needs a "
+                            "[prescribed] table (q1 or waypoints, segment_duration).")
+    if ctype != ControllerType.PRESCRIBED and trajectory is None:
+        raise ScenarioError(sp, "trajectory", f"controller type {ctype!r} needs a [trajectory] "
+                            "table (duration and end or offset).")
+
+
+def _checks(sp: str, text: str, table: dict[str, Any]) -> tuple[dict[str, float], set[str]]:
+    """([checks] name -> tolerance, the default checks switched off with ``name = false``)."""
+    import difflib
+    import math
+
+    checks, off = {}, set()
+    for k, v in table.items():
+        if k not in CHECKS:
+            close = difflib.get_close_matches(k, list(CHECKS), n=1)
+            hint = f" Did you mean {close[0]!r}?" if close else ""
+            raise ScenarioError(sp, at(text, "checks", k),
+                                f"unknown check.{hint} Allowed: {', '.join(CHECKS)}.")
+        if v is False:
+            off.add(k)
+            continue
+        if not (isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+                and v >= 0):
+            raise ScenarioError(sp, at(text, "checks", k),
+                                f"tolerance must be a number >= 0 [{CHECKS[k].unit}], got "
+                                f"{v!r}.", "give a tolerance, or `false` to switch a default "
+                                "check off.")
+        checks[k] = float(v)
+    return checks, off
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError as exc:
+        raise ScenarioError(str(p), "", "scenario file not found.",
+                            "give a file path or a shipped name (freefloat list).") from exc
+    except (UnicodeDecodeError, IsADirectoryError) as exc:
+        raise ScenarioError(str(p), "", f"cannot read it as UTF-8 text: {exc}.") from exc
+    return parse_scenario(text, p)
+
+
+def schema_table() -> dict[str, dict[str, tuple[tuple[type, ...], bool]]]:
+    """section ('' = top level) -> key -> (types, required): the whole schema, derived."""
+    out = {"": {k: (v.types, v.required) for k, v in TOP.items()}}
+    for sec, cls in SECTIONS.items():
+        out[sec] = {k: (v.types, v.required) for k, v in section_schema(cls).items()}
+    return out
+
