@@ -9,44 +9,34 @@ from __future__ import annotations
 
 import json
 import re
-import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from conftest import (
+    NS,
+    THREE_FILES,
+    TIME_ATOL,
+    copy_shipped_model,
+    edit,
+    line_of,
+    no_traceback,
+    shipped_scenario_text,
+)
 
 from freefloat import models
+from freefloat.validation.errors import ScenarioError
 from freefloat.validation.outputs import RECORDING, SUMMARY, TIMESERIES
 from freefloat.validation.recording import read_transform
-from freefloat.validation.scenario import load_scenario, shipped_scenarios
+from freefloat.validation.scenario import load_scenario, parse_scenario, shipped_scenarios
 
-FREEFLOAT = str(Path(sys.executable).with_name("freefloat"))
-CLI_TIMEOUT = 120  # [s] wall: the longest run here (planar-1dof-sweep, 9000 steps) takes ~2 s
 SUBCOMMANDS = ("list", "run", "check", "view", "converge", "bench")
-THREE_FILES = sorted([SUMMARY, TIMESERIES, RECORDING])
-NS = 1e9  # Rerun's sim_time timeline is stored in integer nanoseconds
-TIME_ATOL = 1e-9  # [s] sample times through parquet and Rerun's integer nanoseconds
-
-
-def freefloat(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([FREEFLOAT, *args], capture_output=True, text=True, cwd=cwd,
-                          timeout=CLI_TIMEOUT)
-
-
-def no_traceback(p: subprocess.CompletedProcess) -> None:
-    assert "Traceback" not in p.stderr, p.stderr[-3000:]
-
-
-def shipped_text(name: str) -> str:
-    return shipped_scenarios()[name].read_text()
 
 
 # ----------------------------------------------------------------------------- help and usage
 @pytest.mark.parametrize("sub", ["", *SUBCOMMANDS])
-def test_help_exits_0(sub):
+def test_help_exits_0(sub, freefloat):
     p = freefloat(*([sub] if sub else []), "--help")
     no_traceback(p)
     assert p.returncode == 0, p.stderr
@@ -59,7 +49,7 @@ def test_help_exits_0(sub):
 @pytest.mark.parametrize("args", [[], ["bogus"], ["run"], ["run", "seed-line", "--bogus"]],
                          ids=["no-command", "unknown-command", "run-without-scenario",
                               "unknown-option"])
-def test_usage_errors_exit_2(args):
+def test_usage_errors_exit_2(args, freefloat):
     p = freefloat(*args)
     no_traceback(p)
     assert p.returncode == 2, p.stderr
@@ -67,7 +57,7 @@ def test_usage_errors_exit_2(args):
 
 
 # ----------------------------------------------------------------------------- list
-def test_list_names_every_shipped_scenario_with_its_description():
+def test_list_names_every_shipped_scenario_with_its_description(freefloat):
     p = freefloat("list")
     assert p.returncode == 0, p.stderr
     rows = {ln.split()[0]: ln.split(None, 1)[1] for ln in p.stdout.splitlines() if ln.strip()}
@@ -79,7 +69,7 @@ def test_list_names_every_shipped_scenario_with_its_description():
 
 
 # ----------------------------------------------------------------------------- run
-def test_run_quiet_passes_and_writes_the_three_files(tmp_path):
+def test_run_quiet_passes_and_writes_the_three_files(tmp_path, freefloat):
     out = tmp_path / "out"
     p = freefloat("run", "planar-1dof-sweep", "--quiet", "--out", str(out))
     no_traceback(p)
@@ -97,7 +87,7 @@ def test_run_quiet_passes_and_writes_the_three_files(tmp_path):
     np.testing.assert_allclose(t_ns / NS, t, atol=TIME_ATOL)
 
 
-def test_overrides_appear_in_the_summary_and_the_table_is_printed(tmp_path):
+def test_overrides_appear_in_the_summary_and_the_table_is_printed(tmp_path, freefloat):
     out = tmp_path / "out"
     p = freefloat("run", "planar-1dof-sweep", "--timestep", "5e-4", "--duration", "2",
                   "--out", str(out))
@@ -112,12 +102,10 @@ def test_overrides_appear_in_the_summary_and_the_table_is_printed(tmp_path):
     assert f"outputs: {out}  (4000 steps" in p.stdout
 
 
-def test_impossible_tolerance_exits_1(tmp_path):
-    text = shipped_text("planar-1dof-sweep")
-    old = "closed_form_base_angle = 1e-9 "
-    assert text.count(old) == 1
+def test_impossible_tolerance_exits_1(tmp_path, freefloat):
+    text = shipped_scenario_text("planar-1dof-sweep")
     s = tmp_path / "tight.toml"
-    s.write_text(text.replace(old, "closed_form_base_angle = 1e-30"))
+    s.write_text(edit(text, "closed_form_base_angle = 1e-9 ", "closed_form_base_angle = 1e-30"))
     out = tmp_path / "out"
     p = freefloat("run", str(s), "--duration", "2", "--out", str(out))
     no_traceback(p)
@@ -131,11 +119,11 @@ def test_impossible_tolerance_exits_1(tmp_path):
     assert sorted(x.name for x in out.iterdir()) == THREE_FILES  # a failed check still writes
 
 
-def test_bad_key_exits_2_and_names_the_key(tmp_path):
-    text = shipped_text("planar-1dof-sweep")
+def test_bad_key_exits_2_and_names_the_key(tmp_path, freefloat):
+    text = shipped_scenario_text("planar-1dof-sweep")
     s = tmp_path / "typo.toml"
-    s.write_text(text.replace("segment_duration = 4.0", "segment_duraton = 4.0"))
-    line = text[:text.index("segment_duration = 4.0")].count("\n") + 1
+    s.write_text(edit(text, "segment_duration = 4.0", "segment_duraton = 4.0"))
+    line = line_of(text, "segment_duration = 4.0")
     out = tmp_path / "out"
     p = freefloat("run", str(s), "--quiet", "--out", str(out))
     no_traceback(p)
@@ -145,12 +133,11 @@ def test_bad_key_exits_2_and_names_the_key(tmp_path):
     assert not out.exists()
 
 
-def test_model_path_is_relative_to_the_scenario_not_the_cwd(tmp_path):
+def test_model_path_is_relative_to_the_scenario_not_the_cwd(tmp_path, freefloat):
     case = tmp_path / "case"
-    (case / "robots").mkdir(parents=True)
-    shutil.copy(Path(models.MODELS_DIR, "planar_1dof.xml"), case / "robots" / "arm.xml")
-    text = shipped_text("planar-1dof-sweep").replace('model = "planar_1dof"',
-                                                     'model = "robots/arm.xml"')
+    copy_shipped_model("planar_1dof", case / "robots" / "arm.xml")
+    text = edit(shipped_scenario_text("planar-1dof-sweep"), 'model = "planar_1dof"',
+                'model = "robots/arm.xml"')
     (case / "s.toml").write_text(text)
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
@@ -163,7 +150,7 @@ def test_model_path_is_relative_to_the_scenario_not_the_cwd(tmp_path):
 
 
 # ----------------------------------------------------------------------------- view
-def test_view_missing_path_exits_2(tmp_path):
+def test_view_missing_path_exits_2(tmp_path, freefloat):
     p = freefloat("view", str(tmp_path / "no-such-run"))
     no_traceback(p)
     assert p.returncode == 2
@@ -172,27 +159,24 @@ def test_view_missing_path_exits_2(tmp_path):
                                "file."), p.stderr
 
 
-def test_view_directory_without_a_recording_exits_2(tmp_path):
+def test_view_directory_without_a_recording_exits_2(tmp_path, freefloat):
     p = freefloat("view", str(tmp_path))
     no_traceback(p)
     assert p.returncode == 2
     assert f"{tmp_path / RECORDING}: no recording there" in p.stderr
 
 
-def test_followups_of_the_reliability_review(tmp_path):
+def test_followups_of_the_reliability_review(tmp_path, freefloat):
     """Small message fixes: an --out that is a file says so; a case-only typo in a choice gets
     a suggestion; a model path with another extension is read as a path, not a shipped name."""
-    from freefloat.validation.errors import ScenarioError
-    from freefloat.validation.scenario import parse_scenario
-
     f = tmp_path / "notes.txt"
     f.write_text("keep\n")
-    p = subprocess.run([FREEFLOAT, "run", "planar-1dof-sweep", "--quiet", "--out", str(f)],
-                       capture_output=True, text=True, timeout=120)
+    p = freefloat("run", "planar-1dof-sweep", "--quiet", "--out", str(f))
     assert p.returncode == 2 and "names an existing file" in p.stderr
-    text = (Path(__file__).parents[1] / "validation/scenarios/planar-1dof-sweep.toml").read_text()
+    text = shipped_scenario_text("planar-1dof-sweep")
     with pytest.raises(ScenarioError, match=r"Did you mean 'RK4'\?"):
-        parse_scenario(text.replace('integrator = "RK4"', 'integrator = "rk4"'))
-    sc = parse_scenario(text.replace('model = "planar_1dof"', 'model = "robot.mjcf"'),
+        parse_scenario(edit(text, 'integrator = "RK4"', 'integrator = "rk4"'))
+    sc = parse_scenario(edit(text, 'model = "planar_1dof"', 'model = "robot.mjcf"'),
                         tmp_path / "s.toml")
     assert sc.model_path() == tmp_path / "robot.mjcf"
+

@@ -1,0 +1,259 @@
+"""Fixtures and helpers shared by the test files.
+
+One section per concern (so that parallel edits of this file merge): the ``freefloat`` console
+script as a subprocess or in-process and what a run writes; the refusal assertions (the
+contract of exit code 2: no traceback, one message that names the file, the key or element
+with its line, and the fix); small models and scenarios written to a scratch directory.
+
+Fixtures hand these to tests; the plain functions and constants are also imported by test
+files (``from conftest import ...``) where a parametrize table needs them at collection time.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from freefloat import models
+from freefloat.controller.errors import FreefloatError
+from freefloat.validation.cli import main as cli_main
+from freefloat.validation.errors import ModelError
+from freefloat.validation.loader import load_model
+from freefloat.validation.outputs import RECORDING, SUMMARY, TIMESERIES
+from freefloat.validation.scenario import shipped_scenarios
+
+# ---- CLI
+FREEFLOAT = str(Path(sys.executable).with_name("freefloat"))  # this venv's console script
+CLI_TIMEOUT = 120  # [s] wall: hang guard; a refusal takes < 1 s, the longest run here ~5 s
+THREE_FILES = sorted([SUMMARY, TIMESERIES, RECORDING])
+NS = 1e9  # Rerun's sim_time timeline is stored in integer nanoseconds
+TIME_ATOL = 1e-9  # [s] sample times: same float through parquet and Rerun's integer ns
+
+
+def run_freefloat(*args: str, cwd: Path | None = None, timeout: float = CLI_TIMEOUT
+                  ) -> subprocess.CompletedProcess:
+    """The console script in a subprocess, as a user runs it (text output captured)."""
+    return subprocess.run([FREEFLOAT, *args], capture_output=True, text=True, cwd=cwd,
+                          timeout=timeout)
+
+
+@pytest.fixture(scope="session")
+def freefloat() -> Callable[..., subprocess.CompletedProcess]:
+    """``freefloat(*args, cwd=None, timeout=CLI_TIMEOUT)``: the console script in a subprocess."""
+    return run_freefloat
+
+
+@pytest.fixture
+def freefloat_inprocess(capsys) -> Callable[..., subprocess.CompletedProcess]:
+    """``freefloat_inprocess(*args)``: the console script's entry point in this process (the
+    many quick refusals: no interpreter start-up). An exception escaping ``main`` is the
+    traceback a user would see; the result looks like the subprocess one."""
+    def run(*args: str) -> subprocess.CompletedProcess:
+        code = cli_main(list(args))
+        cap = capsys.readouterr()
+        return subprocess.CompletedProcess(["freefloat", *args], code, cap.out, cap.err)
+    return run
+
+
+def no_traceback(p: subprocess.CompletedProcess) -> None:
+    assert "Traceback" not in p.stderr, p.stderr[-3000:]
+
+
+def temporaries(d: Path) -> list[str]:
+    """Temporary names (``.<name>.<pid>.tmp``) left in an output directory."""
+    return sorted(p.name for p in d.iterdir() if p.name.startswith(".")
+                  and p.name.endswith(".tmp"))
+
+
+def run_outputs(out: Path) -> tuple[dict, dict[str, np.ndarray]]:
+    """summary and parquet columns of a run directory that holds exactly the three outputs."""
+    assert sorted(p.name for p in out.iterdir()) == THREE_FILES
+    summary = json.loads((out / SUMMARY).read_text())
+    cols = {k: np.asarray(v) for k, v in pq.read_table(out / TIMESERIES).to_pydict().items()}
+    return summary, cols
+
+
+# ---- refusals
+def assert_refused(p: subprocess.CompletedProcess, *patterns: str) -> str:
+    """The CLI refused: exit 2, no traceback, one ``freefloat: error:`` message matching every
+    pattern (``re.search``); returns that message.
+
+    A pattern that does not ask for a scenario key's line (``[key (line N)]``) also matches
+    a message that gives it: those lines are wanted everywhere (see
+    test_value_errors_give_the_line) and adding them must not break the other tests."""
+    err = p.stderr
+    assert "Traceback" not in err, err[-3000:]
+    assert p.returncode == 2, (p.returncode, err[-3000:])
+    msgs = [ln for ln in err.splitlines() if ln.startswith("freefloat: error: ")]
+    assert len(msgs) == 1, err
+    without_lines = re.sub(r"(\[[\w.\[\]]+?) \(line \d+\)\]", r"\1]", msgs[0])
+    for pat in patterns:
+        assert re.search(pat, msgs[0]) or re.search(pat, without_lines), (pat, msgs[0])
+    return msgs[0]
+
+
+def assert_load_refused(path: Path, *patterns: str, **kwargs) -> ModelError:
+    """``load_model(path, **kwargs)`` raises a ModelError (a FreefloatError, which the CLI maps
+    to exit code 2) whose message starts with the file path and whose first line (as the
+    CLI prints it) matches every pattern (``re.search``); returns the exception."""
+    with pytest.raises(ModelError) as exc_info:
+        load_model(path, **kwargs)
+    err = exc_info.value
+    assert isinstance(err, FreefloatError)
+    assert err.path == str(path)
+    msg = str(err)
+    assert msg.startswith(f"{path}: "), msg
+    for pat in patterns:
+        assert re.search(pat, msg.splitlines()[0]), (pat, msg)
+    return err
+
+
+# ---- model and scenario editing
+def edit(text: str, old: str, new: str) -> str:
+    """``text`` with its single occurrence of ``old`` replaced (fails loudly if it is absent or
+    occurs more than once)."""
+    assert text.count(old) == 1, f"edit: {old!r} occurs {text.count(old)} times"
+    return text.replace(old, new)
+
+
+def line_of(text: str, needle: str) -> int:
+    """1-based line of the first occurrence of ``needle``."""
+    assert needle in text, f"{needle!r} not in the text"
+    return text[:text.index(needle)].count("\n") + 1
+
+
+def shipped_scenario_text(name: str) -> str:
+    """The TOML text of a shipped scenario (``freefloat list``)."""
+    return shipped_scenarios()[name].read_text()
+
+
+def copy_shipped_model(name: str, dest: Path) -> str:
+    """Copy the shipped model ``name`` (``models/<name>.xml``) to ``dest``; return its text."""
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copy(models.model_path(name), dest)
+    return dest.read_text()
+
+
+# Two-link planar robot: the shipped planar_2dof parameters, no keyframe (the scenario sets the
+# joints), so a mutation of the tree never trips over a keyframe of the wrong size first.
+VALID_MJCF = """\
+<mujoco model="tiny">
+  <compiler angle="radian" autolimits="true"/>
+  <option gravity="0 0 0" integrator="RK4" timestep="0.001"/>
+  <default>
+    <default class="visual">
+      <geom contype="0" conaffinity="0" group="2"/>
+    </default>
+  </default>
+  <worldbody>
+    <body name="base">
+      <freejoint name="base_free"/>
+      <inertial pos="0 0 0" mass="100" diaginertia="10 10 16"/>
+      <geom name="base_geom" class="visual" type="box" size="0.5 0.5 0.25"/>
+      <site name="base_site"/>
+      <body name="link1" pos="0.5 0 0">
+        <joint name="joint1" type="hinge" axis="0 0 1" range="-2.5 2.5"/>
+        <inertial pos="0.5 0 0" mass="10" diaginertia="0.0125 0.84 0.84"/>
+        <geom name="link1_geom" class="visual" type="capsule" fromto="0 0 0 1 0 0" size="0.05"/>
+        <body name="link2" pos="1 0 0">
+          <joint name="joint2" type="hinge" axis="0 0 1" range="-2.5 2.5"/>
+          <inertial pos="0.5 0 0" mass="5" diaginertia="0.00625 0.42 0.42"/>
+          <geom name="link2_geom" class="visual" type="capsule" fromto="0 0 0 1 0 0" size="0.04"/>
+          <site name="ee" pos="1 0 0"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+  <actuator>
+    <velocity name="joint1_vel" joint="joint1" kv="77"/>
+    <velocity name="joint2_vel" joint="joint2" kv="13"/>
+  </actuator>
+</mujoco>
+"""
+
+# Joint-space motion on the tiny robot: 200 steps, no checks (a valid run exits 0).
+VALID_SCENARIO = """\
+name = "tiny"
+description = "two-link planar robot for the bad-input tests"
+model = "robot.xml"
+duration = 0.2
+{top}
+[initial]
+joints = [0.3, 0.5]
+
+[controller]
+type = "prescribed"
+
+[prescribed]
+q1 = [0.4, 0.6]
+segment_duration = 0.1
+{bottom}"""
+
+# Pieces of VALID_MJCF that the edits of the refusal tests anchor on.
+LINK2_GEOM = '<geom name="link2_geom" class="visual"'
+BASE_GEOM = '<geom name="base_geom" class="visual"'
+JOINT1 = '<joint name="joint1" type="hinge" axis="0 0 1" range="-2.5 2.5"/>'
+JOINT2 = '<joint name="joint2" type="hinge" axis="0 0 1" range="-2.5 2.5"/>'
+COLLIDE = 'contype="1" conaffinity="1"'
+FLOOR = ('<worldbody>\n    <geom name="floor" type="plane" size="5 5 0.1" pos="0 0 -3" '
+         f'{COLLIDE}/>')
+
+
+def scenario(top: str = "", bottom: str = "") -> str:
+    """VALID_SCENARIO with ``top`` (top-level keys) and ``bottom`` (more tables) filled in."""
+    return VALID_SCENARIO.format(top=top, bottom=bottom)
+
+
+class Case:
+    """A scratch directory for one run: model ``robot.xml``, scenario ``s.toml``, output
+    directory ``out`` (not created)."""
+
+    def __init__(self, root: Path):
+        root.mkdir(parents=True, exist_ok=True)
+        self.root = root
+        self.model = root / "robot.xml"
+        self.scenario = root / "s.toml"
+        self.out = root / "out"
+
+    def write_model(self, data: str | bytes | None) -> Path:
+        """Write ``robot.xml`` (None: no file) and return its path."""
+        if data is not None:
+            self.model.write_bytes(data.encode() if isinstance(data, str) else data)
+        return self.model
+
+    def write_scenario(self, text: str) -> Path:
+        self.scenario.write_text(text, encoding="utf-8")
+        return self.scenario
+
+    def write(self, mjcf: str | bytes | None, toml: str) -> Path:
+        """Write ``robot.xml`` (unless None) and ``s.toml``; return the scenario."""
+        self.write_model(mjcf)
+        return self.write_scenario(toml)
+
+    def run(self, mjcf: str | bytes | None, toml: str, *args: str
+            ) -> tuple[subprocess.CompletedProcess, Path]:
+        """Write the case and ``freefloat run s.toml --quiet --out out *args`` it."""
+        s = self.write(mjcf, toml)
+        return run_freefloat("run", str(s), "--quiet", "--out", str(self.out), *args), self.out
+
+
+@pytest.fixture
+def case(tmp_path) -> Case:
+    """A :class:`Case` in this test's ``tmp_path``."""
+    return Case(tmp_path)
+
+
+@pytest.fixture(scope="session")
+def new_case(tmp_path_factory) -> Callable[[], Case]:
+    """``new_case()``: a fresh :class:`Case` (for property tests, whose examples share one
+    test function and so cannot use the function-scoped ``case``)."""
+    return lambda: Case(tmp_path_factory.mktemp("case"))
