@@ -1,8 +1,13 @@
-"""The ``freefloat`` console script, run as a subprocess: help, list, run, exit codes, view.
+"""The ``freefloat`` console script, run as a subprocess: help, list, run, exit codes, view, and
+bad command lines (overrides, scenario names and paths).
 
 Exit codes (README): 0 every check passed, 1 a check failed (or the run diverged / was
 interrupted), 2 bad input or usage, never with a Python traceback. ``freefloat check`` runs
 every shipped scenario (too slow here): its pieces are covered by ``run``.
+
+Bugs these tests found (regressions):
+- ``--timestep 1e-9`` on a 9-s scenario (9e9 steps) reached simulate.py's buffer allocation:
+  numpy MemoryError traceback, exit 1, ``.recording.rrd.<pid>.tmp`` left.
 """
 
 from __future__ import annotations
@@ -18,11 +23,13 @@ from conftest import (
     NS,
     THREE_FILES,
     TIME_ATOL,
+    assert_refused,
     copy_shipped_model,
     edit,
     line_of,
     no_traceback,
     shipped_scenario_text,
+    temporaries,
 )
 
 from freefloat import models
@@ -32,6 +39,7 @@ from freefloat.validation.recording import read_transform
 from freefloat.validation.scenario import load_scenario, parse_scenario, shipped_scenarios
 
 SUBCOMMANDS = ("list", "run", "check", "view", "converge", "bench")
+REFUSAL_TIMEOUT = 20  # [s] wall: hang guard; a refusal (before the first step) takes < 1 s
 
 
 # ----------------------------------------------------------------------------- help and usage
@@ -180,3 +188,57 @@ def test_followups_of_the_reliability_review(tmp_path, freefloat):
                         tmp_path / "s.toml")
     assert sc.model_path() == tmp_path / "robot.mjcf"
 
+
+# ----------------------------------------------------------------------------- bad command lines
+def test_huge_step_count_is_refused_before_allocating(tmp_path, freefloat):
+    """Regression: ``--timestep 1e-9`` on a 9-s scenario (9e9 steps) reached simulate.py's
+    buffer allocation: numpy MemoryError traceback, exit 1, ``.recording.rrd.<pid>.tmp`` left.
+    (Where the kernel overcommits memory the allocation may succeed and the run would go on
+    for hours: the short timeout turns that into a failure too.)"""
+    out = tmp_path / "out"
+    p = freefloat("run", "planar-1dof-sweep", "--quiet", "--timestep", "1e-9", "--out", str(out),
+                  timeout=REFUSAL_TIMEOUT)
+    assert_refused(p, r"timestep|steps")
+    assert not out.exists() or temporaries(out) == []
+
+
+@pytest.mark.parametrize(("args", "pattern"), [
+    (["--timestep", "-1"], r"command line: \[physics\.timestep\] must be a positive number "
+                           r"\[s\], got -1\.0\. Fix: use a value > 0\."),
+    (["--timestep", "0"], r"\[physics\.timestep\] must be a positive number"),
+    (["--timestep", "inf"], r"\[physics\.timestep\] must be a positive number \[s\], got inf"),
+    (["--duration", "-2"], r"command line: \[duration\] must be a positive number"),
+    (["--duration", "nan"], r"\[duration\] must be a positive number \[s\], got nan"),
+], ids=["timestep-negative", "timestep-zero", "timestep-inf", "duration-negative",
+        "duration-nan"])
+def test_bad_override_is_refused(tmp_path, args, pattern, freefloat):
+    p = freefloat("run", "planar-1dof-sweep", "--quiet", "--out", str(tmp_path / "o"), *args)
+    assert_refused(p, pattern)
+
+
+@pytest.mark.parametrize(("args", "pattern"), [
+    (["--integrator", "bogus"], r"argument --integrator: invalid choice: 'bogus'"),
+    (["--timestep", "abc"], r"argument --timestep: invalid float value: 'abc'"),
+], ids=["integrator-bogus", "timestep-not-a-number"])
+def test_bad_override_is_a_usage_error(tmp_path, args, pattern, freefloat):
+    p = freefloat("run", "planar-1dof-sweep", "--quiet", "--out", str(tmp_path / "o"), *args)
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+    assert re.search(pattern, p.stderr), p.stderr
+
+
+def test_unknown_scenario_name_suggests_close_names(freefloat):
+    p = freefloat("run", "planar-1dof-swep", "--quiet")
+    assert_refused(p, r"planar-1dof-swep: no such scenario\. Did you mean 'planar-1dof-sweep'\?",
+                   r"Shipped: planar-1dof-sweep, .*seed-line", r"or give a \.toml path")
+
+
+def test_missing_scenario_file(tmp_path, freefloat):
+    p = freefloat("run", str(tmp_path / "nope.toml"), "--quiet")
+    assert_refused(p, r"nope\.toml: scenario file not found\. Fix: ")
+
+
+def test_scenario_path_is_a_directory(tmp_path, freefloat):
+    d = tmp_path / "dir.toml"
+    d.mkdir()
+    p = freefloat("run", str(d), "--quiet")
+    assert_refused(p, r"dir\.toml: cannot read it")
