@@ -9,6 +9,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import signal
+import socket
 import statistics
 import subprocess
 import sys
@@ -23,11 +26,16 @@ import pinocchio as pin
 
 from freefloat.controller.conventions import FREE_NV, pin_q_from_state_into, state_from_mj
 from freefloat.models import model_path
+from freefloat.validation.errors import UsageError
 from freefloat.validation.loader import load_model
+from freefloat.validation.recording import RunRecorder
 from freefloat.validation.runner import run_scenario
 from freefloat.validation.scenario import resolve_scenario
 
 SCENARIO = "seed-line"
+_EXE = str(Path(sys.executable).with_name("freefloat"))  # the console script of this venv
+_STARTUP_TIMEOUT_S = 60  # [s] hang guard: a run reaches its loop in ~2 s
+_RUNNING_S = 0.5  # [s] inside the loop before the interrupt
 _STARTUP_SNIPPET = """
 import time, sys
 t0 = float(sys.argv[1])
@@ -117,6 +125,9 @@ def measure(short: bool = False) -> dict:
         res["scenario_wall_recording_on_s"]
     res["startup_s"] = _startup(1 if short else 3)
     res["cli_run_seed_line_s"] = _cli_run(1 if short else 3)
+    res["cli_refusal_s"] = _cli_refusal(1 if short else 3)
+    res["interrupt_exit_s"] = _interrupt_exit(1 if short else 3)
+    res["connect_refusal_s"], res["spawn_refusal_s"] = _recorder_refusals(m)
     rk4 = res["mj_step_rk4_us"]
     res["loop_ratio"] = res["loop_recording_on_us"] / rk4
     res["loop_ratio_recording_off"] = res["loop_recording_off_us"] / rk4
@@ -139,15 +150,82 @@ def _startup(reps: int) -> float:
 
 def _cli_run(reps: int) -> float:
     """Seconds for ``freefloat run seed-line`` as a user types it: start to exit."""
-    exe = str(Path(sys.executable).with_name("freefloat"))
     out = []
     for _ in range(reps):
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
-            subprocess.run([exe, "run", SCENARIO, "--quiet", "--out", str(Path(tmp) / "r")],
+            subprocess.run([_EXE, "run", SCENARIO, "--quiet", "--out", str(Path(tmp) / "r")],
                            check=True, capture_output=True)
             out.append(time.perf_counter() - t0)
     return statistics.median(out)
+
+
+def _cli_refusal(reps: int) -> float:
+    """Seconds for a refused ``freefloat run`` (a scenario file that does not exist): start to
+    exit 2, i.e. interpreter start-up plus the refusal (the tests only bound it)."""
+    out = []
+    for _ in range(reps):
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            p = subprocess.run([_EXE, "run", str(Path(tmp) / "missing.toml"), "--quiet"],
+                               capture_output=True)
+            out.append(time.perf_counter() - t0)
+        if p.returncode != 2:
+            raise RuntimeError(f"expected a refusal (exit 2), got {p.returncode}: {p.stderr!r}")
+    return statistics.median(out)
+
+
+def _interrupt_exit(reps: int) -> float:
+    """Seconds from SIGINT to exit of ``freefloat run seed-line`` well inside its loop (analysis
+    and the three writes of the partial run; tests/test_interrupts.py only bounds it)."""
+    out = []
+    for _ in range(reps):
+        with tempfile.TemporaryDirectory() as tmp:
+            run_dir = Path(tmp) / "r"
+            proc = subprocess.Popen([_EXE, "run", SCENARIO, "--quiet", "--duration", "600",
+                                     "--out", str(run_dir)], stdout=subprocess.DEVNULL,
+                                    stderr=subprocess.DEVNULL)
+            try:
+                deadline = time.monotonic() + _STARTUP_TIMEOUT_S
+                # the recording's temporary file appears just before the loop starts
+                while not (run_dir.is_dir() and any(run_dir.glob(".*.tmp"))):
+                    if proc.poll() is not None or time.monotonic() > deadline:
+                        raise RuntimeError("freefloat run did not reach its loop")
+                    time.sleep(0.02)
+                time.sleep(_RUNNING_S)
+                t0 = time.perf_counter()
+                proc.send_signal(signal.SIGINT)
+                proc.wait(timeout=_STARTUP_TIMEOUT_S)
+                out.append(time.perf_counter() - t0)
+            finally:
+                if proc.poll() is None:
+                    proc.kill()
+                    proc.wait()
+    return statistics.median(out)
+
+
+def _recorder_refusals(m: mujoco.MjModel) -> tuple[float, float]:
+    """Seconds until a recorder refuses ``--connect`` to a port nobody listens on and
+    ``--spawn`` without a display: a UsageError before any viewer or sink (a real attempt
+    stalls ~15 s; tests/test_recording.py checks the refusals)."""
+    with socket.socket() as sock:  # a port nobody listens on (bound, then released)
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    out = []
+    saved = {k: os.environ.pop(k) for k in ("DISPLAY", "WAYLAND_DISPLAY") if k in os.environ}
+    try:
+        for kw in ({"connect_url": f"rerun+http://127.0.0.1:{port}/proxy"}, {"spawn": True}):
+            with tempfile.TemporaryDirectory() as tmp:
+                t0 = time.perf_counter()
+                try:
+                    RunRecorder("bench", m, rrd_path=Path(tmp) / "x.rrd", **kw)
+                except UsageError:
+                    out.append(time.perf_counter() - t0)
+                else:
+                    raise RuntimeError(f"RunRecorder({kw}) did not refuse")
+    finally:
+        os.environ.update(saved)
+    return out[0], out[1]
 
 
 def run_bench(args: argparse.Namespace) -> int:
@@ -164,7 +242,8 @@ def run_bench(args: argparse.Namespace) -> int:
         if k.endswith("_us"):
             print(f"{k:40s} {v:10.2f} us {v / rk4:8.2f}")
     for k in ("scenario_wall_recording_on_s", "scenario_wall_recording_off_s", "startup_s",
-              "cli_run_seed_line_s"):
+              "cli_run_seed_line_s", "cli_refusal_s", "interrupt_exit_s", "connect_refusal_s",
+              "spawn_refusal_s"):
         print(f"{k:40s} {res[k]:10.3f} s")
     print(f"{'real_time_factor':40s} {res['real_time_factor']:10.1f}")
     print(f"{'recording_overhead':40s} {100 * res['recording_overhead']:9.1f} %")
