@@ -35,10 +35,16 @@ def site_twist(m: mujoco.MjModel, d: mujoco.MjData, site_id: int) -> np.ndarray:
 
 def body_twist(m: mujoco.MjModel, d: mujoco.MjData, body_id: int) -> np.ndarray:
     """(6,) twist [v; w] of a body frame, world-aligned, linear part at the body frame origin
-    (``xpos``). Reordered from MuJoCo's [w; v] like :func:`site_twist`."""
+    (``xpos``). Reordered from MuJoCo's [w; v] like :func:`site_twist`.
+
+    ``mj_objectVelocity`` on a *body* reports the linear velocity at the body's CoM
+    (``xipos``), not at its frame origin: shifted here, v_origin = v_com + w x (xpos - xipos).
+    (Found by ``base_velocity_model`` on seed_3dof_offset, whose base CoM is 0.36 m from the
+    base origin: 8.5e-3 m/s before the shift, 1e-15 after.)"""
     res = np.zeros(6)
     mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, body_id, res, 0)
-    return np.r_[res[3:], res[:3]]
+    w, v_com = res[:3], res[3:]
+    return np.r_[v_com + np.cross(w, d.xpos[body_id] - d.xipos[body_id]), w]
 
 
 def site_jacobian(m: mujoco.MjModel, d: mujoco.MjData, site_id: int) -> np.ndarray:
