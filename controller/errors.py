@@ -28,6 +28,15 @@ class ModelError(FreefloatError):
         super().__init__(where + problem + (f" Fix: {fix}" if fix else ""))
 
 
+class MissingSiteError(ModelError):
+    """The model has no site of the requested name (``site`` holds it): a scenario's
+    ``ee_site`` can then be named as the cause instead of the model."""
+
+    def __init__(self, path: str, site: str, problem: str, fix: str = "") -> None:
+        self.site = site
+        super().__init__(path, f"site '{site}'", problem, fix)
+
+
 class FrameError(FreefloatError):
     """A frame (site/body) name that the model does not have."""
 

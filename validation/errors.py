@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
-from freefloat.controller.errors import ControllerError, FrameError, FreefloatError, ModelError
+from freefloat.controller.errors import (
+    ControllerError,
+    FrameError,
+    FreefloatError,
+    MissingSiteError,
+    ModelError,
+)
 
 
 class ScenarioError(FreefloatError):
@@ -23,6 +29,7 @@ __all__ = [
     "ControllerError",
     "FrameError",
     "FreefloatError",
+    "MissingSiteError",
     "ModelError",
     "ScenarioError",
     "UsageError",

@@ -25,7 +25,7 @@ import numpy as np
 
 from freefloat.controller.conventions import FREE_NQ, FREE_NV
 from freefloat.controller.robot import FreeFloatingRobot
-from freefloat.validation.errors import ModelError
+from freefloat.validation.errors import MissingSiteError, ModelError
 
 _FREE, _BALL, _SLIDE, _HINGE = (int(mujoco.mjtJoint.mjJNT_FREE), int(mujoco.mjtJoint.mjJNT_BALL),
                               int(mujoco.mjtJoint.mjJNT_SLIDE), int(mujoco.mjtJoint.mjJNT_HINGE))
@@ -285,7 +285,7 @@ def load_model(path: str | Path, ee_site: str = "ee", allow_contacts: bool = Fal
     sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, ee_site)
     if sid < 0:
         sites = [_name(m, mujoco.mjtObj.mjOBJ_SITE, i) for i in range(m.nsite)]
-        raise ModelError(sp, f"site '{ee_site}'", "the end-effector site does not exist; "
+        raise MissingSiteError(sp, ee_site, "the end-effector site does not exist; "
                          f"available sites: {', '.join(sites) or '(none)'}.",
                          "add <site name=...> at the tool tip or choose an existing site.")
     robot = FreeFloatingRobot.from_mjcf(path, ee_site)

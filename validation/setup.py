@@ -22,7 +22,7 @@ from freefloat.controller.rmrc import (
 from freefloat.controller.trajectory import OrientationPath, SpeedProfile, StraightLine
 from freefloat.validation import checks as checks_registry
 from freefloat.validation import mj_adapter
-from freefloat.validation.errors import ModelError, ScenarioError
+from freefloat.validation.errors import MissingSiteError, ScenarioError
 from freefloat.validation.loader import LoadedModel, load_model
 from freefloat.validation.references import HandLine, JointPath
 from freefloat.validation.scenario import Scenario
@@ -124,8 +124,8 @@ def prepare(scenario: Scenario) -> RunSetup:
     sp = str(s.path or s.name)
     try:
         lm = load_model(s.model_path(), s.ee_site, allow_contacts=s.allow_contacts)
-    except ModelError as exc:
-        if exc.element != f"site '{s.ee_site}'" or s.path is None:
+    except MissingSiteError as exc:
+        if s.path is None:
             raise
         raise ScenarioError(sp, s.where("ee_site"), f"names site {s.ee_site!r}, which "
                             f"{exc.path} does not have: {exc.problem}",
