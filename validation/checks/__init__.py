@@ -57,13 +57,15 @@ def planned(scenario, setup=None) -> dict[str, float]:
             continue
         if spec.default is not None and name not in off and why_not(name, scenario,
                                                                        setup) is None:
-            out[name] = spec.default
+            out[name] = spec.default_tolerance(setup)
     return out
 
 
 def evaluate(data: RunData, tolerances: dict[str, float]) -> list[Check]:
     """Evaluate the checks ``tolerances`` names on ``data`` (in its order)."""
-    return [CHECKS[n].make(CHECKS[n].evaluate(data), tol) for n, tol in tolerances.items()]
+    own = data.scenario.checks
+    return [CHECKS[n].make(CHECKS[n].evaluate(data), tol, default=n not in own)
+            for n, tol in tolerances.items()]
 
 
 __all__ = ["CHECKS", "MOMENTUM_CHECKS", "Bound", "Check", "CheckSpec", "Corruption", "RunData",

@@ -107,7 +107,8 @@ class CheckSpec:
         why_not: (scenario, setup or None) -> reason the check cannot apply, or None. Called
             while parsing (``setup`` None) and again once the model is loaded.
         default: tolerance applied when a scenario does not list the check (None: only when
-            listed); ``default_reason`` says where that number comes from.
+            listed), a number or a function of the prepared run (e.g. of its integrator and
+            timestep: :class:`IntegratorBound`); ``default_reason`` says where it comes from.
     """
 
     name: str
@@ -119,13 +120,43 @@ class CheckSpec:
     inputs: tuple[str, ...] = ()
     assumes: tuple[str, ...] = ()
     why_not: Callable[[Any, Any], str | None] = lambda scenario, setup: None
-    default: float | None = None
+    default: float | Callable[[Any], float] | None = None
     default_reason: str = ""
 
-    def make(self, value: float, tolerance: float) -> Check:
-        """The result of this check for ``value`` against ``tolerance``."""
+    def default_tolerance(self, setup: Any) -> float:
+        """The default tolerance for a prepared run (NaN before the model is loaded, when it
+        depends on the run)."""
+        if callable(self.default):
+            return float(self.default(setup)) if setup is not None else float("nan")
+        return float(self.default)
+
+    def make(self, value: float, tolerance: float, default: bool = False) -> Check:
+        """The result of this check for ``value`` against ``tolerance`` (``default``: the
+        tolerance is this declaration's default, not the scenario's)."""
         return Check(self.name, float(value), float(tolerance), self.unit, self.description,
-                     self.bound)
+                     self.bound, self.default_reason if default else "")
+
+
+@dataclass(frozen=True)
+class IntegratorBound:
+    """A default tolerance from the integrator's own error: 100x the largest value measured on
+    the shipped scenarios at dt = 1 ms with that integrator, scaled by (dt / 1 ms)^order (order
+    4 for RK4, 1 for the first-order schemes, as ``freefloat converge`` measures), and never
+    below ``floor`` (round-off accumulated over many steps).
+
+    Attributes:
+        at_1ms: integrator name -> largest measured value at dt = 1 ms (before the 100x).
+        floor: smallest tolerance [unit of the check].
+    """
+
+    at_1ms: dict[str, float]
+    floor: float
+    margin: float = 100.0
+
+    def __call__(self, setup: Any) -> float:
+        order = 4 if setup.integrator == "RK4" else 1
+        scale = (setup.dt / 1e-3) ** order
+        return max(self.margin * self.at_1ms[setup.integrator] * scale, self.floor)
 
 
 @dataclass(frozen=True)
@@ -138,6 +169,7 @@ class Check:
     unit: str
     description: str = ""
     bound: Bound = Bound.MAX
+    default_reason: str = ""  # set when the tolerance is the check's default (and why)
 
     @property
     def at_least(self) -> bool:
@@ -153,9 +185,12 @@ class Check:
 
     def to_json(self) -> dict:
         """{value, tolerance, unit, passed, kind, description} for summary.json."""
-        return {"value": self.value, "tolerance": self.tolerance, "unit": self.unit,
-                "passed": self.passed, "kind": ">=" if self.at_least else "<=",
-                "description": self.description}
+        out = {"value": self.value, "tolerance": self.tolerance, "unit": self.unit,
+               "passed": self.passed, "kind": ">=" if self.at_least else "<=",
+               "description": self.description}
+        if self.default_reason:
+            out["default_tolerance"] = self.default_reason
+        return out
 
 
 # ------------------------------------------------------------------ shared evaluation helpers

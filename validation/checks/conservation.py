@@ -14,12 +14,19 @@ from freefloat.validation.checks.base import (
     Bound,
     CheckSpec,
     Corruption,
+    IntegratorBound,
     RunData,
     max_or_nan,
     norms,
     not_vacuous,
     ramp,
 )
+
+# Largest relative momentum error of the shipped scenarios at dt = 1 ms, per integrator
+# (planar-2dof-loop, the fastest motion relative to its servos; measured on this version)
+_REL_AT_1MS = {"RK4": 5.4e-11, "Euler": 4.6e-4, "implicit": 1.0e-4, "implicitfast": 4.6e-4}
+_REL_REASON = ("100x the largest relative momentum error of the shipped scenarios at dt = 1 ms "
+               "for the integrator, scaled by (dt / 1 ms)^order (4 for RK4, else 1)")
 
 
 def _lin(d: RunData) -> float:
@@ -31,7 +38,14 @@ def _ang(d: RunData) -> float:
 
 
 def _rel(value: float, scale: float) -> float:
-    return value / scale if scale > 0 else float("nan")
+    # nothing moved and nothing was there (a hold at rest): the absolute error itself, which
+    # must then be an exact zero or round-off
+    return value / scale if scale > 0 else value
+
+
+def _scale(d: RunData, part: slice, exchanged: float) -> float:
+    """The momentum scale of a run: the larger of |h(0)| and what the joints exchange."""
+    return max(float(np.linalg.norm(d.setup.h0[part])), exchanged)
 
 
 def _com(d: RunData) -> float:
@@ -73,24 +87,30 @@ SPECS = (
         inputs=("ang_mom_err",), assumes=(NO_EXTERNAL_FORCE,)),
     CheckSpec(
         "linear_momentum_rel", "1", Bound.MAX,
-        "max |p - p0| / max |linear momentum the joints exchange|",
-        lambda d: _rel(_lin(d), d.exchanged[0]),
+        "max |p - p0| / max(|p0|, max |linear momentum the joints exchange|)",
+        lambda d: _rel(_lin(d), _scale(d, slice(0, 3), d.exchanged[0])),
         Corruption("wrong quantity", "linear momentum leaks 10 tolerances of the exchanged "
                    "momentum", lambda d, tol: ramp(d, "lin_mom_err", 10 * tol * d.exchanged[0])),
-        inputs=("lin_mom_err",), assumes=(NO_EXTERNAL_FORCE,)),
+        inputs=("lin_mom_err",), assumes=(NO_EXTERNAL_FORCE,),
+        default=IntegratorBound(_REL_AT_1MS, floor=1e-11), default_reason=_REL_REASON),
     CheckSpec(
         "angular_momentum_rel", "1", Bound.MAX,
-        "max |L - L0| / max |angular momentum the joints exchange|",
-        lambda d: _rel(_ang(d), d.exchanged[1]),
+        "max |L - L0| / max(|L0|, max |angular momentum the joints exchange|)",
+        lambda d: _rel(_ang(d), _scale(d, slice(3, 6), d.exchanged[1])),
         Corruption("wrong quantity", "angular momentum leaks 10 tolerances of the exchanged "
                    "momentum", lambda d, tol: ramp(d, "ang_mom_err", 10 * tol * d.exchanged[1])),
-        inputs=("ang_mom_err",), assumes=(NO_EXTERNAL_FORCE,)),
+        inputs=("ang_mom_err",), assumes=(NO_EXTERNAL_FORCE,),
+        default=IntegratorBound(_REL_AT_1MS, floor=1e-11), default_reason=_REL_REASON),
     CheckSpec(
         "com_drift", "m", Bound.MAX, "max |CoM(t) - CoM(0) - p0 t / M|", _com,
         Corruption("wrong quantity", "the CoM read from the base body instead of the whole "
                    "system", lambda d, tol: d.with_cols(**{f"com_{a}": d.cols[f"base_pos_{a}"]
                                                            for a in "xyz"})),
-        inputs=("com",), assumes=(NO_EXTERNAL_FORCE,)),
+        inputs=("com",), assumes=(NO_EXTERNAL_FORCE,),
+        default=IntegratorBound({"RK4": 3.3e-11, "Euler": 7.7e-5, "implicit": 7.6e-5,
+                                 "implicitfast": 7.7e-5}, floor=1e-12),
+        default_reason="100x the largest CoM drift of the shipped scenarios at dt = 1 ms for "
+        "the integrator (planar-2dof-loop), scaled by (dt / 1 ms)^order"),
     CheckSpec(
         "momentum_cross_engine", "1", Bound.MAX,
         "max |h_Pinocchio(state the controller got) - h_MuJoCo| / momentum scale, per sample",

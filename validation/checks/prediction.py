@@ -15,6 +15,7 @@ from freefloat.validation.checks.base import (
     Bound,
     CheckSpec,
     Corruption,
+    IntegratorBound,
     RunData,
     lagged,
     max_or_nan,
@@ -24,6 +25,9 @@ from freefloat.validation.checks.base import (
 from freefloat.validation.prediction import quat_angle
 
 WXYZ = ("w", "x", "y", "z")
+_REASON = ("the prediction integrates MuJoCo's joint path at O(dt^4), so it differs from MuJoCo "
+           "by MuJoCo's own integration error: 100x the largest value of the shipped scenarios "
+           "at dt = 1 ms for the integrator (planar-2dof-loop), scaled by (dt / 1 ms)^order")
 
 
 def _base_motion(d: RunData) -> float:
@@ -80,13 +84,19 @@ SPECS = (
         "max |base position - momentum-model prediction (b)|", _pos_err("pred_base_pos"),
         Corruption("lagged series", "prediction (b) one recorded sample late",
                    lambda d, tol: lagged(d, tuple(f"pred_base_pos_{a}" for a in "xyz"))),
-        inputs=("base_pos", "pred_base_pos"), assumes=(NO_EXTERNAL_FORCE,)),
+        inputs=("base_pos", "pred_base_pos"), assumes=(NO_EXTERNAL_FORCE,),
+        default=IntegratorBound({"RK4": 3.2e-11, "Euler": 7.5e-5, "implicit": 7.4e-5,
+                                 "implicitfast": 7.5e-5}, floor=1e-12),
+        default_reason=_REASON),
     CheckSpec(
         "base_attitude_momentum_model", "rad", Bound.MAX,
         "max base attitude angle to prediction (b)", _att_err,
         Corruption("lagged series", "predicted attitude one recorded sample late",
                    lambda d, tol: lagged(d, tuple(f"pred_base_quat_{a}" for a in WXYZ))),
-        inputs=("base_quat", "pred_base_quat"), assumes=(NO_EXTERNAL_FORCE,)),
+        inputs=("base_quat", "pred_base_quat"), assumes=(NO_EXTERNAL_FORCE,),
+        default=IntegratorBound({"RK4": 2.4e-11, "Euler": 5.5e-5, "implicit": 5.3e-5,
+                                 "implicitfast": 5.5e-5}, floor=1e-12),
+        default_reason=_REASON),
     CheckSpec(
         "ee_velocity_model", "m/s", Bound.MAX, "max |J* qd + drift - MuJoCo ee velocity|",
         _vel_err("ee_vel", "ee_vel_pred"),
