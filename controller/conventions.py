@@ -14,6 +14,11 @@ Rerun quaternion   ``(x, y, z, w)``.
 :class:`RobotState` see its docstring: world-aligned base twist, scalar-first quaternion.
 =================  ===========================================================================
 
+Quaternions are scalar first, ``(w, x, y, z)``, everywhere outside this module (the Pinocchio
+and Rerun orders are produced here only), unit norm, ``q`` rotating base (body) coordinates into
+world coordinates. The quaternion helpers (rotation, derivative, angle between two attitudes)
+live here too, so that the controller and the validation side share one implementation.
+
 Frames: ``world`` is the inertial frame; ``base`` is the body frame of the free-floating base
 (origin at the MJCF body origin, which need not be its CoM). ``R_world_base`` maps base-frame
 coordinates to world coordinates.
@@ -98,12 +103,58 @@ def _matrix_rows(w: float, x: float, y: float, z: float) -> tuple:
             (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
 
 
-def _rotate(w: float, x: float, y: float, z: float, v: list) -> list:
-    """R(q) v with Python floats (v' = v + 2 w (u x v) + 2 u x (u x v), u = (x, y, z))."""
+def quat_rotate(w: float, x: float, y: float, z: float, v) -> tuple[float, float, float]:
+    """R(q) v for one unit quaternion q = (w, x, y, z) (scalar first) and a 3-vector ``v`` (any
+    sequence of 3 floats, any unit; the result has the same unit), in Python floats: the hot path
+    of one state or one RK4 stage, where ~20 small numpy operations would cost more.
+
+    v' = v + w t + u x t with t = 2 u x v, u = (x, y, z)."""
     a, b, c = v
     tx, ty, tz = 2 * (y * c - z * b), 2 * (z * a - x * c), 2 * (x * b - y * a)
-    return [a + w * tx + y * tz - z * ty, b + w * ty + z * tx - x * tz,
-            c + w * tz + x * ty - y * tx]
+    return (a + w * tx + y * tz - z * ty, b + w * ty + z * tx - x * tz,
+            c + w * tz + x * ty - y * tx)
+
+
+def quat_rotate_batch(quat_wxyz: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Vectorised :func:`quat_rotate`: R(q) v for (..., 4) unit quaternions (w, x, y, z) and
+    (..., 3) vectors (any unit) -> (..., 3)."""
+    w, u = quat_wxyz[..., :1], quat_wxyz[..., 1:]
+    t = 2 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+def quat_derivative(w: float, x: float, y: float, z: float, wx: float, wy: float, wz: float
+                    ) -> tuple[float, float, float, float]:
+    """dq/dt [1/s] = 0.5 q (x) (0, omega) of a unit quaternion q = (w, x, y, z) (scalar first,
+    world from body) for the angular velocity omega = (wx, wy, wz) [rad/s] in **body** axes;
+    Python floats (see :func:`quat_rotate`)."""
+    return (0.5 * (-x * wx - y * wy - z * wz),
+            0.5 * (w * wx + y * wz - z * wy),
+            0.5 * (w * wy - x * wz + z * wx),
+            0.5 * (w * wz + x * wy - y * wx))
+
+
+def quat_rate_matrix(omega_body: np.ndarray) -> np.ndarray:
+    """(..., 4, 4) matrices A with dq/dt = A q (= :func:`quat_derivative`, q scalar first) for
+    (..., 3) body-axes angular velocities [rad/s]; A is in [1/s]."""
+    x, y, z = omega_body[..., 0], omega_body[..., 1], omega_body[..., 2]
+    o = np.zeros_like(x)
+    W = np.stack([np.stack([o, -x, -y, -z], -1), np.stack([x, o, z, -y], -1),
+                  np.stack([y, -z, o, x], -1), np.stack([z, y, -x, o], -1)], axis=-2)
+    return 0.5 * W
+
+
+def quat_angle(qa: np.ndarray, qb: np.ndarray) -> np.ndarray:
+    """Rotation angle [rad] in [0, pi] between unit quaternions (..., 4) (w, x, y, z),
+    sign-invariant (q and -q give the same angle).
+
+    Uses the vector part of q_a^* q_b (2 atan2(|vec|, |w|)): accurate to ~1e-16 rad for small
+    angles, where 2 acos(q_a . q_b) would only resolve ~1e-8 rad."""
+    qa, qb = np.asarray(qa, dtype=float), np.asarray(qb, dtype=float)
+    wa, va, wb, vb = qa[..., :1], qa[..., 1:], qb[..., :1], qb[..., 1:]
+    vec = wa * vb - wb * va - np.cross(va, vb)
+    w = np.sum(qa * qb, axis=-1)
+    return 2 * np.arctan2(np.linalg.norm(vec, axis=-1), np.abs(w))
 
 
 def matrix_to_quat_wxyz(R: np.ndarray) -> np.ndarray:
@@ -164,7 +215,7 @@ def state_from_mj(qpos: np.ndarray, qvel: np.ndarray) -> RobotState:
         p_world_base=np.array(qpos[0:3], dtype=float),
         quat_world_base=quat,
         v_world_base=np.array(qvel[0:3], dtype=float),
-        w_world_base=np.array(_rotate(*quat.tolist(), qvel[3:6].tolist())),
+        w_world_base=np.array(quat_rotate(*quat.tolist(), qvel[3:6].tolist())),
         q=np.array(qpos[FREE_NQ:], dtype=float),
         qd=np.array(qvel[FREE_NV:], dtype=float),
     )

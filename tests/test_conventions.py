@@ -22,6 +22,11 @@ from freefloat.controller.conventions import (
     pin_q_from_state_into,
     pin_to_mj_q,
     pin_to_mj_v,
+    quat_angle,
+    quat_derivative,
+    quat_rate_matrix,
+    quat_rotate,
+    quat_rotate_batch,
     quat_wxyz_to_euler_zyx,
     quat_wxyz_to_matrix,
     quat_wxyz_to_xyzw,
@@ -40,6 +45,11 @@ ENGINE_TOL = 1e-12  # same closed form evaluated by MuJoCo / Pinocchio in C: a f
 VELOCITY_TOL = 1e-12  # [m/s, rad/s] MuJoCo's cvel chain vs one rotation, unit-scale velocities
 EULER_TOL = 1e-10  # arcsin near |pitch| = 1.5 loses ~1/cos(pitch) digits; 1e-10 is still tight
 PITCH_MAX = 1.5  # [rad] stay clear of the z-y-x singularity at +-pi/2
+ROTATE_RTOL = 1e-15  # quaternion rotation vs the matrix product, relative to |v|: ~2 ulp
+SMALL_ANGLE = 1e-12  # [rad] where 2 acos(qa . qb) would resolve nothing (~1e-8 floor)
+SMALL_ANGLE_ATOL = 1e-15  # [rad] quat_angle there: the q_a^* q_b vector part keeps ~1e-16
+FD_STEP = 1e-5  # [s] central difference of MuJoCo's quaternion integration: O(h^2) ~ 1e-11
+FD_TOL = 1e-9
 
 # A free base whose CoM is NOT at its origin, so origin and CoM velocities differ, and a site at
 # the base origin: MuJoCo's site velocity is then the base-origin velocity by definition.
@@ -209,6 +219,67 @@ def test_euler_zyx_recomposes_the_matrix(rng):
             continue
         np.testing.assert_allclose(rot_z(yaw) @ rot_y(pitch) @ rot_x(roll),
                                    quat_wxyz_to_matrix(q), rtol=0, atol=EULER_TOL)
+
+
+def test_quat_rotate_is_the_matrix_product_and_mujocos(rng):
+    """quat_rotate (floats) and quat_rotate_batch equal R(q) v and MuJoCo's mju_rotVecQuat."""
+    qs, vs = random_unit_quats(rng, N_STATES), rng.normal(scale=2.0, size=(N_STATES, 3))
+    Rv = np.einsum("kij,kj->ki", quat_wxyz_to_matrix(qs), vs)
+    scale = np.linalg.norm(vs, axis=1, keepdims=True)
+    one = np.array([quat_rotate(*q.tolist(), v.tolist()) for q, v in zip(qs, vs, strict=True)])
+    assert np.all(np.abs(one - Rv) <= ROTATE_RTOL * scale)
+    assert np.all(np.abs(quat_rotate_batch(qs, vs) - Rv) <= ROTATE_RTOL * scale)
+    assert quat_rotate_batch(qs.reshape(20, 10, 4), vs.reshape(20, 10, 3)).shape == (20, 10, 3)
+    res = np.zeros(3)
+    for q, v, r in zip(qs, vs, one, strict=True):
+        mujoco.mju_rotVecQuat(res, v, q)
+        assert np.all(np.abs(res - r) <= ROTATE_RTOL * np.linalg.norm(v))
+        # -q is the same rotation
+        assert np.all(np.abs(np.array(quat_rotate(*(-q).tolist(), v.tolist())) - r)
+                      <= ROTATE_RTOL * np.linalg.norm(v))
+
+
+def test_quat_derivative_is_body_rate_kinematics(rng):
+    """dq/dt for a body-axes rate: the rate matrix agrees, MuJoCo's mju_derivQuat (which takes
+    the world-axes rate R w) agrees, and so does a central difference of mju_quatIntegrate."""
+    qs, ws = random_unit_quats(rng, N_STATES), rng.normal(size=(N_STATES, 3))
+    dq = np.array([quat_derivative(*q.tolist(), *w.tolist()) for q, w in zip(qs, ws,
+                                                                               strict=True)])
+    np.testing.assert_allclose(np.einsum("kij,kj->ki", quat_rate_matrix(ws), qs), dq,
+                               rtol=0, atol=ENGINE_TOL)
+    res = np.zeros(4)
+    for q, w, d in zip(qs, ws, dq, strict=True):
+        mujoco.mju_derivQuat(res, q, quat_wxyz_to_matrix(q) @ w)
+        np.testing.assert_allclose(res, d, rtol=0, atol=ENGINE_TOL)
+        qp, qm = q.copy(), q.copy()
+        mujoco.mju_quatIntegrate(qp, w, FD_STEP)  # body-axes rate, as MuJoCo's free joint
+        mujoco.mju_quatIntegrate(qm, w, -FD_STEP)
+        np.testing.assert_allclose((qp - qm) / (2 * FD_STEP), d, rtol=0, atol=FD_TOL)
+        assert abs(float(q @ d)) <= ENGINE_TOL  # keeps |q| = 1
+
+
+def test_quat_angle_against_matrices_sign_and_small_angles(rng):
+    """quat_angle: the angle of R_a^T R_b, symmetric, sign-invariant, and exact to ~1e-16 rad at
+    1e-12 rad (where the acos of the dot product would give 0 or ~1e-8)."""
+    qa = random_unit_quats(rng, N_STATES)
+    axes = rng.normal(size=(N_STATES, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    for theta, tol in ((SMALL_ANGLE, SMALL_ANGLE_ATOL), (1e-6, SMALL_ANGLE_ATOL),
+                       (0.5, ENGINE_TOL), (3.0, ENGINE_TOL)):
+        dq = np.c_[np.full(N_STATES, np.cos(theta / 2)), np.sin(theta / 2) * axes]
+        qb = np.empty_like(qa)
+        for i in range(N_STATES):
+            mujoco.mju_mulQuat(qb[i], qa[i], dq[i])  # qb = qa (x) rotation by theta
+        ang = quat_angle(qa, qb)
+        assert ang.shape == (N_STATES,)
+        np.testing.assert_allclose(ang, theta, rtol=0, atol=tol, err_msg=f"theta={theta}")
+        np.testing.assert_array_equal(quat_angle(qa, -qb), ang)
+        np.testing.assert_array_equal(quat_angle(qb, qa), ang)
+        if theta >= 0.5:  # where the trace formula is well conditioned
+            R = np.swapaxes(quat_wxyz_to_matrix(qa), 1, 2) @ quat_wxyz_to_matrix(qb)
+            tr = np.trace(R, axis1=1, axis2=2)
+            np.testing.assert_allclose(ang, np.arccos((tr - 1) / 2), rtol=0, atol=1e-10)
+    assert quat_angle(qa[0], qa[0]) == 0.0
 
 
 # ------------------------------------------------------------------ state round trips

@@ -16,6 +16,7 @@ from freefloat.controller.conventions import (
     FREE_NV,
     mj_base_pose,
     planar_yaw,
+    quat_angle,
     quat_wxyz_to_euler_zyx,
     state_from_mj,
 )
@@ -24,7 +25,7 @@ from freefloat.controller.trajectory import orientation_error
 from freefloat.validation import mj_adapter
 from freefloat.validation.checks import Check, make_check
 from freefloat.validation.closed_forms import PlanarChain
-from freefloat.validation.prediction import BasePrediction, quat_angle
+from freefloat.validation.prediction import BasePrediction
 from freefloat.validation.setup import RunSetup
 from freefloat.validation.simulate import RawRun
 

@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
+from freefloat.controller.conventions import quat_angle
 from freefloat.validation.outputs import write_json
-from freefloat.validation.prediction import quat_angle
 from freefloat.validation.runner import run_scenario
 from freefloat.validation.scenario import resolve_scenario
 

@@ -18,28 +18,14 @@ import math
 
 import numpy as np
 
-from freefloat.controller.conventions import quat_wxyz_to_matrix
+from freefloat.controller.conventions import (
+    quat_derivative,
+    quat_rate_matrix,
+    quat_rotate,
+    quat_rotate_batch,
+    quat_wxyz_to_matrix,
+)
 from freefloat.controller.robot import FreeFloatingRobot
-
-
-def _qmul_omega(qw: float, qx: float, qy: float, qz: float, wx: float, wy: float, wz: float
-                ) -> tuple[float, float, float, float]:
-    """d(quat)/dt = 0.5 quat (x) (0, w_body), scalar-first."""
-    return (0.5 * (-qx * wx - qy * wy - qz * wz),
-            0.5 * (qw * wx + qy * wz - qz * wy),
-            0.5 * (qw * wy - qx * wz + qz * wx),
-            0.5 * (qw * wz + qx * wy - qy * wx))
-
-
-def _rot(qw: float, qx: float, qy: float, qz: float, v: tuple[float, float, float]
-         ) -> tuple[float, float, float]:
-    """R(quat) v for a scalar-first unit quaternion."""
-    x, y, z = v
-    # t = 2 q_vec x v ; v' = v + w t + q_vec x t
-    tx, ty, tz = 2 * (qy * z - qz * y), 2 * (qz * x - qx * z), 2 * (qx * y - qy * x)
-    return (x + qw * tx + qy * tz - qz * ty,
-            y + qw * ty + qz * tx - qx * tz,
-            z + qw * tz + qx * ty - qy * tx)
 
 
 def hermite_midpoint(q0: np.ndarray, q1: np.ndarray, qd0: np.ndarray, qd1: np.ndarray,
@@ -48,22 +34,6 @@ def hermite_midpoint(q0: np.ndarray, q1: np.ndarray, qd0: np.ndarray, qd1: np.nd
     end samples: q is O(h^4) accurate, qd O(h^3)."""
     return (0.5 * (q0 + q1) + h / 8 * (qd0 - qd1),
             1.5 * (q1 - q0) / h - 0.25 * (qd0 + qd1))
-
-
-def _omega_matrix(w: np.ndarray) -> np.ndarray:
-    """(k, 4, 4) matrices A with A quat = 0.5 quat (x) (0, w) for (k, 3) body rates w."""
-    x, y, z = w[:, 0], w[:, 1], w[:, 2]
-    o = np.zeros_like(x)
-    W = np.stack([np.stack([o, -x, -y, -z], -1), np.stack([x, o, z, -y], -1),
-                  np.stack([y, -z, o, x], -1), np.stack([z, y, -x, o], -1)], axis=1)
-    return 0.5 * W
-
-
-def _rot_v(quat: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Vectorised :func:`_rot`: R(quat) v for (k, 4) quaternions (w, x, y, z) and (k, 3) v."""
-    w, u = quat[:, :1], quat[:, 1:]
-    tt = 2 * np.cross(u, v)
-    return v + w * tt + np.cross(u, tt)
 
 
 class BasePrediction:
@@ -98,7 +68,7 @@ class BasePrediction:
            ) -> tuple[float, ...]:
         quat = y[3:]
         v = tw if tw is not None else self._twist(maps, qd, quat)
-        return (*_rot(*quat, v[:3]), *_qmul_omega(*quat, *v[3:]))
+        return (*quat_rotate(*quat, v[:3]), *quat_derivative(*quat, *v[3:]))
 
     def advance(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -140,8 +110,8 @@ class BasePrediction:
         Jm = self.robot.base_frame_maps_batch(qm)[0]
         tw = np.einsum("kij,kj->ki", Jb, QDa)  # (k+1, 6) at the sample nodes
         twm = np.einsum("kij,kj->ki", Jm, qdm)  # (k, 6) at the midpoints
-        A0, Am, A1 = _omega_matrix(tw[:-1, 3:]), _omega_matrix(twm[:, 3:]), _omega_matrix(
-            tw[1:, 3:])
+        A0, Am, A1 = (quat_rate_matrix(tw[:-1, 3:]), quat_rate_matrix(twm[:, 3:]),
+                      quat_rate_matrix(tw[1:, 3:]))
         eye = np.eye(4)
         hh = h[:, :, None]
         S2 = eye + 0.5 * hh * A0
@@ -158,9 +128,10 @@ class BasePrediction:
         quat /= np.linalg.norm(quat, axis=1, keepdims=True)
         qs = quat[:-1]
         v0, vm, v1 = tw[:-1, :3], twm[:, :3], tw[1:, :3]
-        dp = (_rot_v(qs, v0) + 2 * _rot_v(np.einsum("kij,kj->ki", S2, qs), vm)
-              + 2 * _rot_v(np.einsum("kij,kj->ki", S3, qs), vm)
-              + _rot_v(np.einsum("kij,kj->ki", S4, qs), v1))
+        rot = quat_rotate_batch
+        dp = (rot(qs, v0) + 2 * rot(np.einsum("kij,kj->ki", S2, qs), vm)
+              + 2 * rot(np.einsum("kij,kj->ki", S3, qs), vm)
+              + rot(np.einsum("kij,kj->ki", S4, qs), v1))
         P = np.asarray(self.y[:3]) + np.cumsum(h / 6 * dp, axis=0)
         Q = quat[1:]
         self.y = (*P[-1].tolist(), *Q[-1].tolist())
@@ -208,15 +179,3 @@ class BasePrediction:
         R = quat_wxyz_to_matrix(quat)
         com = self.com0 + np.outer(t, self.h[:3] / self.robot.total_mass)
         return com - np.einsum("kij,kj->ki", R, com_b)
-
-
-def quat_angle(qa: np.ndarray, qb: np.ndarray) -> np.ndarray:
-    """Rotation angle [rad] between unit quaternions (..., 4) (w, x, y, z), sign-invariant.
-
-    Uses the vector part of q_a^* q_b (2 atan2(|vec|, |w|)): accurate to ~1e-16 rad for small
-    angles, where 2 acos(q_a . q_b) would only resolve ~1e-8 rad."""
-    qa, qb = np.asarray(qa, dtype=float), np.asarray(qb, dtype=float)
-    wa, va, wb, vb = qa[..., :1], qa[..., 1:], qb[..., :1], qb[..., 1:]
-    vec = wa * vb - wb * va - np.cross(va, vb)
-    w = np.sum(qa * qb, axis=-1)
-    return 2 * np.arctan2(np.linalg.norm(vec, axis=-1), np.abs(w))
