@@ -151,31 +151,22 @@ class FreeFloatingRobot:
         self._centroidal(state, with_velocity=momentum is None)
         d = self.data
         h = d.hg.vector.copy() if momentum is None else np.asarray(momentum, dtype=float)
-        Ig_inv = d.Ig.inverse()  # 6x6, [lin; ang] at the CoM, world axes
-        J = pin.getFrameJacobian(self.model, d, self.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
-        oMf = d.oMf[self.ee_frame_id]
-        p_ee = oMf.translation.copy()
-        p_com = d.com[0].copy()
-        Me = _shift_matrix(p_ee - p_com, self._X) @ Ig_inv  # momentum -> rigid twist at the ee
-        Mb = _shift_matrix(state.p_world_base - p_com, self._X) @ Ig_inv  # ... at the base origin
-        Am = d.Ag[:, FREE_NV:]
-        J_fixed = J[:, FREE_NV:]
-        # twist of P = J_P,m qd + X_PG I_G^-1 (h - A_m qd)
-        return FreeFloatingKinematics(J_fixed - Me @ Am, J_fixed.copy(), -(Mb @ Am), Me @ h,
-                                      Mb @ h, h, p_ee, oMf.rotation.copy(), p_com)
+        J_star, J_fixed, Me, Ig_inv = self._j_star()
+        p_com = self._com_view.copy()
+        Mb = _shift_matrix(state.p_world_base - p_com, self._X) @ Ig_inv  # h -> twist at base
+        return FreeFloatingKinematics(J_star, J_fixed.copy(), -(Mb @ self._Agm_view), Me @ h,
+                                      Mb @ h, h, self._p_ee_view.copy(),
+                                      d.oMf[self.ee_frame_id].rotation.copy(), p_com)
 
     def task_terms(self, state: RobotState, momentum: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Lean path for the control loop: (J* (6, n), ee_drift (6,), p_world_ee, R_world_ee)
         for a known momentum h (6,); same definitions as :meth:`kinematics`."""
         self._centroidal(state)
-        d = self.data
-        J = pin.getFrameJacobian(self.model, d, self.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
-        p_ee = self._p_ee_view.copy()
-        Me = _shift_matrix(p_ee - self._com_view, self._X) @ self._Ig_ref.inverse()
+        J_star, _, Me, _ = self._j_star()
         drift = Me @ momentum if momentum.any() else np.zeros(6)
-        return (J[:, FREE_NV:] - Me @ self._Agm_view, drift, p_ee,
-                d.oMf[self.ee_frame_id].rotation.copy())  # a copy: the view would change later
+        return (J_star, drift, self._p_ee_view.copy(),
+                self.data.oMf[self.ee_frame_id].rotation.copy())  # copies: the views change
 
     def generalized_jacobian(self, state: RobotState) -> np.ndarray:
         """J* (6, n): end-effector twist [linear; angular] (world-aligned, at the frame origin) per
@@ -183,13 +174,25 @@ class FreeFloatingRobot:
 
         J* does not depend on the base position (only on relative positions), so only the
         attitude and the joint angles are written into the configuration."""
-        q, d = self._q, self.data
-        pin_q_from_state_into(state, q, with_position=False)
-        pin.ccrba(self.model, d, q, self._v)
-        J = pin.getFrameJacobian(self.model, d, self.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
-        X = _shift_matrix(self._p_ee_view - self._com_view, self._X)
-        np.matmul(X, self._Ig_ref.inverse(), out=self._M)
-        return J[:, FREE_NV:] - self._M @ self._Agm_view
+        pin_q_from_state_into(state, self._q, with_position=False)
+        pin.ccrba(self.model, self.data, self._q, self._v)
+        return self._j_star()[0]
+
+    def _j_star(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The one J* formula, at the configuration of the last ccrba (:meth:`_centroidal`):
+
+            J* = J_m - X_eeG I_G^-1 A_m,
+
+        returned with its parts (J* (6, n), J_m (6, n) the fixed-base ee Jacobian (a view into
+        a fresh array), M_e = X_eeG I_G^-1 (6, 6) momentum -> rigid ee twist, I_G^-1 (6, 6)).
+        M_e is a buffer that the next call overwrites: use it at once. getFrameJacobian also
+        places the ee frame (so ``_p_ee_view`` is current only after it)."""
+        J = pin.getFrameJacobian(self.model, self.data, self.ee_frame_id,
+                                 pin.LOCAL_WORLD_ALIGNED)[:, FREE_NV:]
+        Ig_inv = self._Ig_ref.inverse()  # 6x6, [lin; ang] at the CoM, world axes
+        Me = np.matmul(_shift_matrix(self._p_ee_view - self._com_view, self._X), Ig_inv,
+                       out=self._M)
+        return J - Me @ self._Agm_view, J, Me, Ig_inv
 
     def base_frame_maps(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Momentum-model maps in the base frame at joint angles ``q`` (base at identity pose).

@@ -32,6 +32,7 @@ from freefloat.validation.mj_adapter import (
 )
 
 N_STATES = 100  # random states per shipped model
+SAME_FORMULA_RTOL = 1e-14  # one formula, base positions differing by a translation: a few ulp
 GJM_RTOL = 1e-10  # both routes are a 6x6 solve of well-conditioned matrices: ~1e-14 expected
 TWIST_RTOL = 1e-10  # identities of the same rigid-body velocities in two engines: ~1e-14
 CLOSED_FORM_TOL = 1e-12  # hand formula vs Pinocchio: round-off of O(1) numbers only
@@ -103,6 +104,32 @@ def test_gjm_matches_mujoco_route(path: Path) -> None:
           f"kinematics {err_kin:.1e}, generalized_jacobian {err_fast:.1e}")
     assert err_kin <= GJM_RTOL
     assert err_fast <= GJM_RTOL
+
+
+@pytest.mark.parametrize("path", shipped_models(), ids=lambda p: p.stem)
+def test_three_routes_share_one_formula(path: Path) -> None:
+    """kinematics, task_terms and generalized_jacobian evaluate the same J* routine: the first
+    two are bitwise equal (J*, drift, pose), with and without momentum, whatever was computed
+    before (the routine's buffers carry no state across calls); the fast path, which leaves the
+    base position out (J* is translation invariant), agrees to round-off."""
+    lm = load_model(path)
+    d = mujoco.MjData(lm.mj)
+    rng = np.random.default_rng(3)
+    robot = lm.robot
+    for _ in range(20):
+        _random_state(lm, d, rng)
+        state = robot_state(d)
+        h = rng.normal(size=6)
+        for mom in (np.zeros(6), h):
+            J_fast = robot.generalized_jacobian(state)
+            J_task, drift, p_ee, R_ee = robot.task_terms(state, mom)
+            kin = robot.kinematics(state, mom)
+            np.testing.assert_array_equal(kin.J_star, J_task)
+            assert _rel(J_fast, J_task) <= SAME_FORMULA_RTOL
+            np.testing.assert_array_equal(drift, kin.ee_drift)
+            np.testing.assert_array_equal(p_ee, kin.p_world_ee)
+            np.testing.assert_array_equal(R_ee, kin.R_world_ee)
+        assert not np.shares_memory(robot.generalized_jacobian(state), J_fast)
 
 
 @pytest.mark.parametrize("path", shipped_models(), ids=lambda p: p.stem)
