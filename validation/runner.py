@@ -32,7 +32,7 @@ from freefloat.validation.outputs import (
 )
 from freefloat.validation.scenario import Scenario
 from freefloat.validation.setup import RunSetup, prepare
-from freefloat.validation.simulate import simulate
+from freefloat.validation.simulate import Simulation
 
 BATCH_STEPS = 2000  # physics steps between analysis/recording batches (live viewer refresh)
 PROGRESS_AFTER_S = 2.0  # [s] wall: shorter runs show no progress bar
@@ -131,28 +131,21 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
         recorder = RunRecorder(f"freefloat-{scenario.name}", setup.lm.mj, rrd_path=rrd_tmp,
                                spawn=spawn, connect_url=connect, plan_start=plan[0],
                                plan_end=plan[1])
+    live = recorder is not None and bool(spawn or connect)
     t0 = time.perf_counter()
-    analysis: Analysis | None = None
-    raw_holder: list = []
+    sim = Simulation(setup)
+    analysis = Analysis(setup, sim.raw)  # on the simulation's buffers, filled as the loop runs
     last_batch = 0
-
-    def on_progress(k: int) -> None:
-        nonlocal analysis, last_batch
+    for k in sim.batches(stop, every=max(1, min(BATCH_STEPS, setup.n_steps // 50 or 1))):
         elapsed = time.perf_counter() - t0
         if progress is not None and elapsed > PROGRESS_AFTER_S:
             progress(_bar(k, setup, elapsed))
-        if recorder is not None and (spawn or connect) and k - last_batch >= BATCH_STEPS:
-            analysis = analysis or Analysis(setup, raw_holder[0])
+        if live and k - last_batch >= BATCH_STEPS:
             recorder.log_samples(analysis.process(k))
             last_batch = k
-
-    # the buffers must exist before the progress callback can analyse them
-    raw = simulate(setup, stop=stop, on_progress=on_progress,
-                   progress_every=max(1, min(BATCH_STEPS, setup.n_steps // 50 or 1)),
-                   _holder=raw_holder)
+    raw = sim.raw
     wall_sim = time.perf_counter() - t0
     _trim_to_finite(raw)
-    analysis = analysis or Analysis(setup, raw)
     new = analysis.process(raw.steps)
     checks = analysis.checks()
     if stop.stop and raw.status == "completed":
@@ -160,7 +153,7 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
     elif raw.status == "interrupted" and stop.signal:
         raw.reason = f"{raw.reason} by {stop.signal}"
     if recorder is not None:
-        recorder.log_samples(new if (spawn or connect) else analysis.columns())
+        recorder.log_samples(new if live else analysis.columns())
         recorder.close()
     wall = time.perf_counter() - t0
     cols = analysis.columns()

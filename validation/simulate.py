@@ -1,4 +1,4 @@
-"""The closed loop: MuJoCo integrates, the controller commands the velocity servos.
+"""The closed loop (:class:`Simulation`): MuJoCo integrates, the controller commands the servos.
 
 Per physics step only: (at control ticks) read the state through the convention layer, compute
 the command, write ``ctrl``; ``mj_step``; copy qpos/qvel/ctrl into preallocated buffers; detect
@@ -9,7 +9,7 @@ in :mod:`validation.analysis`, in batches.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import mujoco
@@ -42,78 +42,100 @@ class RawRun:
     sigma_cmd: list = field(default_factory=list)  # (t, sigma_min, damping^2, scale) per tick
 
 
+class Simulation:
+    """The closed loop of one prepared run. It owns its buffers: :attr:`raw` is allocated here,
+    row 0 holding the initial state, so the analysis can be built on it before the loop runs
+    and read rows 0..k whenever :meth:`batches` yields k.
+
+    Use :meth:`batches` (an iterator) or :meth:`run` (a callback) once; either ends with
+    ``raw.status`` completed, diverged or interrupted (see :meth:`_stop`).
+    """
+
+    def __init__(self, setup: RunSetup) -> None:
+        m, d = setup.lm.mj, setup.d
+        N = setup.n_steps
+        self.setup, self.m, self.d = setup, m, d
+        self.raw = raw = RawRun(np.empty(N + 1), np.empty((N + 1, m.nq)),
+                                np.empty((N + 1, m.nv)), np.zeros((N + 1, m.nu)))
+        raw.t[0], raw.qpos[0], raw.qvel[0], raw.ctrl[0] = d.time, d.qpos, d.qvel, d.ctrl
+        self._command = _make_command(setup)
+
+    def run(self, stop: Callable[[], bool] | None = None,
+            on_batch: Callable[[int], None] | None = None, batch_steps: int = 1000) -> RawRun:
+        """Run to the end; ``on_batch(k)`` at every k that :meth:`batches` yields."""
+        for k in self.batches(stop, batch_steps):
+            if on_batch is not None:
+                on_batch(k)
+        return self.raw
+
+    def batches(self, stop: Callable[[], bool] | None = None, every: int = 1000
+                ) -> Iterator[int]:
+        """Advance the loop for ``setup.n_steps`` steps (or until divergence / ``stop()``),
+        yielding the step count k every ``every`` steps once the divergence checks passed
+        (``raw`` rows 0..k are then valid). ``stop`` is polled after every step."""
+        raw = self.raw
+        if raw.status != "running":
+            raise RuntimeError("a Simulation runs once; make a new one from a new RunSetup")
+        setup, m, d = self.setup, self.m, self.d
+        N = setup.n_steps
+        lm = setup.lm
+        q_adr, v_adr = lm.mj_qpos_adr, lm.mj_dof_adr
+        ctrl_every = setup.ctrl_every
+        command = self._command
+        warn = d.warning
+        t_prev = t0 = d.time
+        dt = setup.dt
+        half_dt = 0.5 * dt
+        # Views into MjData (valid for its lifetime) and local names: each saves a lookup per step.
+        qpos, qvel, ctrl = d.qpos, d.qvel, d.ctrl
+        T, QP, QV, CT = raw.t, raw.qpos, raw.qvel, raw.ctrl
+        act_sel = _as_slice(setup.act_ids)
+        step = mujoco.mj_step
+        for k in range(N):
+            if k % ctrl_every == 0:
+                ctrl[act_sel] = command(d.time, qpos, qvel, q_adr, v_adr, raw)
+            CT[k] = ctrl
+            step(m, d)
+            T[k + 1], QP[k + 1], QV[k + 1] = d.time, qpos, qvel
+            # On a bad qpos/qvel/qacc MuJoCo warns and resets the data (time back to 0), so a
+            # clock off its schedule catches every fatal warning at the cost of one comparison.
+            if abs(d.time - (t0 + (k + 1) * dt)) > half_dt:
+                # the last valid sample is the state before the bad step; its command is CT[k]
+                names = ", ".join(_fired(warn)) or "state reset"
+                self._stop("diverged", k, f"MuJoCo warning {names} after t = {t_prev:.6g} s "
+                           f"(step {k + 1}): the integration is unstable", ctrl=CT[k])
+                return
+            t_prev = d.time
+            if (k + 1) % every == 0:
+                if fired := _fired(warn):
+                    self._stop("diverged", k + 1, "MuJoCo warning " + ", ".join(fired))
+                    return
+                qv = QV[k + 1]
+                if not np.all(np.isfinite(qv)) or np.max(np.abs(qv)) > QVEL_LIMIT:
+                    self._stop("diverged", k + 1, f"velocities exploded (max |qvel| = "
+                               f"{np.max(np.abs(qv)):.3g}) at t = {d.time:.6g} s")
+                    return
+                yield k + 1
+            if stop is not None and stop():
+                self._stop("interrupted", k + 1, f"interrupted at t = {d.time:.6g} s")
+                return
+        self._stop("completed", N, "")
+
+    def _stop(self, status: str, k: int, reason: str, ctrl: np.ndarray | None = None) -> None:
+        """End the run at sample k (the last valid row): every exit (completed, the three
+        divergences, an interrupt) sets the same fields the same way. ``ctrl[k]`` becomes the
+        command in force at t[k]: ``ctrl`` if given (the row already holds it), else the
+        current ``d.ctrl``; ``t_stop`` is t[k]."""
+        raw = self.raw
+        raw.status, raw.steps, raw.t_stop, raw.reason = status, k, float(raw.t[k]), reason
+        raw.ctrl[k] = self.d.ctrl if ctrl is None else ctrl
+
+
 def simulate(setup: RunSetup, stop: Callable[[], bool] | None = None,
-             on_progress: Callable[[int], None] | None = None, progress_every: int = 1000,
-             _holder: list | None = None) -> RawRun:
-    """Run the closed loop for ``setup.n_steps`` steps (or until divergence / ``stop()``).
-
-    ``on_progress(k)`` is called every ``progress_every`` steps; ``_holder`` (a list) receives the
-    buffers before the first step, so that callback can analyse them while the run goes on."""
-    return _simulate(setup, stop, on_progress, progress_every, _holder)
-
-
-def _simulate(setup: RunSetup, stop: Callable[[], bool] | None = None,
-             on_progress: Callable[[int], None] | None = None, progress_every: int = 1000,
-             _holder: list | None = None) -> RawRun:
-    m, d, lm = setup.lm.mj, setup.d, setup.lm
-    N = setup.n_steps
-    raw = RawRun(np.empty(N + 1), np.empty((N + 1, m.nq)), np.empty((N + 1, m.nv)),
-                 np.zeros((N + 1, m.nu)))
-    raw.t[0], raw.qpos[0], raw.qvel[0], raw.ctrl[0] = d.time, d.qpos, d.qvel, d.ctrl
-    if _holder is not None:
-        _holder.append(raw)
-    act = setup.act_ids
-    q_adr, v_adr = lm.mj_qpos_adr, lm.mj_dof_adr
-    ctrl_every = setup.ctrl_every
-    command = _make_command(setup)
-    warn = d.warning
-    t_prev = t0 = d.time
-    dt = setup.dt
-    half_dt = 0.5 * dt
-    # Views into MjData (valid for its lifetime) and local names: each saves a lookup per step.
-    qpos, qvel, ctrl = d.qpos, d.qvel, d.ctrl
-    T, QP, QV, CT = raw.t, raw.qpos, raw.qvel, raw.ctrl
-    act_sel = _as_slice(act)
-    step = mujoco.mj_step
-    for k in range(N):
-        if k % ctrl_every == 0:
-            ctrl[act_sel] = command(d.time, qpos, qvel, q_adr, v_adr, raw)
-        CT[k] = ctrl
-        step(m, d)
-        T[k + 1], QP[k + 1], QV[k + 1] = d.time, qpos, qvel
-        # On a bad qpos/qvel/qacc MuJoCo warns and resets the data (time back to 0), so a
-        # clock off its schedule catches every fatal warning at the cost of one comparison.
-        if abs(d.time - (t0 + (k + 1) * dt)) > half_dt:
-            raw.status, raw.t_stop = "diverged", float(t_prev)
-            raw.reason = (f"MuJoCo warning {', '.join(_fired(warn)) or 'state reset'} after "
-                          f"t = {t_prev:.6g} s (step {k + 1}): the integration is unstable")
-            raw.steps = k  # the last valid sample is the state before the bad step
-            return raw
-        t_prev = d.time
-        if (k + 1) % progress_every == 0:
-            if fired := _fired(warn):
-                raw.status, raw.t_stop, raw.steps = "diverged", float(t_prev), k + 1
-                raw.ctrl[k + 1] = d.ctrl
-                raw.reason = "MuJoCo warning " + ", ".join(fired)
-                return raw
-            qv = raw.qvel[k + 1]
-            if not np.all(np.isfinite(qv)) or np.max(np.abs(qv)) > QVEL_LIMIT:
-                raw.status, raw.t_stop = "diverged", float(d.time)
-                raw.reason = (f"velocities exploded (max |qvel| = {np.max(np.abs(qv)):.3g}) at "
-                              f"t = {d.time:.6g} s")
-                raw.steps = k + 1
-                raw.ctrl[k + 1] = d.ctrl
-                return raw
-            if on_progress is not None:
-                on_progress(k + 1)
-        if stop is not None and stop():
-            raw.status, raw.t_stop, raw.steps = "interrupted", float(d.time), k + 1
-            raw.ctrl[k + 1] = d.ctrl  # the command in force at the last kept sample
-            raw.reason = f"interrupted at t = {d.time:.6g} s"
-            return raw
-    raw.status, raw.steps, raw.t_stop = "completed", N, float(d.time)
-    raw.ctrl[N] = d.ctrl
-    return raw
+             on_progress: Callable[[int], None] | None = None, progress_every: int = 1000
+             ) -> RawRun:
+    """Run the closed loop of ``setup`` to the end: ``Simulation(setup).run(...)``."""
+    return Simulation(setup).run(stop, on_progress, progress_every)
 
 
 def _fired(warn) -> list[str]:
