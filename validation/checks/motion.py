@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from freefloat.controller.conventions import quat_angle
 from freefloat.validation.checks.base import (
     DLS_CONTROLLER,
     JOINTS_HELD,
@@ -16,7 +17,6 @@ from freefloat.validation.checks.base import (
     max_or_nan,
     norms,
 )
-from freefloat.validation.prediction import quat_angle
 
 WXYZ = ("w", "x", "y", "z")
 

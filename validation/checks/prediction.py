@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from freefloat.controller.conventions import quat_angle
 from freefloat.validation.checks.base import (
     NO_EXTERNAL_FORCE,
     Bound,
@@ -22,7 +23,6 @@ from freefloat.validation.checks.base import (
     norms,
     not_vacuous,
 )
-from freefloat.validation.prediction import quat_angle
 
 WXYZ = ("w", "x", "y", "z")
 _REASON = ("the prediction integrates MuJoCo's joint path at O(dt^4), so it differs from MuJoCo "
