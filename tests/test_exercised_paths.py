@@ -30,11 +30,16 @@ import mujoco
 import numpy as np
 import pytest
 
-from freefloat.controller.conventions import mj_base_pose, quat_wxyz_to_matrix, state_from_mj
+from freefloat.controller.conventions import (
+    mj_base_pose,
+    quat_angle,
+    quat_wxyz_to_matrix,
+    state_from_mj,
+)
 from freefloat.validation import mj_adapter
 from freefloat.validation.analysis import Analysis
 from freefloat.validation.loader import load_model
-from freefloat.validation.prediction import BasePrediction, quat_angle
+from freefloat.validation.prediction import BasePrediction
 from freefloat.validation.scenario import resolve_scenario
 from freefloat.validation.setup import prepare
 from freefloat.validation.simulate import simulate

@@ -27,20 +27,37 @@ def _cmd_list(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _scenario(args: argparse.Namespace):
+def _scenario(args: argparse.Namespace, name_or_file: str | None = None):
     from freefloat.validation.scenario import resolve_scenario
 
-    return resolve_scenario(args.scenario).with_overrides(
-        timestep=args.timestep, integrator=args.integrator, duration=args.duration)
+    return resolve_scenario(name_or_file or args.scenario).with_overrides(
+        timestep=args.timestep, integrator=args.integrator,
+        duration=getattr(args, "duration", None), control_rate=args.control_rate,
+        record_rate=args.record_rate)
 
 
 def _print_checks(summary: dict) -> None:
+    """The check table of one run. A run that did not complete evaluated its checks on the
+    valid part only: those rows say so (``PART``), never ``PASS``."""
     print(f"{summary['scenario']}: {summary['status']}"
           + (f" ({summary['reason']})" if summary["reason"] else ""))
+    for note in summary.get("notes", []):
+        print(f"  note: {note}")
+    complete = summary["status"] == "completed"
     for name, c in summary["checks"].items():
-        mark = "PASS" if c["passed"] else "FAIL"
+        mark = ("PASS" if c["passed"] else "FAIL") if complete else "PART"
         print(f"  {mark}  {name:30s} {c['value']:11.3e} {c['kind']} {c['tolerance']:.1e} "
               f"{c['unit']}")
+    if not complete and summary["checks"]:
+        print(f"  (PART: evaluated on the valid part only, t <= {summary['t_end']:.6g} s of "
+              f"{summary['parameters']['duration']:g} s; not a pass)")
+
+
+def _run_line(summary: dict) -> str:
+    sim = summary["simulation_wall_time_s"]
+    return (f"  outputs: {summary.get('outputs', {}).get('dir')}  ({summary['steps']} steps: "
+            f"simulation {sim:.2f} s wall, {summary['steps_per_second']:.0f} steps/s; "
+            f"whole run {summary['wall_time_s']:.2f} s wall)")
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -49,38 +66,67 @@ def _cmd_run(args: argparse.Namespace) -> int:
     sc = _scenario(args)
     res = run_scenario(sc, Path(args.out) if args.out else None, spawn=args.spawn,
                        connect=args.connect, progress=None if args.quiet else print_progress)
-    if not args.quiet:
+    if args.quiet:
+        print(res.out_dir)
+    else:
         if sys.stderr.isatty() and res.summary["wall_time_s"] > 2.0:
             sys.stderr.write("\n")
         _print_checks(res.summary)
-        print(f"  outputs: {res.out_dir}  ({res.summary['steps']} steps, "
-              f"{res.summary['wall_time_s']:.2f} s wall, "
-              f"{res.summary['steps_per_second']:.0f} steps/s)")
+        print(_run_line(res.summary))
     return EXIT_OK if res.passed else EXIT_FAIL
 
 
-def _cmd_check(args: argparse.Namespace) -> int:
+def _check_one(job: tuple) -> dict:
+    """Run one scenario of ``freefloat check`` (in a worker process); return its summary."""
     from freefloat.validation.runner import run_scenario
-    from freefloat.validation.scenario import load_scenario, shipped_scenarios
+
+    sc, out = job
+    return run_scenario(sc, out, write=out is not None, record=out is not None).summary
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    from freefloat.validation.scenario import shipped_scenarios
 
     root = Path(args.out) if args.out else None
+    # every scenario is parsed (and refused, exit 2) before anything runs
+    names = args.scenarios or list(shipped_scenarios())
+    scenarios = [_scenario(args, n) for n in names]
+    labels = [sc.name if n in shipped_scenarios() else n for sc, n in
+              zip(scenarios, names, strict=True)]
+    if len(set(labels)) != len(labels):
+        labels = [f"{i + 1}-{lb}" for i, lb in enumerate(labels)]
+    jobs = [(sc, (root / Path(lb).stem) if root else None)
+            for sc, lb in zip(scenarios, labels, strict=True)]
+    if args.jobs is not None and args.jobs < 1:
+        from freefloat.validation.errors import UsageError
+
+        raise UsageError(f"--jobs {args.jobs}: must be >= 1 (worker processes).")
+    workers = min(len(jobs), args.jobs or os.cpu_count() or 1)
+    if workers > 1:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        # spawn: a clean interpreter per worker (no engine state inherited through fork)
+        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as ex:
+            summaries = list(ex.map(_check_one, jobs))
+    else:
+        summaries = [_check_one(j) for j in jobs]
     rows, ok = [], True
-    for name, path in shipped_scenarios().items():
-        sc = load_scenario(path).with_overrides(timestep=args.timestep,
-                                                integrator=args.integrator)
-        res = run_scenario(sc, (root / name) if root else None, write=root is not None,
-                           record=root is not None)
-        ok &= res.passed
+    for label, summary in zip(labels, summaries, strict=True):
+        ok &= bool(summary["passed"])
         if not args.quiet:
-            _print_checks(res.summary)
-        rows.append((name, res.summary["status"], res.passed,
-                     sum(c.passed for c in res.checks), len(res.checks),
-                     res.summary["wall_time_s"]))
-    print(f"\n{'scenario':24s} {'status':11s} {'checks':>7s} {'wall [s]':>9s}  result")
+            _print_checks(summary)
+        checks = summary["checks"].values()
+        rows.append((label, summary["status"], summary["passed"],
+                     sum(c["passed"] for c in checks), len(checks), summary["wall_time_s"]))
+    if not args.quiet:
+        print()
+    print(f"{'scenario':24s} {'status':11s} {'checks':>7s} {'wall [s]':>9s}  result")
     for name, status, passed, npass, n, wall in rows:
         print(f"{name:24s} {status:11s} {npass:>3d}/{n:<3d} {wall:9.2f}  "
               f"{'PASS' if passed else 'FAIL'}")
-    print(f"\n{'ALL PASS' if ok else 'FAILED'}: {sum(r[2] for r in rows)}/{len(rows)} scenarios")
+    print(f"\n{'ALL PASS' if ok else 'FAILED'}: {sum(r[2] for r in rows)}/{len(rows)} scenarios"
+          f" ({workers} worker{'s' if workers > 1 else ''})")
     return EXIT_OK if ok else EXIT_FAIL
 
 
@@ -123,6 +169,10 @@ def _overrides(p: argparse.ArgumentParser, duration: bool = True) -> None:
                    help="integrator override")
     if duration:
         p.add_argument("--duration", type=float, help="duration override [s]")
+    p.add_argument("--control-rate", metavar="HZ|physics",
+                   help="control rate override [Hz], or 'physics' (every physics step)")
+    p.add_argument("--record-rate", metavar="HZ|physics",
+                   help="recording rate override [Hz], or 'physics' (every physics step)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -144,7 +194,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar or check table")
     _overrides(p)
     p.set_defaults(func=_cmd_run)
-    p = sub.add_parser("check", help="run every shipped scenario: the validation suite")
+    p = sub.add_parser("check", help="run every shipped scenario (or the given ones): the "
+                       "validation suite, in parallel on all cores")
+    p.add_argument("scenarios", nargs="*", metavar="SCENARIO",
+                   help="shipped scenario names or .toml files (default: every shipped one)")
+    p.add_argument("--jobs", type=int, help="worker processes (default: one per core)")
     p.add_argument("--out", help="write each run's outputs under this directory")
     p.add_argument("--quiet", action="store_true", help="only the final table")
     _overrides(p, duration=False)

@@ -78,17 +78,34 @@ class RunSetup:
         return out
 
 
-def _divisor(path: str, key: str, dt: float, rate: float | None) -> int:
-    """Physics steps per period of ``rate`` [Hz]; refuses a rate that does not divide 1/dt."""
+def _divisor(sc: Scenario, key: str, dt: float, rate: float | None) -> int:
+    """Physics steps per period of ``rate`` [Hz]; refuses a rate that does not divide 1/dt.
+
+    When the rate is faster than the physics (the timestep is the value out of line) the message
+    names the timestep; when the timestep came from the command line, the fix is a command-line
+    override too (not an edit of a shipped file)."""
     if rate is None:
         return 1
+    path = str(sc.path or sc.name)
     ratio = 1.0 / (rate * dt)
     k = round(ratio)
-    if k < 1 or abs(ratio - k) > _RATE_RTOL * ratio:
-        raise ScenarioError(path, key, f"{rate:g} Hz does not divide the physics rate "
-                            f"{1 / dt:g} Hz (ratio {ratio:.6g}).",
-                            "use the physics rate divided by an integer, e.g. "
-                            f"{1 / dt / max(k, 1):g} Hz.")
+    cli_dt = "timestep" in sc.overrides
+    flag = "--" + key.replace("controller.rate", "control-rate").replace("record.rate",
+                                                                         "record-rate")
+    if k < 1:
+        raise ScenarioError(path, "physics.timestep" if not cli_dt else "--timestep",
+                            f"the timestep {dt:g} s is longer than the period of "
+                            f"[{sc.where(key)}] {rate:g} Hz ({1 / rate:g} s): a physics step "
+                            "cannot be shorter than itself.",
+                            f"use a timestep of at most {1 / rate:g} s, or "
+                            + (f"{flag} physics (every physics step)." if cli_dt
+                               else f"lower [{key}]."))
+    if abs(ratio - k) > _RATE_RTOL * ratio:
+        fix = (f"add {flag} {1 / dt / max(k, 1):g} (or {flag} physics) to the command line."
+               if cli_dt or key.split(".")[0] in sc.overrides else
+               f"use the physics rate divided by an integer, e.g. {1 / dt / max(k, 1):g} Hz.")
+        raise ScenarioError(path, sc.where(key), f"{rate:g} Hz does not divide the physics "
+                            f"rate {1 / dt:g} Hz (ratio {ratio:.6g}).", fix)
     return k
 
 
@@ -159,8 +176,8 @@ def prepare(scenario: Scenario) -> RunSetup:
                             f"is {n_steps:.3g} steps ({buf_bytes / 2**30:.1f} GiB of buffers, "
                             f"limit {MAX_BUFFER_BYTES / 2**30:.0f} GiB).",
                             "use a larger timestep or a shorter duration.")
-    ctrl_every = _divisor(sp, s.where("controller.rate"), dt, s.controller.rate)
-    rec_every = _divisor(sp, s.where("record.rate"), dt, s.record_rate)
+    ctrl_every = _divisor(s, "controller.rate", dt, s.controller.rate)
+    rec_every = _divisor(s, "record.rate", dt, s.record_rate)
     n = lm.n
     if np.any(lm.actuator_of_joint < 0):
         missing = [nm for nm, a in zip(lm.joint_names, lm.actuator_of_joint, strict=True) if a < 0]

@@ -155,6 +155,7 @@ class Scenario:
     allow_contacts: bool = key(False, types=bool, doc="opt-in: contacts allowed, momentum "
                                "checks refused")
     checks_off: frozenset[str] = frozenset()  # default checks switched off (`name = false`)
+    overrides: frozenset[str] = frozenset()  # keys set from the command line (for messages)
 
     def __post_init__(self) -> None:
         # dataclass defaults of the table fields (a field() default cannot carry the metadata
@@ -189,22 +190,48 @@ class Scenario:
         return dotted + line_of(text, section, name.split("[")[0])
 
     def with_overrides(self, timestep: float | None = None, integrator: str | None = None,
-                       duration: float | None = None) -> Scenario:
-        """A copy with command-line overrides, validated like the file's values."""
+                       duration: float | None = None, control_rate: float | str | None = None,
+                       record_rate: float | str | None = None) -> Scenario:
+        """A copy with command-line overrides, validated like the file's values. A rate may be
+        ``"physics"``: every physics step."""
         src = "command line"
+        done = set(self.overrides)
         ph = self.physics
         k = section_schema(Physics)
         if timestep is not None:
             ph = replace(ph, timestep=convert(src, "", "physics", "timestep", k["timestep"],
                                               timestep))
+            done.add("timestep")
         if integrator is not None:
             ph = replace(ph, integrator=convert(src, "", "physics", "integrator",
                                                 k["integrator"], integrator))
+            done.add("integrator")
         out = replace(self, physics=ph)
         if duration is not None:
-            out = replace(out, duration=convert(src, "", "", "duration",
-                                                section_schema(Scenario)["duration"], duration))
-        return out
+            out = replace(out, duration=convert(src, "", "", "duration", TOP["duration"],
+                                                duration))
+            done.add("duration")
+        if control_rate is not None:
+            out = replace(out, controller=replace(out.controller, rate=_rate(
+                src, "controller", control_rate)))
+            done.add("controller")
+        if record_rate is not None:
+            out = replace(out, record=Record(rate=_rate(src, "record", record_rate)))
+            done.add("record")
+        return replace(out, overrides=frozenset(done))
+
+
+def _rate(src: str, section: str, value: float | str) -> float | None:
+    """A rate override [Hz]: a positive number, or ``"physics"`` (None: every physics step)."""
+    if value == "physics":
+        return None
+    k = section_schema(SECTIONS[section])["rate"]
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise ScenarioError(src, f"{section}.rate", f"must be a positive number [Hz] or "
+                            f"'physics', got {value!r}.") from None
+    return convert(src, "", section, "rate", k, value)
 
 
 TOP: dict[str, Key] = section_schema(Scenario)
