@@ -82,7 +82,8 @@ def test_run_quiet_passes_and_writes_the_three_files(tmp_path, freefloat):
     p = freefloat("run", "planar-1dof-sweep", "--quiet", "--out", str(out))
     no_traceback(p)
     assert p.returncode == 0, p.stderr
-    assert p.stdout == ""  # --quiet: no check table
+    # --quiet: no check table, only where the outputs went (issue 17: a script needs the path)
+    assert p.stdout == f"{out}\n"
     assert sorted(x.name for x in out.iterdir()) == THREE_FILES
     summary = json.loads((out / SUMMARY).read_text())
     assert summary["status"] == "completed" and summary["passed"] is True

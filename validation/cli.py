@@ -237,6 +237,9 @@ def main(argv: list[str] | None = None) -> int:
     except FreefloatError as exc:
         print(f"freefloat: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except BrokenPipeError:  # the reader went away (e.g. `| head`): the output is incomplete
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_FAIL
     except KeyboardInterrupt:  # before a run installed its handler: nothing was written
         print("freefloat: interrupted before the run started; nothing written", file=sys.stderr)
         return EXIT_FAIL

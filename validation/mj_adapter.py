@@ -7,6 +7,9 @@ for the analytic side. All results are world-frame, SI units. Functions that rea
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
+
 import mujoco
 import numpy as np
 
@@ -77,6 +80,20 @@ def full_mass_matrix(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
     M = np.zeros((m.nv, m.nv))
     mujoco.mj_fullM(m, d, M)
     return M
+
+
+@contextlib.contextmanager
+def captured_warnings(sink: list[str]) -> Iterator[list[str]]:
+    """Collect MuJoCo's warning texts into ``sink`` instead of MuJoCo printing them (e.g.
+    ``Nan, Inf or huge value in QVEL at DOF 0 ...``); the previous handler is restored after.
+    The warning counters in ``MjData.warning`` are unaffected (divergence detection reads them).
+    """
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(sink.append)
+    try:
+        yield sink
+    finally:
+        mujoco.set_mju_user_warning(previous)
 
 
 def warnings_raised(d: mujoco.MjData) -> list[str]:

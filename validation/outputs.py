@@ -73,6 +73,29 @@ def versions() -> dict[str, str]:
     return out
 
 
+def provenance() -> dict:
+    """freefloat's version and, where the package runs from a git checkout, its commit (with
+    ``dirty`` when the tracked files differ from it); None outside a checkout."""
+    import subprocess
+
+    import freefloat
+
+    root = Path(freefloat.__file__).resolve().parents[1]
+    commit, dirty = None, None
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
+                              text=True, timeout=5)
+        if head.returncode == 0:
+            commit = head.stdout.strip()
+            st = subprocess.run(["git", "-C", str(root), "status", "--porcelain",
+                                 "--untracked-files=no"], capture_output=True, text=True,
+                                timeout=5)
+            dirty = bool(st.stdout.strip()) if st.returncode == 0 else None
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return {"freefloat": freefloat.__version__, "git_commit": commit, "git_dirty": dirty}
+
+
 def default_run_dir(scenario_name: str, root: Path = Path("runs")) -> Path:
     """``runs/<scenario>-<local timestamp>``; a numeric suffix if it exists already."""
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")

@@ -7,15 +7,18 @@ written atomically. ``summary["status"]`` is ``completed``, ``diverged`` or ``in
 
 from __future__ import annotations
 
+import hashlib
 import signal
 import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
 
+from freefloat.validation import mj_adapter
 from freefloat.validation.analysis import Analysis
 from freefloat.validation.checks import Check, RunData
 from freefloat.validation.errors import UsageError
@@ -25,6 +28,7 @@ from freefloat.validation.outputs import (
     TIMESERIES,
     atomic_path,
     default_run_dir,
+    provenance,
     tmp_name,
     versions,
     write_json,
@@ -34,6 +38,7 @@ from freefloat.validation.scenario import Scenario
 from freefloat.validation.setup import RunSetup, prepare
 from freefloat.validation.simulate import Simulation
 
+_PROVENANCE = provenance()  # once per process: a git call per run would cost ~10 ms
 BATCH_STEPS = 2000  # physics steps between analysis/recording batches (live viewer refresh)
 PROGRESS_AFTER_S = 2.0  # [s] wall: shorter runs show no progress bar
 
@@ -133,17 +138,20 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
                                spawn=spawn, connect_url=connect, plan_start=plan[0],
                                plan_end=plan[1])
     live = recorder is not None and bool(spawn or connect)
+    started_utc = datetime.now(UTC).isoformat(timespec="seconds")
     t0 = time.perf_counter()
     sim = Simulation(setup)
     analysis = Analysis(setup, sim.raw)  # on the simulation's buffers, filled as the loop runs
     last_batch = 0
-    for k in sim.batches(stop, every=max(1, min(BATCH_STEPS, setup.n_steps // 50 or 1))):
-        elapsed = time.perf_counter() - t0
-        if progress is not None and elapsed > PROGRESS_AFTER_S:
-            progress(_bar(k, setup, elapsed))
-        if live and k - last_batch >= BATCH_STEPS:
-            recorder.log_samples(analysis.process(k))
-            last_batch = k
+    # MuJoCo's own warning text goes into the summary, not raw onto the terminal
+    with mj_adapter.captured_warnings(sim.raw.warnings):
+        for k in sim.batches(stop, every=max(1, min(BATCH_STEPS, setup.n_steps // 50 or 1))):
+            elapsed = time.perf_counter() - t0
+            if progress is not None and elapsed > PROGRESS_AFTER_S:
+                progress(_bar(k, setup, elapsed))
+            if live and k - last_batch >= BATCH_STEPS:
+                recorder.log_samples(analysis.process(k))
+                last_batch = k
     raw = sim.raw
     wall_sim = time.perf_counter() - t0
     _trim_to_finite(raw)
@@ -158,7 +166,7 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
         recorder.close()
     wall = time.perf_counter() - t0
     cols = analysis.columns()
-    summary = _summary(setup, raw, checks, wall, wall_sim, analysis)
+    summary = _summary(setup, raw, checks, wall, wall_sim, analysis, started_utc)
     if out is not None:
         meta = {"scenario": scenario.name, "status": raw.status}
         write_parquet(out / TIMESERIES, cols, meta)
@@ -192,14 +200,23 @@ def _bar(k: int, setup: RunSetup, elapsed: float) -> str:
 
 
 def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: float,
-             analysis: Analysis) -> dict:
+             analysis: Analysis, started_utc: str) -> dict:
     s = setup.scenario
     lm = setup.lm
     passed = raw.status == "completed" and all(c.passed for c in checks)
+    text = s.path.read_text(encoding="utf-8") if s.path is not None and s.path.is_file() else None
+    complete = raw.status == "completed"
+    evaluated_on = ("the whole run" if complete else
+                    f"the valid part only (t <= {raw.t_stop:.6g} s): not a pass")
     out = {
         "scenario": s.name,
         "description": s.description,
+        "started_utc": started_utc,
+        "provenance": _PROVENANCE,
         "scenario_file": str(s.path) if s.path else None,
+        "scenario_sha256": hashlib.sha256(text.encode()).hexdigest() if text else None,
+        "scenario_text": text,
+        "overrides": sorted(s.overrides),
         "model_file": str(lm.path),
         "model_sha256": lm.sha256,
         "versions": versions(),
@@ -207,7 +224,9 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
         "status": raw.status,
         "reason": raw.reason,
         "t_end": raw.t_stop,
-        "checks": {c.name: c.to_json() for c in checks},
+        "checks": {c.name: {**c.to_json(), "evaluated_on": evaluated_on} for c in checks},
+        "notes": list(setup.notes),
+        "mujoco_warnings": list(raw.warnings),
         "passed": passed,
         "steps": int(raw.steps),
         "samples": len(analysis.columns().get("t", [])),

@@ -7,7 +7,7 @@ leaves the arm's reach.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
@@ -55,6 +55,7 @@ class RunSetup:
     act_ids: np.ndarray | None = None
     requested_dt: float = float("nan")  # [s] the scenario's timestep, else the model file's
     requested_integrator: str = ""  # the scenario's integrator, else the model file's
+    notes: list[str] = field(default_factory=list)  # what the run did differently from asked
 
     @property
     def ctrl_dt(self) -> float:
@@ -197,6 +198,9 @@ def prepare(scenario: Scenario) -> RunSetup:
         mujoco.mj_resetDataKeyframe(m, d, kid)
     joints = _vector(s, "initial.joints", ini.joints, n)
     if joints is not None:
+        _check_joint_range(sp, lm, joints[None, :], key=s.where("initial.joints"),
+                           what="starts at", fix="give initial joints inside the range, in "
+                           "radians (not degrees).")
         d.qpos[lm.mj_qpos_adr] = joints
     rates = _vector(s, "initial.joint_rates", ini.joint_rates, n)
     if rates is not None:
@@ -236,6 +240,8 @@ def prepare(scenario: Scenario) -> RunSetup:
         _check_joint_range(sp, lm, np.array(wps))
         setup.joint_path = JointPath(np.array(wps), pr.segment_duration, pr.start_time,
                                      SpeedProfile(pr.profile, pr.accel_fraction))
+        _reference_fits(setup, setup.joint_path.end_time, "joint path", "prescribed."
+                        "segment_duration")
         return setup
 
     tr = s.trajectory
@@ -250,6 +256,7 @@ def prepare(scenario: Scenario) -> RunSetup:
                             "choose an end point inside the workspace.")
     profile = SpeedProfile(tr.profile, tr.accel_fraction)
     setup.hand = HandLine(StraightLine(p_ee, end, tr.duration, profile), tr.start_time)
+    _reference_fits(setup, setup.hand.end_time, "hand line", "trajectory.duration")
     if c.task == "pose":
         R0 = d.site_xmat[lm.mj_ee_site_id].reshape(3, 3).copy()
         R1 = None
@@ -275,13 +282,34 @@ def prepare(scenario: Scenario) -> RunSetup:
     return setup
 
 
-def _check_joint_range(path: str, lm: LoadedModel, wps: np.ndarray) -> None:
+def _check_joint_range(path: str, lm: LoadedModel, wps: np.ndarray, key: str = "prescribed",
+                       what: str = "is asked to reach",
+                       fix: str = "keep waypoints inside the range.") -> None:
+    """Refuse joint angles [rad] (rows of ``wps``) outside a limited joint's range."""
     m = lm.mj
     for j, (nm, jid) in enumerate(zip(lm.joint_names, range(1, m.njnt), strict=True)):
         if m.jnt_limited[jid]:
             lo, hi = m.jnt_range[jid]
             bad = (wps[:, j] < lo) | (wps[:, j] > hi)
             if bad.any():
-                raise ScenarioError(path, "prescribed", f"joint {nm!r} is asked to reach "
+                raise ScenarioError(path, key, f"joint {nm!r} {what} "
                                     f"{wps[bad, j].tolist()} rad, outside its range "
-                                    f"[{lo:g}, {hi:g}] rad.", "keep waypoints inside the range.")
+                                    f"[{lo:g}, {hi:g}] rad.", fix)
+
+
+def _reference_fits(setup: RunSetup, end_time: float, what: str, key: str) -> None:
+    """A reference that ends after the run: refused for a scenario file (both times named);
+    for a command-line ``--duration`` it is cut, and the run says so in its notes."""
+    s = setup.scenario
+    dur = s.duration
+    if end_time <= dur + 0.5 * setup.dt:
+        return
+    msg = (f"the {what} ends at t = {end_time:g} s ([{s.where(key)}]), after the run's "
+           f"duration of {dur:g} s")
+    if "duration" in s.overrides:
+        setup.notes.append(f"{msg} (--duration): its last {end_time - dur:g} s are cut; the "
+                           "checks cover the part that ran.")
+        return
+    raise ScenarioError(str(s.path or s.name), s.where("duration"), msg + ".",
+                        f"set duration >= {end_time:g} s (the motion and a settle), or make "
+                        f"the {what} shorter.")

@@ -40,6 +40,7 @@ class RawRun:
     reason: str = ""
     t_stop: float = math.nan
     sigma_cmd: list = field(default_factory=list)  # (t, sigma_min, damping^2, scale) per tick
+    warnings: list[str] = field(default_factory=list)  # MuJoCo's warning texts, in order
 
 
 class Simulation:
