@@ -151,8 +151,11 @@ def _scenario_cases() -> list:
          [r"\[record\.rate\] 70 Hz does not divide the physics rate 1000 Hz"]),
         ("negative-control-rate", edit(seed, seed_rate, "rate = -10.0"), [],
          [r"\[controller\.rate\] must be a positive number \[Hz\], got -10\.0"]),
+        # issue 17: a coarser --timestep is the value out of line, and the fix is a flag
         ("timestep-override-breaks-rate", seed, ["--timestep", "3e-3"],
-         [r"\[controller\.rate\] 1000 Hz does not divide the physics rate 333\.333 Hz"]),
+         [r"\[physics\.timestep \(--timestep\)\] the timestep 0\.003 s is longer than the "
+          r"period of \[controller\.rate \(line \d+\)\] 1000 Hz",
+          r"Fix: .*--control-rate physics"]),
         ("unknown-task", edit(sing, 'task = "planar"', 'task = "plane"'), [],
          [r"\[controller\.task\] 'plane' is not allowed; .*Did you mean 'planar'\?"]),
         ("unknown-profile", edit(sweep, 'profile = "quintic"', 'profile = "cubic"'), [],

@@ -34,6 +34,11 @@ XYZ = ("x", "y", "z")
 WXYZ = ("w", "x", "y", "z")
 
 
+#: physics steps per prediction batch: longer than every shipped run (<= 12 000 steps, so their
+#: check values are those of one batch), short enough to bound the temporaries (~0.2 GB)
+PREDICTION_CHUNK = 50_000
+
+
 class Analysis:
     """Incremental analysis of a run: :meth:`process` the physics steps available so far, get the
     new recorded samples back as columns; :meth:`checks` at the end."""
@@ -75,14 +80,17 @@ class Analysis:
         """Analyse physics steps up to ``upto`` (inclusive); return the new recorded samples."""
         raw, s = self.raw, self.setup
         lm = s.lm
-        if upto >= self._next_step:
-            ks = np.arange(self._next_step, upto + 1)
+        while upto >= self._next_step:
+            # in chunks: the vectorised prediction holds a few kB of temporaries per step, so
+            # a long run analysed in one piece would need gigabytes (issue 17)
+            ks = np.arange(self._next_step, min(upto, self._next_step + PREDICTION_CHUNK - 1)
+                           + 1)
             P, Q, C = self.pred.advance(raw.t[ks], raw.qpos[ks][:, lm.mj_qpos_adr],
                                         raw.qvel[ks][:, lm.mj_dof_adr])
             for k, p, q, c in zip(ks, P, Q, C, strict=True):
                 if k % s.rec_every == 0:
                     self._pred_buf[int(k)] = (p, q, c)
-            self._next_step = upto + 1
+            self._next_step = int(ks[-1]) + 1
         rec = [k for k in range(self._next_rec, upto + 1) if k % s.rec_every == 0]
         if not rec:
             return {}

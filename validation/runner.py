@@ -227,6 +227,7 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
         "checks": {c.name: {**c.to_json(), "evaluated_on": evaluated_on} for c in checks},
         "notes": list(setup.notes),
         "mujoco_warnings": list(raw.warnings),
+        "memory_estimate_bytes": setup.memory_estimate,
         "passed": passed,
         "steps": int(raw.steps),
         "samples": len(analysis.columns().get("t", [])),

@@ -31,7 +31,12 @@ from freefloat.validation.scenario import Scenario
 _INTEGRATOR = {i.value: getattr(mujoco.mjtIntegrator, f"mjINT_{i.value.upper()}")
                for i in Integrator}
 _RATE_RTOL = 1e-9  # physics/control rate ratio must be an integer to this relative precision
-MAX_BUFFER_BYTES = 2 * 2**30  # the physics-rate buffers of one run; beyond it, refuse up front
+#: peak memory of one run, estimated before it starts (:func:`memory_estimate`); beyond it the
+#: run is refused with the estimate. The machines have 24 GiB and run 2 scenarios at once.
+MAX_RUN_BYTES = 4 * 2**30
+#: per physics step, the vectorised prediction's temporaries (Jacobians, 4x4 RK4 stage maps) of
+#: one analysis batch, an upper bound of the measured ~2 kB for the seed arm
+PREDICTION_BYTES_PER_STEP = 4096
 
 
 @dataclass
@@ -56,6 +61,7 @@ class RunSetup:
     requested_dt: float = float("nan")  # [s] the scenario's timestep, else the model file's
     requested_integrator: str = ""  # the scenario's integrator, else the model file's
     notes: list[str] = field(default_factory=list)  # what the run did differently from asked
+    memory_estimate: dict[str, int] = field(default_factory=dict)  # [bytes], memory_estimate()
 
     @property
     def ctrl_dt(self) -> float:
@@ -79,12 +85,29 @@ class RunSetup:
         return out
 
 
-def _divisor(sc: Scenario, key: str, dt: float, rate: float | None) -> int:
+def memory_estimate(m: mujoco.MjModel, n_steps: int, rec_every: int) -> dict[str, int]:
+    """Peak memory [bytes] of a run, estimated up front (an upper bound, checked against
+    ``ru_maxrss`` in tests/test_new_user.py): the physics-rate buffers (t, qpos, qvel, ctrl per
+    step), the recorded columns (held per batch and once concatenated, so twice), and one
+    analysis batch of the prediction's temporaries."""
+    from freefloat.validation.analysis import PREDICTION_CHUNK
+
+    n = m.nv - 6
+    n_cols = 120 + 4 * n + 7 * m.nbody  # declared per-sample columns, with room to spare
+    buffers = (n_steps + 1) * (1 + m.nq + m.nv + m.nu) * 8
+    samples = (n_steps // rec_every + 1) * n_cols * 8 * 2
+    analysis = min(n_steps + 1, PREDICTION_CHUNK) * PREDICTION_BYTES_PER_STEP
+    return {"buffers": buffers, "samples": samples, "analysis": analysis,
+            "total": buffers + samples + analysis}
+
+
+def _divisor(sc: Scenario, key: str, dt: float, rate: float | None, file_dt: float) -> int:
     """Physics steps per period of ``rate`` [Hz]; refuses a rate that does not divide 1/dt.
 
-    When the rate is faster than the physics (the timestep is the value out of line) the message
-    names the timestep; when the timestep came from the command line, the fix is a command-line
-    override too (not an edit of a shipped file)."""
+    When the rate is faster than the physics with a timestep coarser than the model's own
+    (``file_dt`` [s]), the timestep is the value out of line and the message names it; when the
+    timestep came from the command line, the fix is a command-line override too (not an edit
+    of a shipped file)."""
     if rate is None:
         return 1
     path = str(sc.path or sc.name)
@@ -93,15 +116,15 @@ def _divisor(sc: Scenario, key: str, dt: float, rate: float | None) -> int:
     cli_dt = "timestep" in sc.overrides
     flag = "--" + key.replace("controller.rate", "control-rate").replace("record.rate",
                                                                          "record-rate")
-    if k < 1:
-        raise ScenarioError(path, "physics.timestep" if not cli_dt else "--timestep",
+    if k < 1 and dt > file_dt * (1 + _RATE_RTOL):
+        raise ScenarioError(path, "physics.timestep" + (" (--timestep)" if cli_dt else ""),
                             f"the timestep {dt:g} s is longer than the period of "
                             f"[{sc.where(key)}] {rate:g} Hz ({1 / rate:g} s): a physics step "
                             "cannot be shorter than itself.",
                             f"use a timestep of at most {1 / rate:g} s, or "
                             + (f"{flag} physics (every physics step)." if cli_dt
                                else f"lower [{key}]."))
-    if abs(ratio - k) > _RATE_RTOL * ratio:
+    if k < 1 or abs(ratio - k) > _RATE_RTOL * ratio:
         fix = (f"add {flag} {1 / dt / max(k, 1):g} (or {flag} physics) to the command line."
                if cli_dt or key.split(".")[0] in sc.overrides else
                f"use the physics rate divided by an integer, e.g. {1 / dt / max(k, 1):g} Hz.")
@@ -151,8 +174,8 @@ def prepare(scenario: Scenario) -> RunSetup:
                             ) from exc
     m = lm.mj
     file_integrator = {int(v): k for k, v in _INTEGRATOR.items()}.get(int(m.opt.integrator), "")
-    requested_dt = s.physics.timestep if s.physics.timestep is not None else float(
-        m.opt.timestep)
+    file_dt = float(m.opt.timestep)  # [s] what the model was written for
+    requested_dt = s.physics.timestep if s.physics.timestep is not None else file_dt
     requested_integrator = s.physics.integrator or file_integrator
     if s.physics.timestep is not None:
         m.opt.timestep = s.physics.timestep
@@ -171,14 +194,18 @@ def prepare(scenario: Scenario) -> RunSetup:
     if n_steps < 1:
         raise ScenarioError(sp, "duration", f"{s.duration} s is shorter than one timestep "
                             f"({dt} s).")
-    buf_bytes = (n_steps + 1) * (1 + m.nq + m.nv + m.nu) * 8
-    if buf_bytes > MAX_BUFFER_BYTES:
-        raise ScenarioError(sp, "physics.timestep", f"{s.duration:g} s at a timestep of {dt:g} s "
-                            f"is {n_steps:.3g} steps ({buf_bytes / 2**30:.1f} GiB of buffers, "
-                            f"limit {MAX_BUFFER_BYTES / 2**30:.0f} GiB).",
-                            "use a larger timestep or a shorter duration.")
-    ctrl_every = _divisor(s, "controller.rate", dt, s.controller.rate)
-    rec_every = _divisor(s, "record.rate", dt, s.record_rate)
+    ctrl_every = _divisor(s, "controller.rate", dt, s.controller.rate, file_dt)
+    rec_every = _divisor(s, "record.rate", dt, s.record_rate, file_dt)
+    est = memory_estimate(m, n_steps, rec_every)
+    if est["total"] > MAX_RUN_BYTES:
+        gib = {k: v / 2**30 for k, v in est.items()}
+        raise ScenarioError(sp, "duration", f"{s.duration:g} s at a timestep of {dt:g} s is "
+                            f"{n_steps:.3g} steps and {n_steps // rec_every + 1:.3g} recorded "
+                            f"samples: an estimated {gib['total']:.1f} GiB (buffers "
+                            f"{gib['buffers']:.2f}, samples {gib['samples']:.2f}, analysis "
+                            f"{gib['analysis']:.2f}), limit {MAX_RUN_BYTES / 2**30:.0f} GiB.",
+                            "use a shorter duration, a larger timestep or a lower [record] "
+                            "rate (e.g. --record-rate 100); durations are in seconds.")
     n = lm.n
     if np.any(lm.actuator_of_joint < 0):
         missing = [nm for nm, a in zip(lm.joint_names, lm.actuator_of_joint, strict=True) if a < 0]
@@ -221,7 +248,7 @@ def prepare(scenario: Scenario) -> RunSetup:
     p, L = mj_adapter.momentum(m, d)
     setup = RunSetup(s, lm, d, dt, integrator, n_steps, ctrl_every, rec_every, np.r_[p, L],
                      act_ids=lm.actuator_of_joint.copy(), requested_dt=float(requested_dt),
-                     requested_integrator=requested_integrator)
+                     requested_integrator=requested_integrator, memory_estimate=est)
     for name in s.checks:  # the checks that need the loaded model and initial state to judge
         if (why := checks_registry.why_not(name, s, setup)) is not None:
             raise ScenarioError(sp, s.where(f"checks.{name}"), why,
