@@ -40,8 +40,8 @@ from freefloat.validation import mj_adapter
 from freefloat.validation.analysis import Analysis
 from freefloat.validation.loader import load_model
 from freefloat.validation.prediction import BasePrediction
+from freefloat.validation.prepare import prepare
 from freefloat.validation.scenario import resolve_scenario
-from freefloat.validation.setup import prepare
 from freefloat.validation.simulate import simulate
 
 MOMENTUM, OFFSET = "seed-line-momentum", "seed-line-offset"

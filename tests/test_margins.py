@@ -23,9 +23,9 @@ import pytest
 
 from freefloat import models
 from freefloat.controller.conventions import matrix_to_quat_wxyz, state_from_mj
+from freefloat.validation.prepare import prepare
 from freefloat.validation.runner import run_scenario
 from freefloat.validation.scenario import parse_scenario, resolve_scenario
-from freefloat.validation.setup import prepare
 
 SEED = 11  # fixed: the random attitudes are reproducible
 N_RANDOM = 11  # random start attitudes, plus the worst direction: 12 runs (>= 10 asked)

@@ -16,9 +16,9 @@ import pytest
 from conftest import assert_refused, copy_shipped_model, shipped_scenario_text
 
 from freefloat.validation.outputs import SUMMARY
+from freefloat.validation.prepare import MAX_RUN_BYTES, prepare
 from freefloat.validation.runner import run_scenario
 from freefloat.validation.scenario import parse_scenario, resolve_scenario
-from freefloat.validation.setup import MAX_RUN_BYTES, prepare
 
 
 def _write(tmp_path: Path, text: str, name: str = "s.toml") -> Path:
@@ -173,7 +173,7 @@ def test_summary_says_when_what_and_from_which_text(tmp_path):
 
 def test_run_line_names_both_wall_times(tmp_path, freefloat):
     p = freefloat("run", "planar-1dof-sweep", "--duration", "0.5", "--out", str(tmp_path / "o"))
-    line = [ln for ln in p.stdout.splitlines() if "outputs:" in ln][0]
+    line = next(ln for ln in p.stdout.splitlines() if "outputs:" in ln)
     assert "simulation" in line and "whole run" in line
 
 
@@ -225,7 +225,7 @@ def test_peak_memory_stays_within_the_estimate(tmp_path):
         import json, resource, sys
         from freefloat.validation.runner import run_scenario
         from freefloat.validation.scenario import resolve_scenario
-        from freefloat.validation.setup import prepare
+        from freefloat.validation.prepare import prepare
         sc = resolve_scenario("planar-2dof-loop").with_overrides(duration=120.0,
                                                                  record_rate="physics")
         est = prepare(sc).memory_estimate["total"]

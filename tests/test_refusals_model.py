@@ -9,7 +9,7 @@ that is what catches a swapped or vague message.
 
 Bugs these tests found (regressions):
 - the loader accepted NaN/inf in the model; the run then crashed (numpy LinAlgError in
-  analysis.py, or ValueError from setup.py's round(nan)) with a traceback, exit 1, leaving
+  analysis.py, or ValueError from prepare.py's round(nan)) with a traceback, exit 1, leaving
   ``.recording.rrd.<pid>.tmp`` behind (the ``nan-*`` / ``inf-*`` cases);
 - a model timestep of -0.001 s was blamed on ``[duration]`` ("0.2 s is shorter than one
   timestep (-0.001 s)"), not on the timestep, with no fix (``negative-timestep``).

@@ -222,7 +222,7 @@ def test_spin_rate_with_joints_held():
     term (kinematics(state, h).base_drift, which includes the arm's small servo-compliance
     motion through J_base qd) every 0.5 s."""
     res = run_scenario(resolve_scenario("seed-momentum"), write=False, record=False)
-    from freefloat.validation.setup import prepare
+    from freefloat.validation.prepare import prepare
 
     setup = prepare(resolve_scenario("seed-momentum"))
     robot, d = setup.lm.robot, setup.d

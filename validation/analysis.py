@@ -27,7 +27,7 @@ from freefloat.validation import mj_adapter
 from freefloat.validation.checks import Check, RunData
 from freefloat.validation.closed_forms import PlanarChain
 from freefloat.validation.prediction import BasePrediction
-from freefloat.validation.setup import RunSetup
+from freefloat.validation.prepare import RunSetup
 from freefloat.validation.simulate import RawRun
 
 XYZ = ("x", "y", "z")

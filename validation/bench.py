@@ -40,7 +40,7 @@ _STARTUP_SNIPPET = """
 import time, sys
 t0 = float(sys.argv[1])
 from freefloat.validation.scenario import resolve_scenario
-from freefloat.validation.setup import prepare
+from freefloat.validation.prepare import prepare
 import mujoco
 s = prepare(resolve_scenario("seed-line"))
 mujoco.mj_step(s.lm.mj, s.d)

@@ -34,8 +34,8 @@ from freefloat.validation.outputs import (
     write_json,
     write_parquet,
 )
+from freefloat.validation.prepare import RunSetup, prepare
 from freefloat.validation.scenario import Scenario
-from freefloat.validation.setup import RunSetup, prepare
 from freefloat.validation.simulate import Simulation
 
 _PROVENANCE = provenance()  # once per process: a git call per run would cost ~10 ms

@@ -17,7 +17,7 @@ import numpy as np
 
 from freefloat.controller.conventions import state_from_mj
 from freefloat.controller.rmrc import _limit
-from freefloat.validation.setup import RunSetup
+from freefloat.validation.prepare import RunSetup
 
 _WARN = mujoco.mjtWarning
 _FATAL_WARNINGS = (int(_WARN.mjWARN_BADQACC), int(_WARN.mjWARN_BADQPOS), int(_WARN.mjWARN_BADQVEL))
