@@ -15,8 +15,9 @@ from pathlib import Path
 import pytest
 from conftest import assert_refused, copy_shipped_model, shipped_scenario_text
 
+from freefloat.validation.budget import MAX_RUN_BYTES
 from freefloat.validation.outputs import SUMMARY
-from freefloat.validation.prepare import MAX_RUN_BYTES, prepare
+from freefloat.validation.prepare import prepare
 from freefloat.validation.runner import run_scenario
 from freefloat.validation.scenario import parse_scenario, resolve_scenario
 

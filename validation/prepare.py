@@ -22,6 +22,7 @@ from freefloat.controller.rmrc import (
 from freefloat.controller.trajectory import OrientationPath, SpeedProfile, StraightLine
 from freefloat.validation import checks as checks_registry
 from freefloat.validation import mj_adapter
+from freefloat.validation.budget import MAX_RUN_BYTES, memory_estimate, steps_per_period
 from freefloat.validation.errors import MissingSiteError, ScenarioError
 from freefloat.validation.loader import LoadedModel, load_model
 from freefloat.validation.references import HandLine, JointPath
@@ -30,13 +31,6 @@ from freefloat.validation.scenario import Scenario
 # the MuJoCo enum of each integrator name (mjINT_ + the name in upper case)
 _INTEGRATOR = {i.value: getattr(mujoco.mjtIntegrator, f"mjINT_{i.value.upper()}")
                for i in Integrator}
-_RATE_RTOL = 1e-9  # physics/control rate ratio must be an integer to this relative precision
-#: peak memory of one run, estimated before it starts (:func:`memory_estimate`); beyond it the
-#: run is refused with the estimate. The machines have 24 GiB and run 2 scenarios at once.
-MAX_RUN_BYTES = 4 * 2**30
-#: per physics step, the vectorised prediction's temporaries (Jacobians, 4x4 RK4 stage maps) of
-#: one analysis batch, an upper bound of the measured ~2 kB for the seed arm
-PREDICTION_BYTES_PER_STEP = 4096
 
 
 @dataclass
@@ -83,54 +77,6 @@ class RunSetup:
         if s.prescribed is not None:
             out["prescribed"] = vars(s.prescribed)
         return out
-
-
-def memory_estimate(m: mujoco.MjModel, n_steps: int, rec_every: int) -> dict[str, int]:
-    """Peak memory [bytes] of a run, estimated up front (an upper bound, checked against
-    ``ru_maxrss`` in tests/test_new_user.py): the physics-rate buffers (t, qpos, qvel, ctrl per
-    step), the recorded columns (held per batch and once concatenated, so twice), and one
-    analysis batch of the prediction's temporaries."""
-    from freefloat.validation.analysis import PREDICTION_CHUNK
-
-    n = m.nv - 6
-    n_cols = 120 + 4 * n + 7 * m.nbody  # declared per-sample columns, with room to spare
-    buffers = (n_steps + 1) * (1 + m.nq + m.nv + m.nu) * 8
-    samples = (n_steps // rec_every + 1) * n_cols * 8 * 2
-    analysis = min(n_steps + 1, PREDICTION_CHUNK) * PREDICTION_BYTES_PER_STEP
-    return {"buffers": buffers, "samples": samples, "analysis": analysis,
-            "total": buffers + samples + analysis}
-
-
-def _divisor(sc: Scenario, key: str, dt: float, rate: float | None, file_dt: float) -> int:
-    """Physics steps per period of ``rate`` [Hz]; refuses a rate that does not divide 1/dt.
-
-    When the rate is faster than the physics with a timestep coarser than the model's own
-    (``file_dt`` [s]), the timestep is the value out of line and the message names it; when the
-    timestep came from the command line, the fix is a command-line override too (not an edit
-    of a shipped file)."""
-    if rate is None:
-        return 1
-    path = str(sc.path or sc.name)
-    ratio = 1.0 / (rate * dt)
-    k = round(ratio)
-    cli_dt = "timestep" in sc.overrides
-    flag = "--" + key.replace("controller.rate", "control-rate").replace("record.rate",
-                                                                         "record-rate")
-    if k < 1 and dt > file_dt * (1 + _RATE_RTOL):
-        raise ScenarioError(path, "physics.timestep" + (" (--timestep)" if cli_dt else ""),
-                            f"the timestep {dt:g} s is longer than the period of "
-                            f"[{sc.where(key)}] {rate:g} Hz ({1 / rate:g} s): a physics step "
-                            "cannot be shorter than itself.",
-                            f"use a timestep of at most {1 / rate:g} s, or "
-                            + (f"{flag} physics (every physics step)." if cli_dt
-                               else f"lower [{key}]."))
-    if k < 1 or abs(ratio - k) > _RATE_RTOL * ratio:
-        fix = (f"add {flag} {1 / dt / max(k, 1):g} (or {flag} physics) to the command line."
-               if cli_dt or key.split(".")[0] in sc.overrides else
-               f"use the physics rate divided by an integer, e.g. {1 / dt / max(k, 1):g} Hz.")
-        raise ScenarioError(path, sc.where(key), f"{rate:g} Hz does not divide the physics "
-                            f"rate {1 / dt:g} Hz (ratio {ratio:.6g}).", fix)
-    return k
 
 
 def _vector(sc: Scenario, key: str, value: tuple[float, ...] | None, n: int
@@ -194,8 +140,8 @@ def prepare(scenario: Scenario) -> RunSetup:
     if n_steps < 1:
         raise ScenarioError(sp, "duration", f"{s.duration} s is shorter than one timestep "
                             f"({dt} s).")
-    ctrl_every = _divisor(s, "controller.rate", dt, s.controller.rate, file_dt)
-    rec_every = _divisor(s, "record.rate", dt, s.record_rate, file_dt)
+    ctrl_every = steps_per_period(s, "controller.rate", dt, s.controller.rate, file_dt)
+    rec_every = steps_per_period(s, "record.rate", dt, s.record_rate, file_dt)
     est = memory_estimate(m, n_steps, rec_every)
     if est["total"] > MAX_RUN_BYTES:
         gib = {k: v / 2**30 for k, v in est.items()}

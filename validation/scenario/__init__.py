@@ -5,6 +5,12 @@ from __future__ import annotations
 
 from freefloat.validation.checks import CHECKS, MOMENTUM_CHECKS
 from freefloat.validation.scenario.schema import (
+    Scenario,
+    load_scenario,
+    parse_scenario,
+    schema_table,
+)
+from freefloat.validation.scenario.sections import (
     CONTROLLERS,
     INTEGRATORS,
     NULLSPACES,
@@ -16,11 +22,7 @@ from freefloat.validation.scenario.schema import (
     Physics,
     Prescribed,
     Record,
-    Scenario,
     Trajectory,
-    load_scenario,
-    parse_scenario,
-    schema_table,
 )
 from freefloat.validation.scenario.shipped import resolve_scenario, shipped_scenarios
 

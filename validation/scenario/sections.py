@@ -1,0 +1,113 @@
+"""The scenario's tables, one frozen dataclass each; every field is a declared key
+(:func:`~freefloat.validation.scenario.keys.key`: TOML types, required, unit, rule, choices).
+Defaults that a controller also has are read from the controller (one declaration each)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+from freefloat.controller.choices import ControllerType, Integrator, Nullspace, Profile, Task, names
+from freefloat.controller.rmrc import (
+    DampedInverse,
+    ResolvedAccelerationController,
+    ResolvedRateController,
+)
+from freefloat.validation.scenario.keys import NUMBER, key
+
+INTEGRATORS = names(Integrator)
+CONTROLLERS = names(ControllerType)
+PROFILES = names(Profile)
+TASKS = names(Task)
+NULLSPACES = names(Nullspace)
+# The controllers' own defaults are the scenario's defaults (one declaration each)
+_RATE = {f.name: f.default for f in fields(ResolvedRateController)}
+_DLS = {f.name: f.default for f in fields(DampedInverse)}
+_RAC = {f.name: f.default for f in fields(ResolvedAccelerationController)}
+
+
+@dataclass(frozen=True)
+class Physics:
+    """timestep [s] (None: the model's), integrator (None: the model's)."""
+
+    timestep: float | None = key(None, types=NUMBER, unit="[s]", rule="positive")
+    integrator: str | None = key(None, types=str, rule="choice", choices=INTEGRATORS)
+
+
+@dataclass(frozen=True)
+class Initial:
+    """Initial state: keyframe and/or joint angles [rad], joint rates [rad/s], base twist
+    (world-aligned [m/s, rad/s]) or system momentum [kg m/s, N m s] (mutually exclusive)."""
+
+    keyframe: str | None = key("home", types=str, doc="model keyframe (default home, or none "
+                               "when joints are given)")
+    joints: tuple[float, ...] | None = key(None, types=list, unit="[rad]", rule="floats")
+    joint_rates: tuple[float, ...] | None = key(None, types=list, unit="[rad/s]", rule="floats")
+    base_twist: tuple[float, ...] | None = key(None, types=list, unit="[m/s, rad/s]",
+                                               rule="floats", length=6)
+    momentum: tuple[float, ...] | None = key(None, types=list, unit="[kg m/s, N m s]",
+                                             rule="floats", length=6)
+
+
+@dataclass(frozen=True)
+class Controller:
+    """Controller settings (units: gains [1/s], kp [1/s^2], kv [1/s], qd_max [rad/s])."""
+
+    type: str = key(types=str, required=True, rule="choice", choices=CONTROLLERS)
+    rate: float | None = key(None, types=NUMBER, unit="[Hz]", rule="positive",
+                             doc="control rate; None = the physics rate")
+    task: str = key("position", types=str, rule="choice", choices=TASKS)
+    gain_position: float = key(_RATE["gain_position"], types=NUMBER, unit="[1/s]", rule="nonneg")
+    gain_orientation: float = key(_RATE["gain_orientation"], types=NUMBER, unit="[1/s]",
+                                  rule="nonneg")
+    kp: float = key(_RAC["kp"], types=NUMBER, unit="[1/s^2]", rule="nonneg")
+    kv: float = key(_RAC["kv"], types=NUMBER, unit="[1/s]", rule="nonneg")
+    qd_max: float | tuple[float, ...] | None = key(None, types=(int, float, list),
+                                                   unit="[rad/s]")
+    sigma_threshold: float = key(_DLS["sigma_threshold"], types=NUMBER, rule="nonneg")
+    damping_max: float = key(_DLS["damping_max"], types=NUMBER, rule="nonneg")
+    nullspace: str = key("none", types=str, rule="choice", choices=NULLSPACES)
+    joint_gain: float = key(5.0, types=NUMBER, unit="[1/s]", rule="nonneg",
+                            doc="prescribed path: feedback on the joint error")
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Straight line of the end effector from where it is at t = 0 (held until ``start_time``
+    [s]) to ``end`` or ``start + offset`` [m] (world), in ``duration`` [s]."""
+
+    duration: float = key(types=NUMBER, required=True, unit="[s]", rule="positive")
+    start_time: float = key(0.0, types=NUMBER, unit="[s]")
+    end: tuple[float, float, float] | None = key(None, types=list, unit="[m]", rule="floats",
+                                                 length=3)
+    offset: tuple[float, float, float] | None = key(None, types=list, unit="[m]",
+                                                    rule="floats", length=3)
+    profile: str = key("quintic", types=str, rule="choice", choices=PROFILES)
+    accel_fraction: float = key(0.25, types=NUMBER, rule="fraction")
+    orientation_offset: tuple[float, float, float] | None = key(None, types=list, unit="[rad]",
+                                                                rule="floats", length=3)
+
+
+@dataclass(frozen=True)
+class Prescribed:
+    """Joint-space motion: straight line to ``q1`` or through ``waypoints`` [rad], each segment
+    lasting ``segment_duration`` [s], starting at ``start_time`` [s]."""
+
+    segment_duration: float = key(types=NUMBER, required=True, unit="[s]", rule="positive")
+    start_time: float = key(0.0, types=NUMBER, unit="[s]")
+    q1: tuple[float, ...] | None = key(None, types=list, unit="[rad]", rule="floats")
+    waypoints: tuple[tuple[float, ...], ...] | None = key(None, types=list, unit="[rad]")
+    profile: str = key("quintic", types=str, rule="choice", choices=PROFILES)
+    accel_fraction: float = key(0.25, types=NUMBER, rule="fraction")
+
+
+@dataclass(frozen=True)
+class Record:
+    """What is recorded: ``rate`` [Hz] of the samples (None: every physics step)."""
+
+    rate: float | None = key(None, types=NUMBER, unit="[Hz]", rule="positive")
+
+
+#: table name -> its section dataclass
+SECTIONS: dict[str, type] = {"physics": Physics, "initial": Initial, "controller": Controller,
+                             "trajectory": Trajectory, "prescribed": Prescribed,
+                             "record": Record}
