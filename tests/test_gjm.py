@@ -6,9 +6,7 @@ reference; Pinocchio is the analytic side under test. Fixed seeds throughout.
 
 from __future__ import annotations
 
-import statistics
 import tempfile
-import time
 from pathlib import Path
 
 import mujoco
@@ -387,31 +385,4 @@ def test_fixed_base_jacobian_and_heavy_base_limit(tmp_path: Path) -> None:
     assert gaps[HEAVY_BASE_SCALE] < HEAVY_GAP_MAX
     for lo, hi in ((1e2, 1e4), (1e4, HEAVY_BASE_SCALE)):
         assert gaps[hi] * hi == pytest.approx(gaps[lo] * lo, rel=FIRST_ORDER_RTOL)  # ~ 1/k
-
-
-# ---------------------------------------------------------------- speed
-def test_generalized_jacobian_call_time() -> None:
-    """Time per generalized_jacobian call on the seed model (printed, not asserted)."""
-    lm = _load("seed_3dof")
-    d = mujoco.MjData(lm.mj)
-    mujoco.mj_resetDataKeyframe(lm.mj, d, lm.mj.key("home").id)
-    mujoco.mj_forward(lm.mj, d)
-    state, robot = robot_state(d), lm.robot
-    calls, reps = 2000, 7
-    per_call = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        for _ in range(calls):
-            robot.generalized_jacobian(state)
-        per_call.append((time.perf_counter() - t0) / calls)
-    t_kin = time.perf_counter()
-    for _ in range(calls):
-        robot.kinematics(state)
-    t_kin = (time.perf_counter() - t_kin) / calls
-    med = statistics.median(per_call)
-    RESULTS["generalized_jacobian [us]"] = med * 1e6
-    print(f"\ngeneralized_jacobian: median {med * 1e6:.1f} us/call ({reps} x {calls}); "
-          f"kinematics: {t_kin * 1e6:.1f} us/call")
-    print("summary:", {k: f"{v:.2g}" for k, v in RESULTS.items()})
-    assert np.isfinite(med)
 

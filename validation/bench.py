@@ -48,20 +48,36 @@ print(time.time() - t0)
 """
 
 
-def _median_us(fn: Callable[[], object], calls: int, reps: int) -> float:
-    """Median over ``reps`` of the mean time per call of ``calls`` calls [us]."""
+#: key -> (min, median, max) over the repeats of the current measure() (the spread: these
+#: machines are noisy, two runs gave mj_step 19.8 vs 9.6 us)
+SPREAD: dict[str, tuple[float, float, float]] = {}
+
+
+def _spread(key: str, values: list[float]) -> float:
+    """Record (min, median, max) of ``values`` under ``key``; return the median."""
+    SPREAD[key] = (min(values), statistics.median(values), max(values))
+    return SPREAD[key][1]
+
+
+def _median_us(key: str, fn: Callable[[], object], calls: int, reps: int) -> float:
+    """Median over ``reps`` of the mean time per call of ``calls`` calls [us] (its spread is
+    recorded under ``key``)."""
     out = []
     for _ in range(reps):
         t0 = time.perf_counter()
         for _ in range(calls):
             fn()
         out.append((time.perf_counter() - t0) / calls * 1e6)
-    return statistics.median(out)
+    return _spread(key, out)
 
 
 def measure(short: bool = False) -> dict:
     """All benchmark figures (microseconds unless the key says otherwise)."""
     calls, reps = (500, 3) if short else (5000, 7)
+    SPREAD.clear()
+
+    def timed(key: str, fn: Callable[[], object]) -> None:
+        res[key] = _median_us(key, fn, calls, reps)
     res: dict[str, float] = {}
     lm = load_model(model_path("seed_3dof"))
     m = lm.mj
@@ -72,7 +88,7 @@ def measure(short: bool = False) -> dict:
         m.opt.integrator = integ
         mujoco.mj_resetDataKeyframe(m, d, 0)
         d.ctrl[:] = 0.1
-        res[f"mj_step_{name}_us"] = _median_us(lambda: mujoco.mj_step(m, d), calls, reps)
+        timed(f"mj_step_{name}_us", lambda: mujoco.mj_step(m, d))
     m.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
     mujoco.mj_resetDataKeyframe(m, d, 0)
     mujoco.mj_forward(m, d)
@@ -80,14 +96,14 @@ def measure(short: bool = False) -> dict:
     state = state_from_mj(d.qpos, d.qvel)
     q = robot._q.copy()
     pm, pdata = robot.model, robot.data
-    res["pin_ccrba_us"] = _median_us(lambda: pin.ccrba(pm, pdata, q, robot._v), calls, reps)
+    timed("pin_ccrba_us", lambda: pin.ccrba(pm, pdata, q, robot._v))
     fid = robot.ee_frame_id
-    res["pin_frame_jacobian_us"] = _median_us(
-        lambda: pin.getFrameJacobian(pm, pdata, fid, pin.LOCAL_WORLD_ALIGNED), calls, reps)
-    res["pin_inertia_inverse_us"] = _median_us(lambda: pdata.Ig.inverse(), calls, reps)
-    res["gjm_us"] = _median_us(lambda: robot.generalized_jacobian(state), calls, reps)
+    timed("pin_frame_jacobian_us",
+          lambda: pin.getFrameJacobian(pm, pdata, fid, pin.LOCAL_WORLD_ALIGNED))
+    timed("pin_inertia_inverse_us", lambda: pdata.Ig.inverse())
+    timed("gjm_us", lambda: robot.generalized_jacobian(state))
     zero = np.zeros(6)
-    res["kinematics_us"] = _median_us(lambda: robot.kinematics(state, zero), calls, reps)
+    timed("kinematics_us", lambda: robot.kinematics(state, zero))
 
     def naive() -> np.ndarray:  # same input (a RobotState) as the controller's J*
         pin_q_from_state_into(state, q)
@@ -96,8 +112,8 @@ def measure(short: bool = False) -> dict:
         b, j = slice(0, FREE_NV), slice(FREE_NV, None)
         return J[:, j] - J[:, b] @ np.linalg.solve(A[:, b], A[:, j])
 
-    res["gjm_naive_numpy_us"] = _median_us(naive, calls, reps)
-    res["state_from_mj_us"] = _median_us(lambda: state_from_mj(d.qpos, d.qvel), calls, reps)
+    timed("gjm_naive_numpy_us", naive)
+    timed("state_from_mj_us", lambda: state_from_mj(d.qpos, d.qvel))
 
     sc = resolve_scenario(SCENARIO)
     if short:
@@ -119,8 +135,10 @@ def measure(short: bool = False) -> dict:
                 walls[label].append(wall)
                 per_step[label].append(wall / r.summary["steps"] * 1e6)
     for label in ("on", "off"):
-        res[f"loop_recording_{label}_us"] = statistics.median(per_step[label])
-        res[f"scenario_wall_recording_{label}_s"] = statistics.median(walls[label])
+        res[f"loop_recording_{label}_us"] = _spread(f"loop_recording_{label}_us",
+                                                    per_step[label])
+        res[f"scenario_wall_recording_{label}_s"] = _spread(f"scenario_wall_recording_{label}_s",
+                                                            walls[label])
     res["real_time_factor"] = r.summary["steps"] * r.summary["parameters"]["timestep"] / \
         res["scenario_wall_recording_on_s"]
     res["startup_s"] = _startup(1 if short else 3)
@@ -134,6 +152,7 @@ def measure(short: bool = False) -> dict:
     res["recording_overhead"] = res["loop_recording_on_us"] / res["loop_recording_off_us"] - 1
     res["gjm_ratio"] = res["gjm_us"] / rk4
     res["short"] = short
+    res["spread"] = {k: list(v) for k, v in SPREAD.items()}
     return res
 
 
@@ -237,10 +256,11 @@ def run_bench(args: argparse.Namespace) -> int:
     rk4 = res["mj_step_rk4_us"]
     print(f"freefloat bench ({'short' if args.short else 'full'}), seed model, ratios to raw "
           f"RK4 mj_step = {rk4:.2f} us measured in this run")
-    print(f"{'quantity':40s} {'median':>12s} {'ratio':>8s}")
+    print(f"{'quantity':40s} {'median':>12s} {'ratio':>8s}   spread over repeats (min-max)")
     for k, v in res.items():
         if k.endswith("_us"):
-            print(f"{k:40s} {v:10.2f} us {v / rk4:8.2f}")
+            lo, _, hi = res["spread"].get(k, (v, v, v))
+            print(f"{k:40s} {v:10.2f} us {v / rk4:8.2f}   {lo:.2f}-{hi:.2f} us")
     for k in ("scenario_wall_recording_on_s", "scenario_wall_recording_off_s", "startup_s",
               "cli_run_seed_line_s", "cli_refusal_s", "interrupt_exit_s", "connect_refusal_s",
               "spawn_refusal_s"):
