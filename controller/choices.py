@@ -26,6 +26,7 @@ class ControllerType(enum.StrEnum):
     GJM_RAC = "gjm_rac"
     FIXED_BASE_RMRC = "fixed_base_rmrc"
     PRESCRIBED = "prescribed"
+    PYTHON = "python"  # the user's own class: [controller] entry = "module:Class"
 
 
 class Profile(enum.StrEnum):

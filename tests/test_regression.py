@@ -138,8 +138,8 @@ def _quadrature(res) -> tuple[np.ndarray, np.ndarray]:
 
 def _planned(waypoints: list, chain: PlanarChain) -> float:
     """Net base rotation along the planned joint path (quadrature, 1 ms samples)."""
+    from freefloat.controller.references import JointPath
     from freefloat.controller.trajectory import SpeedProfile
-    from freefloat.validation.references import JointPath
 
     path = JointPath(np.array([START, *waypoints]), LOOP_SEG, 0.0, SpeedProfile("quintic"))
     t = np.arange(0, path.end_time + 1e-9, 1e-3)

@@ -188,6 +188,7 @@ class Analysis:
         out["lin_mom_cross_engine"] = h_cross[:, 0]
         out["ang_mom_cross_engine"] = h_cross[:, 1]
         out["sigma_min"] = sig
+        out.update(self._diagnostics(t))
         if self._spin:
             _put(out, "spin_pred", spin_pred, XYZ)
         out["base_position_momentum_model"] = np.linalg.norm(base_pos - P, axis=1)
@@ -207,6 +208,18 @@ class Analysis:
         if self._columns is None:
             self._columns = {k: np.concatenate(v) for k, v in self.cols.items()}
         return self._columns
+
+    def _diagnostics(self, t: np.ndarray) -> dict[str, np.ndarray]:
+        """The controller's per-tick diagnostics as columns ``ctl_<name>``: at each recorded
+        time, the value of the last tick at or before it (the command then in force)."""
+        diag = self.raw.diagnostics
+        if not diag:
+            return {}
+        ticks = np.array([d[0] for d in diag])
+        i = np.clip(np.searchsorted(ticks, t, side="right") - 1, 0, len(diag) - 1)
+        names = diag[0][1].keys()
+        return {f"ctl_{nm}": np.array([float(diag[j][1].get(nm, np.nan)) for j in i])
+                for nm in names}
 
     def run_data(self) -> RunData:
         """Everything recorded so far, as the checks registry reads it."""

@@ -33,7 +33,7 @@ def _scenario(args: argparse.Namespace, name_or_file: str | None = None):
     return resolve_scenario(name_or_file or args.scenario).with_overrides(
         timestep=args.timestep, integrator=args.integrator,
         duration=getattr(args, "duration", None), control_rate=args.control_rate,
-        record_rate=args.record_rate)
+        record_rate=args.record_rate, controller=getattr(args, "controller", None))
 
 
 def _print_checks(summary: dict) -> None:
@@ -192,6 +192,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--spawn", action="store_true", help="stream live to a spawned viewer")
     p.add_argument("--connect", metavar="URL", help="stream live to a running viewer (gRPC URL)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or check table")
+    p.add_argument("--controller", metavar="FILE.py:CLASS|MODULE:CLASS",
+                   help="run your own controller (the protocol of freefloat.controller."
+                   "protocol) instead of the scenario's")
     _overrides(p)
     p.set_defaults(func=_cmd_run)
     p = sub.add_parser("check", help="run every shipped scenario (or the given ones): the "

@@ -8,24 +8,22 @@ leaves the arm's reach.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import mujoco
 import numpy as np
 
 from freefloat.controller.choices import Integrator
 from freefloat.controller.conventions import FREE_NV, state_from_mj, state_to_mj
-from freefloat.controller.rmrc import (
-    DampedInverse,
-    ResolvedAccelerationController,
-    ResolvedRateController,
-)
+from freefloat.controller.protocol import RobotDescription
+from freefloat.controller.references import HandLine, JointPath
 from freefloat.controller.trajectory import OrientationPath, SpeedProfile, StraightLine
 from freefloat.validation import checks as checks_registry
 from freefloat.validation import mj_adapter
 from freefloat.validation.budget import MAX_RUN_BYTES, memory_estimate, steps_per_period
+from freefloat.validation.controllers import build_controller
 from freefloat.validation.errors import MissingSiteError, ScenarioError
 from freefloat.validation.loader import LoadedModel, load_model
-from freefloat.validation.references import HandLine, JointPath
 from freefloat.validation.scenario import Scenario
 
 # the MuJoCo enum of each integrator name (mjINT_ + the name in upper case)
@@ -49,8 +47,8 @@ class RunSetup:
     hand: HandLine | None = None
     orientation: OrientationPath | None = None
     joint_path: JointPath | None = None
-    rate_ctl: ResolvedRateController | None = None
-    acc_ctl: ResolvedAccelerationController | None = None
+    controller: Any = None  # the controller object (protocol of controller/protocol.py)
+    description: RobotDescription | None = None  # what the controller was built with
     act_ids: np.ndarray | None = None
     requested_dt: float = float("nan")  # [s] the scenario's timestep, else the model file's
     requested_integrator: str = ""  # the scenario's integrator, else the model file's
@@ -105,7 +103,7 @@ def _reach(lm: LoadedModel, d: mujoco.MjData) -> tuple[np.ndarray, float]:
     return d.xanchor[m.body_jntadr[first]].copy(), total
 
 
-def prepare(scenario: Scenario) -> RunSetup:
+def prepare(scenario: Scenario, controller: Any = None) -> RunSetup:
     """Load the model, apply the scenario's physics, set the initial state, build the controller."""
     s = scenario
     sp = str(s.path or s.name)
@@ -202,7 +200,7 @@ def prepare(scenario: Scenario) -> RunSetup:
 
     # ---- controller and reference
     c = s.controller
-    if c.type == "prescribed":
+    if s.prescribed is not None:
         pr = s.prescribed
         q0 = d.qpos[lm.mj_qpos_adr].copy()
         if pr.q1 is not None:
@@ -215,9 +213,20 @@ def prepare(scenario: Scenario) -> RunSetup:
                                      SpeedProfile(pr.profile, pr.accel_fraction))
         _reference_fits(setup, setup.joint_path.end_time, "joint path", "prescribed."
                         "segment_duration")
-        return setup
+    if s.trajectory is not None:
+        _hand_line(setup)
+    if isinstance(c.qd_max, tuple) and len(c.qd_max) != n:
+        raise ScenarioError(sp, "controller.qd_max", f"has {len(c.qd_max)} limits but the model "
+                            f"has {n} joints.", "give one limit [rad/s] per joint, or a single "
+                            "number for all.")
+    setup.controller = build_controller(setup, controller)
+    return setup
 
-    tr = s.trajectory
+
+def _hand_line(setup: RunSetup) -> None:
+    """The hand line (and orientation path) of ``[trajectory]``, from where the hand is."""
+    s, lm, d = setup.scenario, setup.lm, setup.d
+    sp, c, tr = str(s.path or s.name), s.controller, s.trajectory
     p_ee = d.site_xpos[lm.mj_ee_site_id].copy()
     end = np.array(tr.end) if tr.end is not None else p_ee + np.array(tr.offset)
     anchor, reach = _reach(lm, d)
@@ -238,21 +247,6 @@ def prepare(scenario: Scenario) -> RunSetup:
 
             R1 = pin.exp3(np.array(tr.orientation_offset)) @ R0
         setup.orientation = OrientationPath(R0, R1, tr.duration, profile)
-    if isinstance(c.qd_max, tuple) and len(c.qd_max) != n:
-        raise ScenarioError(sp, "controller.qd_max", f"has {len(c.qd_max)} limits but the model "
-                            f"has {n} joints.", "give one limit [rad/s] per joint, or a single "
-                            "number for all.")
-    rate = ResolvedRateController(
-        lm.robot, task=c.task,
-        jacobian="fixed_base" if c.type == "fixed_base_rmrc" else "generalized",
-        gain_position=c.gain_position, gain_orientation=c.gain_orientation,
-        dls=DampedInverse(c.sigma_threshold, c.damping_max), qd_max=c.qd_max,
-        nullspace=None if c.nullspace == "none" else c.nullspace,
-        momentum=setup.h0.copy())
-    if c.type == "gjm_rac":
-        setup.acc_ctl = ResolvedAccelerationController(rate, kp=c.kp, kv=c.kv)
-    setup.rate_ctl = rate
-    return setup
 
 
 def _check_joint_range(path: str, lm: LoadedModel, wps: np.ndarray, key: str = "prescribed",

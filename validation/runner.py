@@ -15,6 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -109,10 +110,12 @@ def prepare_out_dir(out: Path | None, scenario_name: str) -> Path:
 
 def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool = True,
                  record: bool = True, spawn: bool = False, connect: str | None = None,
-                 progress: Callable[[str], None] | None = None) -> RunResult:
+                 progress: Callable[[str], None] | None = None, controller: Any = None
+                 ) -> RunResult:
     """Run ``scenario``; write outputs into ``out_dir`` (a new default directory if None) unless
-    ``write`` is False. ``record`` writes the Rerun file; ``spawn``/``connect`` stream live."""
-    setup = prepare(scenario)
+    ``write`` is False. ``record`` writes the Rerun file; ``spawn``/``connect`` stream live.
+    ``controller`` replaces the scenario's (a class or an object with ``command(t, state)``)."""
+    setup = prepare(scenario, controller)
     out = prepare_out_dir(out_dir, scenario.name) if write else None
     rrd_tmp = tmp_name(out / RECORDING) if (record and out is not None) else None
     # The handler stays installed until the last file is written: a second Ctrl-C during the
@@ -240,8 +243,19 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
         out["diverged"] = {"t": raw.t_stop, "cause": raw.reason}
     if analysis.reference_values:
         out["reference_values"] = analysis.reference_values
-    if raw.sigma_cmd:
+    if raw.diagnostics and "sigma_min" in raw.diagnostics[0][1]:
         out["singular_intervals"] = _singular_intervals(setup, raw, analysis)
+    if raw.controller_error is not None:
+        out["controller_error"] = raw.controller_error
+    costs = np.asarray(raw.tick_costs)
+    out["controller"] = {
+        "type": s.controller.type, "entry": s.controller.entry,
+        "class": type(setup.controller).__qualname__, "ticks": len(costs),
+        "mean_tick_s": float(costs.mean()) if len(costs) else None,
+        "max_tick_s": float(costs.max()) if len(costs) else None,
+        # > 1: slower than real time (reported, not a failure)
+        "mean_tick_per_control_period": float(costs.mean() / setup.ctrl_dt) if len(costs)
+        else None}
     return out
 
 
@@ -249,7 +263,7 @@ def _singular_intervals(setup: RunSetup, raw, analysis: Analysis) -> list[dict]:
     """Intervals where the controller's singularity measure was below its DLS threshold, with
     the worst tracking error recorded inside each."""
     thr = setup.scenario.controller.sigma_threshold
-    arr = np.array(raw.sigma_cmd)
+    arr = np.array([(t, d["sigma_min"], d.get("damping_sq", 0.0)) for t, d in raw.diagnostics])
     below = arr[:, 1] < thr
     cols = analysis.columns()
     out = []

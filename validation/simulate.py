@@ -9,6 +9,7 @@ in :mod:`validation.analysis`, in batches.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
@@ -16,7 +17,7 @@ import mujoco
 import numpy as np
 
 from freefloat.controller.conventions import state_from_mj
-from freefloat.controller.rmrc import _limit
+from freefloat.controller.protocol import Command
 from freefloat.validation.prepare import RunSetup
 
 _WARN = mujoco.mjtWarning
@@ -36,10 +37,12 @@ class RawRun:
     qvel: np.ndarray
     ctrl: np.ndarray
     steps: int = 0
-    status: str = "running"  # completed | diverged | interrupted
+    status: str = "running"  # completed | diverged | interrupted | controller_error
     reason: str = ""
     t_stop: float = math.nan
-    sigma_cmd: list = field(default_factory=list)  # (t, sigma_min, damping^2, scale) per tick
+    diagnostics: list = field(default_factory=list)  # (t, {name: value}) per control tick
+    tick_costs: list[float] = field(default_factory=list)  # [s] wall time of each command
+    controller_error: dict | None = None  # tick, t, error, location of a failed command
     warnings: list[str] = field(default_factory=list)  # MuJoCo's warning texts, in order
 
 
@@ -59,7 +62,7 @@ class Simulation:
         self.raw = raw = RawRun(np.empty(N + 1), np.empty((N + 1, m.nq)),
                                 np.empty((N + 1, m.nv)), np.zeros((N + 1, m.nu)))
         raw.t[0], raw.qpos[0], raw.qvel[0], raw.ctrl[0] = d.time, d.qpos, d.qvel, d.ctrl
-        self._command = _make_command(setup)
+        self._command = _Tick(setup, self.raw)
 
     def run(self, stop: Callable[[], bool] | None = None,
             on_batch: Callable[[int], None] | None = None, batch_steps: int = 1000) -> RawRun:
@@ -79,8 +82,6 @@ class Simulation:
             raise RuntimeError("a Simulation runs once; make a new one from a new RunSetup")
         setup, m, d = self.setup, self.m, self.d
         N = setup.n_steps
-        lm = setup.lm
-        q_adr, v_adr = lm.mj_qpos_adr, lm.mj_dof_adr
         ctrl_every = setup.ctrl_every
         command = self._command
         warn = d.warning
@@ -94,7 +95,11 @@ class Simulation:
         step = mujoco.mj_step
         for k in range(N):
             if k % ctrl_every == 0:
-                ctrl[act_sel] = command(d.time, qpos, qvel, q_adr, v_adr, raw)
+                try:
+                    ctrl[act_sel] = command(d.time, qpos, qvel)
+                except Exception as exc:  # the controller's fault: named, the samples kept
+                    self._controller_error(k, exc)
+                    return
             CT[k] = ctrl
             step(m, d)
             T[k + 1], QP[k + 1], QV[k + 1] = d.time, qpos, qvel
@@ -121,6 +126,19 @@ class Simulation:
                 self._stop("interrupted", k + 1, f"interrupted at t = {d.time:.6g} s")
                 return
         self._stop("completed", N, "")
+
+    def _controller_error(self, k: int, exc: Exception) -> None:
+        from freefloat.validation.controllers import user_code_location
+
+        t = float(self.raw.t[k])
+        where = user_code_location(exc) if not isinstance(exc, ControllerFault) else ""
+        what = (f"{type(exc).__name__}: {exc}" if not isinstance(exc, ControllerFault)
+                else str(exc))
+        self.raw.controller_error = {"tick": k // self.setup.ctrl_every, "t": t, "step": k,
+                                     "error": what, "location": where or None}
+        self._stop("controller_error", k, f"the controller's command at tick "
+                   f"{k // self.setup.ctrl_every} (t = {t:.6g} s) {'raised ' if where else ''}"
+                   f"{what}" + (f" at {where}" if where else ""))
 
     def _stop(self, status: str, k: int, reason: str, ctrl: np.ndarray | None = None) -> None:
         """End the run at sample k (the last valid row): every exit (completed, the three
@@ -151,53 +169,39 @@ def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
     return idx
 
 
-def _make_command(setup: RunSetup) -> Callable:
-    """The per-tick command function of the scenario's controller: (t, qpos, qvel) -> rates."""
-    c = setup.scenario.controller
-    if setup.joint_path is not None:
-        path, kq = setup.joint_path, c.joint_gain
+class ControllerFault(Exception):
+    """A controller's command that cannot be applied (wrong length, non-finite, torques)."""
 
-        def prescribed(t, qpos, qvel, q_adr, v_adr, raw):
-            q_ref, qd_ref = path(t)
-            return qd_ref + kq * (q_ref - qpos[q_adr])
 
-        return prescribed
+class _Tick:
+    """One control tick through the protocol: the measured state in, the joint-rate command out,
+    checked (length, finite), its diagnostics and its cost [s] recorded. The same for every
+    controller, built-in or the user's: the loop has no special case."""
 
-    hand, orient = setup.hand, setup.orientation
-    if setup.acc_ctl is not None:
-        acc = setup.acc_ctl
-        qd_cmd = setup.d.qvel[setup.lm.mj_dof_adr].copy()
-        dtc = setup.ctrl_dt
+    def __init__(self, setup: RunSetup, raw: RawRun) -> None:
+        self.command = setup.controller.command
+        self.n = setup.lm.n
+        self.diag = raw.diagnostics
+        self.costs = raw.tick_costs
+        self.clock = time.perf_counter
 
-        def rac(t, qpos, qvel, q_adr, v_adr, raw):
-            p, v, a = hand(t)
-            R, w, dw = orient(t - hand.start_time) if orient is not None else (None, None, None)
-            cmd = acc.command(state_from_mj(qpos, qvel), p, v, a, R, w, dw)
-            # integrate the commanded acceleration into the rate command the servos track (an
-            # integrator state: restarting from the measured rate would scale the acceleration
-            # the servo delivers by dt / tau, i.e. to ~1 %)
-            qd_cmd[:] += cmd.qd * dtc
-            qd_lim, scale = _limit(qd_cmd, acc.rate.qd_max)  # same rate limits as RMRC
-            qd_cmd[:] = qd_lim
-            raw.sigma_cmd.append((t, cmd.sigma_min, cmd.damping_sq, scale))
-            return qd_cmd
-
-        return rac
-
-    ctl = setup.rate_ctl
-    # A fixed-base controller believes the base stays where it started: it sees the measured
-    # joints on a base frozen at its initial pose, so its feedback cannot see the base drift.
-    frozen = ctl.jacobian == "fixed_base"
-    base0 = state_from_mj(setup.d.qpos, np.zeros_like(setup.d.qvel))
-
-    def rmrc(t, qpos, qvel, q_adr, v_adr, raw):
-        p, v, _ = hand(t)
-        R, w = (orient(t - hand.start_time)[:2] if orient is not None else (None, None))
-        st = state_from_mj(qpos, qvel)
-        if frozen:
-            st = base0._replace(q=st.q, qd=st.qd)
-        cmd = ctl.command(st, p, v, R, w)
-        raw.sigma_cmd.append((t, cmd.sigma_min, cmd.damping_sq, cmd.scale))
-        return cmd.qd
-
-    return rmrc
+    def __call__(self, t: float, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+        state = state_from_mj(qpos, qvel)
+        c0 = self.clock()
+        out = self.command(t, state)
+        self.costs.append(self.clock() - c0)
+        if isinstance(out, Command):
+            if out.tau is not None:
+                raise ControllerFault("returned joint torques (Command.tau); this harness drives "
+                                      "velocity servos: return joint rates (Command.qd) [rad/s]")
+            if out.diagnostics:
+                self.diag.append((t, out.diagnostics))
+            out = out.qd
+        qd = np.asarray(out, dtype=float) if out is not None else None
+        if qd is None or qd.shape != (self.n,):
+            raise ControllerFault(f"returned {None if qd is None else qd.shape} joint rates; "
+                                  f"the robot has {self.n} joints (an array of shape "
+                                  f"({self.n},) [rad/s])")
+        if not np.all(np.isfinite(qd)):
+            raise ControllerFault(f"returned non-finite joint rates {qd.tolist()}")
+        return qd

@@ -11,7 +11,8 @@ a table) is checked after the keys, in :func:`_cross_checks`. See
 from __future__ import annotations
 
 import tomllib
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
+from dataclasses import replace as dataclasses_replace
 from pathlib import Path
 from typing import Any
 
@@ -95,11 +96,62 @@ class Scenario:
             text = self.path.read_text(encoding="utf-8", errors="replace")
         return dotted + line_of(text, section, name.split("[")[0])
 
+    def to_dict(self) -> dict[str, Any]:
+        """The scenario as nested tables, as its TOML would parse (None values left out):
+        :func:`parse_table` of it gives the same scenario back."""
+        def table(obj: Any) -> dict[str, Any]:
+            out = {}
+            for f in fields(obj):
+                v = getattr(obj, f.name)
+                if v is None:
+                    continue
+                if isinstance(v, tuple):
+                    v = [list(x) if isinstance(x, tuple) else x for x in v]
+                out[f.name] = dict(v) if isinstance(v, dict) else v
+            return out
+
+        raw: dict[str, Any] = {"name": self.name, "description": self.description,
+                               "model": self.model, "duration": self.duration,
+                               "ee_site": self.ee_site, "allow_contacts": self.allow_contacts,
+                               "physics": table(self.physics), "initial": table(self.initial),
+                               "controller": table(self.controller),
+                               "record": table(self.record)}
+        if self.initial.keyframe is None:
+            raw["initial"].pop("keyframe", None)
+        for name in ("trajectory", "prescribed"):
+            if getattr(self, name) is not None:
+                raw[name] = table(getattr(self, name))
+        raw["checks"] = {**self.checks, **{k: False for k in self.checks_off}}
+        return raw
+
+    def replace(self, **changes: Any) -> Scenario:
+        """A variant, validated by the same schema and messages as the TOML: top-level keys
+        by value, tables as dicts merged into the current ones, e.g.
+        ``sc.replace(duration=3, trajectory={"offset": [0.5, 0, 0]})``. A table given as
+        None is removed (e.g. ``checks=None`` drops the scenario's own checks)."""
+        raw = self.to_dict()
+        for name, value in changes.items():
+            if isinstance(value, dict) and isinstance(raw.get(name), dict):
+                merged = dict(raw[name])
+                merged.update(value)
+                if name == "trajectory" and ("end" in value or "offset" in value):
+                    merged.pop("offset" if "end" in value else "end", None)
+                raw[name] = merged
+            elif value is None:
+                raw.pop(name, None)
+            else:
+                raw[name] = value
+        src = self.path if self.path is not None else "<string>"
+        out = parse_table(raw, src, "")
+        return dataclasses_replace(out, overrides=self.overrides)
+
     def with_overrides(self, timestep: float | None = None, integrator: str | None = None,
                        duration: float | None = None, control_rate: float | str | None = None,
-                       record_rate: float | str | None = None) -> Scenario:
+                       record_rate: float | str | None = None, controller: str | None = None
+                       ) -> Scenario:
         """A copy with command-line overrides, validated like the file's values. A rate may be
-        ``"physics"``: every physics step."""
+        ``"physics"``: every physics step. ``controller`` is a user controller's entry
+        (``module:Class`` or ``file.py:Class``, a file relative to the working directory)."""
         src = "command line"
         done = set(self.overrides)
         ph = self.physics
@@ -124,6 +176,13 @@ class Scenario:
         if record_rate is not None:
             out = replace(out, record=Record(rate=_rate(src, "record", record_rate)))
             done.add("record")
+        if controller is not None:
+            mod, sep, cls = controller.rpartition(":")
+            if mod.endswith(".py") and sep:
+                controller = f"{Path(mod).resolve()}:{cls}"  # relative to where it was typed
+            out = replace(out, controller=replace(out.controller, type=ControllerType.PYTHON,
+                                                  entry=controller, params=None))
+            done.add("controller.entry")
         return replace(out, overrides=frozenset(done))
 
 
@@ -160,6 +219,16 @@ def parse_scenario(text: str, path: str | Path = "<string>") -> Scenario:
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(sp, "", f"TOML syntax error: {exc}.",
                             "fix the TOML at that line.") from exc
+    return parse_table(raw, path, text)
+
+
+def parse_table(raw: dict[str, Any], path: str | Path = "<string>", text: str = ""
+                ) -> Scenario:
+    """Validate a scenario given as nested tables (what TOML parses to); ``text`` is the
+    source, for line numbers in messages (empty: none)."""
+    sp = str(path)
+    if not isinstance(raw, dict):
+        raise ScenarioError(sp, "", f"a scenario is a table of keys, got {type(raw).__name__}.")
     check_table(sp, text, "", raw, TOP)
     for sec, cls in SECTIONS.items():
         if sec in raw:
@@ -236,6 +305,17 @@ def _cross_checks(sp: str, text: str, controller: Controller, trajectory: Trajec
                   prescribed: Prescribed | None) -> None:
     """What no single key can say: which tables a controller type needs, and what it allows."""
     ctype = controller.type
+    if ctype == ControllerType.PYTHON and not controller.entry:
+        raise ScenarioError(sp, "controller.entry", "type = \"python\" needs the controller "
+                            "class.", "add entry = \"my_pkg.ctl:MyController\" or "
+                            "entry = \"controllers/my_ctl.py:MyController\".")
+    if ctype != ControllerType.PYTHON and (controller.entry or controller.params):
+        bad = "entry" if controller.entry else "params"
+        raise ScenarioError(sp, at(text, "controller", bad), f"only type = \"python\" takes "
+                            f"`{bad}` (a built-in controller is configured by the [controller] "
+                            "keys).", "remove it, or set type = \"python\".")
+    if ctype == ControllerType.PYTHON:
+        return
     if ctype == ControllerType.GJM_RAC and controller.nullspace != Nullspace.NONE:
         raise ScenarioError(sp, at(text, "controller", "nullspace"),
                             "the resolved-acceleration controller has no null-space term.",

@@ -68,6 +68,10 @@ class Controller:
     nullspace: str = key("none", types=str, rule="choice", choices=NULLSPACES)
     joint_gain: float = key(5.0, types=NUMBER, unit="[1/s]", rule="nonneg",
                             doc="prescribed path: feedback on the joint error")
+    entry: str | None = key(None, types=str, doc="type = \"python\": \"package.module:Class\" "
+                            "or \"path/to/file.py:Class\" (relative to the scenario file)")
+    params: dict | None = key(None, types=dict, doc="type = \"python\": keyword arguments of "
+                              "the controller's constructor")
 
 
 @dataclass(frozen=True)

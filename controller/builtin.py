@@ -1,0 +1,163 @@
+"""The shipped controllers, each an implementation of the controller protocol
+(:mod:`freefloat.controller.protocol`): the harness loop treats them exactly like a user's.
+
+- :class:`GjmRmrc`: resolved motion rate control with the generalized Jacobian J* (the seed
+  paper's method), optional null-space objective.
+- :class:`FixedBaseRmrc`: the contrast: the same RMRC with the fixed-base Jacobian, believing
+  the base stays where it started (it freezes the base pose it first sees).
+- :class:`GjmRac`: resolved acceleration control (the seed paper's eq. 1) with J*, integrated
+  into a rate command (its integrator state lives here).
+- :class:`Prescribed`: a joint-space path with proportional feedback on the joint error.
+
+Each returns its singularity figures as diagnostics (``sigma_min``, ``damping_sq``, ``scale``)
+where it has them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from freefloat.controller.choices import ControllerType, Nullspace
+from freefloat.controller.conventions import RobotState
+from freefloat.controller.errors import ControllerError
+from freefloat.controller.protocol import Command, RobotDescription
+from freefloat.controller.rmrc import (
+    DampedInverse,
+    ResolvedAccelerationController,
+    ResolvedRateController,
+    _limit,
+)
+
+
+def _rate_controller(robot: RobotDescription, jacobian: str, task: str, gain_position: float,
+                     gain_orientation: float, sigma_threshold: float, damping_max: float,
+                     qd_max: float | tuple[float, ...] | None, nullspace: str
+                     ) -> ResolvedRateController:
+    return ResolvedRateController(
+        robot.robot, task=task, jacobian=jacobian, gain_position=gain_position,
+        gain_orientation=gain_orientation, dls=DampedInverse(sigma_threshold, damping_max),
+        qd_max=qd_max, nullspace=None if nullspace == Nullspace.NONE else nullspace,
+        momentum=np.array(robot.momentum))
+
+
+def _needs_hand(robot: RobotDescription, name: str) -> None:
+    if robot.reference.hand is None:
+        raise ControllerError(f"{name} tracks a hand line: the scenario needs a [trajectory].")
+
+
+class GjmRmrc:
+    """RMRC with J* (base free): qd = J*^+ (v_des + K e - drift), DLS near singularities.
+
+    Parameters (all from ``[controller]``): task, gain_position [1/s], gain_orientation [1/s],
+    sigma_threshold, damping_max, qd_max [rad/s], nullspace."""
+
+    jacobian = "generalized"
+
+    def __init__(self, robot: RobotDescription, task: str = "position",
+                 gain_position: float = 2.0, gain_orientation: float = 2.0,
+                 sigma_threshold: float = 0.05, damping_max: float = 0.05,
+                 qd_max: float | tuple[float, ...] | None = None,
+                 nullspace: str = "none") -> None:
+        _needs_hand(robot, type(self).__name__)
+        self.ref = robot.reference
+        self.rate = _rate_controller(robot, self.jacobian, task, gain_position,
+                                     gain_orientation, sigma_threshold, damping_max, qd_max,
+                                     nullspace)
+
+    def _state(self, state: RobotState) -> RobotState:
+        return state
+
+    def command(self, t: float, state: RobotState) -> Command:
+        """Joint rates [rad/s] for the hand line at t [s]."""
+        hand, orient = self.ref.hand, self.ref.orientation
+        p, v, _ = hand(t)
+        R, w = orient(t - hand.start_time)[:2] if orient is not None else (None, None)
+        cmd = self.rate.command(self._state(state), p, v, R, w)
+        return Command(qd=cmd.qd, diagnostics={"sigma_min": cmd.sigma_min,
+                                               "damping_sq": cmd.damping_sq,
+                                               "scale": cmd.scale})
+
+
+class FixedBaseRmrc(GjmRmrc):
+    """The fixed-base contrast: RMRC with the fixed-base Jacobian, fed the measured joints on
+    a base frozen at the pose of the first state it sees (so its own feedback cannot see the
+    base drift: what a controller that ignores the floating base would believe)."""
+
+    jacobian = "fixed_base"
+
+    def __init__(self, robot: RobotDescription, **params) -> None:
+        super().__init__(robot, **params)
+        self._base0: RobotState | None = None
+
+    def _state(self, state: RobotState) -> RobotState:
+        if self._base0 is None:
+            zero = np.zeros(3)
+            self._base0 = state._replace(v_world_base=zero, w_world_base=zero)
+        return self._base0._replace(q=state.q, qd=state.qd)
+
+
+class GjmRac:
+    """Resolved acceleration control with J* (seed eq. 1): joint accelerations for the hand
+    line, integrated over the control period into the rate command the servos track (an
+    integrator state: restarting from the measured rate would deliver only dt / tau of the
+    acceleration), limited like RMRC.
+
+    Parameters: as :class:`GjmRmrc` (no null space) plus kp [1/s^2], kv [1/s]."""
+
+    def __init__(self, robot: RobotDescription, task: str = "position",
+                 gain_position: float = 2.0, gain_orientation: float = 2.0,
+                 sigma_threshold: float = 0.05, damping_max: float = 0.05,
+                 qd_max: float | tuple[float, ...] | None = None, kp: float = 4.0,
+                 kv: float = 4.0) -> None:
+        _needs_hand(robot, type(self).__name__)
+        self.ref = robot.reference
+        self.dt = robot.control_period
+        rate = _rate_controller(robot, "generalized", task, gain_position, gain_orientation,
+                                sigma_threshold, damping_max, qd_max, Nullspace.NONE)
+        self.acc = ResolvedAccelerationController(rate, kp=kp, kv=kv)
+        self._qd_cmd: np.ndarray | None = None
+
+    def command(self, t: float, state: RobotState) -> Command:
+        """Integrated joint-rate command [rad/s] at t [s]."""
+        hand, orient = self.ref.hand, self.ref.orientation
+        if self._qd_cmd is None:  # the servos start matched to the measured rates
+            self._qd_cmd = np.array(state.qd, dtype=float)
+        p, v, a = hand(t)
+        R, w, dw = orient(t - hand.start_time) if orient is not None else (None, None, None)
+        cmd = self.acc.command(state, p, v, a, R, w, dw)
+        qd, scale = _limit(self._qd_cmd + cmd.qd * self.dt, self.acc.rate.qd_max)
+        self._qd_cmd = qd
+        return Command(qd=qd, diagnostics={"sigma_min": cmd.sigma_min,
+                                           "damping_sq": cmd.damping_sq, "scale": scale})
+
+
+class Prescribed:
+    """A joint-space path with feedback: qd = qd_ref + joint_gain (q_ref - q).
+
+    Parameters: joint_gain [1/s]."""
+
+    def __init__(self, robot: RobotDescription, joint_gain: float = 5.0) -> None:
+        if robot.reference.joints is None:
+            raise ControllerError("Prescribed follows a joint path: the scenario needs a "
+                                  "[prescribed] table.")
+        self.path = robot.reference.joints
+        self.gain = float(joint_gain)
+
+    def command(self, t: float, state: RobotState) -> np.ndarray:
+        """Joint rates [rad/s] at t [s]."""
+        q_ref, qd_ref = self.path(t)
+        return qd_ref + self.gain * (q_ref - state.q)
+
+
+#: the built-in controller of each scenario type, and the [controller] keys it takes
+BUILTIN: dict[str, tuple[type, tuple[str, ...]]] = {
+    ControllerType.GJM_RMRC: (GjmRmrc, ("task", "gain_position", "gain_orientation",
+                                        "sigma_threshold", "damping_max", "qd_max",
+                                        "nullspace")),
+    ControllerType.FIXED_BASE_RMRC: (FixedBaseRmrc, ("task", "gain_position",
+                                                     "gain_orientation", "sigma_threshold",
+                                                     "damping_max", "qd_max", "nullspace")),
+    ControllerType.GJM_RAC: (GjmRac, ("task", "gain_position", "gain_orientation",
+                                      "sigma_threshold", "damping_max", "qd_max", "kp", "kv")),
+    ControllerType.PRESCRIBED: (Prescribed, ("joint_gain",)),
+}

@@ -1,0 +1,115 @@
+"""The controller protocol: what the harness (or a real robot) gives a controller, and what it
+takes back. No MuJoCo here: a controller sees a :class:`RobotState` and the analytic model.
+
+A controller is any class constructed as ``Cls(robot: RobotDescription, **params)`` (``params``
+from the scenario's ``[controller.params]`` table) whose :meth:`Controller.command` is called
+once per control tick::
+
+    class MyController:
+        def __init__(self, robot: RobotDescription, gain: float = 1.0) -> None: ...
+        def command(self, t: float, state: RobotState) -> Command | np.ndarray: ...
+
+It returns joint rates [rad/s] for the velocity servos (a plain array, or a :class:`Command`
+with ``qd``) and may return per-tick diagnostics (a small dict of floats) that the harness
+records as time-series columns ``ctl_<name>``. Joint torques (``Command.tau``) need motor
+actuators, which the torque-control issue adds; until then the harness refuses them by name.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from freefloat.controller.conventions import RobotState
+from freefloat.controller.references import HandLine, JointPath
+from freefloat.controller.robot import FreeFloatingRobot
+from freefloat.controller.trajectory import OrientationPath
+
+
+def _frozen(a: np.ndarray | list | tuple) -> np.ndarray:
+    out = np.array(a, dtype=float)
+    out.flags.writeable = False
+    return out
+
+
+@dataclass(frozen=True)
+class Reference:
+    """What the scenario asks the controller to do (each part None when not asked).
+
+    Attributes:
+        hand: the hand line: ``hand(t) -> (p [m], v [m/s], a [m/s^2])``, world, t [s] from the
+            start of the run (held at the start point until ``hand.start_time``).
+        orientation: for pose tasks, ``orientation(t - hand.start_time) -> (R, w [rad/s],
+            dw [rad/s^2])``, world.
+        joints: a joint-space path, ``joints(t) -> (q [rad], qd [rad/s])``.
+    """
+
+    hand: HandLine | None = None
+    orientation: OrientationPath | None = None
+    joints: JointPath | None = None
+
+
+@dataclass(frozen=True)
+class RobotDescription:
+    """The read-only description a controller is built with.
+
+    Attributes:
+        joint_names: the actuated joints, in the order of ``RobotState.q`` and of commands.
+        q_lower, q_upper: joint position limits [rad] (-inf / +inf where unlimited).
+        qd_max: joint-rate limits [rad/s] the scenario sets (+inf where none).
+        control_period: time between two ``command`` calls [s].
+        robot: the analytic model (Pinocchio) built from the same model file: J*, the base
+            reaction map, momentum terms (:class:`FreeFloatingRobot`).
+        momentum: the system momentum h = [p [kg m/s]; L_G [N m s]] (world) at the start; with
+            no external force it stays constant, so J*-based controllers may assume it.
+        reference: the task the scenario asks for (:class:`Reference`).
+        ee_frame: the end-effector frame of ``robot`` (the scenario's ``ee_site``).
+    """
+
+    joint_names: tuple[str, ...]
+    q_lower: np.ndarray
+    q_upper: np.ndarray
+    qd_max: np.ndarray
+    control_period: float
+    robot: FreeFloatingRobot
+    momentum: np.ndarray
+    reference: Reference = field(default_factory=Reference)
+    ee_frame: str = "ee"
+
+    def __post_init__(self) -> None:
+        for name in ("q_lower", "q_upper", "qd_max", "momentum"):
+            object.__setattr__(self, name, _frozen(getattr(self, name)))
+
+    @property
+    def n(self) -> int:
+        """Number of actuated joints."""
+        return len(self.joint_names)
+
+
+@dataclass(frozen=True)
+class Command:
+    """What a controller returns for one tick.
+
+    Attributes:
+        qd: joint-rate command [rad/s] (n,), for velocity servos.
+        tau: joint torques [N m] (n,), for motor actuators (not driven yet: refused).
+        diagnostics: small dict of floats recorded as columns ``ctl_<name>`` (e.g. the
+            singularity measure); the same keys every tick.
+    """
+
+    qd: np.ndarray | None = None
+    tau: np.ndarray | None = None
+    diagnostics: Mapping[str, float] = field(default_factory=dict)
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """A controller: built once with a :class:`RobotDescription` (and its parameters), called
+    every control tick with the time t [s] (from the start of the run) and the measured state."""
+
+    def command(self, t: float, state: RobotState) -> Command | np.ndarray:
+        """The command for this tick: joint rates [rad/s] or a :class:`Command`."""
+        ...

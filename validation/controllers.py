@@ -1,0 +1,134 @@
+"""From a scenario's ``[controller]`` to a controller object (the protocol of
+:mod:`freefloat.controller.protocol`): a built-in one, or the user's own class named by
+``entry = "package.module:Class"`` or ``entry = "path/to/file.py:Class"`` (relative to the
+scenario file), constructed with the :class:`RobotDescription` and ``[controller.params]``.
+
+Every way a user's controller can fail before the first tick (not importable, no such class,
+not a controller, the constructor raises) is a :class:`ScenarioError` naming the entry, the
+scenario key and line, and where in the user's code it went wrong.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import inspect
+import sys
+import traceback
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from freefloat.controller.builtin import BUILTIN
+from freefloat.controller.choices import ControllerType
+from freefloat.controller.protocol import Reference, RobotDescription
+from freefloat.validation.errors import ScenarioError
+
+
+def user_code_location(exc: BaseException) -> str:
+    """``file:line in function`` of the innermost frame of ``exc`` outside freefloat (the
+    user's code), or of the innermost frame if all are ours."""
+    frames = traceback.extract_tb(exc.__traceback__)
+    here = str(Path(__file__).resolve().parents[1])
+    theirs = [f for f in frames if not str(Path(f.filename).resolve()).startswith(here)]
+    f = (theirs or frames or [None])[-1]
+    return f"{f.filename}:{f.lineno} in {f.name}" if f is not None else "(no traceback)"
+
+
+def load_class(entry: str, base: Path | None, src: str, key: str) -> type:
+    """The class named by ``entry`` (``module:Class`` or ``file.py:Class``)."""
+    mod_name, sep, cls_name = entry.rpartition(":")
+    if not sep or not mod_name or not cls_name:
+        raise ScenarioError(src, key, f"entry {entry!r} is not `module:Class` or "
+                            "`file.py:Class`.", "e.g. entry = \"controllers/my_ctl.py:MyCtl\".")
+    try:
+        if mod_name.endswith(".py"):
+            path = Path(mod_name)
+            if not path.is_absolute() and base is not None:
+                path = base / path
+            if not path.is_file():
+                raise ScenarioError(src, key, f"controller file {str(path)!r} not found.",
+                                    "give the path relative to the scenario file (or absolute).")
+            name = f"freefloat_user_controller_{abs(hash(str(path.resolve())))}"
+            spec = importlib.util.spec_from_file_location(name, path)
+            module = importlib.util.module_from_spec(spec)
+            sys.modules[name] = module  # dataclasses and pickling look modules up here
+            spec.loader.exec_module(module)
+        else:
+            module = importlib.import_module(mod_name)
+    except ScenarioError:
+        raise
+    except Exception as exc:
+        raise ScenarioError(src, key, f"cannot import {mod_name!r}: {type(exc).__name__}: "
+                            f"{exc} (at {user_code_location(exc)}).",
+                            "fix the module, or the entry's module part.") from exc
+    cls = getattr(module, cls_name, None)
+    if cls is None:
+        names = sorted(n for n, v in vars(module).items() if inspect.isclass(v)
+                       and v.__module__ == module.__name__)
+        raise ScenarioError(src, key, f"{mod_name!r} has no {cls_name!r}; its classes: "
+                            f"{', '.join(names) or '(none)'}.", "fix the class part of entry.")
+    if not callable(getattr(cls, "command", None)):
+        raise ScenarioError(src, key, f"{entry!r} has no `command(t, state)` method, so it is "
+                            "not a controller (freefloat.controller.protocol.Controller).",
+                            "add `def command(self, t, state)` returning joint rates [rad/s].")
+    return cls
+
+
+def build_controller(setup: Any, controller: Any = None) -> Any:
+    """The controller of a prepared run (``setup``: a :class:`RunSetup` with its references);
+    ``setup.description`` is filled on the way. ``controller`` (Python API) replaces the
+    scenario's: a class (built here with the description and ``[controller.params]``) or an
+    object that already has ``command(t, state)``."""
+    s, lm = setup.scenario, setup.lm
+    c = s.controller
+    m = lm.mj
+    jid = np.arange(1, m.njnt)
+    limited = m.jnt_limited[jid].astype(bool)
+    lo = np.where(limited, m.jnt_range[jid, 0], -np.inf)
+    hi = np.where(limited, m.jnt_range[jid, 1], np.inf)
+    qd_max = np.broadcast_to(np.inf if c.qd_max is None else np.asarray(c.qd_max, dtype=float),
+                             (lm.n,))
+    desc = RobotDescription(tuple(lm.joint_names), lo, hi, qd_max, setup.ctrl_dt, lm.robot,
+                            setup.h0.copy(), Reference(setup.hand, setup.orientation,
+                                                       setup.joint_path), s.ee_site)
+    setup.description = desc
+    src = str(s.path or s.name)
+    if controller is not None and not inspect.isclass(controller):
+        if not callable(getattr(controller, "command", None)):
+            raise ScenarioError(src, "controller", f"{controller!r} has no `command(t, state)` "
+                                "method.", "pass a controller class or object (freefloat."
+                                "controller.protocol.Controller).")
+        return controller
+    if controller is not None:
+        return _construct(controller, desc, dict(c.params or {}), controller.__qualname__,
+                          src, "controller")
+    if c.type != ControllerType.PYTHON:
+        cls, keys = BUILTIN[c.type]
+        return cls(desc, **{k: getattr(c, k) for k in keys})
+    key = s.where("controller.entry") if "controller.entry" not in s.overrides else "--controller"
+    cls = load_class(c.entry, s.path.parent if s.path is not None else Path.cwd(), src, key)
+    return _construct(cls, desc, dict(c.params or {}), c.entry, src, key)
+
+
+def _construct(cls: type, desc: RobotDescription, params: dict, name: str, src: str, key: str
+               ) -> Any:
+    """``cls(desc, **params)``, its failures named (parameters that do not fit, or what the
+    constructor raised and where)."""
+    if not callable(getattr(cls, "command", None)):
+        raise ScenarioError(src, key, f"{name} has no `command(t, state)` method, so it is not "
+                            "a controller.", "add `def command(self, t, state)` returning "
+                            "joint rates [rad/s].")
+    try:
+        inspect.signature(cls).bind(desc, **params)
+    except TypeError as exc:
+        raise ScenarioError(src, "controller.params", f"{name} does not take these "
+                            f"parameters: {exc}.", "match [controller.params] to the "
+                            "constructor's keyword arguments.") from None
+    try:
+        return cls(desc, **params)
+    except Exception as exc:
+        raise ScenarioError(src, key, f"{name}(robot, **params) raised "
+                            f"{type(exc).__name__}: {exc} (at {user_code_location(exc)}).",
+                            "fix the constructor or the parameters.") from exc
