@@ -20,7 +20,7 @@ import pytest
 
 from freefloat import models
 from freefloat.validation.outputs import RECORDING, SUMMARY, TIMESERIES
-from freefloat.validation.recording import read_transform
+from freefloat.validation.rerun.readback import read_transform
 from freefloat.validation.scenario import load_scenario, shipped_scenarios
 
 FREEFLOAT = str(Path(sys.executable).with_name("freefloat"))

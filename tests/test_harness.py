@@ -10,7 +10,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from freefloat.validation.outputs import RECORDING, SUMMARY, TIMESERIES
-from freefloat.validation.recording import read_scalar_column, read_transform
+from freefloat.validation.rerun.readback import read_scalar_column, read_transform
 from freefloat.validation.runner import run_scenario
 from freefloat.validation.scenario import resolve_scenario, shipped_scenarios
 
@@ -88,7 +88,7 @@ def test_outputs_agree(runs, name):
     np.testing.assert_allclose(trans, base, atol=FLOAT32_ATOL)
     q = np.stack([cols[f"base_quat_{a}"] for a in "xyzw"], axis=1)
     np.testing.assert_allclose(quat_xyzw, q, atol=FLOAT32_ATOL)
-    t2, lz = read_scalar_column(rrd, "plots/momentum/Lz")
+    t2, lz = read_scalar_column(rrd, "plots/momentum/angular/Lz")
     np.testing.assert_array_equal(t2, want_ns)
     np.testing.assert_array_equal(lz, cols["ang_mom_err_z"])
 

@@ -13,8 +13,16 @@ import pytest
 from rerun.chunk import RrdReader
 
 from freefloat.controller.conventions import quat_wxyz_to_matrix, quat_wxyz_to_rerun
+from freefloat.validation import columns
 from freefloat.validation.errors import UsageError
-from freefloat.validation.recording import RunRecorder, read_scalar_column, read_transform
+from freefloat.validation.rerun import layout
+from freefloat.validation.rerun.readback import (
+    read_scalar_column,
+    read_static,
+    read_transform,
+    read_views,
+)
+from freefloat.validation.rerun.recorder import RunRecorder
 
 MJCF = """
 <mujoco model="two_link">
@@ -73,6 +81,8 @@ def synthetic_columns(m: mujoco.MjModel, k: np.ndarray) -> dict[str, np.ndarray]
             body[b][i] = np.r_[d.xpos[b], d.xquat[b]]
         ee[i] = d.site_xpos[m.site("ee").id]
     for b, pose in body.items():
+        if b == m.jnt_bodyid[0]:  # the free base: base_pos / base_quat, as the harness writes
+            continue
         name = m.body(b).name
         for j, a in enumerate("xyz"):
             cols[f"body_{name}_pos_{a}"] = pose[:, j]
@@ -81,7 +91,6 @@ def synthetic_columns(m: mujoco.MjModel, k: np.ndarray) -> dict[str, np.ndarray]
     ref = PLAN_START + np.outer(np.clip(t / (DT * sum(BATCHES)), 0, 1), PLAN_END - PLAN_START)
     for j, a in enumerate("xyz"):
         cols[f"base_pos_{a}"] = base[:, j]
-        cols[f"base_disp_{a}"] = base[:, j] - base[0, j]
         cols[f"ee_pos_{a}"] = ee[:, j]
         cols[f"ee_ref_{a}"] = ref[:, j]
         cols[f"com_{a}"] = np.full(n, 0.1 * j)
@@ -120,16 +129,6 @@ def concat(batches: list[dict[str, np.ndarray]], key: str) -> np.ndarray:
     return np.concatenate([b[key] for b in batches])
 
 
-def static_row(path, entity: str) -> dict[str, list]:
-    """Component name -> first-row instances of the static chunks of ``entity``."""
-    out: dict[str, list] = {}
-    for chunk in RrdReader(str(path)).stream().to_chunks():
-        if chunk.is_static and chunk.entity_path == entity:
-            batch = chunk.to_record_batch()
-            out |= {n: batch.column(n).to_pylist()[0] for n in batch.schema.names}
-    return out
-
-
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory, model):
     path = tmp_path_factory.mktemp("rrd") / "run.rrd.tmp"
@@ -150,7 +149,7 @@ def test_timestamps_are_rounded_ns(recorded):
     path, batches = recorded
     t = concat(batches, "t")
     assert np.any((t * 1e9).astype(np.int64) != np.round(t * 1e9))  # truncation would show
-    t_ns, _ = read_scalar_column(path, "plots/momentum/px")
+    t_ns, _ = read_scalar_column(path, "plots/momentum/linear/px")
     np.testing.assert_array_equal(t_ns, np.round(t * 1e9).astype(np.int64))
 
 
@@ -158,8 +157,8 @@ def test_base_transform_round_trip(recorded):
     path, batches = recorded
     t_ns, trans, quat = read_transform(path, "world/base")
     assert len(t_ns) == sum(BATCHES)
-    pos = np.column_stack([concat(batches, f"body_base_pos_{a}") for a in "xyz"])
-    wxyz = np.column_stack([concat(batches, f"body_base_quat_{a}") for a in "wxyz"])
+    pos = np.column_stack([concat(batches, f"base_pos_{a}") for a in "xyz"])
+    wxyz = np.column_stack([concat(batches, f"base_quat_{a}") for a in "wxyz"])
     np.testing.assert_allclose(trans, pos, rtol=F32_RTOL, atol=F32_ATOL)
     np.testing.assert_allclose(quat, quat_wxyz_to_rerun(wxyz), rtol=F32_RTOL, atol=F32_ATOL)
     np.testing.assert_allclose(quat[:, 3], wxyz[:, 0], rtol=F32_RTOL, atol=F32_ATOL)  # w last
@@ -167,8 +166,8 @@ def test_base_transform_round_trip(recorded):
 
 def test_momentum_scalars_exact(recorded):
     path, batches = recorded
-    for entity, column in [(f"p{a}", f"lin_mom_err_{a}") for a in "xyz"] + \
-            [(f"L{a}", f"ang_mom_err_{a}") for a in "xyz"]:
+    for entity, column in [(f"linear/p{a}", f"lin_mom_err_{a}") for a in "xyz"] + \
+            [(f"angular/L{a}", f"ang_mom_err_{a}") for a in "xyz"]:
         _, values = read_scalar_column(path, f"plots/momentum/{entity}")
         np.testing.assert_array_equal(values, concat(batches, column))  # float64, bit-exact
     _, q2 = read_scalar_column(path, "plots/joint_angles/joint2")
@@ -179,14 +178,14 @@ def test_capsule_spans_mujoco_segment(recorded, model):
     """Geom pose + Rerun capsule (0 -> +z, shifted by -h) covers MuJoCo's fromto segment."""
     path, _ = recorded
     g = model.geom("link2_geom").id
-    row = static_row(path, "/world/link2/geom_link2_geom")
+    row = read_static(path, "/world/link2/geom_link2_geom")
     R = quat_wxyz_to_matrix(np.array(row["Transform3D:quaternion"][0])[[3, 0, 1, 2]])
     start = np.array(row["Transform3D:translation"][0]) + R @ row["Capsules3D:translations"][0]
     end = start + R @ [0.0, 0.0, row["Capsules3D:lengths"][0]]
     np.testing.assert_allclose(sorted([start.tolist(), end.tolist()]),
                                [[0.0, 0.0, 0.0], [0.8, 0.0, 0.0]], atol=F32_ATOL)
     assert row["Capsules3D:radii"][0] == pytest.approx(model.geom_size[g, 0])
-    box = static_row(path, "/world/base/geom_base_geom")
+    box = read_static(path, "/world/base/geom_base_geom")
     np.testing.assert_allclose(box["Boxes3D:half_sizes"][0], [0.5, 0.4, 0.3], rtol=F32_RTOL)
 
 
@@ -222,7 +221,7 @@ def test_held_back_batches_survive_buffer_reuse(tmp_path, model, recorded):
     _, trans, _ = read_transform(tmp_path / "c.rrd", "world/link2")
     pos = np.column_stack([concat(batches, f"body_link2_pos_{a}") for a in "xyz"])
     np.testing.assert_allclose(trans, pos, rtol=F32_RTOL, atol=F32_ATOL)
-    _, lz = read_scalar_column(tmp_path / "c.rrd", "plots/momentum/Lz")
+    _, lz = read_scalar_column(tmp_path / "c.rrd", "plots/momentum/angular/Lz")
     np.testing.assert_array_equal(lz, concat(batches, "ang_mom_err_z"))
 
 
@@ -294,7 +293,112 @@ def test_every_geom_type_is_drawn(tmp_path):
     expected = {"s": "Ellipsoids3D:half_sizes", "c": "Cylinders3D:lengths",
                 "e": "Ellipsoids3D:half_sizes", "m": "Mesh3D:triangle_indices"}
     for geom, component in expected.items():
-        assert component in static_row(path, f"/world/b/geom_{geom}"), geom
-    np.testing.assert_allclose(static_row(path, "/world/b/geom_e")["Ellipsoids3D:half_sizes"][0],
+        assert component in read_static(path, f"/world/b/geom_{geom}"), geom
+    np.testing.assert_allclose(read_static(path, "/world/b/geom_e")["Ellipsoids3D:half_sizes"][0],
                                [0.1, 0.2, 0.3], rtol=F32_RTOL)
-    assert static_row(path, "/world/b/geom_collision") == {}  # group 3: collision, hidden
+    assert read_static(path, "/world/b/geom_collision") == {}  # group 3: collision, hidden
+
+
+# ---------------------------------------------------------------------- what the viewer shows
+def test_base_drawn_from_base_columns_and_displacement_from_first_sample(recorded):
+    """No body_base_* columns (the harness no longer writes them): the base transform comes
+    from base_pos/base_quat, and the displacement panel is base_pos minus the run's first
+    sample, also in the second batch (sent separately: min_send=1)."""
+    path, batches = recorded
+    assert not any(k.startswith("body_base_") for k in batches[0])
+    for a in "xyz":
+        _, disp = read_scalar_column(path, f"plots/base_displacement/{a}")
+        pos = concat(batches, f"base_pos_{a}")
+        np.testing.assert_array_equal(disp, pos - pos[0])
+        assert disp[0] == 0.0
+
+
+def test_attitude_panel_in_degrees_with_labelled_ticks(recorded):
+    """Small attitudes (here up to 0.3 rad/s * 2.5 s) plotted in degrees, on a y range that
+    ends on powers of 10 with at most MAX_LABELLED_TICKS ticks: Rerun labels those."""
+    path, batches = recorded
+    _, roll = read_scalar_column(path, "plots/base_attitude/roll")
+    np.testing.assert_allclose(roll, np.degrees(concat(batches, "base_euler_roll")),
+                               rtol=1e-15)
+    view = read_views(path)["plots/base_attitude"]
+    assert view["ViewBlueprint:display_name"].endswith("[deg]")
+    lo, hi = view["ScalarAxis:range"]
+    values = np.concatenate([np.degrees(concat(batches, f"base_euler_{a}"))
+                             for a in ("roll", "pitch", "yaw")])
+    assert lo <= values.min() and values.max() <= hi
+    step = 10.0 ** np.ceil(np.log10((values.max() - values.min())
+                                    / layout.MAX_LABELLED_TICKS))
+    ticks = np.arange(np.ceil(lo / step), np.floor(hi / step) + 1) * step
+    assert 2 <= len(ticks) <= layout.MAX_LABELLED_TICKS + 1, ticks
+
+
+def test_every_panel_has_one_declared_unit(recorded, model):
+    """Each panel's title carries the declared unit of all its columns (or the display unit
+    it converts to): linear and angular momentum errors, position and attitude errors are
+    separate panels."""
+    path, _ = recorded
+    views = read_views(path)
+    for p in layout.panels(model):
+        declared = {columns.unit(s.column) for s in p.series}
+        assert len(declared) == 1, (p.key, declared)
+        shown = p.shown_unit or declared.pop()
+        name = views[f"plots/{p.key}"]["ViewBlueprint:display_name"]
+        assert name == p.title if shown == "1" else name.endswith(f"[{shown}]"), name
+    assert views["plots/momentum/linear"]["ViewBlueprint:display_name"].endswith("[kg m/s]")
+    assert views["plots/momentum/angular"]["ViewBlueprint:display_name"].endswith("[N m s]")
+    assert views["plots/prediction/position"]["ViewBlueprint:display_name"].endswith("[m]")
+    assert views["plots/prediction/attitude"]["ViewBlueprint:display_name"].endswith("[rad]")
+
+
+def test_a_panel_mixing_units_is_refused():
+    with pytest.raises(ValueError, match=r"mixes units \['N m s', 'kg m/s'\]"):
+        layout.Panel("momentum", "Momentum error", (
+            layout.Series("lin_mom_err_x", "px", "p_x", layout.RED),
+            layout.Series("ang_mom_err_x", "Lx", "L_x", layout.BLUE)))
+
+
+def test_every_scene_entity_is_labelled(recorded, model):
+    path, _ = recorded
+    labelled = ["/world/base/label", "/world/link1/label", "/world/link2/label",
+                "/world/predicted_base/label", "/world/plan/label", "/world/ee_ref/label",
+                "/world/ee", "/world/com"]
+    for entity in labelled:
+        labels = read_static(path, entity).get("Points3D:labels")
+        assert labels and labels[0], entity
+    assert "predicted base" in read_static(path, "/world/predicted_base/label")[
+        "Points3D:labels"][0]
+
+
+def test_3d_eye_sees_the_whole_scene(recorded, model):
+    """The blueprint's eye: every corner of each body's geometry at every sample, and both
+    ends of the planned line, lie inside the view's field (Rerun's 55 deg vertical, the
+    layout's aspect)."""
+    path, batches = recorded
+    world = read_views(path)["world"]
+    eye = np.array(world["EyeControls3D:position"])
+    target = np.array(world["EyeControls3D:look_target"])
+    fwd = (target - eye) / np.linalg.norm(target - eye)
+    right = np.cross(fwd, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, fwd)
+    points = [PLAN_START, PLAN_END]
+    d = mujoco.MjData(model)
+    for cols in batches:
+        for i in (0, len(cols["t"]) - 1):
+            d.qpos[:3] = [cols[f"base_pos_{a}"][i] for a in "xyz"]
+            d.qpos[3:7] = [cols[f"base_quat_{a}"][i] for a in "wxyz"]
+            d.qpos[7:] = [cols["q_joint1"][i], cols["q_joint2"][i]]
+            mujoco.mj_kinematics(model, d)
+            for g in range(model.ngeom):  # the 8 corners of each geom's box
+                R = d.geom_xmat[g].reshape(3, 3)
+                c, h = model.geom_aabb[g, :3], model.geom_aabb[g, 3:]
+                for sx in (-1, 1):
+                    for sy in (-1, 1):
+                        for sz in (-1, 1):
+                            points.append(d.geom_xpos[g] + R @ (c + h * [sx, sy, sz]))
+    rel = np.array(points) - eye
+    depth = rel @ fwd
+    assert np.all(depth > 0)
+    tan_y = np.tan(np.radians(55.0) / 2)
+    assert np.all(np.abs(rel @ up) / depth <= tan_y)
+    assert np.all(np.abs(rel @ right) / depth <= tan_y * layout.VIEW_ASPECT)

@@ -198,7 +198,8 @@ def test_seed_com_fixed_and_base_follows_com_constraint(seed_runs):
     com = np.stack([c[f"com_{a}"] for a in "xyz"], axis=1)
     drift = np.max(np.linalg.norm(com - com[0], axis=1))
     base_err = np.max(c["base_position_com_model"])
-    disp = np.max(np.linalg.norm(np.stack([c[f"base_disp_{a}"] for a in "xyz"], 1), axis=1))
+    base = np.stack([c[f"base_pos_{a}"] for a in "xyz"], axis=1)
+    disp = np.max(np.linalg.norm(base - base[0], axis=1))
     print(f"CoM drift {drift:.2e} m, base vs CoM constraint {base_err:.2e} m, base moved "
           f"{disp:.3f} m")
     assert drift <= COM_TOL and base_err <= COM_TOL

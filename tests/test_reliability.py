@@ -34,7 +34,7 @@ from freefloat.validation.cli import main as cli_main
 from freefloat.validation.errors import ModelError, ScenarioError
 from freefloat.validation.loader import load_model
 from freefloat.validation.outputs import RECORDING, SUMMARY, TIMESERIES, default_run_dir
-from freefloat.validation.recording import read_transform
+from freefloat.validation.rerun.readback import read_transform
 from freefloat.validation.scenario import _SCHEMA, CHECKS, MOMENTUM_CHECKS, parse_scenario
 from freefloat.validation.setup import prepare
 

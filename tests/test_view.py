@@ -69,7 +69,7 @@ def test_connect_streams_the_run_to_a_running_viewer(tmp_path):
 
     import numpy as np
 
-    from freefloat.validation.recording import read_transform
+    from freefloat.validation.rerun.readback import read_transform
 
     port = _free_port()
     live = tmp_path / "live.rrd"

@@ -171,8 +171,9 @@ class Analysis:
         eul = quat_wxyz_to_euler_zyx(base_quat)
         for i, nm in enumerate(("roll", "pitch", "yaw")):
             out[f"base_euler_{nm}"] = eul[:, i]
-        _put(out, "base_disp", base_pos - mj_base_pose(raw.qpos[0])[0], XYZ)
         for b, nm in enumerate(self.body_names):
+            if b + 1 == m.jnt_bodyid[0]:  # the free base (joint 0): that is base_pos/base_quat
+                continue
             _put(out, f"body_{nm}_pos", xpos[:, b], XYZ)
             _put(out, f"body_{nm}_quat", xquat[:, b], WXYZ)
         return out

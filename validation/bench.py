@@ -97,7 +97,7 @@ def measure(short: bool = False) -> dict:
     runs = 1 if short else 5
     import pyarrow.parquet  # noqa: F401  (import costs are start-up, measured below, not loop)
 
-    import freefloat.validation.recording  # noqa: F401
+    import freefloat.validation.rerun.recorder  # noqa: F401
 
     per_step: dict[str, list[float]] = {"on": [], "off": []}
     walls: dict[str, list[float]] = {"on": [], "off": []}

@@ -51,11 +51,26 @@ def write_json(final: Path, obj: dict) -> None:
 
 
 def write_parquet(final: Path, cols: dict[str, np.ndarray], metadata_: dict | None = None) -> None:
-    """Write columns (equal-length 1-D arrays) to Parquet atomically."""
+    """Write columns (equal-length 1-D arrays) to Parquet atomically.
+
+    Each field carries its declaration (:func:`validation.columns.column`) as field metadata
+    ``unit``, ``frame`` and ``description``; ``metadata_`` goes to the schema metadata
+    (key ``freefloat``, JSON). An undeclared column raises
+    :class:`~validation.columns.UndeclaredColumn` before anything is written.
+    """
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    table = pa.table({k: pa.array(np.asarray(v)) for k, v in cols.items()})
+    from freefloat.validation.columns import column
+
+    fields, arrays = [], []
+    for name, values in cols.items():
+        c = column(name)
+        arr = pa.array(np.asarray(values))
+        fields.append(pa.field(name, arr.type, metadata={
+            "unit": c.unit, "frame": c.frame, "description": c.description}))
+        arrays.append(arr)
+    table = pa.Table.from_arrays(arrays, schema=pa.schema(fields))
     if metadata_:
         table = table.replace_schema_metadata({"freefloat": json.dumps(_jsonable(metadata_))})
     with atomic_path(final) as tmp:

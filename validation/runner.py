@@ -125,7 +125,7 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
     scenario = setup.scenario
     recorder = None
     if rrd_tmp is not None or spawn or connect:
-        from freefloat.validation.recording import RunRecorder
+        from freefloat.validation.rerun.recorder import RunRecorder
 
         plan = (setup.hand.line.start, setup.hand.line.end) if setup.hand else (None, None)
         recorder = RunRecorder(f"freefloat-{scenario.name}", setup.lm.mj, rrd_path=rrd_tmp,
