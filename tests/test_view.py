@@ -59,40 +59,46 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def test_connect_streams_the_run_to_a_running_viewer(tmp_path):
-    """`freefloat run --connect URL` streams live to a running Rerun server (here `rerun --save`,
-    which receives over gRPC and writes what arrives): the live stream holds the same base
-    transforms as the run's own recording.rrd."""
-    import signal
+def _wait_listening(port: int) -> None:
     import socket
     import time
 
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.1)
+    raise TimeoutError(f"nothing listens on port {port}")
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")  # the server ends by signal
+def test_connect_streams_the_run_to_a_running_viewer(tmp_path, process_group):
+    """`freefloat run --connect URL` streams live to a running Rerun server (here `rerun --save`,
+    which receives over gRPC and writes what arrives): the live stream holds the same base
+    transforms as the run's own recording.rrd. The server's process group is ended at
+    teardown (it used to survive as an orphan: SIGTERM went to the wrapper script only)."""
+    port = _free_port()
+    live = tmp_path / "live.rrd"
+    from freefloat.validation.rerun.viewer import viewer_executable
+
+    srv = process_group.start([viewer_executable(), "--port", str(port), "--bind", "127.0.0.1",
+                               "--save", str(live)], stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)
+    _wait_listening(port)
+    out = tmp_path / "run"
+    p = subprocess.run([FREEFLOAT, "run", "planar-1dof-sweep", "--quiet", "--duration", "2",
+                        "--out", str(out), "--connect", f"rerun+http://127.0.0.1:{port}/proxy"],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr[-2000:]
+    import time
+
+    time.sleep(1.0)  # let the server write what it received
+    assert process_group.end(srv) == []
     import numpy as np
 
     from freefloat.validation.rerun.readback import read_transform
 
-    port = _free_port()
-    live = tmp_path / "live.rrd"
-    rerun = str(Path(sys.executable).with_name("rerun"))
-    srv = subprocess.Popen([rerun, "--port", str(port), "--save", str(live)],
-                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline:
-            with socket.socket() as s:
-                if s.connect_ex(("127.0.0.1", port)) == 0:
-                    break
-            time.sleep(0.1)
-        out = tmp_path / "run"
-        p = subprocess.run([FREEFLOAT, "run", "planar-1dof-sweep", "--quiet", "--duration", "2",
-                            "--out", str(out), "--connect",
-                            f"rerun+http://127.0.0.1:{port}/proxy"],
-                           capture_output=True, text=True, timeout=120)
-        assert p.returncode == 0, p.stderr[-2000:]
-        time.sleep(1.0)  # let the server write what it received
-    finally:
-        srv.send_signal(signal.SIGTERM)
-        srv.wait(timeout=30)
     t_live, x_live, _ = read_transform(live, "world/base")
     t_file, x_file, _ = read_transform(out / "recording.rrd", "world/base")
     assert len(t_file) == 2001

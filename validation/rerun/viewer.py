@@ -5,12 +5,16 @@ Viewer discovery lives here only (:func:`viewer_executable`).
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import os
 import pathlib
 import shutil
+import signal
 import socket
+import subprocess
 import sys
+import time
 import urllib.parse
 
 from freefloat.validation.errors import UsageError
@@ -18,6 +22,8 @@ from freefloat.validation.errors import UsageError
 SPAWN_PORT = 9876  # Rerun's default viewer port
 SPAWN_URL = f"rerun+http://127.0.0.1:{SPAWN_PORT}/proxy"
 CONNECT_TIMEOUT = 1.0  # [s] to reach a --connect viewer before giving up
+KILL_GRACE = 5.0  # [s] between SIGTERM and SIGKILL to a process group
+_LOCALHOST = "127.0.0.1"
 
 NO_DISPLAY_SPAWN = (
     "--spawn needs a display (DISPLAY/WAYLAND_DISPLAY unset); record to .rrd and open it later "
@@ -64,3 +70,62 @@ def check_viewer_reachable(url: str) -> None:
                          f"({e}); start one with `rerun` (or `rerun --serve-grpc`) first, or "
                          "drop --connect and open the .rrd later with `freefloat view RUN_DIR`"
                          ) from e
+
+
+def group_members(pgid: int) -> list[int]:
+    """Pids of the live (not zombie) processes in process group ``pgid``.
+
+    Reads ``/proc`` (Linux); elsewhere ``[pgid]`` while ``killpg(pgid, 0)`` finds the group.
+    Zombies are left out: a zombie has ended, and one reparented to init is init's to reap.
+    """
+    proc_dir = pathlib.Path("/proc")
+    if not proc_dir.is_dir():
+        try:
+            os.killpg(pgid, 0)
+        except ProcessLookupError:
+            return []
+        return [pgid]
+    out = []
+    for entry in proc_dir.iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+        except OSError:  # ended meanwhile
+            continue
+        state, _ppid, pgrp = stat[stat.rindex(")") + 2:].split()[:3]
+        if int(pgrp) == pgid and state not in ("Z", "X"):
+            out.append(int(entry.name))
+    return out
+
+
+def _wait_group_gone(proc: subprocess.Popen, wait: float) -> bool:
+    deadline = time.monotonic() + wait
+    while True:
+        proc.poll()  # reap the leader, else its zombie would count as ended but unreaped
+        if not group_members(proc.pid):
+            return True
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.02)
+
+
+def free_port() -> int:
+    """A TCP port nobody listens on at the moment, on localhost (bound, then released)."""
+    with socket.socket() as s:
+        s.bind((_LOCALHOST, 0))
+        return s.getsockname()[1]
+
+
+def end_process_group(proc: subprocess.Popen, grace: float = KILL_GRACE) -> None:
+    """End every process of ``proc``'s group (``proc`` started with ``start_new_session``, so
+    its pid is the group id): SIGTERM, then SIGKILL to what is left after ``grace`` seconds.
+    ``proc`` is reaped."""
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        if not group_members(proc.pid):
+            break
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, sig)
+        if _wait_group_gone(proc, grace):
+            break
+    proc.wait()
