@@ -7,9 +7,6 @@ Exit codes: 0 = every check passed, 1 = a check failed (or a run diverged / was 
 from __future__ import annotations
 
 import argparse
-import os
-import shutil
-import subprocess
 import sys
 from pathlib import Path
 
@@ -86,22 +83,15 @@ def _cmd_check(args: argparse.Namespace) -> int:
 def _cmd_view(args: argparse.Namespace) -> int:
     from freefloat.validation.errors import UsageError
     from freefloat.validation.outputs import RECORDING
+    from freefloat.validation.rerun.viewer import view_recording
 
     p = Path(args.target)
     rrd = p / RECORDING if p.is_dir() else p
     if not rrd.is_file():
         raise UsageError(f"{rrd}: no recording there; give a run directory (with "
                          f"{RECORDING}) or an .rrd file.")
-    viewer = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
-    if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY") \
-            and not args.screenshot:
-        raise UsageError("no display (DISPLAY/WAYLAND_DISPLAY unset): the viewer cannot open "
-                         "a window. Run under `xvfb-run -a freefloat view ... --screenshot-to "
-                         "shot.png`, or copy the .rrd to a machine with a display.")
-    cmd = [viewer, str(rrd)]
-    if args.screenshot:
-        cmd += ["--screenshot-to", args.screenshot, "--window-size", args.window_size]
-    return subprocess.call(cmd)
+    return view_recording(rrd, screenshot=Path(args.screenshot) if args.screenshot else None,
+                          window_size=args.window_size, timeout=args.timeout)
 
 
 def _cmd_converge(args: argparse.Namespace) -> int:
@@ -150,6 +140,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--screenshot", metavar="PNG", help="render to a PNG and exit (under xvfb)")
     p.add_argument("--window-size", default="1600x1000", help="screenshot size (default "
                    "%(default)s)")
+    p.add_argument("--timeout", type=float, default=180.0, metavar="S",
+                   help="with --screenshot: give up (exit 1) after S seconds (default "
+                   "%(default)g)")
     p.set_defaults(func=_cmd_view)
     p = sub.add_parser("converge", help="timestep/integrator convergence study of a scenario")
     p.add_argument("scenario")
