@@ -143,7 +143,9 @@ class RunRecorder:
             shown = tuple(p for p in self._panels if p.key in self._extent)
             ranges = {k: r for k, (lo, hi) in self._extent.items()
                       if (r := layout.nice_range(lo, hi)) is not None}
-        self._rec.send_blueprint(layout.default_blueprint(shown, eye, ranges))
+        # live: the default only (a viewer that shows an earlier run keeps its user's layout)
+        self._rec.send_blueprint(layout.default_blueprint(shown, eye, ranges),
+                                 make_active=whole_run, make_default=True)
         self._blueprint_sent = True
 
     # ------------------------------------------------------------------ samples
