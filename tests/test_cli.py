@@ -35,7 +35,7 @@ from conftest import (
 from freefloat import models
 from freefloat.validation.errors import ScenarioError
 from freefloat.validation.outputs import RECORDING, SUMMARY, TIMESERIES
-from freefloat.validation.recording import read_transform
+from freefloat.validation.rerun.readback import read_transform
 from freefloat.validation.scenario import load_scenario, parse_scenario, shipped_scenarios
 
 SUBCOMMANDS = ("list", "run", "check", "view", "converge", "bench")

@@ -16,7 +16,7 @@ import pytest
 from conftest import NS, TIME_ATOL, run_outputs
 
 from freefloat.validation.outputs import RECORDING
-from freefloat.validation.recording import read_transform
+from freefloat.validation.rerun.readback import read_transform
 
 
 @pytest.mark.parametrize(("args", "cause"), [

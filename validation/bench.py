@@ -28,7 +28,7 @@ from freefloat.controller.conventions import FREE_NV, pin_q_from_state_into, sta
 from freefloat.models import model_path
 from freefloat.validation.errors import UsageError
 from freefloat.validation.loader import load_model
-from freefloat.validation.recording import RunRecorder
+from freefloat.validation.rerun.recorder import RunRecorder
 from freefloat.validation.runner import run_scenario
 from freefloat.validation.scenario import resolve_scenario
 
@@ -121,7 +121,7 @@ def measure(short: bool = False) -> dict:
     runs = 1 if short else 5
     import pyarrow.parquet  # noqa: F401  (import costs are start-up, measured below, not loop)
 
-    import freefloat.validation.recording  # noqa: F401
+    import freefloat.validation.rerun.recorder  # noqa: F401
 
     per_step: dict[str, list[float]] = {"on": [], "off": []}
     walls: dict[str, list[float]] = {"on": [], "off": []}
