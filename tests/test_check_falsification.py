@@ -39,10 +39,19 @@ SCENARIO_FOR = _scenario_for()
 _RUNS: dict = {}
 
 
+@pytest.fixture(scope="module", autouse=True)
+def _runs_dir(tmp_path_factory):
+    _RUNS.clear()
+    _RUNS["dir"] = tmp_path_factory.mktemp("falsification")
+    yield
+    _RUNS.clear()
+
+
 def _run(name: str):
+    """A real run of the shipped scenario, with its recording (whose own check reads it)."""
     if name not in _RUNS:
-        _RUNS[name] = run_scenario(load_scenario(shipped_scenarios()[name]), write=False,
-                                   record=False)
+        _RUNS[name] = run_scenario(load_scenario(shipped_scenarios()[name]),
+                                   _RUNS["dir"] / name)
     return _RUNS[name]
 
 

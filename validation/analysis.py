@@ -68,6 +68,7 @@ class Analysis:
         if any(n in self.tolerances for n in registry.planar.NEEDS_PLANAR):
             self.planar = PlanarChain.from_mujoco(self.m)
         self._base_body = int(self.m.jnt_bodyid[0])
+        self._rrd: dict[str, np.ndarray] | None = None
 
     def _set(self, k: int) -> None:
         d = self.d
@@ -225,13 +226,18 @@ class Analysis:
     def run_data(self) -> RunData:
         """Everything recorded so far, as the checks registry reads it."""
         return RunData(self.columns(), self.setup.scenario, self.setup, self.raw,
-                       self._exchanged.copy(), self.com0, self.planar)
+                       self._exchanged.copy(), self.com0, self.planar, recording=self._rrd)
 
-    def checks(self) -> list[Check]:
+    def checks(self, recording: dict[str, np.ndarray] | None = None) -> list[Check]:
         """Evaluate the run's checks (the scenario's and the applicable defaults) on everything
-        recorded and on the physics-rate buffers."""
+        recorded and on the physics-rate buffers; ``recording``: what the written .rrd file
+        holds, read back (its own check applies only then)."""
+        self._rrd = recording
         data = self.run_data()
-        out = registry.evaluate(data, self.tolerances)
+        tolerances = dict(self.tolerances)
+        if recording is None:
+            tolerances.pop("recording_matches_timeseries", None)
+        out = registry.evaluate(data, tolerances)
         self.reference_values = data.references
         return out
 

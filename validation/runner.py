@@ -159,7 +159,6 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
     wall_sim = time.perf_counter() - t0
     _trim_to_finite(raw)
     new = analysis.process(raw.steps)
-    checks = analysis.checks()
     if stop.stop and raw.status == "completed":
         raw.status, raw.reason = "interrupted", f"{stop.signal} after the last step"
     elif raw.status == "interrupted" and stop.signal:
@@ -167,6 +166,9 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
     if recorder is not None:
         recorder.log_samples(new if live else analysis.columns())
         recorder.close()
+    # the recording read back (the file as a viewer will see it), for its bookkeeping check
+    readback = _read_back(rrd_tmp) if rrd_tmp is not None else None
+    checks = analysis.checks(recording=readback)
     wall = time.perf_counter() - t0
     cols = analysis.columns()
     summary = _summary(setup, raw, checks, wall, wall_sim, analysis, started_utc)
@@ -180,6 +182,16 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
                               "recording": RECORDING if rrd_tmp is not None else None}
         write_json(out / SUMMARY, summary)  # last: its presence marks a finished write
     return RunResult(summary, checks, out, cols, analysis.run_data())
+
+
+def _read_back(rrd: Path) -> dict[str, np.ndarray]:
+    """What the recording holds of two series a reader compares with the parquet: the base
+    transform (float32 in Rerun) and the angular momentum error's z (float64)."""
+    from freefloat.validation.rerun.readback import read_scalar_column, read_transform
+
+    t_ns, trans, _ = read_transform(rrd, "world/base")
+    t2_ns, lz = read_scalar_column(rrd, "plots/momentum/angular/Lz")
+    return {"base_t_ns": t_ns, "base_pos": trans, "lz_t_ns": t2_ns, "ang_mom_err_z": lz}
 
 
 def _trim_to_finite(raw) -> None:

@@ -51,6 +51,8 @@ class RunData:
             angular [N m s]): the scale against which conservation errors are judged.
         com0: system CoM at t = 0 [m], world.
         planar: the planar-chain reference (``validation.closed_forms.PlanarChain``) or None.
+        recording: series read back from the written recording (``base_t_ns``, ``base_pos``,
+            ``lz_t_ns``, ``ang_mom_err_z``), or None when no recording was written.
         references: figures a check computes on the way (closed-form finals), for the summary.
     """
 
@@ -62,6 +64,7 @@ class RunData:
     com0: np.ndarray
     planar: Any = None
     references: dict[str, float] = field(default_factory=dict)
+    recording: dict[str, np.ndarray] | None = None  # the written .rrd read back, if any
 
     @property
     def t(self) -> np.ndarray:

@@ -39,6 +39,32 @@ def _time_axis(d: RunData) -> float:
     return max(abs(float(d.t[0])), abs(t_end - d.setup.n_steps * d.setup.requested_dt))
 
 
+def _recording(d: RunData) -> float:
+    """Samples where the written recording disagrees with the parquet's columns: a time stamp
+    off by more than Rerun's integer-nanosecond rounding, a float64 scalar not bit-equal, a
+    float32 transform beyond float32 rounding (2^-23 relative); missing samples count too."""
+    r = d.recording
+    if r is None:
+        return float("nan")
+    want_ns = np.round(d.t * 1e9).astype(np.int64)
+    bad = abs(len(r["base_t_ns"]) - len(want_ns)) + abs(len(r["lz_t_ns"]) - len(want_ns))
+    n = min(len(want_ns), len(r["base_t_ns"]), len(r["lz_t_ns"]))
+    pos = d.vec("base_pos")[:n]
+    f32 = np.abs(pos) * 2.0**-23 + 1e-30
+    bad += int(np.sum(r["base_t_ns"][:n] != want_ns[:n]))
+    bad += int(np.sum(~np.all(np.abs(r["base_pos"][:n] - pos) <= f32, axis=1)))  # NaN: bad
+    bad += int(np.sum(r["lz_t_ns"][:n] != want_ns[:n]))
+    bad += int(np.sum(r["ang_mom_err_z"][:n] != d.cols["ang_mom_err_z"][:n]))
+    return float(bad)
+
+
+def _recording_lagged(d: RunData, tol: float) -> RunData:
+    # the recorder logged each scalar one sample late
+    r = dict(d.recording)
+    r["ang_mom_err_z"] = np.r_[r["ang_mom_err_z"][:1], r["ang_mom_err_z"][:-1]]
+    return replace(d, recording=r, references={})
+
+
 def _dropped_override(d: RunData, tol: float) -> RunData:
     # the timestep override never reached MuJoCo: the run went at twice the requested step
     raw = replace(d.raw, t=d.raw.t * 2.0)
@@ -74,4 +100,12 @@ SPECS = (
         Corruption("lagged series", "time axis shifted by one physics step", _shifted),
         inputs=("t", "raw t"), default=1e-9,
         default_reason="round-off of the summed time over up to 1e7 steps"),
+    CheckSpec(
+        "recording_matches_timeseries", "samples", Bound.MAX,
+        "samples where recording.rrd differs from timeseries.parquet (base pose, L_z error)",
+        _recording,
+        Corruption("lagged series", "the recorder logs the momentum one sample late",
+                   _recording_lagged),
+        inputs=("t", "base_pos", "ang_mom_err_z"), default=0.0,
+        default_reason="exact: the same samples, up to float32 rounding of transforms"),
 )
