@@ -30,6 +30,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from freefloat.controller.builtin import BUILTIN
 from freefloat.controller.conventions import (
     mj_base_pose,
     quat_angle,
@@ -62,8 +63,11 @@ def _run(name: str, controller_momentum: np.ndarray | None = None):
     the momentum the controller assumes (the plant keeps the scenario's)."""
     setup = prepare(resolve_scenario(name))
     if controller_momentum is not None:
-        setup.rate_ctl = dataclasses.replace(setup.rate_ctl,
-                                             momentum=np.asarray(controller_momentum, float))
+        # the same built-in controller, built through the protocol with a wrong momentum
+        cls, keys = BUILTIN[setup.scenario.controller.type]
+        desc = dataclasses.replace(setup.description,
+                                   momentum=np.asarray(controller_momentum, float))
+        setup.controller = cls(desc, **{k: getattr(setup.scenario.controller, k) for k in keys})
     raw = simulate(setup)
     an = Analysis(setup, raw)
     an.process(raw.steps)

@@ -98,8 +98,8 @@ COLUMNS: tuple[Column, ...] = (
     Column("ang_mom_cross_engine", "N m s", NONE,
            "|L_G of the controller's state (Pinocchio) - L_G (MuJoCo)|"),
     # the controller's own per-tick diagnostics (Command.diagnostics), unit as it reports
-    Column("ctl_{name}", "", NONE, "controller diagnostic {name} (its unit is the "
-           "controller's; built-ins: sigma_min [1], damping_sq [1], scale [1])"),
+    Column("ctl_{name}", "controller-defined", NONE, "controller diagnostic {name} (its unit "
+           "is the controller's; built-ins: sigma_min [1], damping_sq [1], scale [1])"),
     Column("sigma_min", "1", NONE, "smallest singular value of J*'s task rows"),
     # every body's pose except the free base (that is base_pos / base_quat)
     Column(f"body_{{body}}_pos_{XYZ}", "m", WORLD, "origin of body {body}, {axis}"),

@@ -50,16 +50,10 @@ def write_json(final: Path, obj: dict) -> None:
             os.fsync(f.fileno())
 
 
-def write_parquet(final: Path, cols: dict[str, np.ndarray], metadata_: dict | None = None) -> None:
-    """Write columns (equal-length 1-D arrays) to Parquet atomically.
-
-    Each field carries its declaration (:func:`validation.columns.column`) as field metadata
-    ``unit``, ``frame`` and ``description``; ``metadata_`` goes to the schema metadata
-    (key ``freefloat``, JSON). An undeclared column raises
-    :class:`~validation.columns.UndeclaredColumn` before anything is written.
-    """
+def columns_table(cols: dict[str, np.ndarray]):
+    """A ``pyarrow.Table`` of the columns, each field carrying its declaration
+    (:func:`validation.columns.column`) as metadata ``unit``, ``frame``, ``description``."""
     import pyarrow as pa
-    import pyarrow.parquet as pq
 
     from freefloat.validation.columns import column
 
@@ -70,7 +64,20 @@ def write_parquet(final: Path, cols: dict[str, np.ndarray], metadata_: dict | No
         fields.append(pa.field(name, arr.type, metadata={
             "unit": c.unit, "frame": c.frame, "description": c.description}))
         arrays.append(arr)
-    table = pa.Table.from_arrays(arrays, schema=pa.schema(fields))
+    return pa.Table.from_arrays(arrays, schema=pa.schema(fields))
+
+
+def write_parquet(final: Path, cols: dict[str, np.ndarray], metadata_: dict | None = None) -> None:
+    """Write columns (equal-length 1-D arrays) to Parquet atomically.
+
+    Each field carries its declaration (:func:`validation.columns.column`) as field metadata
+    ``unit``, ``frame`` and ``description``; ``metadata_`` goes to the schema metadata
+    (key ``freefloat``, JSON). An undeclared column raises
+    :class:`~validation.columns.UndeclaredColumn` before anything is written.
+    """
+    import pyarrow.parquet as pq
+
+    table = columns_table(cols)
     if metadata_:
         table = table.replace_schema_metadata({"freefloat": json.dumps(_jsonable(metadata_))})
     with atomic_path(final) as tmp:
