@@ -34,6 +34,19 @@ def _needs_pose(scenario, setup) -> str | None:
     return None
 
 
+def _default_line(scenario, setup) -> str | None:
+    """The default tracking check: any hand line, unless the scenario is a contrast run (it
+    asserts the opposite with tracking_error_min)."""
+    if "tracking_error_min" in scenario.checks:
+        return "a contrast run: tracking_error_min asserts the hand leaves the line."
+    return _needs_line(scenario, setup)
+
+
+def _one_percent_of_the_line(setup) -> float:
+    line = setup.hand.line
+    return 0.01 * float(np.linalg.norm(line.end - line.start))
+
+
 def _offset_hand(d: RunData, tol: float) -> RunData:
     # the hand position read 10 tolerances away from where it is (e.g. a wrist body, not the site)
     return d.with_cols(ee_pos_x=d.cols["ee_pos_x"] + 10 * tol)
@@ -45,7 +58,12 @@ SPECS = (
         "max |ee - planned line point| during and after the motion", _track,
         Corruption("wrong quantity", "the hand position read 10 tolerances off the site",
                    _offset_hand),
-        inputs=("ee_pos", "ee_ref"), assumes=(HAND_LINE,), why_not=_needs_line),
+        inputs=("ee_pos", "ee_ref"), assumes=(HAND_LINE,), why_not=_default_line,
+        # not physics: a controller property. The default says "the hand stays on its line"
+        # to 1 % of the line's length (seed-line: 12.7 mm; its own bound, from the servo lag,
+        # is 2.5 mm); a scenario states its own bound where it knows the controller.
+        default=_one_percent_of_the_line, default_reason="1 % of the hand line's length: the "
+        "hand stays on its line (a controller's own bound belongs in the scenario)"),
     CheckSpec(
         "tracking_error_min", "m", Bound.MIN,
         "max tracking error must be AT LEAST this (contrast runs)", _track,
