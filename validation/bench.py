@@ -147,6 +147,8 @@ def measure(short: bool = False) -> dict:
     res["interrupt_exit_s"] = _interrupt_exit(1 if short else 3)
     res["connect_refusal_s"], res["spawn_refusal_s"] = _recorder_refusals(m)
     rk4 = res["mj_step_rk4_us"]
+    res["loop_zero_controller_us"] = _zero_controller_loop(sc, 1 if short else 5)
+    res["protocol_ratio"] = res["loop_zero_controller_us"] / rk4
     res["loop_ratio"] = res["loop_recording_on_us"] / rk4
     res["loop_ratio_recording_off"] = res["loop_recording_off_us"] / rk4
     res["recording_overhead"] = res["loop_recording_on_us"] / res["loop_recording_off_us"] - 1
@@ -154,6 +156,32 @@ def measure(short: bool = False) -> dict:
     res["short"] = short
     res["spread"] = {k: list(v) for k, v in SPREAD.items()}
     return res
+
+
+class _Zero:
+    """A controller that returns zeros: what the protocol itself costs per tick."""
+
+    def __init__(self, robot) -> None:
+        self.zero = np.zeros(robot.n)
+
+    def command(self, t: float, state) -> np.ndarray:
+        return self.zero
+
+
+def _zero_controller_loop(sc, reps: int) -> float:
+    """Per physics step [us] of the closed loop alone (state conversion, the protocol call,
+    the command checks, mj_step, the buffer copies) with a zero-returning controller."""
+    from freefloat.validation.prepare import prepare
+    from freefloat.validation.simulate import Simulation
+
+    out = []
+    for _ in range(reps + 1):  # the first is a warm-up
+        setup = prepare(sc, controller=_Zero)
+        sim = Simulation(setup)
+        t0 = time.perf_counter()
+        sim.run()
+        out.append((time.perf_counter() - t0) / setup.n_steps * 1e6)
+    return _spread("loop_zero_controller_us", out[1:])
 
 
 def _startup(reps: int) -> float:
@@ -267,4 +295,5 @@ def run_bench(args: argparse.Namespace) -> int:
         print(f"{k:40s} {res[k]:10.3f} s")
     print(f"{'real_time_factor':40s} {res['real_time_factor']:10.1f}")
     print(f"{'recording_overhead':40s} {100 * res['recording_overhead']:9.1f} %")
+    print(f"{'protocol_ratio (zero controller loop)':40s} {res['protocol_ratio']:10.2f} x")
     return 0
