@@ -243,3 +243,20 @@ def test_peak_memory_stays_within_the_estimate(tmp_path):
     assert out["grew"] < out["est"], out
     assert out["est"] < MAX_RUN_BYTES
     assert resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss > 0
+
+
+def test_readme_says_how_to_reach_the_command():
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = readme.split("## What you can do")[1].split("\n## ")[0]
+    assert ". .venv/bin/activate" in section and ".venv/bin/freefloat" in section
+
+
+def test_bench_reports_the_spread_next_to_each_figure(freefloat):
+    """Two runs once gave mj_step 19.8 vs 9.6 us: a figure without its spread misleads."""
+    p = freefloat("bench", "--short", "--json", timeout=300)
+    assert p.returncode == 0, p.stderr
+    res = json.loads(p.stdout)
+    for key in ("mj_step_rk4_us", "gjm_us", "loop_recording_on_us", "loop_zero_controller_us"):
+        lo, med, hi = res["spread"][key]
+        assert lo <= med <= hi and med == res[key], key
+    assert res["protocol_ratio"] == res["loop_zero_controller_us"] / res["mj_step_rk4_us"]
