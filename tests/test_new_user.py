@@ -260,3 +260,32 @@ def test_bench_reports_the_spread_next_to_each_figure(freefloat):
         lo, med, hi = res["spread"][key]
         assert lo <= med <= hi and med == res[key], key
     assert res["protocol_ratio"] == res["loop_zero_controller_us"] / res["mj_step_rk4_us"]
+
+
+@pytest.mark.parametrize("how", ["sigint-to-the-group", "sigterm-to-the-parent"])
+def test_an_interrupted_parallel_check_ends_its_workers(tmp_path, process_group, how):
+    """Ctrl-C (SIGINT to the whole foreground group) or SIGTERM to `freefloat check` alone:
+    it stops within seconds, says what had finished, exits 1, and no worker keeps running."""
+    import os
+    import signal
+    import time
+
+    from conftest import FREEFLOAT
+    from freefloat.validation.rerun.viewer import group_members
+
+    out = tmp_path / "o"
+    proc = process_group.start([FREEFLOAT, "check", "--out", str(out), "--jobs", "2"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not list(out.glob("*/summary.json")) and time.monotonic() < deadline:
+        time.sleep(0.1)  # until the workers are busy: one scenario has finished
+    assert len(group_members(proc.pid)) >= 3  # the parent and its two workers
+    if how == "sigint-to-the-group":
+        os.killpg(proc.pid, signal.SIGINT)
+    else:
+        os.kill(proc.pid, signal.SIGTERM)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 1, err
+    assert "interrupted" in err and "Traceback" not in err, err
+    time.sleep(0.5)
+    assert group_members(proc.pid) == []  # no worker outlived it

@@ -82,6 +82,40 @@ def _check_one(job: tuple) -> dict:
     return run_scenario(sc, out, write=out is not None, record=out is not None).summary
 
 
+class _CheckInterrupted(KeyboardInterrupt):
+    """Ctrl-C or SIGTERM during a parallel check: the workers were ended."""
+
+
+def _parallel(jobs: list, workers: int) -> list[dict]:
+    """Run the jobs on ``workers`` spawned processes (a clean interpreter each: no engine state
+    inherited through fork); the summaries in job order. On Ctrl-C or SIGTERM every worker is
+    ended (not left running its scenario) before the interrupt goes on."""
+    import multiprocessing
+    import signal
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    def on_term(signum, frame):
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, on_term)
+    ex = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+    done: dict[int, dict] = {}
+    try:
+        futures = {ex.submit(_check_one, job): i for i, job in enumerate(jobs)}
+        for f in as_completed(futures):
+            done[futures[f]] = f.result()
+    except KeyboardInterrupt:
+        # the executor has no public way to stop a running task: end its processes
+        for proc in list(getattr(ex, "_processes", {}).values()):
+            proc.kill()
+        ex.shutdown(wait=True, cancel_futures=True)
+        raise _CheckInterrupted(f"{len(done)} of {len(jobs)} scenarios had finished") from None
+    finally:
+        signal.signal(signal.SIGTERM, old)
+    ex.shutdown()
+    return [done[i] for i in range(len(jobs))]
+
+
 def _cmd_check(args: argparse.Namespace) -> int:
     from freefloat.validation.scenario import shipped_scenarios
 
@@ -101,16 +135,15 @@ def _cmd_check(args: argparse.Namespace) -> int:
         raise UsageError(f"--jobs {args.jobs}: must be >= 1 (worker processes).")
     workers = min(len(jobs), args.jobs or os.cpu_count() or 1)
     if workers > 1:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
-
-        # spawn: a clean interpreter per worker (no engine state inherited through fork)
-        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as ex:
-            summaries = list(ex.map(_check_one, jobs))
+        summaries = _parallel(jobs, workers)
     else:
-        summaries = [_check_one(j) for j in jobs]
-    rows, ok = [], True
-    for label, summary in zip(labels, summaries, strict=True):
+        summaries = []
+        for job in jobs:
+            summaries.append(_check_one(job))
+            if summaries[-1]["status"] == "interrupted":  # Ctrl-C: stop, report what ran
+                break
+    rows, ok = [], len(summaries) == len(jobs)
+    for label, summary in zip(labels, summaries, strict=False):
         ok &= bool(summary["passed"])
         if not args.quiet:
             _print_checks(summary)
@@ -236,6 +269,9 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     except BrokenPipeError:  # the reader went away (e.g. `| head`): the output is incomplete
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_FAIL
+    except _CheckInterrupted as exc:
+        print(f"freefloat check: interrupted ({exc}); the workers were ended", file=sys.stderr)
         return EXIT_FAIL
     except KeyboardInterrupt:  # before a run installed its handler: nothing was written
         print("freefloat: interrupted before the run started; nothing written", file=sys.stderr)
