@@ -271,6 +271,7 @@ def test_an_interrupted_parallel_check_ends_its_workers(tmp_path, process_group,
     import time
 
     from conftest import FREEFLOAT
+
     from freefloat.validation.rerun.viewer import group_members
 
     out = tmp_path / "o"
