@@ -96,7 +96,8 @@ SPECS = (
         default=0.0, default_reason="exact: a name comparison"),
     CheckSpec(
         "time_axis", "s", Bound.MAX,
-        "max(|t_first|, |t_last - duration|): the run spans [0, duration]", _time_axis,
+        "max(|t_first|, |t_last - steps x requested dt|): the run spans [0, duration]",
+        _time_axis,
         Corruption("lagged series", "time axis shifted by one physics step", _shifted),
         inputs=("t", "raw t"), default=1e-9,
         default_reason="round-off of the summed time over up to 1e7 steps"),
