@@ -8,6 +8,14 @@
 - :class:`GjmRac`: resolved acceleration control (the seed paper's eq. 1) with J*, integrated
   into a rate command (its integrator state lives here).
 - :class:`Prescribed`: a joint-space path with proportional feedback on the joint error.
+- :class:`GjmRacTorque`: the seed paper's eq. 1 with J* at torque level: the RAC joint
+  accelerations, then joint torques by the free-floating inverse dynamics (base wrench zero).
+- :class:`ComputedTorque`: a joint-space path by computed torque,
+  tau = ID(qdd_ref + kv (qd_ref - qd) + kp (q_ref - q)).
+
+The two torque controllers clip the torques to the model's motor limits (``tau_max``), report
+``saturated`` (1 when any joint was clipped) and return, with the torques, the joint and base
+accelerations the (clipped) torques produce by the forward dynamics: what MuJoCo must do.
 
 Each returns its singularity figures as diagnostics (``sigma_min``, ``damping_sq``, ``scale``)
 where it has them.
@@ -19,6 +27,7 @@ import numpy as np
 
 from freefloat.controller.choices import ControllerType, Nullspace
 from freefloat.controller.conventions import RobotState
+from freefloat.controller.dynamics import FreeFloatingDynamics, saturate
 from freefloat.controller.errors import ControllerError
 from freefloat.controller.protocol import Command, RobotDescription
 from freefloat.controller.rmrc import (
@@ -149,6 +158,73 @@ class Prescribed:
         return qd_ref + self.gain * (q_ref - state.q)
 
 
+class _TorqueLevel:
+    """Shared by the torque controllers: the dynamics on its own Pinocchio data (the analytic
+    model's kinematics data stays the controller's), the motor limits, the command."""
+
+    def _init_dynamics(self, robot: RobotDescription) -> None:
+        self.dyn = FreeFloatingDynamics(robot.robot.model)
+        self.tau_max = np.asarray(robot.tau_max, dtype=float)
+
+    def _torques(self, state: RobotState, qdd: np.ndarray, diagnostics: dict) -> Command:
+        inv = self.dyn.inverse(state, qdd)
+        tau, sat = saturate(inv.tau, self.tau_max)
+        out = self.dyn.forward(state, tau) if sat else inv
+        diagnostics["saturated"] = float(sat)
+        diagnostics["tau_peak"] = float(np.max(np.abs(inv.tau))) if len(tau) else 0.0
+        return Command(tau=tau, qdd=out.qdd, base_accel=out.a_base, diagnostics=diagnostics)
+
+
+class GjmRacTorque(_TorqueLevel):
+    """Seed eq. 1 with J* at torque level: qdd = J*^# (xdd_d + kv e_v + kp e - Jdot* qd - drift
+    terms) (DLS as in RMRC), tau = ID(state, qdd) with zero base wrench, clipped to the motor
+    limits.
+
+    Parameters: task, sigma_threshold, damping_max, kp [1/s^2], kv [1/s]."""
+
+    def __init__(self, robot: RobotDescription, task: str = "position",
+                 sigma_threshold: float = 0.05, damping_max: float = 0.05, kp: float = 4.0,
+                 kv: float = 4.0) -> None:
+        _needs_hand(robot, type(self).__name__)
+        self.ref = robot.reference
+        rate = _rate_controller(robot, "generalized", task, 0.0, 0.0, sigma_threshold,
+                                damping_max, None, Nullspace.NONE)
+        self.acc = ResolvedAccelerationController(rate, kp=kp, kv=kv)
+        self._init_dynamics(robot)
+
+    def command(self, t: float, state: RobotState) -> Command:
+        """Joint torques [N m] at t [s], with the accelerations they produce."""
+        hand, orient = self.ref.hand, self.ref.orientation
+        p, v, a = hand(t)
+        R, w, dw = orient(t - hand.start_time) if orient is not None else (None, None, None)
+        cmd = self.acc.command(state, p, v, a, R, w, dw)
+        return self._torques(state, cmd.qd, {"sigma_min": cmd.sigma_min,
+                                             "damping_sq": cmd.damping_sq})
+
+
+class ComputedTorque(_TorqueLevel):
+    """A joint-space path by computed torque: tau = ID(qdd_ref + kv (qd_ref - qd) +
+    kp (q_ref - q)), base free (the torque-level counterpart of :class:`Prescribed`).
+
+    Parameters: kp [1/s^2], kv [1/s] on the joint errors."""
+
+    def __init__(self, robot: RobotDescription, kp: float = 100.0, kv: float = 20.0) -> None:
+        if robot.reference.joints is None:
+            raise ControllerError("ComputedTorque follows a joint path: the scenario needs a "
+                                  "[prescribed] table.")
+        if not (kp >= 0 and kv >= 0):
+            raise ControllerError(f"gains kp [1/s^2], kv [1/s] must be >= 0, got {kp}, {kv}")
+        self.path = robot.reference.joints
+        self.kp, self.kv = float(kp), float(kv)
+        self._init_dynamics(robot)
+
+    def command(self, t: float, state: RobotState) -> Command:
+        """Joint torques [N m] at t [s], with the accelerations they produce."""
+        q_ref, qd_ref, qdd_ref = self.path.with_acceleration(t)
+        qdd = qdd_ref + self.kv * (qd_ref - state.qd) + self.kp * (q_ref - state.q)
+        return self._torques(state, qdd, {})
+
+
 #: the built-in controller of each scenario type, and the [controller] keys it takes
 BUILTIN: dict[str, tuple[type, tuple[str, ...]]] = {
     ControllerType.GJM_RMRC: (GjmRmrc, ("task", "gain_position", "gain_orientation",
@@ -160,4 +236,10 @@ BUILTIN: dict[str, tuple[type, tuple[str, ...]]] = {
     ControllerType.GJM_RAC: (GjmRac, ("task", "gain_position", "gain_orientation",
                                       "sigma_threshold", "damping_max", "qd_max", "kp", "kv")),
     ControllerType.PRESCRIBED: (Prescribed, ("joint_gain",)),
+    ControllerType.GJM_RAC_TORQUE: (GjmRacTorque, ("task", "sigma_threshold", "damping_max",
+                                                   "kp", "kv")),
+    ControllerType.COMPUTED_TORQUE: (ComputedTorque, ("kp", "kv")),
 }
+
+#: the built-in controllers that return joint torques (they drive the motors)
+TORQUE_CONTROLLERS = (ControllerType.GJM_RAC_TORQUE, ControllerType.COMPUTED_TORQUE)

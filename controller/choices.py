@@ -26,6 +26,8 @@ class ControllerType(enum.StrEnum):
     GJM_RAC = "gjm_rac"
     FIXED_BASE_RMRC = "fixed_base_rmrc"
     PRESCRIBED = "prescribed"
+    GJM_RAC_TORQUE = "gjm_rac_torque"  # seed eq. 1 with J*, joint torques by inverse dynamics
+    COMPUTED_TORQUE = "computed_torque"  # prescribed joint path, torques by inverse dynamics
     PYTHON = "python"  # the user's own class: [controller] entry = "module:Class"
 
 

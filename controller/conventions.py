@@ -302,3 +302,43 @@ def T_mj_to_pin(qpos: np.ndarray, nv: int) -> np.ndarray:
     T = np.eye(nv)
     T[0:3, 0:3] = quat_wxyz_to_matrix(qpos[3:7]).T
     return T
+
+
+# ------------------------------------------------------------------ base accelerations
+# The base acceleration a_b of the free-floating dynamics has three conventions:
+#   Pinocchio ``a[0:6]``: d/dt of the FreeFlyer ``v[0:6]`` = [R^T v_o; R^T w] (base axes), so
+#       a_lin = R^T a_o - w_b x v_b  (a_o: acceleration of the base origin, world axes;
+#       v_b, w_b: the base twist in base axes), a_ang = R^T dw/dt.
+#   MuJoCo ``qacc[0:6]``: d/dt of ``qvel[0:6]`` = [a_o (world axes); R^T dw/dt (base axes)]
+#       (qacc follows qvel's convention: the derivative of a base-axes angular velocity is the
+#       base-axes angular acceleration, because R^T d(R w_b)/dt = dw_b/dt).
+#   The project's world-aligned base acceleration (the derivative of RobotState's base twist):
+#       [a_o (world axes) [m/s^2]; dw/dt (world axes) [rad/s^2]]. This is what a controller
+#       returns as ``Command.base_accel`` and what the checks compare.
+def base_accel_pin_to_world(R: np.ndarray, v_pin: np.ndarray, a_pin: np.ndarray) -> np.ndarray:
+    """World-aligned base acceleration [a_o; dw/dt] (6,) from Pinocchio's FreeFlyer ``a[0:6]``
+    at base attitude R and FreeFlyer velocity ``v_pin[0:6]`` (base axes)."""
+    a_lin = a_pin[:3] + np.cross(v_pin[3:6], v_pin[:3])
+    return np.concatenate([R @ a_lin, R @ a_pin[3:6]])
+
+
+def base_accel_world_to_pin(R: np.ndarray, v_pin: np.ndarray, a_world: np.ndarray
+                            ) -> np.ndarray:
+    """Pinocchio's FreeFlyer ``a[0:6]`` from the world-aligned base acceleration (inverse of
+    :func:`base_accel_pin_to_world`)."""
+    return np.concatenate([R.T @ a_world[:3] - np.cross(v_pin[3:6], v_pin[:3]),
+                           R.T @ a_world[3:6]])
+
+
+def base_accel_mj_to_world(R: np.ndarray, qacc_base: np.ndarray) -> np.ndarray:
+    """World-aligned base acceleration from MuJoCo's ``qacc[0:6]`` at base attitude R (rows may
+    be batched: R (k, 3, 3), qacc_base (k, 6))."""
+    if qacc_base.ndim == 2:
+        return np.concatenate([qacc_base[:, :3], np.einsum("kij,kj->ki", R, qacc_base[:, 3:6])],
+                              axis=1)
+    return np.concatenate([qacc_base[:3], R @ qacc_base[3:6]])
+
+
+def base_accel_world_to_mj(R: np.ndarray, a_world: np.ndarray) -> np.ndarray:
+    """MuJoCo's ``qacc[0:6]`` from the world-aligned base acceleration (for ``mj_inverse``)."""
+    return np.concatenate([a_world[:3], R.T @ a_world[3:6]])

@@ -10,9 +10,13 @@ once per control tick::
         def command(self, t: float, state: RobotState) -> Command | np.ndarray: ...
 
 It returns joint rates [rad/s] for the velocity servos (a plain array, or a :class:`Command`
-with ``qd``) and may return per-tick diagnostics (a small dict of floats) that the harness
-records as time-series columns ``ctl_<name>``. Joint torques (``Command.tau``) need motor
-actuators, which the torque-control issue adds; until then the harness refuses them by name.
+with ``qd``) or joint torques [N m] for the motors (``Command(tau=...)``), and may return
+per-tick diagnostics (a small dict of floats) that the harness records as time-series columns
+``ctl_<name>``. The kind of the first command picks the actuator set for the whole run: joint
+rates drive the model's ``<velocity>`` servos (its ``<motor>`` actuators stay at zero force),
+torques drive its ``<motor>`` actuators (the servos' gains are zeroed: a velocity servo at
+ctrl = 0 would damp the joint). A torque controller may also say what it expects the torques
+to do (``qdd``, ``base_accel``): the dynamics checks compare MuJoCo with it at every tick.
 """
 
 from __future__ import annotations
@@ -67,6 +71,8 @@ class RobotDescription:
             no external force it stays constant, so J*-based controllers may assume it.
         reference: the task the scenario asks for (:class:`Reference`).
         ee_frame: the end-effector frame of ``robot`` (the scenario's ``ee_site``).
+        tau_max: joint torque limits [N m] of the model's ``<motor>`` actuators (from their
+            ctrlrange x gear and forcerange; +inf where none).
     """
 
     joint_names: tuple[str, ...]
@@ -78,9 +84,12 @@ class RobotDescription:
     momentum: np.ndarray
     reference: Reference = field(default_factory=Reference)
     ee_frame: str = "ee"
+    tau_max: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        for name in ("q_lower", "q_upper", "qd_max", "momentum"):
+        if self.tau_max is None:
+            object.__setattr__(self, "tau_max", np.full(len(self.joint_names), np.inf))
+        for name in ("q_lower", "q_upper", "qd_max", "momentum", "tau_max"):
             object.__setattr__(self, name, _frozen(getattr(self, name)))
 
     @property
@@ -95,13 +104,20 @@ class Command:
 
     Attributes:
         qd: joint-rate command [rad/s] (n,), for velocity servos.
-        tau: joint torques [N m] (n,), for motor actuators (not driven yet: refused).
+        tau: joint torques [N m] (n,), for the motor actuators.
+        qdd: with ``tau``, the joint accelerations [rad/s^2] (n,) the controller expects these
+            torques to produce at this state (checked by ``joint_accel_model``), or None.
+        base_accel: with ``tau``, the base acceleration it expects (6,), world-aligned
+            [origin [m/s^2]; angular [rad/s^2]] (``controller.conventions``; checked by
+            ``base_accel_model``), or None.
         diagnostics: small dict of floats recorded as columns ``ctl_<name>`` (e.g. the
             singularity measure); the same keys every tick.
     """
 
     qd: np.ndarray | None = None
     tau: np.ndarray | None = None
+    qdd: np.ndarray | None = None
+    base_accel: np.ndarray | None = None
     diagnostics: Mapping[str, float] = field(default_factory=dict)
 
 

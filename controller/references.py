@@ -49,6 +49,19 @@ class JointPath:
         a, b = self.waypoints[i], self.waypoints[i + 1]
         return a + float(s) * (b - a), float(ds) / self.segment_duration * (b - a)
 
+    def with_acceleration(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q_ref [rad], qd_ref [rad/s], qdd_ref [rad/s^2]) at scalar time t [s]."""
+        nseg = len(self.waypoints) - 1
+        n = self.waypoints.shape[1]
+        if nseg == 0:
+            return self.waypoints[0], np.zeros(n), np.zeros(n)
+        T = self.segment_duration
+        u = (t - self.start_time) / T
+        i = int(min(max(np.floor(u), 0), nseg - 1))
+        s, ds, dds = self.profile(u - i)
+        a, b = self.waypoints[i], self.waypoints[i + 1]
+        return a + float(s) * (b - a), float(ds) / T * (b - a), float(dds) / T**2 * (b - a)
+
     @property
     def end_time(self) -> float:
         """End of the last segment [s]."""

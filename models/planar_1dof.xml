@@ -69,11 +69,17 @@
   -->
   <actuator>
     <velocity name="joint1_vel" joint="joint1" kv="99"/>
+    <!-- Motors: force = ctrl [N m] (gear 1), next to the velocity servos on the same joints.
+         The controller's command kind picks the set: joint rates drive the servos (motors at
+         ctrl = 0: zero force); joint torques drive the motors (the harness zeroes the servos'
+         gain and bias on the run's model: a servo at ctrl = 0 would damp the joint).
+         ctrlrange: none (unlimited torque); a scenario that needs limits uses a model variant. -->
+    <motor name="joint1_motor" joint="joint1" gear="1"/>
   </actuator>
 
   <keyframe>
     <!-- base at the origin with identity attitude (quat w x y z = 1 0 0 0); joint1 = 0.3: chosen,
          not a symmetric configuration (joint1 = 0 puts both CoMs on the x axis) -->
-    <key name="home" qpos="0 0 0 1 0 0 0 0.3" qvel="0 0 0 0 0 0 0" ctrl="0"/>
+    <key name="home" qpos="0 0 0 1 0 0 0 0.3" qvel="0 0 0 0 0 0 0" ctrl="0 0"/>
   </keyframe>
 </mujoco>

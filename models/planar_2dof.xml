@@ -93,12 +93,19 @@
   <actuator>
     <velocity name="joint1_vel" joint="joint1" kv="77"/>
     <velocity name="joint2_vel" joint="joint2" kv="13"/>
+    <!-- Motors: force = ctrl [N m] (gear 1), next to the velocity servos on the same joints.
+         The controller's command kind picks the set: joint rates drive the servos (motors at
+         ctrl = 0: zero force); joint torques drive the motors (the harness zeroes the servos'
+         gain and bias on the run's model: a servo at ctrl = 0 would damp the joint).
+         ctrlrange: none (unlimited torque); a scenario that needs limits uses a model variant. -->
+    <motor name="joint1_motor" joint="joint1" gear="1"/>
+    <motor name="joint2_motor" joint="joint2" gear="1"/>
   </actuator>
 
   <keyframe>
     <!-- base at the origin with identity attitude (quat w x y z = 1 0 0 0); joint1 = 0.3,
          joint2 = 0.5: chosen, away from the stretched singularity (joint2 = 0) and from symmetric
          configurations -->
-    <key name="home" qpos="0 0 0 1 0 0 0 0.3 0.5" qvel="0 0 0 0 0 0 0 0" ctrl="0 0"/>
+    <key name="home" qpos="0 0 0 1 0 0 0 0.3 0.5" qvel="0 0 0 0 0 0 0 0" ctrl="0 0 0 0"/>
   </keyframe>
 </mujoco>

@@ -116,12 +116,20 @@
     <velocity name="joint1_vel" joint="joint1" kv="3300"/>
     <velocity name="joint2_vel" joint="joint2" kv="5400"/>
     <velocity name="joint3_vel" joint="joint3" kv="3500"/>
+    <!-- Motors: force = ctrl [N m] (gear 1), next to the velocity servos on the same joints.
+         The controller's command kind picks the set: joint rates drive the servos (motors at
+         ctrl = 0: zero force); joint torques drive the motors (the harness zeroes the servos'
+         gain and bias on the run's model: a servo at ctrl = 0 would damp the joint).
+         ctrlrange: none (unlimited torque); a scenario that needs limits uses a model variant. -->
+    <motor name="joint1_motor" joint="joint1" gear="1"/>
+    <motor name="joint2_motor" joint="joint2" gear="1"/>
+    <motor name="joint3_motor" joint="joint3" gear="1"/>
   </actuator>
 
   <keyframe>
     <!-- base frame at the origin with identity attitude (quat w x y z = 1 0 0 0; the base CoM is at
          (0.2, -0.15, -0.25)), arm at seed_3dof.xml's home pose (0, -0.6, 1.9), at rest, servos
          commanding zero rate -->
-    <key name="home" qpos="0 0 0 1 0 0 0 0 -0.6 1.9" qvel="0 0 0 0 0 0 0 0 0" ctrl="0 0 0"/>
+    <key name="home" qpos="0 0 0 1 0 0 0 0 -0.6 1.9" qvel="0 0 0 0 0 0 0 0 0" ctrl="0 0 0 0 0 0"/>
   </keyframe>
 </mujoco>

@@ -92,7 +92,8 @@ def build_controller(setup: Any, controller: Any = None) -> Any:
                              (lm.n,))
     desc = RobotDescription(tuple(lm.joint_names), lo, hi, qd_max, setup.ctrl_dt, lm.robot,
                             setup.h0.copy(), Reference(setup.hand, setup.orientation,
-                                                       setup.joint_path), s.ee_site)
+                                                       setup.joint_path), s.ee_site,
+                            tau_max=setup.actuation.tau_max)
     setup.description = desc
     src = str(s.path or s.name)
     if controller is not None and not inspect.isclass(controller):

@@ -20,6 +20,7 @@ from freefloat.controller.references import HandLine, JointPath
 from freefloat.controller.trajectory import OrientationPath, SpeedProfile, StraightLine
 from freefloat.validation import checks as checks_registry
 from freefloat.validation import mj_adapter
+from freefloat.validation.actuation import Actuation
 from freefloat.validation.budget import MAX_RUN_BYTES, memory_estimate, steps_per_period
 from freefloat.validation.controllers import build_controller
 from freefloat.validation.errors import MissingSiteError, ScenarioError
@@ -54,6 +55,7 @@ class RunSetup:
     requested_integrator: str = ""  # the scenario's integrator, else the model file's
     notes: list[str] = field(default_factory=list)  # what the run did differently from asked
     memory_estimate: dict[str, int] = field(default_factory=dict)  # [bytes], memory_estimate()
+    actuation: Actuation | None = None  # the servo and motor sets (validation.actuation)
 
     @property
     def ctrl_dt(self) -> float:
@@ -192,7 +194,8 @@ def prepare(scenario: Scenario, controller: Any = None) -> RunSetup:
     p, L = mj_adapter.momentum(m, d)
     setup = RunSetup(s, lm, d, dt, integrator, n_steps, ctrl_every, rec_every, np.r_[p, L],
                      act_ids=lm.actuator_of_joint.copy(), requested_dt=float(requested_dt),
-                     requested_integrator=requested_integrator, memory_estimate=est)
+                     requested_integrator=requested_integrator, memory_estimate=est,
+                     actuation=Actuation.of(m))
     for name in s.checks:  # the checks that need the loaded model and initial state to judge
         if (why := checks_registry.why_not(name, s, setup)) is not None:
             raise ScenarioError(sp, s.where(f"checks.{name}"), why,

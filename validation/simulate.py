@@ -1,4 +1,6 @@
-"""The closed loop (:class:`Simulation`): MuJoCo integrates, the controller commands the servos.
+"""The closed loop (:class:`Simulation`): MuJoCo integrates, the controller commands the
+velocity servos (joint rates) or the motors (joint torques): the kind of its first command
+picks the set (:mod:`validation.actuation`).
 
 Per physics step only: (at control ticks) read the state through the convention layer, compute
 the command, write ``ctrl``; ``mj_step``; copy qpos/qvel/ctrl into preallocated buffers; detect
@@ -30,6 +32,9 @@ class RawRun:
     """Buffers of a (possibly partial) run at the physics rate; rows 0..steps are valid.
 
     ``ctrl[k]`` is the command applied during step k (from t[k] to t[k+1]).
+    ``expect[i]`` (control tick i, at step i * ctrl_every): what a torque controller expects
+    its torques to do, [base acceleration world-aligned (6); qdd (n)], NaN where it said
+    nothing; ``drive`` is the actuator set driven (``actuation.VELOCITY`` / ``TORQUE``).
     """
 
     t: np.ndarray
@@ -44,6 +49,8 @@ class RawRun:
     tick_costs: list[float] = field(default_factory=list)  # [s] wall time of each command
     controller_error: dict | None = None  # tick, t, error, location of a failed command
     warnings: list[str] = field(default_factory=list)  # MuJoCo's warning texts, in order
+    expect: np.ndarray | None = None  # (ticks, 6 + n), see above
+    drive: str = ""  # the actuator set the controller drove
 
 
 class Simulation:
@@ -62,6 +69,7 @@ class Simulation:
         self.raw = raw = RawRun(np.empty(N + 1), np.empty((N + 1, m.nq)),
                                 np.empty((N + 1, m.nv)), np.zeros((N + 1, m.nu)))
         raw.t[0], raw.qpos[0], raw.qvel[0], raw.ctrl[0] = d.time, d.qpos, d.qvel, d.ctrl
+        raw.expect = np.full((N // setup.ctrl_every + 1, m.nv), np.nan)
         self._command = _Tick(setup, self.raw)
 
     def run(self, stop: Callable[[], bool] | None = None,
@@ -91,12 +99,12 @@ class Simulation:
         # Views into MjData (valid for its lifetime) and local names: each saves a lookup per step.
         qpos, qvel, ctrl = d.qpos, d.qvel, d.ctrl
         T, QP, QV, CT = raw.t, raw.qpos, raw.qvel, raw.ctrl
-        act_sel = _as_slice(setup.act_ids)
         step = mujoco.mj_step
         for k in range(N):
             if k % ctrl_every == 0:
                 try:
-                    ctrl[act_sel] = command(d.time, qpos, qvel)
+                    out = command(d.time, qpos, qvel)
+                    ctrl[command.sel] = out  # the set the first command picked
                 except Exception as exc:  # the controller's fault: named, the samples kept
                     self._controller_error(k, exc)
                     return
@@ -174,34 +182,73 @@ class ControllerFault(Exception):
 
 
 class _Tick:
-    """One control tick through the protocol: the measured state in, the joint-rate command out,
-    checked (length, finite), its diagnostics and its cost [s] recorded. The same for every
-    controller, built-in or the user's: the loop has no special case."""
+    """One control tick through the protocol: the measured state in, the command out (joint
+    rates for the servos or joint torques for the motors), checked (length, finite), its
+    diagnostics, expectations and cost [s] recorded. The same for every controller, built-in or
+    the user's: the loop has no special case. ``sel`` is the actuator set the first command
+    picked (the loop writes the command there)."""
 
     def __init__(self, setup: RunSetup, raw: RawRun) -> None:
+        self.setup = setup
         self.command = setup.controller.command
         self.n = setup.lm.n
+        self.raw = raw
         self.diag = raw.diagnostics
         self.costs = raw.tick_costs
         self.clock = time.perf_counter
+        self.sel: slice | np.ndarray = _as_slice(setup.act_ids)
+        self.torque: bool | None = None  # decided by the first command
+        self.tick = 0
+
+    def _pick(self, torque: bool) -> None:
+        from freefloat.validation import actuation
+
+        if self.torque is None:
+            self.torque = torque
+            self.raw.drive = actuation.TORQUE if torque else actuation.VELOCITY
+            if torque:
+                s = self.setup
+                try:
+                    self.sel = _as_slice(s.actuation.drive_torques(s.lm.mj, s.lm.joint_names))
+                except ValueError as exc:
+                    raise ControllerFault(str(exc)) from None
+        elif torque != self.torque:
+            raise ControllerFault(f"returned joint {'torques' if torque else 'rates'} after "
+                                  f"joint {'rates' if torque else 'torques'}: the first command "
+                                  "picks the actuator set for the whole run; return one kind")
 
     def __call__(self, t: float, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
         state = state_from_mj(qpos, qvel)
         c0 = self.clock()
         out = self.command(t, state)
         self.costs.append(self.clock() - c0)
+        what, unit = "joint rates", "rad/s"
         if isinstance(out, Command):
-            if out.tau is not None:
-                raise ControllerFault("returned joint torques (Command.tau); this harness drives "
-                                      "velocity servos: return joint rates (Command.qd) [rad/s]")
             if out.diagnostics:
                 self.diag.append((t, out.diagnostics))
-            out = out.qd
-        qd = np.asarray(out, dtype=float) if out is not None else None
-        if qd is None or qd.shape != (self.n,):
-            raise ControllerFault(f"returned {None if qd is None else qd.shape} joint rates; "
+            if out.tau is not None:
+                if out.qd is not None:
+                    raise ControllerFault("returned both joint rates and joint torques; return "
+                                          "one (Command.qd [rad/s] or Command.tau [N m])")
+                what, unit = "joint torques", "N m"
+                self._expect(out)
+                out = out.tau
+            else:
+                out = out.qd
+        self._pick(what == "joint torques")
+        self.tick += 1
+        x = np.asarray(out, dtype=float) if out is not None else None
+        if x is None or x.shape != (self.n,):
+            raise ControllerFault(f"returned {None if x is None else x.shape} {what}; "
                                   f"the robot has {self.n} joints (an array of shape "
-                                  f"({self.n},) [rad/s])")
-        if not np.all(np.isfinite(qd)):
-            raise ControllerFault(f"returned non-finite joint rates {qd.tolist()}")
-        return qd
+                                  f"({self.n},) [{unit}])")
+        if not np.all(np.isfinite(x)):
+            raise ControllerFault(f"returned non-finite {what} {x.tolist()}")
+        return x
+
+    def _expect(self, out: Command) -> None:
+        row = self.raw.expect[self.tick]
+        if out.base_accel is not None:
+            row[:6] = out.base_accel
+        if out.qdd is not None:
+            row[6:] = out.qdd
