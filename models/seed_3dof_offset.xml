@@ -120,10 +120,12 @@
          The controller's command kind picks the set: joint rates drive the servos (motors at
          ctrl = 0: zero force); joint torques drive the motors (the harness zeroes the servos'
          gain and bias on the run's model: a servo at ctrl = 0 would damp the joint).
-         ctrlrange: none (unlimited torque); a scenario that needs limits uses a model variant. -->
-    <motor name="joint1_motor" joint="joint1" gear="1"/>
-    <motor name="joint2_motor" joint="joint2" gear="1"/>
-    <motor name="joint3_motor" joint="joint3" gear="1"/>
+         ctrlrange: chosen +-200 N m (ctrllimited): above the shipped torque runs' peaks
+         (seed-line-torque 9.2 N m, seed-computed-torque 145 N m), so they never saturate; the
+         torque controllers clip to it and report the saturated intervals. -->
+    <motor name="joint1_motor" joint="joint1" gear="1" ctrlrange="-200 200"/>
+    <motor name="joint2_motor" joint="joint2" gear="1" ctrlrange="-200 200"/>
+    <motor name="joint3_motor" joint="joint3" gear="1" ctrlrange="-200 200"/>
   </actuator>
 
   <keyframe>

@@ -15,6 +15,7 @@ import numpy as np
 from freefloat.controller.choices import TASK_ROWS
 from freefloat.controller.conventions import (
     FREE_NV,
+    base_accel_mj_to_world,
     mj_base_pose,
     quat_angle,
     quat_wxyz_to_euler_zyx,
@@ -24,6 +25,7 @@ from freefloat.controller.robot import singularity_measures
 from freefloat.controller.trajectory import orientation_error
 from freefloat.validation import checks as registry
 from freefloat.validation import mj_adapter
+from freefloat.validation.actuation import TORQUE
 from freefloat.validation.checks import Check, RunData
 from freefloat.validation.closed_forms import PlanarChain
 from freefloat.validation.prediction import BasePrediction
@@ -162,6 +164,8 @@ class Analysis:
             out[f"q_{nm}"] = raw.qpos[rec, lm.mj_qpos_adr[j]]
             out[f"qd_{nm}"] = raw.qvel[rec, lm.mj_dof_adr[j]]
             out[f"ctrl_{nm}"] = raw.ctrl[rec, s.act_ids[j]]
+            if raw.drive == TORQUE:
+                out[f"tau_{nm}"] = raw.ctrl[rec, s.actuation.motor[j]]
         _put(out, "ee_pos", ee, XYZ)
         if s.hand is not None:
             ref, vref, _ = s.hand(t)
@@ -225,8 +229,12 @@ class Analysis:
 
     def run_data(self) -> RunData:
         """Everything recorded so far, as the checks registry reads it."""
+        ticks = None
+        if any(n in self.tolerances for n in registry.dynamics.NEEDS_TICKS):
+            ticks = tick_dynamics(self.setup, self.raw, self.d)
         return RunData(self.columns(), self.setup.scenario, self.setup, self.raw,
-                       self._exchanged.copy(), self.com0, self.planar, recording=self._rrd)
+                       self._exchanged.copy(), self.com0, self.planar, recording=self._rrd,
+                       ticks=ticks)
 
     def checks(self, recording: dict[str, np.ndarray] | None = None) -> list[Check]:
         """Evaluate the run's checks (the scenario's and the applicable defaults) on everything
@@ -240,6 +248,24 @@ class Analysis:
         out = registry.evaluate(data, tolerances)
         self.reference_values = data.references
         return out
+
+
+def tick_dynamics(setup: RunSetup, raw: RawRun, d: mujoco.MjData) -> dict[str, np.ndarray]:
+    """At every control tick whose step was taken: MuJoCo's ``mj_forward`` at that state and
+    ctrl (on the scratch ``d``): ``qacc`` (nv), ``qfrc_actuator`` (nv), the base acceleration
+    world-aligned ``a_base`` (6), ``R_base``; the controller's ``expect`` row; ``t``."""
+    m = setup.lm.mj
+    ks = np.arange(0, raw.steps, setup.ctrl_every)
+    nk = len(ks)
+    qacc, qfrc, R = np.empty((nk, m.nv)), np.empty((nk, m.nv)), np.empty((nk, 3, 3))
+    for i, k in enumerate(ks):
+        d.qpos[:], d.qvel[:], d.ctrl[:] = raw.qpos[k], raw.qvel[k], raw.ctrl[k]
+        mujoco.mj_forward(m, d)
+        qacc[i], qfrc[i] = d.qacc, d.qfrc_actuator
+        R[i] = d.xmat[m.jnt_bodyid[0]].reshape(3, 3)
+    return {"t": raw.t[ks], "qacc": qacc, "qfrc_actuator": qfrc, "R_base": R,
+            "a_base": base_accel_mj_to_world(R, qacc[:, :FREE_NV]),
+            "expect": raw.expect[: nk]}
 
 
 def _put(out: dict, prefix: str, arr: np.ndarray, names: tuple[str, ...]) -> None:

@@ -257,6 +257,9 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
         out["reference_values"] = analysis.reference_values
     if raw.diagnostics and "sigma_min" in raw.diagnostics[0][1]:
         out["singular_intervals"] = _singular_intervals(setup, raw, analysis)
+    out["actuation"] = _actuation(setup, raw)
+    if raw.diagnostics and "saturated" in raw.diagnostics[0][1]:
+        out["saturated_intervals"] = _saturated_intervals(raw)
     if raw.controller_error is not None:
         out["controller_error"] = raw.controller_error
     costs = np.asarray(raw.tick_costs)
@@ -295,6 +298,40 @@ def _singular_intervals(setup: RunSetup, raw, analysis: Analysis) -> list[dict]:
         out.append({"t_start": t0, "t_end": t1, "sigma_min": float(arr[i:j + 1, 1].min()),
                     "max_damping": float(np.sqrt(arr[i:j + 1, 2].max())),
                     "worst_tracking_error": worst})
+        i = j + 1
+    return out
+
+
+def _actuation(setup: RunSetup, raw) -> dict:
+    """Which actuator set the controller drove, and what the other set did."""
+    from freefloat.validation.actuation import TORQUE, VELOCITY
+
+    act = setup.actuation
+    has_motors = bool(np.all(act.motor >= 0))
+    if raw.drive == TORQUE:
+        idle = ("velocity servos: gain and bias zeroed (zero force)"
+                if np.any(act.servo >= 0) else "none")
+    else:
+        idle = "motors: ctrl = 0 (zero force)" if has_motors else "none"
+    return {"driven": raw.drive or VELOCITY, "idle": idle,
+            "torque_limits": [float(x) if np.isfinite(x) else None for x in act.tau_max]}
+
+
+def _saturated_intervals(raw) -> list[dict]:
+    """Intervals of control ticks where the controller clipped a joint torque to the motor
+    limit (its ``saturated`` diagnostic), with the peak unclipped torque inside each."""
+    arr = np.array([(t, d["saturated"], d.get("tau_peak", np.nan)) for t, d in raw.diagnostics])
+    sat = arr[:, 1] > 0
+    out, i = [], 0
+    while i < len(sat):
+        if not sat[i]:
+            i += 1
+            continue
+        j = i
+        while j + 1 < len(sat) and sat[j + 1]:
+            j += 1
+        out.append({"t_start": float(arr[i, 0]), "t_end": float(arr[j, 0]),
+                    "ticks": j - i + 1, "peak_unclipped_torque": float(np.max(arr[i:j + 1, 2]))})
         i = j + 1
     return out
 

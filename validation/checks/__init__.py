@@ -12,6 +12,7 @@ from __future__ import annotations
 from freefloat.validation.checks import (
     bookkeeping,
     conservation,
+    dynamics,
     motion,
     planar,
     prediction,
@@ -26,7 +27,7 @@ from freefloat.validation.checks.base import (
     RunData,
 )
 
-_FAMILIES = (conservation, prediction, tracking, planar, motion, bookkeeping)
+_FAMILIES = (conservation, prediction, tracking, planar, motion, dynamics, bookkeeping)
 
 #: name -> declaration, in family order
 CHECKS: dict[str, CheckSpec] = {s.name: s for f in _FAMILIES for s in f.SPECS}
@@ -55,8 +56,8 @@ def planned(scenario, setup=None) -> dict[str, float]:
     for name, spec in CHECKS.items():
         if name in out:
             continue
-        if spec.default is not None and name not in off and why_not(name, scenario,
-                                                                       setup) is None:
+        if spec.default is not None and name not in off and spec.default_if(scenario) \
+                and why_not(name, scenario, setup) is None:
             out[name] = spec.default_tolerance(setup)
     return out
 

@@ -54,6 +54,9 @@ class RunData:
         recording: series read back from the written recording (``base_t_ns``, ``base_pos``,
             ``lz_t_ns``, ``ang_mom_err_z``), or None when no recording was written.
         references: figures a check computes on the way (closed-form finals), for the summary.
+        ticks: per control tick (``validation.analysis.tick_dynamics``): ``t``, MuJoCo's
+            ``qacc`` and ``qfrc_actuator`` at the tick's state and ctrl, the base acceleration
+            ``a_base`` (world-aligned), ``R_base``, and the controller's ``expect``ation.
     """
 
     cols: dict[str, np.ndarray]
@@ -65,6 +68,7 @@ class RunData:
     planar: Any = None
     references: dict[str, float] = field(default_factory=dict)
     recording: dict[str, np.ndarray] | None = None  # the written .rrd read back, if any
+    ticks: dict[str, np.ndarray] | None = None  # per control tick, see above
 
     @property
     def t(self) -> np.ndarray:
@@ -112,6 +116,9 @@ class CheckSpec:
         default: tolerance applied when a scenario does not list the check (None: only when
             listed), a number or a function of the prepared run (e.g. of its integrator and
             timestep: :class:`IntegratorBound`); ``default_reason`` says where it comes from.
+        default_if: scenario -> whether the default applies to it (where ``why_not`` allows
+            a check a scenario may list, but the default would not fit every such scenario:
+            a user's controller may or may not return torques).
     """
 
     name: str
@@ -125,6 +132,7 @@ class CheckSpec:
     why_not: Callable[[Any, Any], str | None] = lambda scenario, setup: None
     default: float | Callable[[Any], float] | None = None
     default_reason: str = ""
+    default_if: Callable[[Any], bool] = lambda scenario: True
 
     def default_tolerance(self, setup: Any) -> float:
         """The default tolerance for a prepared run (NaN before the model is loaded, when it

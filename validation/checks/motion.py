@@ -48,7 +48,7 @@ def _half_angle_slip(d: RunData, tol: float) -> RunData:
 
 
 def _needs_dls(scenario, setup) -> str | None:
-    if scenario.controller.type == "prescribed":
+    if scenario.controller.type in ("prescribed", "computed_torque"):
         return "needs a task-space (J*) controller; a prescribed joint path has no J* measure."
     return None
 

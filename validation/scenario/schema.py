@@ -245,10 +245,11 @@ def _cross_checks(sp: str, text: str, controller: Controller, trajectory: Trajec
         raise ScenarioError(sp, at(text, "controller", "nullspace"),
                             "the resolved-acceleration controller has no null-space term.",
                             "remove nullspace, or use type = \"gjm_rmrc\".")
-    if ctype == ControllerType.PRESCRIBED and prescribed is None:
-        raise ScenarioError(sp, "prescribed", "controller type 'prescribed' needs a "
+    joint_path = (ControllerType.PRESCRIBED, ControllerType.COMPUTED_TORQUE)
+    if ctype in joint_path and prescribed is None:
+        raise ScenarioError(sp, "prescribed", f"controller type {ctype!r} needs a "
                             "[prescribed] table (q1 or waypoints, segment_duration).")
-    if ctype != ControllerType.PRESCRIBED and trajectory is None:
+    if ctype not in joint_path and trajectory is None:
         raise ScenarioError(sp, "trajectory", f"controller type {ctype!r} needs a [trajectory] "
                             "table (duration and end or offset).")
 

@@ -1,0 +1,133 @@
+"""The dynamics of the free-floating system, at every control tick: MuJoCo's accelerations
+under the torques the controller sent vs what the controller's own free-floating dynamics
+(Pinocchio, zero base wrench) said they would be, and nothing pushing the base.
+
+Read on ``RunData.ticks`` (see ``validation.analysis.tick_dynamics``): at each control tick,
+MuJoCo's ``mj_forward`` at the state and ctrl of that tick (qacc, qfrc_actuator), next to the
+controller's expectation (``Command.qdd``, ``Command.base_accel``). Why not MuJoCo's qacc after
+``mj_step``: with RK4 it is a later stage's (7.9e-5 rad/s^2 off the start state's on the seed
+model), not the acceleration at the tick's state.
+
+Tolerances: the inverse dynamics is exact up to round-off, so the two sides agree to ~1e-14 of
+the largest acceleration on the shipped runs (both engines factor the same 9x9 mass matrix,
+condition ~1e4); 1e-9 relative leaves 1e5 of margin and still fails a link mass off by 1e-6
+(the mass-perturbation test sees 1e-3 for 1 %). The base wrench is an exact zero for joint
+actuators (MuJoCo's moment arm of a joint transmission has no base entries); 1e-12 relative
+allows round-off of a tendon or site transmission.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from freefloat.controller.builtin import TORQUE_CONTROLLERS
+from freefloat.controller.choices import ControllerType
+from freefloat.validation.checks.base import Bound, CheckSpec, Corruption, RunData
+
+TORQUE_CONTROLLER = "a controller that returns joint torques with its expected accelerations"
+
+
+def _needs_torque(scenario, setup) -> str | None:
+    t = scenario.controller.type
+    if t in TORQUE_CONTROLLERS or t == ControllerType.PYTHON:
+        return None
+    return (f"controller type {t!r} commands joint rates (velocity servos): there is no "
+            "torque-level expectation to compare with; use a torque controller "
+            f"({', '.join(TORQUE_CONTROLLERS)}).")
+
+
+def _default_torque(scenario) -> bool:
+    return scenario.controller.type in TORQUE_CONTROLLERS
+
+
+def _rel(err: np.ndarray, ref: np.ndarray) -> float:
+    """max |err| / max |ref| over ticks (a scale for the whole run: per-tick ratios blow up
+    where the reference passes through zero); NaN if anything is non-finite or nothing moved."""
+    if not err.size or not np.all(np.isfinite(err)) or not np.all(np.isfinite(ref)):
+        return float("nan")
+    scale = float(np.max(np.abs(ref)))
+    return float(np.max(np.abs(err))) / scale if scale > 0 else float("nan")
+
+
+def _joint_accel(d: RunData) -> float:
+    tk = d.ticks
+    if tk is None:
+        return float("nan")
+    return _rel(tk["qacc"][:, 6:] - tk["expect"][:, 6:], tk["expect"][:, 6:])
+
+
+def _base_accel(d: RunData) -> float:
+    tk = d.ticks
+    if tk is None:
+        return float("nan")
+    a, e = tk["a_base"], tk["expect"][:, :6]
+    return max(_rel(a[:, :3] - e[:, :3], e[:, :3]), _rel(a[:, 3:] - e[:, 3:], e[:, 3:]))
+
+
+def _base_wrench(d: RunData) -> float:
+    tk = d.ticks
+    if tk is None:
+        return float("nan")
+    f = tk["qfrc_actuator"]
+    return _rel(f[:, :6], f[:, 6:])
+
+
+def _ticks(d: RunData, **changes: np.ndarray) -> RunData:
+    tk = dict(d.ticks)
+    tk.update(changes)
+    return replace(d, ticks=tk, references={})
+
+
+def _lagged_qacc(d: RunData, tol: float) -> RunData:
+    q = d.ticks["qacc"]
+    return _ticks(d, qacc=np.r_[q[:1], q[:-1]])
+
+
+def _unrotated(d: RunData, tol: float) -> RunData:
+    # MuJoCo's base qacc read as if it were world-aligned: linear part rotated into base axes,
+    # angular part left in base axes (the free joint's qacc layout taken for the world one)
+    R, a = d.ticks["R_base"], d.ticks["a_base"]
+    RT = np.transpose(R, (0, 2, 1))
+    return _ticks(d, a_base=np.concatenate([np.einsum("kij,kj->ki", RT, a[:, :3]),
+                                            np.einsum("kij,kj->ki", RT, a[:, 3:])], axis=1))
+
+
+def _wired_to_base(d: RunData, tol: float) -> RunData:
+    f = d.ticks["qfrc_actuator"].copy()
+    f[:, 5] += f[:, 6]  # joint1's actuator also acting on the base's yaw dof
+    return _ticks(d, qfrc_actuator=f)
+
+
+SPECS = (
+    CheckSpec(
+        "joint_accel_model", "1", Bound.MAX,
+        "max |MuJoCo qacc (joints) - the controller's qdd| / max |qdd| over every control tick",
+        _joint_accel,
+        Corruption("stale read-out", "MuJoCo's qacc of the previous tick", _lagged_qacc),
+        inputs=("ticks",), assumes=(TORQUE_CONTROLLER,), why_not=_needs_torque,
+        default=1e-9, default_if=_default_torque,
+        default_reason="free-floating inverse dynamics is exact: ~1e-14 measured, 1e-9 bound"),
+    CheckSpec(
+        "base_accel_model", "1", Bound.MAX,
+        "max |MuJoCo base acceleration - the analytic a_b| / max |a_b| (linear, angular) over "
+        "every control tick", _base_accel,
+        Corruption("wrong quantity", "the free joint's qacc taken as world-aligned (no rotation)",
+                   _unrotated),
+        inputs=("ticks",), assumes=(TORQUE_CONTROLLER,), why_not=_needs_torque,
+        default=1e-9, default_if=_default_torque,
+        default_reason="the zero-wrench base row of the same exact dynamics: 1e-9 bound"),
+    CheckSpec(
+        "base_wrench_zero", "1", Bound.MAX,
+        "max |actuator force on the free joint's 6 dofs| / max |actuator force on the joints| "
+        "over every control tick", _base_wrench,
+        Corruption("wrong quantity", "joint1's actuator also wired to the base yaw dof",
+                   _wired_to_base),
+        inputs=("ticks",), default=1e-12,
+        default_reason="joint actuators have no base moment arm: an exact zero, 1e-12 for "
+                       "round-off"),
+)
+
+#: the checks that read ``RunData.ticks`` (computed only when one of them is planned)
+NEEDS_TICKS = tuple(s.name for s in SPECS)
