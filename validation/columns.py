@@ -53,7 +53,8 @@ COLUMNS: tuple[Column, ...] = (
     Column("ctrl_{joint}", "rad/s", JOINT,
            "commanded rate of joint {joint} (velocity servo set point)"),
     Column("tau_{joint}", "N m", JOINT,
-           "torque commanded to the motor of joint {joint} (N for a slide joint; torque-driven runs only)"),
+           "torque commanded to the motor of joint {joint} (N for a slide joint; "
+           "torque-driven runs only)"),
     # end effector (the `ee` site)
     Column(f"ee_pos_{XYZ}", "m", WORLD, "end-effector site position, {axis}"),
     Column(f"ee_ref_{XYZ}", "m", WORLD, "planned end-effector point on the line, {axis}"),
