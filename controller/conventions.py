@@ -318,7 +318,8 @@ def T_mj_to_pin(qpos: np.ndarray, nv: int) -> np.ndarray:
 def base_accel_pin_to_world(R: np.ndarray, v_pin: np.ndarray, a_pin: np.ndarray) -> np.ndarray:
     """World-aligned base acceleration [a_o; dw/dt] (6,) from Pinocchio's FreeFlyer ``a[0:6]``
     at base attitude R and FreeFlyer velocity ``v_pin[0:6]`` (base axes)."""
-    a_lin = a_pin[:3] + np.cross(v_pin[3:6], v_pin[:3])
+    vx, vy, vz, wx, wy, wz = v_pin[:6].tolist()
+    a_lin = a_pin[:3] + np.array([wy * vz - wz * vy, wz * vx - wx * vz, wx * vy - wy * vx])
     return np.concatenate([R @ a_lin, R @ a_pin[3:6]])
 
 

@@ -32,8 +32,8 @@ from freefloat.controller.conventions import (
     FREE_NV,
     RobotState,
     base_accel_pin_to_world,
+    pin_q_from_state_into,
     quat_wxyz_to_matrix,
-    state_to_pin,
 )
 from freefloat.controller.errors import ControllerError
 
@@ -68,10 +68,20 @@ class FreeFloatingDynamics:
         self.data = model.createData()
         self.n = model.nv - FREE_NV
         self._tau_full = np.zeros(model.nv)
+        self._q = pin.neutral(model)
+        self._v = np.zeros(model.nv)
+        self._upper = np.triu(np.ones((self.n, self.n), dtype=bool))  # crba fills the upper part
 
     def _state(self, state: RobotState) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        q, v = state_to_pin(state)
-        return q, v, quat_wxyz_to_matrix(state.quat_world_base)
+        """Pinocchio (q, v) of ``state`` in preallocated buffers (``state_to_pin``'s layout),
+        and R_world_base."""
+        R = quat_wxyz_to_matrix(state.quat_world_base)
+        q = pin_q_from_state_into(state, self._q)
+        v = self._v
+        v[:3] = state.v_world_base @ R  # R^T v
+        v[3:6] = state.w_world_base @ R
+        v[FREE_NV:] = state.qd
+        return q, v, R
 
     def inverse(self, state: RobotState, qdd: np.ndarray) -> Dynamics:
         """Joint torques for joint accelerations ``qdd`` [rad/s^2] at ``state``, base free."""
@@ -80,12 +90,15 @@ class FreeFloatingDynamics:
         qdd = np.asarray(qdd, dtype=float)
         if qdd.shape != (self.n,):
             raise ControllerError(f"qdd has shape {qdd.shape}; the robot has {self.n} joints")
-        H = pin.crba(m, d, q)  # upper triangle filled
-        H = np.triu(H) + np.triu(H, 1).T
+        H = pin.crba(m, d, q)  # upper triangle filled (the base row block H_bm is complete)
+        Hm = H[FREE_NV:, FREE_NV:]
+        Hm = np.where(self._upper, Hm, Hm.T)
         c = pin.nonLinearEffects(m, d, q, v)
-        Hb, Hbm = H[:FREE_NV, :FREE_NV], H[:FREE_NV, FREE_NV:]
-        a_b = -np.linalg.solve(Hb, Hbm @ qdd + c[:FREE_NV])
-        tau = Hbm.T @ a_b + H[FREE_NV:, FREE_NV:] @ qdd + c[FREE_NV:]
+        Hbm = H[:FREE_NV, FREE_NV:]
+        # H_b is the composite inertia of the whole system at the base (data.Ycrb[1] after
+        # crba): its inverse in C++ costs ~1 us, a numpy 6x6 solve ~7 us
+        a_b = -(d.Ycrb[1].inverse() @ (Hbm @ qdd + c[:FREE_NV]))
+        tau = Hbm.T @ a_b + Hm @ qdd + c[FREE_NV:]
         return Dynamics(tau, qdd.copy(), a_b, base_accel_pin_to_world(R, v, a_b))
 
     def forward(self, state: RobotState, tau: np.ndarray) -> Dynamics:

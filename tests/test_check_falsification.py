@@ -82,8 +82,13 @@ def test_clean_run_passes_and_the_corruption_fails(check):
 
 
 def _nan_inputs(data, spec):
-    out, raw = {}, data.raw
+    out, raw, ticks = {}, data.raw, data.ticks
     for inp in spec.inputs:
+        if inp.startswith("ticks "):  # a per-tick array (RunData.ticks)
+            arr = ticks[inp.split()[1]].astype(float, copy=True)
+            arr[len(arr) // 2] = np.nan
+            ticks = {**ticks, inp.split()[1]: arr}
+            continue
         if inp.startswith("raw "):
             arr = getattr(raw, inp.split()[1]).copy()
             arr[raw.steps] = np.nan
@@ -94,7 +99,7 @@ def _nan_inputs(data, spec):
                 x = v.astype(float, copy=True)
                 x[len(x) // 2] = np.nan
                 out[k] = x
-    return replace(data.with_cols(**out), raw=raw)
+    return replace(data.with_cols(**out), raw=raw, ticks=ticks)
 
 
 @pytest.mark.parametrize("check", [c for c in CHECKS if CHECKS[c].inputs])

@@ -77,7 +77,9 @@ def test_contract_names(model):
     assert m.body(1).name == "base" and m.joint(0).name == "base_free"
     assert m.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE
     assert [m.joint(j).name for j in range(1, m.njnt)] == [f"joint{i}" for i in range(1, n + 1)]
-    assert [m.actuator(a).name for a in range(m.nu)] == [f"joint{i}_vel" for i in range(1, n + 1)]
+    # a velocity servo per joint, then a motor per joint (the torque controllers drive those)
+    assert [m.actuator(a).name for a in range(m.nu)] == (
+        [f"joint{i}_vel" for i in range(1, n + 1)] + [f"joint{i}_motor" for i in range(1, n + 1)])
     assert {"ee", "base_site"} <= {m.site(s).name for s in range(m.nsite)}
     for j in range(1, m.njnt):
         assert m.body(m.jnt_bodyid[j]).name == f"link{j}"

@@ -50,11 +50,11 @@ CONTROLLERS = textwrap.dedent('''
         def command(self, t, state):
             return np.array([0.0, np.nan if t > 0.2 else 0.0, 0.0])
 
-    class Torques:
+    class TorquesThenRates:
         def __init__(self, robot):
             pass
         def command(self, t, state):
-            return Command(tau=np.zeros(3))
+            return Command(tau=np.zeros(3)) if t < 0.1 else Command(qd=np.zeros(3))
 
     class BadInit:
         def __init__(self, robot, gain=1.0):
@@ -160,7 +160,8 @@ def test_a_module_that_fails_to_import_is_named(ctl_dir, freefloat):
     ("WrongLength", r"returned \(2,\) joint rates; the robot has 3 joints"),
     ("NotFinite", r"at tick 20[01] \(t = 0\.20?1? s\) returned non-finite joint rates "
                   r"\[0\.0, nan, 0\.0\]"),
-    ("Torques", r"returned joint torques \(Command\.tau\)"),
+    ("TorquesThenRates", r"returned joint rates after joint torques: the first command picks the "
+                   r"actuator set"),
 ])
 def test_a_failing_command_stops_the_run_named_and_keeps_the_samples(ctl_dir, freefloat, cls,
                                                                      pattern):

@@ -106,7 +106,8 @@ SPECS = (
         "max |MuJoCo qacc (joints) - the controller's qdd| / max |qdd| over every control tick",
         _joint_accel,
         Corruption("stale read-out", "MuJoCo's qacc of the previous tick", _lagged_qacc),
-        inputs=("ticks",), assumes=(TORQUE_CONTROLLER,), why_not=_needs_torque,
+        inputs=("ticks qacc", "ticks expect"), assumes=(TORQUE_CONTROLLER,),
+        why_not=_needs_torque,
         default=1e-9, default_if=_default_torque,
         default_reason="free-floating inverse dynamics is exact: ~1e-14 measured, 1e-9 bound"),
     CheckSpec(
@@ -115,7 +116,8 @@ SPECS = (
         "every control tick", _base_accel,
         Corruption("wrong quantity", "the free joint's qacc taken as world-aligned (no rotation)",
                    _unrotated),
-        inputs=("ticks",), assumes=(TORQUE_CONTROLLER,), why_not=_needs_torque,
+        inputs=("ticks a_base", "ticks expect"), assumes=(TORQUE_CONTROLLER,),
+        why_not=_needs_torque,
         default=1e-9, default_if=_default_torque,
         default_reason="the zero-wrench base row of the same exact dynamics: 1e-9 bound"),
     CheckSpec(
@@ -124,7 +126,7 @@ SPECS = (
         "over every control tick", _base_wrench,
         Corruption("wrong quantity", "joint1's actuator also wired to the base yaw dof",
                    _wired_to_base),
-        inputs=("ticks",), default=1e-12,
+        inputs=("ticks qfrc_actuator",), default=1e-12,
         default_reason="joint actuators have no base moment arm: an exact zero, 1e-12 for "
                        "round-off"),
 )

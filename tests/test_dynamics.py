@@ -1,0 +1,233 @@
+"""Free-floating inverse and forward dynamics (controller/dynamics.py) against each other and
+against MuJoCo, and the torque-level runs' own checks.
+
+Tolerances: the round trip ID -> FD and the cross-engine comparison both factor the same
+joint-space inertia; their error is ~eps * cond(H) (cond up to ~1e5 for the random chains, whose
+masses span 0.5..50 kg and inertias 1e-3..18 kg m^2), i.e. <= 1e-11; the bounds (1e-10 round
+trip, 1e-9 across engines, as the issue asks) leave >= 10x margin and still fail any modelling
+error (a 1 % mass error gives 1e-3).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+import pytest
+from chains import load_chain, random_chain
+
+from freefloat import models
+from freefloat.controller.builtin import ComputedTorque
+from freefloat.controller.conventions import (
+    base_accel_pin_to_world,
+    base_accel_world_to_mj,
+    base_accel_world_to_pin,
+    quat_wxyz_to_matrix,
+    state_from_mj,
+)
+from freefloat.controller.dynamics import FreeFloatingDynamics
+from freefloat.controller.robot import FreeFloatingRobot
+from freefloat.validation.loader import load_model
+from freefloat.validation.prepare import prepare
+from freefloat.validation.runner import run_scenario
+from freefloat.validation.scenario import load_scenario, shipped_scenarios
+
+MODELS = models.shipped_models()
+N_STATES = 30
+ROUND_TRIP_RTOL = 1e-10
+CROSS_ENGINE_RTOL = 1e-9
+WORST: dict[str, dict[str, float]] = {}
+
+
+def _random_state(m: mujoco.MjModel, rng: np.random.Generator):
+    quat = rng.normal(size=4)
+    lo = np.where(m.jnt_limited[1:], m.jnt_range[1:, 0], -np.pi)
+    hi = np.where(m.jnt_limited[1:], m.jnt_range[1:, 1], np.pi)
+    # strictly inside the ranges: a joint at its limit would add a constraint force
+    q = lo + (hi - lo) * rng.uniform(0.05, 0.95, size=m.nv - 6)
+    qpos = np.r_[rng.normal(scale=5.0, size=3), quat / np.linalg.norm(quat), q]
+    qvel = np.r_[rng.normal(size=6), rng.normal(size=m.nv - 6)]
+    return qpos, qvel
+
+
+def _loaded():
+    out = [(p.stem, load_model(p)) for p in MODELS]
+    return out
+
+
+def _chains(tmp: Path):
+    rng = np.random.default_rng(7)
+    return [(f"chain{n}", load_chain(random_chain(rng, n), tmp)) for n in (1, 3, 6)]
+
+
+@pytest.fixture(scope="module")
+def all_models(tmp_path_factory):
+    yield _loaded() + _chains(tmp_path_factory.mktemp("chains"))
+    print("\nworst relative error per model (dynamics):")
+    for name, row in WORST.items():
+        print(f"  {name:<18}" + "  ".join(f"{k} {v:.2e}" for k, v in row.items()))
+
+
+def _rec(name: str, key: str, err: float) -> None:
+    row = WORST.setdefault(name, {})
+    row[key] = max(row.get(key, 0.0), err)
+
+
+def test_inverse_forward_round_trip(all_models):
+    rng = np.random.default_rng(0)
+    for name, lm in all_models:
+        dyn = FreeFloatingDynamics(lm.robot.model.copy())
+        for _ in range(N_STATES):
+            qpos, qvel = _random_state(lm.mj, rng)
+            st = state_from_mj(qpos, qvel)
+            qdd = rng.normal(size=lm.n)
+            inv = dyn.inverse(st, qdd)
+            fwd = dyn.forward(st, inv.tau)
+            err = np.abs(fwd.qdd - qdd).max() / max(1.0, np.abs(qdd).max())
+            err_b = np.abs(fwd.a_base - inv.a_base).max() / max(1.0, np.abs(inv.a_base).max())
+            _rec(name, "round_trip", max(err, err_b))
+            assert err <= ROUND_TRIP_RTOL and err_b <= ROUND_TRIP_RTOL, (name, err, err_b)
+
+
+def test_inverse_dynamics_matches_mj_inverse(all_models):
+    """MuJoCo's mj_inverse with qacc = [analytic a_b (MuJoCo's layout); qdd] gives generalized
+    forces [0 (base: no wrench); tau]."""
+    rng = np.random.default_rng(1)
+    for name, lm in all_models:
+        m = lm.mj
+        d = mujoco.MjData(m)
+        dyn = FreeFloatingDynamics(lm.robot.model.copy())
+        for _ in range(N_STATES):
+            qpos, qvel = _random_state(m, rng)
+            st = state_from_mj(qpos, qvel)
+            qdd = rng.normal(size=lm.n)
+            inv = dyn.inverse(st, qdd)
+            d.qpos[:], d.qvel[:] = qpos, qvel
+            R = quat_wxyz_to_matrix(st.quat_world_base)
+            d.qacc[:6] = base_accel_world_to_mj(R, inv.a_base)
+            d.qacc[6:] = qdd
+            mujoco.mj_inverse(m, d)
+            want = np.r_[np.zeros(6), inv.tau]
+            err = np.abs(d.qfrc_inverse - want).max() / max(1.0, np.abs(inv.tau).max())
+            _rec(name, "vs_mj_inverse", err)
+            assert err <= CROSS_ENGINE_RTOL, (name, err, d.qfrc_inverse, want)
+
+
+def test_base_acceleration_conventions_round_trip():
+    rng = np.random.default_rng(2)
+    for _ in range(10):
+        q = rng.normal(size=4)
+        R = quat_wxyz_to_matrix(q / np.linalg.norm(q))
+        v, a = rng.normal(size=6), rng.normal(size=6)
+        back = base_accel_world_to_pin(R, v, base_accel_pin_to_world(R, v, a))
+        np.testing.assert_allclose(back, a, rtol=0, atol=1e-14)
+
+
+def test_route_cost_is_measured(capsys):
+    """crba + nonLinearEffects (the route used) vs crba + rnea at [a_b, qdd]: the same tau."""
+    lm = load_model(models.model_path("seed_3dof"))
+    pm = lm.robot.model.copy()
+    dyn = FreeFloatingDynamics(pm)
+    rng = np.random.default_rng(3)
+    st = state_from_mj(*_random_state(lm.mj, rng))
+    qdd = rng.normal(size=lm.n)
+    inv = dyn.inverse(st, qdd)
+    from freefloat.controller.conventions import state_to_pin
+
+    q, v = state_to_pin(st)
+    tau_rnea = pin.rnea(pm, dyn.data, q, v, np.r_[inv.a_base_pin, qdd])
+    np.testing.assert_allclose(tau_rnea[6:], inv.tau, rtol=1e-12, atol=1e-12)
+    assert np.abs(tau_rnea[:6]).max() < 1e-9  # zero base wrench
+    n = 2000
+    t0 = time.perf_counter()
+    for _ in range(n):
+        dyn.inverse(st, qdd)
+    t_inv = (time.perf_counter() - t0) / n
+    t0 = time.perf_counter()
+    for _ in range(n):
+        pin.crba(pm, dyn.data, q)
+        pin.nonLinearEffects(pm, dyn.data, q, v)
+    t_nle = (time.perf_counter() - t0) / n
+    t0 = time.perf_counter()
+    for _ in range(n):
+        pin.crba(pm, dyn.data, q)
+        pin.rnea(pm, dyn.data, q, v, np.r_[inv.a_base_pin, qdd])
+    t_rnea = (time.perf_counter() - t0) / n
+    with capsys.disabled():
+        print(f"\ninverse dynamics per call: {t_inv * 1e6:.1f} us (crba + nle alone "
+              f"{t_nle * 1e6:.1f} us; crba + rnea {t_rnea * 1e6:.1f} us)")
+
+
+def test_a_one_percent_mass_error_on_the_controller_side_fails_joint_accel_model():
+    sc = load_scenario(shipped_scenarios()["seed-computed-torque"])
+    setup = prepare(sc)
+    pm = setup.lm.robot.model.copy()
+    j = pm.getJointId("joint3")
+    inert = pm.inertias[j]
+    pm.inertias[j] = pin.Inertia(inert.mass * 1.01, inert.lever, inert.inertia)
+    wrong = FreeFloatingRobot(pm, sc.ee_site, "perturbed")
+    ctl = ComputedTorque(replace(setup.description, robot=wrong), kp=sc.controller.kp,
+                         kv=sc.controller.kv)
+    res = run_scenario(sc, write=False, record=False, controller=ctl)
+    chk = res.summary["checks"]["joint_accel_model"]
+    assert res.summary["status"] == "completed"
+    assert not chk["passed"] and chk["value"] > 1e-4, chk  # ~1e-3: the 1 % shows in full
+    clean = run_scenario(sc, write=False, record=False)
+    assert clean.summary["checks"]["joint_accel_model"]["passed"]
+
+
+def _edited_model(tmp_path: Path, old: str, new: str) -> Path:
+    text = models.model_path("seed_3dof").read_text()
+    assert old in text
+    p = tmp_path / "seed_edit.xml"
+    p.write_text(text.replace(old, new))
+    return p
+
+
+def _scenario_on(tmp_path: Path, model: Path, name: str = "seed-computed-torque"):
+    text = shipped_scenarios()[name].read_text().replace('model = "seed_3dof"',
+                                                          f'model = "{model.name}"')
+    p = tmp_path / "sc.toml"
+    p.write_text(text)
+    return load_scenario(p)
+
+
+def test_torque_limits_clip_and_are_reported(tmp_path):
+    model = _edited_model(tmp_path, 'ctrlrange="-200 200"', 'ctrlrange="-60 60"')
+    res = run_scenario(_scenario_on(tmp_path, model), write=False, record=False)
+    s = res.summary
+    assert s["actuation"]["driven"] == "motors"
+    assert s["actuation"]["torque_limits"] == [60.0, 60.0, 60.0]
+    assert s["saturated_intervals"], "peak 145 N m against a 60 N m limit must saturate"
+    assert all(iv["peak_unclipped_torque"] > 60 for iv in s["saturated_intervals"])
+    taus = np.stack([res.columns[f"tau_joint{i}"] for i in (1, 2, 3)])
+    assert np.abs(taus).max() <= 60.0
+    # the expectation is the forward dynamics of the clipped torques: still exact
+    assert s["checks"]["joint_accel_model"]["passed"], s["checks"]["joint_accel_model"]
+
+
+def test_torques_on_a_model_without_motors_are_refused_by_name(tmp_path):
+    text = models.model_path("seed_3dof").read_text()
+    for i in (1, 2, 3):
+        text = text.replace(f'<motor name="joint{i}_motor" joint="joint{i}" gear="1" '
+                            'ctrlrange="-200 200"/>', "")
+    text = text.replace('ctrl="0 0 0 0 0 0"', 'ctrl="0 0 0"')
+    p = tmp_path / "seed_servos.xml"
+    p.write_text(text)
+    res = run_scenario(_scenario_on(tmp_path, p), write=False, record=False)
+    assert res.summary["status"] == "controller_error"
+    err = res.summary["controller_error"]["error"]
+    assert "no <motor> actuator" in err and "joint1" in err and "Command.qd" in err
+
+
+def test_velocity_runs_leave_the_motors_idle():
+    res = run_scenario(load_scenario(shipped_scenarios()["seed-line-rac"]), write=False,
+                       record=False)
+    act = res.summary["actuation"]
+    assert act["driven"] == "velocity servos" and act["idle"].startswith("motors")
+    assert np.all(res.data.raw.ctrl[: res.data.raw.steps, 3:] == 0.0)
+    assert res.summary["checks"]["base_wrench_zero"]["passed"]
