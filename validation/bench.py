@@ -114,6 +114,7 @@ def measure(short: bool = False) -> dict:
 
     timed("gjm_naive_numpy_us", naive)
     timed("state_from_mj_us", lambda: state_from_mj(d.qpos, d.qvel))
+    _torque_ticks(timed)
 
     sc = resolve_scenario(SCENARIO)
     if short:
@@ -153,9 +154,24 @@ def measure(short: bool = False) -> dict:
     res["loop_ratio_recording_off"] = res["loop_recording_off_us"] / rk4
     res["recording_overhead"] = res["loop_recording_on_us"] / res["loop_recording_off_us"] - 1
     res["gjm_ratio"] = res["gjm_us"] / rk4
+    res["torque_rac_tick_ratio"] = res["torque_rac_tick_us"] / rk4
     res["short"] = short
     res["spread"] = {k: list(v) for k, v in SPREAD.items()}
     return res
+
+
+def _torque_ticks(timed: Callable[[str, Callable[[], object]], None]) -> None:
+    """Per-tick cost of the torque-level controllers on seed-line-torque's first tick: the
+    free-floating inverse dynamics alone, and the whole torque RAC command (RAC qdd with its
+    finite-difference bias, inverse dynamics, forward dynamics only when saturated)."""
+    from freefloat.validation.prepare import prepare
+
+    setup = prepare(resolve_scenario("seed-line-torque"))
+    ctl = setup.controller
+    st = state_from_mj(setup.d.qpos, setup.d.qvel)
+    qdd = np.full(setup.lm.n, 0.1)
+    timed("inverse_dynamics_us", lambda: ctl.dyn.inverse(st, qdd))
+    timed("torque_rac_tick_us", lambda: ctl.command(1.5, st))
 
 
 class _Zero:
@@ -296,4 +312,5 @@ def run_bench(args: argparse.Namespace) -> int:
     print(f"{'real_time_factor':40s} {res['real_time_factor']:10.1f}")
     print(f"{'recording_overhead':40s} {100 * res['recording_overhead']:9.1f} %")
     print(f"{'protocol_ratio (zero controller loop)':40s} {res['protocol_ratio']:10.2f} x")
+    print(f"{'torque_rac_tick_ratio (per tick / RK4)':40s} {res['torque_rac_tick_ratio']:10.2f} x")
     return 0
