@@ -71,6 +71,9 @@ def _base_wrench(d: RunData) -> float:
     if tk is None:
         return float("nan")
     f = tk["qfrc_actuator"]
+    if f.size and np.all(np.isfinite(f)) and not np.any(f[:, 6:]):
+        # the joints' actuators exerted nothing (a hold): any base force is infinitely wrong
+        return 0.0 if not np.any(f[:, :6]) else float("inf")
     return _rel(f[:, :6], f[:, 6:])
 
 
