@@ -13,8 +13,11 @@ qdd, the base row gives ``a_b = -H_b^-1 (H_bm qdd + c_b)`` and the joint rows
 ``tau_full = [0_6; tau]`` gives ``[a_b; qdd]`` in O(n).
 
 Route (measured, seed model, 2-core machine; ``tests/test_dynamics.py`` prints it): crba +
-nonLinearEffects + a 6x6 Cholesky solve; the alternative crba + rnea(a = [a_b, qdd]) needs
-the same crba for H_b and one more pass. ccrba gives only the centroidal rows, not H_m.
+nonLinearEffects (1.3 us together in Pinocchio) and ``H_b^-1`` from the composite inertia
+``data.Ycrb[1]`` (C++); the whole call with the state conversion costs ~20 us, forward
+dynamics (ABA) ~12 us. The alternative crba + rnea(a = [a_b, qdd]) still needs crba for H_b
+and H_bm and measured 9.4 us for the two Pinocchio calls; ccrba gives only the centroidal rows,
+not H_m, so it cannot give tau alone.
 
 Frames: ``a_b`` is returned in Pinocchio's convention (d/dt of the FreeFlyer v, base axes) and,
 for the protocol, world-aligned (``controller.conventions.base_accel_pin_to_world``: origin
