@@ -30,7 +30,9 @@ from freefloat.controller.conventions import (
     state_from_mj,
 )
 from freefloat.controller.dynamics import FreeFloatingDynamics
+from freefloat.controller.protocol import Command
 from freefloat.controller.robot import FreeFloatingRobot
+from freefloat.validation.errors import ScenarioError
 from freefloat.validation.loader import load_model
 from freefloat.validation.prepare import prepare
 from freefloat.validation.runner import run_scenario
@@ -218,10 +220,22 @@ def test_torques_on_a_model_without_motors_are_refused_by_name(tmp_path):
     text = text.replace('ctrl="0 0 0 0 0 0"', 'ctrl="0 0 0"')
     p = tmp_path / "seed_servos.xml"
     p.write_text(text)
-    res = run_scenario(_scenario_on(tmp_path, p), write=False, record=False)
+    sc = _scenario_on(tmp_path, p)
+    # a built-in torque controller: refused before the run, file, key and line named
+    with pytest.raises(ScenarioError, match=r"sc.toml: \[controller.type \(line \d+\)\] "
+                       r"controller type 'computed_torque' drives joint torques, but joints "
+                       r"\['joint1', 'joint2', 'joint3'\] of .*seed_servos.xml have no <motor>"):
+        prepare(sc)
+
+    class Torques:  # a user's controller returning torques: refused at its first tick
+        def command(self, t, state):
+            return Command(tau=np.zeros(3))
+
+    res = run_scenario(sc, write=False, record=False, controller=Torques())
     assert res.summary["status"] == "controller_error"
     err = res.summary["controller_error"]["error"]
     assert "no <motor> actuator" in err and "joint1" in err and "Command.qd" in err
+    assert "seed_servos.xml" in err
 
 
 def test_velocity_runs_leave_the_motors_idle():

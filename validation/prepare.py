@@ -222,8 +222,28 @@ def prepare(scenario: Scenario, controller: Any = None) -> RunSetup:
         raise ScenarioError(sp, "controller.qd_max", f"has {len(c.qd_max)} limits but the model "
                             f"has {n} joints.", "give one limit [rad/s] per joint, or a single "
                             "number for all.")
+    _motors_for_torques(setup, controller)
     setup.controller = build_controller(setup, controller)
     return setup
+
+
+def _motors_for_torques(setup: RunSetup, controller: Any) -> None:
+    """A built-in torque controller on a model without a motor on every joint: refused before
+    the run (a user's controller returning torques is refused at its first tick instead)."""
+    from freefloat.controller.builtin import TORQUE_CONTROLLERS
+
+    s = setup.scenario
+    if controller is not None or s.controller.type not in TORQUE_CONTROLLERS:
+        return
+    lm = setup.lm
+    missing = [nm for nm, a in zip(lm.joint_names, setup.actuation.motor, strict=True) if a < 0]
+    if missing:
+        raise ScenarioError(str(s.path or s.name), s.where("controller.type"),
+                            f"controller type {s.controller.type!r} drives joint torques, but "
+                            f"joints {missing} of {lm.path} have no <motor> actuator.",
+                            "add <motor name=\"jointN_motor\" joint=\"jointN\" gear=\"1\"/> "
+                            "next to each velocity servo (models/README.md), or use a "
+                            "joint-rate controller.")
 
 
 def _hand_line(setup: RunSetup) -> None:

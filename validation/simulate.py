@@ -211,7 +211,7 @@ class _Tick:
                 try:
                     self.sel = _as_slice(s.actuation.drive_torques(s.lm.mj, s.lm.joint_names))
                 except ValueError as exc:
-                    raise ControllerFault(str(exc)) from None
+                    raise ControllerFault(f"{exc} (model {s.lm.path})") from None
         elif torque != self.torque:
             raise ControllerFault(f"returned joint {'torques' if torque else 'rates'} after "
                                   f"joint {'rates' if torque else 'torques'}: the first command "
