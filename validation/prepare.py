@@ -20,6 +20,7 @@ from freefloat.controller.references import HandLine, JointPath
 from freefloat.controller.trajectory import OrientationPath, SpeedProfile, StraightLine
 from freefloat.validation import checks as checks_registry
 from freefloat.validation import mj_adapter
+from freefloat.validation.actuation import Actuation
 from freefloat.validation.budget import MAX_RUN_BYTES, memory_estimate, steps_per_period
 from freefloat.validation.controllers import build_controller
 from freefloat.validation.errors import MissingSiteError, ScenarioError
@@ -54,6 +55,7 @@ class RunSetup:
     requested_integrator: str = ""  # the scenario's integrator, else the model file's
     notes: list[str] = field(default_factory=list)  # what the run did differently from asked
     memory_estimate: dict[str, int] = field(default_factory=dict)  # [bytes], memory_estimate()
+    actuation: Actuation | None = None  # the servo and motor sets (validation.actuation)
 
     @property
     def ctrl_dt(self) -> float:
@@ -192,7 +194,8 @@ def prepare(scenario: Scenario, controller: Any = None) -> RunSetup:
     p, L = mj_adapter.momentum(m, d)
     setup = RunSetup(s, lm, d, dt, integrator, n_steps, ctrl_every, rec_every, np.r_[p, L],
                      act_ids=lm.actuator_of_joint.copy(), requested_dt=float(requested_dt),
-                     requested_integrator=requested_integrator, memory_estimate=est)
+                     requested_integrator=requested_integrator, memory_estimate=est,
+                     actuation=Actuation.of(m))
     for name in s.checks:  # the checks that need the loaded model and initial state to judge
         if (why := checks_registry.why_not(name, s, setup)) is not None:
             raise ScenarioError(sp, s.where(f"checks.{name}"), why,
@@ -219,8 +222,28 @@ def prepare(scenario: Scenario, controller: Any = None) -> RunSetup:
         raise ScenarioError(sp, "controller.qd_max", f"has {len(c.qd_max)} limits but the model "
                             f"has {n} joints.", "give one limit [rad/s] per joint, or a single "
                             "number for all.")
+    _motors_for_torques(setup, controller)
     setup.controller = build_controller(setup, controller)
     return setup
+
+
+def _motors_for_torques(setup: RunSetup, controller: Any) -> None:
+    """A built-in torque controller on a model without a motor on every joint: refused before
+    the run (a user's controller returning torques is refused at its first tick instead)."""
+    from freefloat.controller.builtin import TORQUE_CONTROLLERS
+
+    s = setup.scenario
+    if controller is not None or s.controller.type not in TORQUE_CONTROLLERS:
+        return
+    lm = setup.lm
+    missing = [nm for nm, a in zip(lm.joint_names, setup.actuation.motor, strict=True) if a < 0]
+    if missing:
+        raise ScenarioError(str(s.path or s.name), s.where("controller.type"),
+                            f"controller type {s.controller.type!r} drives joint torques, but "
+                            f"joints {missing} of {lm.path} have no <motor> actuator.",
+                            "add <motor name=\"jointN_motor\" joint=\"jointN\" gear=\"1\"/> "
+                            "next to each velocity servo (models/README.md), or use a "
+                            "joint-rate controller.")
 
 
 def _hand_line(setup: RunSetup) -> None:
