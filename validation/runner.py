@@ -39,7 +39,6 @@ from freefloat.validation.prepare import RunSetup, prepare
 from freefloat.validation.scenario import Scenario
 from freefloat.validation.simulate import Simulation
 
-_PROVENANCE = provenance()  # once per process: a git call per run would cost ~10 ms
 BATCH_STEPS = 2000  # physics steps between analysis/recording batches (live viewer refresh)
 PROGRESS_AFTER_S = 2.0  # [s] wall: shorter runs show no progress bar
 
@@ -227,7 +226,7 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
         "scenario": s.name,
         "description": s.description,
         "started_utc": started_utc,
-        "provenance": _PROVENANCE,
+        "provenance": provenance(),  # per run (~10 ms of git): a notebook outlives commits
         "scenario_file": str(s.path) if s.path else None,
         "scenario_sha256": hashlib.sha256(text.encode()).hexdigest() if text else None,
         "scenario_text": text,
