@@ -115,12 +115,30 @@ class FreeFloatingRobot:
         self._M = np.empty((6, 6))  # X I_G^-1 buffer of the fast path
 
     @classmethod
-    def from_mjcf(cls, path: str | Path, ee_frame: str = "ee") -> FreeFloatingRobot:
-        """Build from an MJCF file (the same file MuJoCo loads)."""
+    def from_mjcf(cls, path: str | Path, ee_frame: str = "ee", check_inertia: bool = True
+                  ) -> FreeFloatingRobot:
+        """Build from an MJCF file (the same file MuJoCo loads).
+
+        Refuses (ModelError) a body whose mass properties are not a physical rigid body
+        (positive mass and principal moments, A + B >= C), unless ``check_inertia`` is False:
+        the loader compares Pinocchio's inertias with MuJoCo's checked ones instead, which
+        names the compiler option behind a difference."""
         try:
             model = pin.buildModelFromMJCF(str(path))
         except (RuntimeError, ValueError) as exc:  # Pinocchio reports parse errors this way
             raise ModelError(str(path), "", f"Pinocchio cannot read the MJCF: {exc}") from exc
+        for j in range(1, model.njoints if check_inertia else 1):
+            Y = model.inertias[j]
+            lam = np.sort(np.linalg.eigvalsh(Y.inertia))
+            if not (Y.mass > 0 and lam[0] > 0 and lam[0] + lam[1] >= lam[2] * (1 - 1e-9)):
+                body = next((f.name for f in model.frames if f.parentJoint == j
+                             and f.type == pin.FrameType.BODY), model.names[j])
+                raise ModelError(str(path), f"body '{body}' <inertial>",
+                                 f"mass {Y.mass:g} kg, principal inertia "
+                                 f"[{', '.join(f'{x:.6g}' for x in lam)}] "
+                                 "[kg m^2]: not a physical rigid body (positive mass and "
+                                 "moments, A + B >= C).",
+                                 "correct the body's <inertial> values.")
         return cls(model, ee_frame, str(path))
 
     # ------------------------------------------------------------------ core

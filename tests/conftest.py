@@ -208,6 +208,7 @@ BASE_GEOM = '<geom name="base_geom" class="visual"'
 JOINT1 = '<joint name="joint1" type="hinge" axis="0 0 1" range="-2.5 2.5"/>'
 JOINT2 = '<joint name="joint2" type="hinge" axis="0 0 1" range="-2.5 2.5"/>'
 COLLIDE = 'contype="1" conaffinity="1"'
+COMPILER = '<compiler angle="radian" autolimits="true"/>'
 FLOOR = ('<worldbody>\n    <geom name="floor" type="plane" size="5 5 0.1" pos="0 0 -3" '
          f'{COLLIDE}/>')
 

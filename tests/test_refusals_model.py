@@ -25,6 +25,7 @@ import pytest
 from conftest import (
     BASE_GEOM,
     COLLIDE,
+    COMPILER,
     FLOOR,
     JOINT1,
     JOINT2,
@@ -84,6 +85,12 @@ def _cases() -> list[Bad]:
                     '          </body>')
     no_sites = edit(edit(v, '      <site name="base_site"/>\n', ""),
                     '          <site name="ee" pos="1 0 0"/>\n', "")
+    balance = edit(edit(v, COMPILER, COMPILER.replace("/>", ' balanceinertia="true"/>')),
+                   'diaginertia="0.00625 0.42 0.42"', 'diaginertia="0.00625 0.2 0.42"')
+    no_inertial = edit(v, '          <inertial pos="0.5 0 0" mass="5" diaginertia="0.00625 '
+                       '0.42 0.42"/>\n', "")
+    BOX = 'type="box"'
+    unnamed = edit(edit(v, BASE_GEOM, '<geom'), LINK2_GEOM, '<geom name="link2_geom"')
     mass_error = ("MuJoCo rejects the model: Error: mass and inertia of moving bodies must be "
                   rf"larger than mjMINVAL Element name 'link2', id 3, line {link2}\b")
     nonfinite = [  # (id, old, new): one non-finite number in a position, axis, gain or option
@@ -173,6 +180,10 @@ def _cases() -> list[Bad]:
         Bad("link-contact-default-masks", no_class,
             (rf"geom 'base_geom' \(line {line_of(no_class, 'base_geom')}\): can collide with "
              r"geom 'link2_geom'; contacts are external",)),
+        # an unnamed geom: its index and its line
+        Bad("link-contact-unnamed-geom", unnamed,
+            (rf"geom '#0' \(line {line_of(unnamed, BOX)}\): can collide with geom "
+             r"'link2_geom'",)),
         Bad("contact-pair", pair,
             (rf"contact/pair \(line {line_of(pair, '<pair')}\): explicit contact pairs",)),
         # ------------------------------------------------ mass properties
@@ -183,8 +194,31 @@ def _cases() -> list[Bad]:
             (r"mass and inertia of moving bodies must be larger than mjMINVAL .*'link2'",)),
         Bad("triangle-inequality", edit(v, 'diaginertia="0.00625 0.42 0.42"',
                                         'diaginertia="0.01 0.01 0.42"'),
-            (r"MuJoCo rejects the model: Error: inertia must satisfy A \+ B >= C.*'link2'.*"
+            (rf"body 'link2' <inertial> \(line {link2 + 2}\): MuJoCo rejects the model: Error: "
+             r"inertia must satisfy A \+ B >= C.*'link2'.*"
              rf"line {link2}\b",)),
+        Bad("compiler-balanceinertia", balance,
+            (rf"body 'link2' <inertial> \(line {link2 + 2}\): MuJoCo and "
+             r"Pinocchio disagree on its inertia: MuJoCo \[0\.20875 0 0; 0 0\.20875 0; 0 0 "
+             r"0\.20875\], Pinocchio \[0\.00625 0 0; 0 0\.2 0; 0 0 0\.42\]",
+             r'The cause is <compiler balanceinertia="true"> \(line 2\)',
+             r"Without it MuJoCo refuses the file: Error: inertia must satisfy A \+ B >= C",
+             r"Fix: remove balanceinertia from <compiler>"), mujoco_compiles=True),
+        Bad("compiler-settotalmass", edit(v, COMPILER, COMPILER.replace("/>", ' settotalmass='
+                                                                          '"200"/>')),
+            (r"body 'base' <inertial> \(line 12\): MuJoCo and Pinocchio disagree on its mass: "
+             r"MuJoCo 173\.913043478260\d+, Pinocchio 100 ",
+             r'The cause is <compiler settotalmass="200"> \(line 2\)',
+             r"Fix: remove settotalmass from <compiler>"), mujoco_compiles=True),
+        Bad("compiler-inertiafromgeom", edit(v, COMPILER, COMPILER.replace(
+            "/>", ' inertiafromgeom="true"/>')),
+            (r"body 'base' <inertial> \(line 12\): MuJoCo and Pinocchio disagree on its mass: "
+             r"MuJoCo 500, Pinocchio 0 ", r'The file sets <compiler inertiafromgeom="true">'),
+            mujoco_compiles=True),
+        Bad("body-without-inertial", no_inertial,
+            (rf"body 'link2' \(line {link2}\): MuJoCo and Pinocchio disagree on its mass: "
+             r"MuJoCo 5\.29463\d+, Pinocchio 0 ", r"Fix: give every body an explicit <inertial"),
+            mujoco_compiles=True),
         Bad("massless-welded-body", massless,
             (rf"body 'tool' \(line {line_of(massless, 'tool')}\): mass is 0 \[kg\]; every body "
              r"must have positive mass", r"Fix: give it an <inertial mass=\.\.\.> > 0"),

@@ -18,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import re
 from dataclasses import dataclass
+from dataclasses import field as dc_field
 from pathlib import Path
 
 import mujoco
@@ -25,6 +26,7 @@ import numpy as np
 
 from freefloat.controller.conventions import FREE_NQ, FREE_NV
 from freefloat.controller.robot import FreeFloatingRobot
+from freefloat.validation import identity
 from freefloat.validation.errors import MissingSiteError, ModelError
 
 _FREE, _BALL, _SLIDE, _HINGE = (int(mujoco.mjtJoint.mjJNT_FREE), int(mujoco.mjtJoint.mjJNT_BALL),
@@ -48,6 +50,8 @@ class LoadedModel:
             ``robot.ee_frame_id`` its Pinocchio frame.
         actuator_of_joint: (n,) MuJoCo actuator id driving each joint, or -1.
         contacts_allowed: the caller opted in to contacts (momentum is then not conserved).
+        identity: the cross-engine comparison (validation/identity.py): for every body group
+            and joint, the relative gap of each quantity between MuJoCo and Pinocchio.
     """
 
     path: Path
@@ -63,6 +67,7 @@ class LoadedModel:
     mj_ee_site_id: int
     actuator_of_joint: np.ndarray
     contacts_allowed: bool = False
+    identity: dict = dc_field(default_factory=dict)  # {element: {quantity: rel gap}} across engines
 
     @property
     def n(self) -> int:
@@ -70,15 +75,63 @@ class LoadedModel:
         return len(self.joint_names)
 
 
+def _outside_defaults(text: str) -> str:
+    """``text`` with every ``<default>`` section blanked (same length, lines kept): the
+    element tags left are those of real elements, in document (= MuJoCo id) order."""
+    def blank(mt: re.Match) -> str:
+        return re.sub(r"[^\n]", " ", mt.group(0))
+    return re.sub(r"<default\b.*</default>", blank, text, flags=re.DOTALL)
+
+
 def _line_of(text: str, tag: str, name: str | None = None) -> str:
-    """' (line N)' of the first ``<tag ...`` (with ``name="..."`` if given) in ``text``, or ''."""
+    """' (line N)' of the first ``<tag ...`` (with ``name="..."`` if given) in ``text``, or ''.
+
+    An unnamed element (``name`` '#i', as :func:`_name` calls it) is found as the i-th ``<tag``
+    outside ``<default>``: MuJoCo numbers elements in document order (the free joint of the
+    root counts among the joints)."""
+    if name and name.startswith("#") and name[1:].isdigit():
+        body = _outside_defaults(text)
+        tags = [tag, "freejoint"] if tag == "joint" else [tag]
+        hits = list(re.finditer(rf"<({'|'.join(tags)})\b", body))
+        i = int(name[1:]) - (1 if tag == "body" else 0)  # body 0 is the world
+        if 0 <= i < len(hits):
+            return f" (line {text.count(chr(10), 0, hits[i].start()) + 1})"
+        return ""
     pat = rf"<{tag}\b[^>]*" + (rf"\bname\s*=\s*[\"']{re.escape(name)}[\"']" if name else "")
     m = re.search(pat, text)
     return f" (line {text.count(chr(10), 0, m.start()) + 1})" if m else ""
 
 
+def _inertial_where(text: str, body: str) -> str:
+    """``body 'NAME' <inertial> (line N)`` pointing at the body's own ``<inertial>`` (before any
+    child body), else ``body 'NAME' (line N)`` (its mass properties then come from its geoms)."""
+    own = re.search(rf"<body\b[^>]*\bname\s*=\s*[\"']{re.escape(body)}[\"']", text)
+    if own is None:
+        return f"body '{body}'{_line_of(text, 'body', body)}"
+    nxt = re.search(r"<inertial\b|<body\b|</body>", text[own.end():])
+    if nxt and nxt.group(0) == "<inertial":
+        at = own.end() + nxt.start()
+        return f"body '{body}' <inertial> (line {text.count(chr(10), 0, at) + 1})"
+    return f"body '{body}' (line {text.count(chr(10), 0, own.start()) + 1})"
+
+
 def _name(m: mujoco.MjModel, obj: mujoco.mjtObj, i: int) -> str:
     return mujoco.mj_id2name(m, obj, i) or f"#{i}"
+
+
+def _mujoco_element(msg: str, text: str) -> str:
+    """The element MuJoCo's compile error names (``Element name 'X', id I, line N``), pointing
+    at the body's ``<inertial>`` when the error is about mass or inertia; '' if none."""
+    hit = re.search(r"Element name '([^']*)', id \d+, line (\d+)", msg)
+    if hit is None:
+        return ""
+    if re.search(r"\b(mass|inertia)\b", msg) and re.search(r"<body\b[^>]*name\s*=\s*[\"']"
+                                                           f"{re.escape(hit.group(1))}[\"']",
+                                                           text):
+        return _inertial_where(text, hit.group(1))
+    tag = re.match(r"\s*<\s*(\w+)", text.splitlines()[int(hit.group(2)) - 1]
+                   if int(hit.group(2)) <= text.count("\n") + 1 else "")
+    return f"{tag.group(1) if tag else 'element'} '{hit.group(1)}' (line {hit.group(2)})"
 
 
 def _compile(path: Path) -> tuple[mujoco.MjModel, str]:
@@ -99,7 +152,7 @@ def _compile(path: Path) -> tuple[mujoco.MjModel, str]:
         m = mujoco.MjModel.from_xml_path(str(path))
     except ValueError as exc:  # MuJoCo's XML/compile error, which names element and line
         msg = " ".join(str(exc).split())
-        raise ModelError(str(path), "", f"MuJoCo rejects the model: {msg}",
+        raise ModelError(str(path), _mujoco_element(msg, text), f"MuJoCo rejects the model: {msg}",
                          "correct the element named in MuJoCo's message.") from exc
     return m, text
 
@@ -237,7 +290,7 @@ def _check_contacts(m: mujoco.MjModel, path: str, text: str) -> None:
 def _check_inertia(m: mujoco.MjModel, path: str, text: str) -> None:
     for b in range(1, m.nbody):
         nm = _name(m, mujoco.mjtObj.mjOBJ_BODY, b)
-        where = f"body '{nm}'{_line_of(text, 'body', nm)}"
+        where = _inertial_where(text, nm)
         mass, inertia = float(m.body_mass[b]), np.sort(m.body_inertia[b])
         if not mass > 0:
             raise ModelError(path, where, f"mass is {mass:g} [kg]; every body must have positive "
@@ -249,6 +302,34 @@ def _check_inertia(m: mujoco.MjModel, path: str, text: str) -> None:
             raise ModelError(path, where, f"principal inertia {inertia.tolist()} [kg m^2] violates "
                              "the triangle inequality A + B >= C (no real body has it).",
                              "correct the diaginertia/fullinertia values.")
+
+
+def _refuse_difference(path: str, text: str, d: identity.Difference,
+                       cause: tuple[str, str, bool] | None) -> None:
+    kind, _, rest = d.element.partition(" ")
+    nm = rest.split(" ")[0].strip("'")
+    where = (_inertial_where(text, nm) + d.element[len(f"body '{nm}'"):] if kind == "body"
+             else f"{d.element}{_line_of(text, kind, nm)}")
+    problem = (f"MuJoCo and Pinocchio disagree on its {d.quantity}: MuJoCo "
+               f"{identity.fmt(d.value_mj)}, Pinocchio {identity.fmt(d.value_pin)} (relative "
+               f"gap {d.rel:.3g} > {identity.RTOL:g}); the analytic model would not describe "
+               "what MuJoCo integrates.")
+    if cause is None:
+        fix = ("give every body an explicit <inertial pos=... mass=... diaginertia=...> (a "
+               "body without one gets its mass from its geoms in MuJoCo and none in "
+               "Pinocchio), and no compiler option that rewrites mass properties.")
+    else:
+        option, said, proven = cause
+        name = option.split("=")[0]
+        problem += ((" The cause is" if proven else " The file sets") +
+                    f" <compiler {option}>{_line_of(text, 'compiler')}: MuJoCo's compiler "
+                    "rewrites mass properties with it, Pinocchio does not.")
+        if said:
+            problem += f" Without it MuJoCo refuses the file: {said}"
+        fix = (f"remove {name} from <compiler> and write the mass properties it would have "
+               "computed yourself" + (" (correct the values MuJoCo refuses, e.g. an inertia "
+                                      "violating A + B >= C)." if said else "."))
+    raise ModelError(path, where, problem, fix)
 
 
 def _actuators(m: mujoco.MjModel, joint_ids: list[int]) -> np.ndarray:
@@ -288,7 +369,7 @@ def load_model(path: str | Path, ee_site: str = "ee", allow_contacts: bool = Fal
         raise MissingSiteError(sp, ee_site, "the end-effector site does not exist; "
                          f"available sites: {', '.join(sites) or '(none)'}.",
                          "add <site name=...> at the tool tip or choose an existing site.")
-    robot = FreeFloatingRobot.from_mjcf(path, ee_site)
+    robot = FreeFloatingRobot.from_mjcf(path, ee_site, check_inertia=False)
     joint_ids = list(range(1, m.njnt))
     names = tuple(_name(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in joint_ids)
     pm = robot.model
@@ -304,11 +385,10 @@ def load_model(path: str | Path, ee_site: str = "ee", allow_contacts: bool = Fal
         raise ModelError(sp, "joints", "Pinocchio orders the joints differently from MuJoCo "
                          f"({list(pm.names[2:])} vs {list(names)}).",
                          "write the tree depth-first, one joint per body.")
-    mj_mass = float(m.body_subtreemass[0])
-    if not np.isclose(robot.total_mass, mj_mass, rtol=1e-12):
-        raise ModelError(sp, "inertial", f"Pinocchio reads a total mass of {robot.total_mass} kg "
-                         f"but MuJoCo {mj_mass} kg.",
-                         "give every body an explicit <inertial> element.")
+    diffs = identity.compare(m, pm)
+    bad = identity.worst(diffs)
+    if bad is not None:
+        _refuse_difference(sp, text, bad, identity.culprit(path, bad, pm))
     return LoadedModel(
         path=path.resolve(),
         sha256=hashlib.sha256(path.read_bytes()).hexdigest(),
@@ -323,4 +403,5 @@ def load_model(path: str | Path, ee_site: str = "ee", allow_contacts: bool = Fal
         mj_ee_site_id=int(sid),
         actuator_of_joint=_actuators(m, joint_ids),
         contacts_allowed=allow_contacts,
+        identity=identity.figures(diffs),
     )
