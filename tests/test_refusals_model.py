@@ -90,6 +90,7 @@ def _cases() -> list[Bad]:
     no_inertial = edit(v, '          <inertial pos="0.5 0 0" mass="5" diaginertia="0.00625 '
                        '0.42 0.42"/>\n', "")
     BOX = 'type="box"'
+    V2 = '<velocity name="joint2_vel" joint="joint2" kv="13"/>'
     unnamed = edit(edit(v, BASE_GEOM, '<geom'), LINK2_GEOM, '<geom name="link2_geom"')
     mass_error = ("MuJoCo rejects the model: Error: mass and inertia of moving bodies must be "
                   rf"larger than mjMINVAL Element name 'link2', id 3, line {link2}\b")
@@ -241,6 +242,37 @@ def _cases() -> list[Bad]:
             loader=(r"site 'ee': .*available sites: \(none\)\.",),
             cli=(r"s\.toml: \[ee_site\] names site 'ee'",), cli_file="s.toml"),
         # ------------------------------------------------ actuators
+        # position servos (what most MuJoCo Menagerie arms use) ran and failed only at
+        # tracking_error 1.405 m before this refusal (issue 12)
+        Bad("position-actuator", edit(v, V2, '<position name="joint2_pos" joint="joint2" '
+                                      'kp="50"/>'),
+            (rf"actuator 'joint2_pos' <position> \(line {line_of(v, V2)}\): is a position "
+             r"servo \(kp = 50: force = kp \(ctrl - q\) - kv qdot\); the harness drives only "
+             r"<velocity> servos", r"Fix: replace it by <velocity joint=\.\.\. kv=\.\.\.>"),
+            mujoco_compiles=True),
+        Bad("position-actuator-unnamed", edit(v, V2, '<position joint="joint2" kp="50" '
+                                              'kv="5"/>'),
+            (rf"actuator '#1' <position> \(line {line_of(v, V2)}\): is a position servo",),
+            mujoco_compiles=True),
+        Bad("intvelocity-actuator", edit(v, V2, '<intvelocity name="iv" joint="joint2" kp="50" '
+                                         'actrange="-1 1"/>'),
+            (r"actuator 'iv' <intvelocity> \(line \d+\): is an actuator with internal dynamics "
+             r"\(mjDYN_INTEGRATOR",), mujoco_compiles=True),
+        Bad("damper-actuator", edit(v, V2, V2 + '\n    <damper name="d" joint="joint2" kv="3" '
+                                    'ctrlrange="0 1"/>'),
+            (r"actuator 'd' <damper> \(line \d+\): is an actuator with gain mjGAIN_AFFINE",),
+            mujoco_compiles=True),
+        Bad("second-velocity-servo", edit(v, V2, V2 + '\n    <velocity name="again" '
+                                          'joint="joint2" kv="3"/>'),
+            (r"actuator 'again' <velocity> \(line \d+\): is a second velocity servo on joint "
+             r"'joint2' \(first: actuator 'joint2_vel'",), mujoco_compiles=True),
+        Bad("velocity-servo-gear", edit(v, V2, V2.replace("/>", ' gear="2"/>')),
+            (r"actuator 'joint2_vel' <velocity> \(line \d+\): has gear 2",),
+            mujoco_compiles=True),
+        Bad("actuator-on-the-base", edit(v, V2, V2 + '\n    <motor name="push" '
+                                         'joint="base_free"/>'),
+            (r"actuator 'push' <motor> \(line \d+\): acts on the base's free joint",),
+            mujoco_compiles=True),
         Bad("joint-without-actuator",
             edit(v, '    <velocity name="joint2_vel" joint="joint2" kv="13"/>\n', ""),
             (r"s\.toml: \[model\] joints \['joint2'\] have no actuator", r"Fix: add <velocity"),

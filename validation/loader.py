@@ -10,6 +10,9 @@ element (and its line when the file says it) and the fix:
   caller opts in with ``allow_contacts=True`` (the harness then disables momentum checks);
 - every body has positive mass and a physical inertia (positive, triangle inequality);
 - no joint armature (MuJoCo adds it to the mass matrix but no body carries that momentum);
+- actuators: ``<velocity>`` servos (one per joint) and ``<motor>`` actuators only
+  (:func:`check_actuator_types`); position servos and every other type are refused by name;
+- both engines read the same mass properties and joints (``validation/identity.py``);
 - the end-effector site exists.
 """
 
@@ -332,10 +335,96 @@ def _refuse_difference(path: str, text: str, d: identity.Difference,
     raise ModelError(path, where, problem, fix)
 
 
+_ACTUATOR_TAGS = ("motor", "position", "velocity", "general", "intvelocity", "damper",
+                  "cylinder", "muscle", "adhesion", "plugin")
+
+
+def _actuator_where(m: mujoco.MjModel, text: str, a: int) -> str:
+    """``actuator 'NAME' <tag> (line N)`` (or ``'#i'``): the a-th actuator element of the file
+    (MuJoCo numbers them in document order)."""
+    nm = _name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a)
+    body = _outside_defaults(text)
+    tags = "|".join(_ACTUATOR_TAGS)
+    hits = [(sec.start() + h.start(), h.group(1))
+            for sec in re.finditer(r"<actuator\b.*?</actuator>", body, flags=re.DOTALL)
+            for h in re.finditer(rf"<({tags})\b", sec.group(0))]
+    if a < len(hits):
+        at, tag = hits[a]
+        return f"actuator '{nm}' <{tag}> (line {text.count(chr(10), 0, at) + 1})"
+    return f"actuator '{nm}'"
+
+
+def actuator_kind(m: mujoco.MjModel, a: int) -> str:
+    """What actuator ``a`` is, from its compiled parameters: ``"velocity"`` (force =
+    kv (ctrl - qdot)), ``"motor"`` (force = gain ctrl), or a description of anything else."""
+    dyn, gain, bias = (int(m.actuator_dyntype[a]), int(m.actuator_gaintype[a]),
+                       int(m.actuator_biastype[a]))
+    g, b = m.actuator_gainprm[a], m.actuator_biasprm[a]
+    if dyn != int(mujoco.mjtDyn.mjDYN_NONE):
+        return (f"an actuator with internal dynamics ({mujoco.mjtDyn(dyn).name}: intvelocity, "
+                "cylinder, muscle or a general dyntype)")
+    if gain != int(mujoco.mjtGain.mjGAIN_FIXED):
+        return (f"an actuator with gain {mujoco.mjtGain(gain).name} (damper, muscle or a "
+                "general gaintype)")
+    if bias == int(mujoco.mjtBias.mjBIAS_NONE):
+        return "motor"
+    if bias == int(mujoco.mjtBias.mjBIAS_AFFINE) and b[0] == 0 and b[1] != 0:
+        return f"a position servo (kp = {-b[1]:g}: force = kp (ctrl - q) - kv qdot)"
+    if (bias == int(mujoco.mjtBias.mjBIAS_AFFINE) and b[0] == 0 and b[1] == 0
+            and b[2] == -g[0] and not np.any(b[3:]) and not np.any(g[1:])):
+        return "velocity"
+    return (f"a general actuator (gain {g[:3].tolist()}, bias {mujoco.mjtBias(bias).name} "
+            f"{b[:3].tolist()})")
+
+
+def check_actuator_types(m: mujoco.MjModel, path: str, text: str) -> None:
+    """Accept the actuators the harness drives and refuse the rest by name.
+
+    Accepted: ``<velocity>`` servos (the rate commands: one per joint, gear 1, on a joint) and
+    ``<motor>`` actuators (torques; a ``<general>`` with a fixed gain and no bias is a motor).
+    Refused: ``<position>`` (kp: it pulls the joint back to ctrl read as an angle),
+    ``<intvelocity>``, ``<damper>``, ``<cylinder>``, ``<muscle>``, ``<adhesion>``, general
+    actuators of other gain/bias/dynamics types, and tendon/site transmissions."""
+    servo_of: dict[int, int] = {}
+    for a in range(m.nu):
+        kind = actuator_kind(m, a)
+        where = _actuator_where(m, text, a)
+        if kind not in ("velocity", "motor"):
+            fix = ("replace it by <velocity joint=... kv=...> (ctrl = joint rate [rad/s]; size "
+                   "kv from the joint-space inertia, models/README.md) or a <motor> (ctrl = "
+                   "torque), or remove it.")
+            raise ModelError(path, where, f"is {kind}; the harness drives only <velocity> "
+                             "servos (joint rate commands) and <motor> actuators (torques): "
+                             "this one would act on the arm with forces the controller does "
+                             "not command.", fix)
+        if m.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:
+            trn = mujoco.mjtTrn(int(m.actuator_trntype[a])).name.removeprefix("mjTRN_").lower()
+            raise ModelError(path, where, f"acts through a {trn} transmission; the harness "
+                             "drives joints directly.", "attach it to a joint (joint=...).")
+        j = int(m.actuator_trnid[a, 0])
+        if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
+            raise ModelError(path, where, "acts on the base's free joint: an external force "
+                             "on the free-floating base.", "remove it.")
+        if kind == "velocity":
+            if m.actuator_gear[a, 0] != 1 or np.any(m.actuator_gear[a, 1:]):
+                raise ModelError(path, where, f"has gear {m.actuator_gear[a, 0]:g}; the servo's "
+                                 "ctrl would not be the joint rate the controller commands.",
+                                 "remove gear (gear 1) and scale kv instead.")
+            if j in servo_of:
+                first = _actuator_where(m, text, servo_of[j])
+                raise ModelError(path, where, f"is a second velocity servo on joint "
+                                 f"'{_name(m, mujoco.mjtObj.mjOBJ_JOINT, j)}' (first: {first}); "
+                                 "the harness commands one, the other would act as a damper.",
+                                 "keep one <velocity> per joint (add the gains).")
+            servo_of[j] = a
+
+
 def _actuators(m: mujoco.MjModel, joint_ids: list[int]) -> np.ndarray:
+    """(n,) the velocity servo of each joint (the actuator the harness commands), or -1."""
     act = np.full(len(joint_ids), -1, dtype=int)
     for a in range(m.nu):
-        if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT:
+        if (m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
+                and actuator_kind(m, a) == "velocity"):
             j = int(m.actuator_trnid[a, 0])
             if j in joint_ids and act[joint_ids.index(j)] < 0:
                 act[joint_ids.index(j)] = a
@@ -363,6 +452,7 @@ def load_model(path: str | Path, ee_site: str = "ee", allow_contacts: bool = Fal
     if not allow_contacts:
         _check_contacts(m, sp, text)
     _check_inertia(m, sp, text)
+    check_actuator_types(m, sp, text)
     sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, ee_site)
     if sid < 0:
         sites = [_name(m, mujoco.mjtObj.mjOBJ_SITE, i) for i in range(m.nsite)]
