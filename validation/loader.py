@@ -186,6 +186,11 @@ def _check_tree(m: mujoco.MjModel, path: str, text: str) -> None:
                              f"is a {kind} joint; only the root may be free and the others must "
                              "be hinge or slide joints.",
                              "replace a ball joint by three hinges in a chain of bodies.")
+        if not mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j):
+            raise ModelError(path, f"joint '#{j}'{_line_of(text, 'joint', f'#{j}')}",
+                             "has no name; the two engines' joints are matched by name "
+                             "(Pinocchio invents one, MuJoCo has none).",
+                             'give it a name (any name: <joint name="..."/>).')
         if m.dof_armature[m.jnt_dofadr[j]] != 0:
             nm = _name(m, mujoco.mjtObj.mjOBJ_JOINT, j)
             raise ModelError(path, f"joint '{nm}'{_line_of(text, 'joint', nm)}",

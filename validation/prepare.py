@@ -159,13 +159,26 @@ def prepare(scenario: Scenario, controller: Any = None) -> RunSetup:
 
     # ---- initial state
     d = mujoco.MjData(m)
+    setup_notes: list[str] = []
     ini = s.initial
-    if ini.keyframe is not None:
-        kid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, ini.keyframe)
+    keyframe = ini.keyframe
+    if (keyframe == "home" and s.where("initial.keyframe") == "initial.keyframe"
+            and mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home") < 0):
+        # the default keyframe, not asked for by name, and the model has none: the model's
+        # reference configuration (qpos0: the pose as written, base at its body pos/quat)
+        keyframe = None
+        if ini.joints is None:
+            q0 = " ".join(f"{x:g}" for x in m.qpos0[lm.mj_qpos_adr])
+            setup_notes.append(f"the model has no keyframe 'home' and [initial] gives no "
+                               f"joints: the run starts from the model's reference "
+                               f"configuration (joints {q0} rad).")
+    if keyframe is not None:
+        kid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, keyframe)
         if kid < 0:
             keys = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_KEY, i) for i in range(m.nkey)]
             raise ScenarioError(sp, s.where("initial.keyframe"), f"the model has no keyframe "
-                                f"{ini.keyframe!r}; it has: {', '.join(map(str, keys)) or 'none'}.")
+                                f"{keyframe!r}; it has: {', '.join(map(str, keys)) or 'none'}.",
+                                "name an existing keyframe, or give [initial] joints.")
         mujoco.mj_resetDataKeyframe(m, d, kid)
     joints = _vector(s, "initial.joints", ini.joints, n)
     if joints is not None:
@@ -192,7 +205,8 @@ def prepare(scenario: Scenario, controller: Any = None) -> RunSetup:
     p, L = mj_adapter.momentum(m, d)
     setup = RunSetup(s, lm, d, dt, integrator, n_steps, ctrl_every, rec_every, np.r_[p, L],
                      act_ids=lm.actuator_of_joint.copy(), requested_dt=float(requested_dt),
-                     requested_integrator=requested_integrator, memory_estimate=est)
+                     requested_integrator=requested_integrator, memory_estimate=est,
+                     notes=setup_notes)
     for name in s.checks:  # the checks that need the loaded model and initial state to judge
         if (why := checks_registry.why_not(name, s, setup)) is not None:
             raise ScenarioError(sp, s.where(f"checks.{name}"), why,

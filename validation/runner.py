@@ -167,7 +167,7 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
         recorder.log_samples(new if live else analysis.columns())
         recorder.close()
     # the recording read back (the file as a viewer will see it), for its bookkeeping check
-    readback = _read_back(rrd_tmp) if rrd_tmp is not None else None
+    readback = _read_back(rrd_tmp, setup.lm.mj) if rrd_tmp is not None else None
     checks = analysis.checks(recording=readback)
     wall = time.perf_counter() - t0
     cols = analysis.columns()
@@ -184,12 +184,14 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
     return RunResult(summary, checks, out, cols, analysis.run_data())
 
 
-def _read_back(rrd: Path) -> dict[str, np.ndarray]:
+def _read_back(rrd: Path, m) -> dict[str, np.ndarray]:
     """What the recording holds of two series a reader compares with the parquet: the base
-    transform (float32 in Rerun) and the angular momentum error's z (float64)."""
+    transform (float32 in Rerun; entity ``world/<root body name>``) and the angular momentum
+    error's z (float64)."""
+    from freefloat.validation.rerun.geometry import body_name, free_base_body, part
     from freefloat.validation.rerun.readback import read_scalar_column, read_transform
 
-    t_ns, trans, _ = read_transform(rrd, "world/base")
+    t_ns, trans, _ = read_transform(rrd, f"world/{part(body_name(m, free_base_body(m)))}")
     t2_ns, lz = read_scalar_column(rrd, "plots/momentum/angular/Lz")
     return {"base_t_ns": t_ns, "base_pos": trans, "lz_t_ns": t2_ns, "ang_mom_err_z": lz}
 
