@@ -158,10 +158,11 @@ class Analysis:
         out: dict[str, np.ndarray] = {"t": t}
         _put(out, "base_pos", base_pos, XYZ)
         _put(out, "base_quat", base_quat, WXYZ)
+        applied = mj_adapter.applied_ctrl(lm.mj, raw.ctrl[rec], s.act_ids)
         for j, nm in enumerate(lm.joint_names):
             out[f"q_{nm}"] = raw.qpos[rec, lm.mj_qpos_adr[j]]
             out[f"qd_{nm}"] = raw.qvel[rec, lm.mj_dof_adr[j]]
-            out[f"ctrl_{nm}"] = raw.ctrl[rec, s.act_ids[j]]
+            out[f"ctrl_{nm}"] = applied[:, j]
         _put(out, "ee_pos", ee, XYZ)
         if s.hand is not None:
             ref, vref, _ = s.hand(t)

@@ -51,7 +51,8 @@ COLUMNS: tuple[Column, ...] = (
     Column("q_{joint}", "rad", JOINT, "angle of joint {joint}"),
     Column("qd_{joint}", "rad/s", JOINT, "rate of joint {joint}"),
     Column("ctrl_{joint}", "rad/s", JOINT,
-           "commanded rate of joint {joint} (velocity servo set point)"),
+           "rate set point MuJoCo applied to joint {joint}'s velocity servo (the command "
+           "clamped to the actuator's ctrlrange)"),
     # end effector (the `ee` site)
     Column(f"ee_pos_{XYZ}", "m", WORLD, "end-effector site position, {axis}"),
     Column(f"ee_ref_{XYZ}", "m", WORLD, "planned end-effector point on the line, {axis}"),

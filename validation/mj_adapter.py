@@ -75,6 +75,46 @@ def generalized_jacobian_mj(m: mujoco.MjModel, d: mujoco.MjData, site_id: int) -
     return J[:, m_] - J[:, b] @ np.linalg.solve(A[:, b], A[:, m_])
 
 
+def applied_ctrl(m: mujoco.MjModel, ctrl: np.ndarray, act: np.ndarray) -> np.ndarray:
+    """What MuJoCo applies of the commands ``ctrl[..., act]``: clamped to each actuator's
+    ``ctrlrange`` where it is limited (unless ``<flag clampctrl="disable"/>``). ``d.ctrl``
+    keeps the unclamped value; the force uses the clamped one."""
+    out = np.array(ctrl[..., act], dtype=float)
+    if m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL:
+        return out
+    for j, a in enumerate(act):
+        if m.actuator_ctrllimited[a]:
+            lo, hi = m.actuator_ctrlrange[a]
+            out[..., j] = np.clip(out[..., j], lo, hi)
+    return out
+
+
+def saturation_intervals(m: mujoco.MjModel, t: np.ndarray, ctrl: np.ndarray, act: np.ndarray,
+                         names: tuple[str, ...]) -> list[dict]:
+    """Intervals where a servo's command lay outside its ctrlrange (MuJoCo clamped it): per
+    joint, ``{joint, t_start, t_end, limit, worst_command}`` [s, rad/s], at the physics rate
+    (``ctrl[k]`` is the command applied from t[k] to t[k + 1])."""
+    applied = applied_ctrl(m, ctrl, act)
+    out = []
+    for j, nm in enumerate(names):
+        cmd = np.asarray(ctrl[:, act[j]], dtype=float)
+        sat = cmd != applied[:, j]
+        k = 0
+        while k < len(sat):
+            if not sat[k]:
+                k += 1
+                continue
+            e = k
+            while e + 1 < len(sat) and sat[e + 1]:
+                e += 1
+            worst = int(k + np.argmax(np.abs(cmd[k:e + 1] - applied[k:e + 1, j])))
+            out.append({"joint": nm, "t_start": float(t[k]), "t_end": float(t[min(e + 1,
+                        len(t) - 1)]), "limit": float(applied[worst, j]),
+                        "worst_command": float(cmd[worst])})
+            k = e + 1
+    return sorted(out, key=lambda x: x["t_start"])
+
+
 def full_mass_matrix(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
     """(nv, nv) dense joint-space inertia acting on MuJoCo ``qvel``."""
     M = np.zeros((m.nv, m.nv))

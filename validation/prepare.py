@@ -19,7 +19,7 @@ from freefloat.controller.protocol import RobotDescription
 from freefloat.controller.references import HandLine, JointPath
 from freefloat.controller.trajectory import OrientationPath, SpeedProfile, StraightLine
 from freefloat.validation import checks as checks_registry
-from freefloat.validation import mj_adapter
+from freefloat.validation import mj_adapter, servo
 from freefloat.validation.budget import MAX_RUN_BYTES, memory_estimate, steps_per_period
 from freefloat.validation.controllers import build_controller
 from freefloat.validation.errors import MissingSiteError, ScenarioError
@@ -54,6 +54,7 @@ class RunSetup:
     requested_integrator: str = ""  # the scenario's integrator, else the model file's
     notes: list[str] = field(default_factory=list)  # what the run did differently from asked
     memory_estimate: dict[str, int] = field(default_factory=dict)  # [bytes], memory_estimate()
+    servo_modes: dict[str, float] = field(default_factory=dict)  # validation/servo.py summary
 
     @property
     def ctrl_dt(self) -> float:
@@ -229,12 +230,44 @@ def prepare(scenario: Scenario, controller: Any = None) -> RunSetup:
                         "segment_duration")
     if s.trajectory is not None:
         _hand_line(setup)
+    _servo_modes(setup)
     if isinstance(c.qd_max, tuple) and len(c.qd_max) != n:
         raise ScenarioError(sp, "controller.qd_max", f"has {len(c.qd_max)} limits but the model "
                             f"has {n} joints.", "give one limit [rad/s] per joint, or a single "
                             "number for all.")
     setup.controller = build_controller(setup, controller)
     return setup
+
+
+def _servo_modes(setup: RunSetup) -> None:
+    """The servos' modes over the run's known configurations (the start and the joint path's
+    waypoints), and a warning (a note, printed) for a controller gain they cannot follow."""
+    lm, d, s = setup.lm, setup.d, setup.scenario
+    configs = [d.qpos.copy()]
+    if setup.joint_path is not None:
+        for w in setup.joint_path.waypoints[1:]:
+            q = d.qpos.copy()
+            q[lm.mj_qpos_adr] = w
+            configs.append(q)
+    if np.any(lm.actuator_of_joint < 0) or lm.n == 0:
+        return
+    setup.servo_modes = servo.summary(servo.modes(lm.mj, lm.actuator_of_joint, lm.mj_dof_adr,
+                                                  configs), setup.dt)
+    lam = setup.servo_modes["lambda_min"]
+    c = s.controller
+    gains = {"prescribed": ("joint_gain",)}.get(
+        c.type, () if c.type == "python" else ("gain_position",) +
+        (("gain_orientation",) if c.task == "pose" else ()))
+    for g in gains:
+        K = float(getattr(c, g))
+        if K > servo.SLOW_RATIO * lam:
+            zeta = 1.0 / (2.0 * np.sqrt(K / lam))
+            setup.notes.append(
+                f"warning: [controller] {g} = {K:g} 1/s is {K / lam:.3g}x the slowest servo "
+                f"mode ({lam:.3g} 1/s, time constant {1 / lam:.3g} s, from the model's kv and "
+                f"its joint-space inertia): the loop would ring (damping ratio {zeta:.2f} < "
+                f"{servo.MIN_DAMPING:g}). Fix: set {g} <= {servo.SLOW_RATIO * lam:.3g} 1/s, "
+                "or stiffen the servos (larger kv, within lambda_max dt <= 0.05).")
 
 
 def _hand_line(setup: RunSetup) -> None:

@@ -116,6 +116,9 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
     ``write`` is False. ``record`` writes the Rerun file; ``spawn``/``connect`` stream live.
     ``controller`` replaces the scenario's (a class or an object with ``command(t, state)``)."""
     setup = prepare(scenario, controller)
+    for note in setup.notes:  # warnings are said before the run (and kept in the summary)
+        if note.startswith("warning: "):
+            sys.stderr.write(f"freefloat: {note}\n")
     out = prepare_out_dir(out_dir, scenario.name) if write else None
     rrd_tmp = tmp_name(out / RECORDING) if (record and out is not None) else None
     # The handler stays installed until the last file is written: a second Ctrl-C during the
@@ -245,6 +248,7 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
         "notes": list(setup.notes),
         "mujoco_warnings": list(raw.warnings),
         "memory_estimate_bytes": setup.memory_estimate,
+        "servo_modes": setup.servo_modes,
         "passed": passed,
         "steps": int(raw.steps),
         "samples": len(analysis.columns().get("t", [])),
@@ -259,6 +263,20 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
         out["reference_values"] = analysis.reference_values
     if raw.diagnostics and "sigma_min" in raw.diagnostics[0][1]:
         out["singular_intervals"] = _singular_intervals(setup, raw, analysis)
+    sat = mj_adapter.saturation_intervals(lm.mj, raw.t[:raw.steps + 1],
+                                          raw.ctrl[:raw.steps + 1], setup.act_ids,
+                                          lm.joint_names)
+    out["saturation_intervals"] = sat
+    if sat:
+        joints = sorted({x["joint"] for x in sat})
+        worst = max(sat, key=lambda x: abs(x["worst_command"] - x["limit"]))
+        out["notes"].append(
+            f"servo saturation: MuJoCo clamped the command of {', '.join(joints)} to its "
+            f"ctrlrange in {len(sat)} interval(s) (worst: {worst['joint']} commanded "
+            f"{worst['worst_command']:.4g} rad/s against a limit of {worst['limit']:g} at "
+            f"t = {worst['t_start']:.4g}-{worst['t_end']:.4g} s); the joints did not get the "
+            "controller's rates (summary saturation_intervals). Fix: a slower motion, or a "
+            "wider ctrlrange if the hardware allows it.")
     if raw.controller_error is not None:
         out["controller_error"] = raw.controller_error
     costs = np.asarray(raw.tick_costs)

@@ -32,6 +32,7 @@ class Bound(enum.StrEnum):
 NO_EXTERNAL_FORCE = "no external force (no contacts): momentum is conserved"
 HAND_LINE = "a hand line ([trajectory])"
 POSE_TASK = "a pose task (orientation reference)"
+JOINT_PATH = "a prescribed joint path ([prescribed])"
 ZERO_MOMENTUM = "zero initial momentum"
 JOINTS_HELD = "joints held still"
 PLANAR_MODEL = "a planar chain (hinges about one axis)"

@@ -8,6 +8,7 @@ import numpy as np
 
 from freefloat.validation.checks.base import (
     HAND_LINE,
+    JOINT_PATH,
     POSE_TASK,
     Bound,
     CheckSpec,
@@ -52,6 +53,40 @@ def _offset_hand(d: RunData, tol: float) -> RunData:
     return d.with_cols(ee_pos_x=d.cols["ee_pos_x"] + 10 * tol)
 
 
+def _joint_error(d: RunData) -> float:
+    """max over samples and joints of |q - q_ref(t)| [rad] (the prescribed joint path)."""
+    path, names = d.setup.joint_path, d.setup.lm.joint_names
+    ref = np.array([path(float(t))[0] for t in d.t]).reshape(len(d.t), len(names))
+    q = np.stack([d.cols[f"q_{nm}"] for nm in names], axis=1)
+    return max_or_nan(np.abs(q - ref).max(axis=1)) if len(q) else float("nan")
+
+
+def _excursion(setup) -> float:
+    """Largest distance [rad] one joint travels along the prescribed path."""
+    return float(np.abs(np.diff(setup.joint_path.waypoints, axis=0)).sum(axis=0).max())
+
+
+def _peak_rate(setup) -> float:
+    """max |qd_ref| [rad/s] over the joint path (sampled at 1000 points per segment)."""
+    p = setup.joint_path
+    t = np.linspace(p.start_time, p.end_time, 1000 * (len(p.waypoints) - 1) + 1)
+    return float(max(np.abs(p(float(x))[1]).max() for x in t))
+
+
+def _needs_path(scenario, setup) -> str | None:
+    if scenario.prescribed is None:
+        return "needs a prescribed joint path: add a [prescribed] table (q1 or waypoints)."
+    if setup is not None and setup.joint_path is not None and _excursion(setup) == 0:
+        return "the joint path does not move (joints held): nothing to track."
+    return None
+
+
+def _joint_off(d: RunData, tol: float) -> RunData:
+    # a joint read 10 tolerances away from where it is (e.g. the wrong qpos address)
+    nm = d.setup.lm.joint_names[-1]
+    return d.with_cols(**{f"q_{nm}": d.cols[f"q_{nm}"] + 10 * tol})
+
+
 SPECS = (
     CheckSpec(
         "tracking_error", "m", Bound.MAX,
@@ -79,4 +114,19 @@ SPECS = (
                        d.cols["orientation_tracking_error"]) + 10 * tol)),
         inputs=("orientation_tracking_error",), assumes=(HAND_LINE, POSE_TASK),
         why_not=_needs_pose),
+    CheckSpec(
+        "joint_path_error", "rad", Bound.MAX,
+        "max over time and joints of |q - q_ref(t)| along the prescribed joint path",
+        _joint_error,
+        Corruption("wrong quantity", "the last joint read 10 tolerances off its angle",
+                   _joint_off),
+        inputs=("q_",), assumes=(JOINT_PATH,), why_not=_needs_path,
+        # a controller property like tracking_error: a servo that saturates or lags leaves
+        # its path (ETS-VII-like run: joint 5 missed its path by 0.16 rad while every other
+        # check passed). A rate servo of time constant tau lags a rate qd by at most tau qd
+        # in angle (validation/servo.py): twice the slowest servo's lag at the path's peak rate
+        default=lambda setup: 2.0 * setup.servo_modes["tau_max"] * _peak_rate(setup),
+        default_reason="2 x the servo lag tau_max max|qd_ref| (slowest servo time constant "
+        "over the path's configurations, peak planned joint rate): the joints follow their "
+        "path as fast as the servos can (a controller's own bound belongs in the scenario)"),
 )
