@@ -154,6 +154,30 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return run_bench(args)
 
 
+def _cmd_import_urdf(args: argparse.Namespace) -> int:
+    from freefloat.validation.errors import UsageError
+    from freefloat.validation.loader import load_model
+    from freefloat.validation.urdf import import_urdf
+
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        raise UsageError(f"{out}: exists; refusing to overwrite it. Give a new -o FILE or "
+                         "--force.")
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
+    try:
+        import_urdf(args.urdf, tmp, args.ee_link, tuple(args.ee_offset))
+        lm = load_model(tmp)  # the written file, through every refusal and the identities
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    tmp.replace(out)
+    worst = max(max(q.values()) for q in lm.identity.values())
+    print(f"{out}: {lm.n} joints ({', '.join(lm.joint_names)}), total mass "
+          f"{lm.robot.total_mass:.6g} kg; MuJoCo and Pinocchio agree on every body and joint "
+          f"to {worst:.1e} relative")
+    return EXIT_OK
+
+
 def _overrides(p: argparse.ArgumentParser, duration: bool = True) -> None:
     p.add_argument("--timestep", type=float, help="physics timestep override [s]")
     p.add_argument("--integrator", choices=names(Integrator),
@@ -215,6 +239,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="shorter ladder (CI)")
     p.add_argument("--duration", type=float, help="duration override [s]")
     p.set_defaults(func=_cmd_converge)
+    p = sub.add_parser("import-urdf", help="URDF -> an MJCF file the harness accepts (free "
+                       "base, no gravity, no contacts, velocity servos sized from the inertia)")
+    p.add_argument("urdf", help="the URDF file")
+    p.add_argument("-o", "--out", required=True, help="the MJCF file to write")
+    p.add_argument("--ee-link", required=True, help="link that carries the end-effector site ee")
+    p.add_argument("--ee-offset", type=float, nargs=3, default=[0.0, 0.0, 0.0],
+                   metavar=("X", "Y", "Z"), help="site position in that link's frame [m]")
+    p.add_argument("--force", action="store_true", help="overwrite -o if it exists")
+    p.set_defaults(func=_cmd_import_urdf)
     p = sub.add_parser("bench", help="benchmark the harness against the raw engines")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--short", action="store_true", help="few repetitions (CI smoke run)")
