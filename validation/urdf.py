@@ -147,7 +147,7 @@ def import_urdf(urdf: str | Path, out: str | Path, ee_link: str,
                          "give the arm at least one moving joint.")
     site = links[ee_link].add_site(name="ee", pos=list(ee_offset))
     site.size = [0.02, 0.02, 0.02]
-    m = spec.compile()
+    m = _compile(spec, urdf, inertials)
     dofs = np.array([m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j.name)]
                      for j in moving])
     kv, I_eff, lam_lo, lam_hi = gains(m, dofs)
@@ -159,7 +159,7 @@ def import_urdf(urdf: str | Path, out: str | Path, ee_link: str,
         if j.name in vlim:
             a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
             a.ctrlrange = [-vlim[j.name], vlim[j.name]]
-    m = spec.compile()
+    m = _compile(spec, urdf, inertials)
     home = np.zeros(len(moving))
     for i, j in enumerate(moving):
         jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j.name)
@@ -193,6 +193,27 @@ def import_urdf(urdf: str | Path, out: str | Path, ee_link: str,
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(header + xml)
     return out
+
+
+def _compile(spec: mujoco.MjSpec, urdf: Path, inertials: dict) -> mujoco.MjModel:
+    """spec.compile(), MuJoCo's refusal as a ModelError naming the URDF link and the fix."""
+    try:
+        return spec.compile()
+    except ValueError as exc:
+        msg = " ".join(str(exc).split())
+        hit = re.search(r"Element name '([^']*)'", msg)
+        link = hit.group(1) if hit else ""
+        problem = f"MuJoCo refuses the robot: {msg}."
+        fix = "correct the element named."
+        if "A + B >= C" in msg and link in inertials:
+            lam = np.sort(np.linalg.eigvalsh(inertials[link][2]))
+            problem = (f"its <inertia> has principal moments {lam[0]:.4g}, {lam[1]:.4g}, "
+                       f"{lam[2]:.4g} kg m^2: {lam[0]:.4g} + {lam[1]:.4g} < {lam[2]:.4g} "
+                       "violates A + B >= C, no rigid body has it (MuJoCo refuses it).")
+            fix = ("correct the link's <inertia> to a physical tensor and say so in the file; "
+                   "not balanceinertia, which changes MuJoCo's copy only (Pinocchio would "
+                   "read the raw tensor and the loader refuses the difference).")
+        raise ModelError(str(urdf), f"link '{link}'" if link else "", problem, fix) from exc
 
 
 def _exact_inertials(xml: str, inertials: dict) -> str:
