@@ -10,6 +10,8 @@
 
 from __future__ import annotations
 
+import shutil
+
 import mujoco
 import numpy as np
 from conftest import VALID_MJCF, edit, run_outputs, scenario
@@ -73,3 +75,25 @@ def test_servo_modes_match_the_shipped_tables(tmp_path):
     q = [m.key_qpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")]]
     s = servo.summary(servo.modes(m, lm.actuator_of_joint, lm.mj_dof_adr, q), 1e-3)
     assert s["lambda_max_dt"] <= 0.05 and 10 / s["lambda_min"] < servo.SLOW_RATIO
+
+
+def test_default_integrator_tolerances_scale_with_the_fastest_servo_mode(case):
+    """IntegratorBound: r = max(dt / 1 ms, lambda_max dt / 0.05). The tiny robot (lambda_max dt
+    0.042 at 1 ms) keeps r = 1; with kv four times stiffer (lambda_max dt 0.17) the RK4 bounds
+    grow by (0.17 / 0.05)^4."""
+    from freefloat.validation.checks import CHECKS
+
+    stiff = edit(edit(VALID_MJCF, 'kv="13"/>', 'kv="52"/>'), 'kv="77"/>', 'kv="308"/>')
+    tol = {}
+    for name, mjcf in (("soft", VALID_MJCF), ("stiff", stiff)):
+        p, out = case.run(mjcf, SLOW)
+        assert p.returncode == 0, p.stderr
+        summary, _ = run_outputs(out)
+        shutil.rmtree(out)
+        tol[name] = (summary["checks"]["linear_momentum_rel"]["tolerance"],
+                     summary["servo_modes"]["lambda_max_dt"])
+    (t_soft, l_soft), (t_stiff, l_stiff) = tol["soft"], tol["stiff"]
+    spec = CHECKS["linear_momentum_rel"].default
+    assert l_soft < 0.05 and t_soft == max(spec.margin * spec.at_1ms["RK4"], spec.floor)
+    assert l_stiff > 0.15
+    assert np.isclose(t_stiff, spec.margin * spec.at_1ms["RK4"] * (l_stiff / 0.05) ** 4)

@@ -34,10 +34,11 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
-RTOL = 1e-12  # relative; both engines parse the same decimal text into doubles, and the
-# body-frame transforms involved are a few products of rotations: measured differences on the
-# shipped models are <= 4e-16 (see models/README.md), so 1e-12 leaves 2500x margin for rounding
-# and still catches any rewrite (the smallest, boundinertia on a 0.1 moment, is 4x).
+RTOL = 1e-12  # relative; both engines parse the same decimal text into doubles and compose a
+# few rotations: measured gaps are 0 on planar_1dof, planar_2dof and seed_3dof, <= 8.4e-16 on
+# seed_3dof_offset (fullinertia, quat) and <= 7.6e-15 on the ETS-VII fixture (full tensors,
+# which MuJoCo diagonalises): 1e-12 leaves >= 100x margin, while the smallest rewrite measured
+# (boundinertia 0.1 -> 0.5, settotalmass x 1.9) is > 0.4.
 
 # compiler options that change MuJoCo's compiled mass properties, with their default value in
 # MjSpec.compiler (reset one to find whether it caused a difference)

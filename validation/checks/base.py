@@ -141,12 +141,18 @@ class CheckSpec:
                      self.bound, self.default_reason if default else "")
 
 
+SHIPPED_LAMBDA_DT = 0.05  # the shipped models' largest fastest-servo-mode lambda_max dt at 1 ms
+
+
 @dataclass(frozen=True)
 class IntegratorBound:
     """A default tolerance from the integrator's own error: 100x the largest value measured on
-    the shipped scenarios at dt = 1 ms with that integrator, scaled by (dt / 1 ms)^order (order
-    4 for RK4, 1 for the first-order schemes, as ``freefloat converge`` measures), and never
-    below ``floor`` (round-off accumulated over many steps).
+    the shipped scenarios at dt = 1 ms with that integrator, scaled by r^order (order 4 for
+    RK4, 1 for the first-order schemes, as ``freefloat converge`` measures), and never below
+    ``floor`` (round-off accumulated over many steps). ``r = max(dt / 1 ms, lambda_max dt /
+    0.05)``: the step relative to the shipped runs, measured in the model's fastest servo mode
+    ``lambda_max`` (validation/servo.py) where that is the stiffer figure; for the shipped
+    models (lambda_max dt <= 0.05 at 1 ms) r = dt / 1 ms as before.
 
     Attributes:
         at_1ms: integrator name -> largest measured value at dt = 1 ms (before the 100x).
@@ -159,7 +165,11 @@ class IntegratorBound:
 
     def __call__(self, setup: Any) -> float:
         order = 4 if setup.integrator == "RK4" else 1
-        scale = (setup.dt / 1e-3) ** order
+        # the shipped measurements were made at dt = 1 ms on models whose fastest servo mode has
+        # lambda_max dt <= 0.05 there (models/README.md); a stiffer model at the same dt
+        # integrates like the shipped ones at a proportionally larger dt
+        stiff = getattr(setup, "servo_modes", {}).get("lambda_max_dt", 0.0) / SHIPPED_LAMBDA_DT
+        scale = max(setup.dt / 1e-3, stiff) ** order
         return max(self.margin * self.at_1ms[setup.integrator] * scale, self.floor)
 
 

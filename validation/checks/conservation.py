@@ -26,7 +26,8 @@ from freefloat.validation.checks.base import (
 # (planar-2dof-loop, the fastest motion relative to its servos; measured on this version)
 _REL_AT_1MS = {"RK4": 5.4e-11, "Euler": 4.6e-4, "implicit": 1.0e-4, "implicitfast": 4.6e-4}
 _REL_REASON = ("100x the largest relative momentum error of the shipped scenarios at dt = 1 ms "
-               "for the integrator, scaled by (dt / 1 ms)^order (4 for RK4, else 1)")
+               "for the integrator, scaled by r^order (4 for RK4, else 1), r = max(dt / 1 ms, "
+               "lambda_max dt / 0.05) with the model's fastest servo mode lambda_max")
 
 
 def _lin(d: RunData) -> float:
@@ -110,7 +111,8 @@ SPECS = (
         default=IntegratorBound({"RK4": 3.3e-11, "Euler": 7.7e-5, "implicit": 7.6e-5,
                                  "implicitfast": 7.7e-5}, floor=1e-12),
         default_reason="100x the largest CoM drift of the shipped scenarios at dt = 1 ms for "
-        "the integrator (planar-2dof-loop), scaled by (dt / 1 ms)^order"),
+        "the integrator (planar-2dof-loop), scaled by r^order, r = max(dt / 1 ms, "
+        "lambda_max dt / 0.05) with the model's fastest servo mode lambda_max"),
     CheckSpec(
         "momentum_cross_engine", "1", Bound.MAX,
         "max |h_Pinocchio(state the controller got) - h_MuJoCo| / momentum scale, per sample",

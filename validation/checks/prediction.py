@@ -27,7 +27,8 @@ from freefloat.validation.checks.base import (
 WXYZ = ("w", "x", "y", "z")
 _REASON = ("the prediction integrates MuJoCo's joint path at O(dt^4), so it differs from MuJoCo "
            "by MuJoCo's own integration error: 100x the largest value of the shipped scenarios "
-           "at dt = 1 ms for the integrator (planar-2dof-loop), scaled by (dt / 1 ms)^order")
+           "at dt = 1 ms for the integrator (planar-2dof-loop), scaled by r^order, "
+           "r = max(dt / 1 ms, lambda_max dt / 0.05) with the model's fastest servo mode")
 
 
 def _base_motion(d: RunData) -> float:
