@@ -71,7 +71,8 @@ def test_every_element_is_named(model):
 
 
 def test_contract_names(model):
-    """The names the code relies on (models/README.md, 'Naming and modelling contract')."""
+    """The shipped files' naming (models/README.md, 'Conventions of the shipped files'; the
+    loader does not require it of other models, see tests/test_naming.py)."""
     _, m = model
     n = m.njnt - 1
     assert m.body(1).name == "base" and m.joint(0).name == "base_free"
