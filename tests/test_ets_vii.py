@@ -68,3 +68,24 @@ def test_seed_line_gain_on_etsvii_is_warned_before_the_run(tmp_path, freefloat):
     assert len(warn) == 1, p.stderr
     assert "gain_position = 10 1/s is 10.4x the slowest servo mode (0.961 1/s" in warn[0], warn
     assert "Fix: set gain_position <= 3.84 1/s" in warn[0], warn
+
+
+def test_published_numbers_with_balanceinertia_are_refused_naming_the_option(tmp_path, freefloat):
+    """The issue's case: MuJoCo's own refusal suggests balanceinertia; with it MuJoCo silently
+    balances link_5 while Pinocchio keeps the published tensor. The loader refuses it."""
+    text = (FIX / "ets_vii.xml").read_text()
+    text = text.replace('<compiler angle="radian"/>',
+                        '<compiler angle="radian" balanceinertia="true"/>')
+    text = text.replace('fullinertia="0.57 0.599 0.2 0.0 -0.231 0.0"',
+                        'fullinertia="0.57 0.599 0.129 0.0 -0.231 0.0"')
+    (tmp_path / "ets_vii.xml").write_text(text)
+    shutil.copy(FIX / "ets-vii-line.toml", tmp_path / "s.toml")
+    p = freefloat("run", str(tmp_path / "s.toml"), "--quiet", "--out", str(tmp_path / "run"))
+    assert p.returncode == 2, p.stderr
+    line = text[:text.index('mass="26.2"')].count("\n") + 1
+    assert (f"ets_vii.xml: body 'link_5' <inertial> (line {line}): MuJoCo and Pinocchio "
+            "disagree on its inertia: MuJoCo [" in p.stderr), p.stderr
+    assert "Pinocchio [0.57 0 -0.231; 0 0.599 0; -0.231 0 0.129]" in p.stderr, p.stderr
+    assert '<compiler balanceinertia="true"> (line 21)' in p.stderr
+    assert "Without it MuJoCo refuses the file: Error: inertia must satisfy A + B >= C" in p.stderr
+    assert not (tmp_path / "run").exists()
