@@ -204,8 +204,8 @@ def test_torque_limits_clip_and_are_reported(tmp_path):
     s = res.summary
     assert s["actuation"]["driven"] == "motors"
     assert s["actuation"]["torque_limits"] == [60.0, 60.0, 60.0]
-    assert s["saturated_intervals"], "peak 145 N m against a 60 N m limit must saturate"
-    assert all(iv["peak_unclipped_torque"] > 60 for iv in s["saturated_intervals"])
+    assert s["torque_saturation_intervals"], "peak 145 N m against a 60 N m limit must saturate"
+    assert all(iv["peak_unclipped_torque"] > 60 for iv in s["torque_saturation_intervals"])
     taus = np.stack([res.columns[f"tau_joint{i}"] for i in (1, 2, 3)])
     assert np.abs(taus).max() <= 60.0
     # the expectation is the forward dynamics of the clipped torques: still exact

@@ -25,6 +25,7 @@ import pytest
 from conftest import (
     BASE_GEOM,
     COLLIDE,
+    COMPILER,
     FLOOR,
     JOINT1,
     JOINT2,
@@ -84,6 +85,13 @@ def _cases() -> list[Bad]:
                     '          </body>')
     no_sites = edit(edit(v, '      <site name="base_site"/>\n', ""),
                     '          <site name="ee" pos="1 0 0"/>\n', "")
+    balance = edit(edit(v, COMPILER, COMPILER.replace("/>", ' balanceinertia="true"/>')),
+                   'diaginertia="0.00625 0.42 0.42"', 'diaginertia="0.00625 0.2 0.42"')
+    no_inertial = edit(v, '          <inertial pos="0.5 0 0" mass="5" diaginertia="0.00625 '
+                       '0.42 0.42"/>\n', "")
+    BOX = 'type="box"'
+    V2 = '<velocity name="joint2_vel" joint="joint2" kv="13"/>'
+    unnamed = edit(edit(v, BASE_GEOM, '<geom'), LINK2_GEOM, '<geom name="link2_geom"')
     mass_error = ("MuJoCo rejects the model: Error: mass and inertia of moving bodies must be "
                   rf"larger than mjMINVAL Element name 'link2', id 3, line {link2}\b")
     nonfinite = [  # (id, old, new): one non-finite number in a position, axis, gain or option
@@ -173,6 +181,10 @@ def _cases() -> list[Bad]:
         Bad("link-contact-default-masks", no_class,
             (rf"geom 'base_geom' \(line {line_of(no_class, 'base_geom')}\): can collide with "
              r"geom 'link2_geom'; contacts are external",)),
+        # an unnamed geom: its index and its line
+        Bad("link-contact-unnamed-geom", unnamed,
+            (rf"geom '#0' \(line {line_of(unnamed, BOX)}\): can collide with geom "
+             r"'link2_geom'",)),
         Bad("contact-pair", pair,
             (rf"contact/pair \(line {line_of(pair, '<pair')}\): explicit contact pairs",)),
         # ------------------------------------------------ mass properties
@@ -183,8 +195,31 @@ def _cases() -> list[Bad]:
             (r"mass and inertia of moving bodies must be larger than mjMINVAL .*'link2'",)),
         Bad("triangle-inequality", edit(v, 'diaginertia="0.00625 0.42 0.42"',
                                         'diaginertia="0.01 0.01 0.42"'),
-            (r"MuJoCo rejects the model: Error: inertia must satisfy A \+ B >= C.*'link2'.*"
+            (rf"body 'link2' <inertial> \(line {link2 + 2}\): MuJoCo rejects the model: Error: "
+             r"inertia must satisfy A \+ B >= C.*'link2'.*"
              rf"line {link2}\b",)),
+        Bad("compiler-balanceinertia", balance,
+            (rf"body 'link2' <inertial> \(line {link2 + 2}\): MuJoCo and "
+             r"Pinocchio disagree on its inertia: MuJoCo \[0\.20875 0 0; 0 0\.20875 0; 0 0 "
+             r"0\.20875\], Pinocchio \[0\.00625 0 0; 0 0\.2 0; 0 0 0\.42\]",
+             r'The cause is <compiler balanceinertia="true"> \(line 2\)',
+             r"Without it MuJoCo refuses the file: Error: inertia must satisfy A \+ B >= C",
+             r"Fix: remove balanceinertia from <compiler>"), mujoco_compiles=True),
+        Bad("compiler-settotalmass", edit(v, COMPILER, COMPILER.replace("/>", ' settotalmass='
+                                                                          '"200"/>')),
+            (r"body 'base' <inertial> \(line 12\): MuJoCo and Pinocchio disagree on its mass: "
+             r"MuJoCo 173\.913043478260\d+, Pinocchio 100 ",
+             r'The cause is <compiler settotalmass="200"> \(line 2\)',
+             r"Fix: remove settotalmass from <compiler>"), mujoco_compiles=True),
+        Bad("compiler-inertiafromgeom", edit(v, COMPILER, COMPILER.replace(
+            "/>", ' inertiafromgeom="true"/>')),
+            (r"body 'base' <inertial> \(line 12\): MuJoCo and Pinocchio disagree on its mass: "
+             r"MuJoCo 500, Pinocchio 0 ", r'The file sets <compiler inertiafromgeom="true">'),
+            mujoco_compiles=True),
+        Bad("body-without-inertial", no_inertial,
+            (rf"body 'link2' \(line {link2}\): MuJoCo and Pinocchio disagree on its mass: "
+             r"MuJoCo 5\.29463\d+, Pinocchio 0 ", r"Fix: give every body an explicit <inertial"),
+            mujoco_compiles=True),
         Bad("massless-welded-body", massless,
             (rf"body 'tool' \(line {line_of(massless, 'tool')}\): mass is 0 \[kg\]; every body "
              r"must have positive mass", r"Fix: give it an <inertial mass=\.\.\.> > 0"),
@@ -207,6 +242,37 @@ def _cases() -> list[Bad]:
             loader=(r"site 'ee': .*available sites: \(none\)\.",),
             cli=(r"s\.toml: \[ee_site\] names site 'ee'",), cli_file="s.toml"),
         # ------------------------------------------------ actuators
+        # position servos (what most MuJoCo Menagerie arms use) ran and failed only at
+        # tracking_error 1.405 m before this refusal (issue 12)
+        Bad("position-actuator", edit(v, V2, '<position name="joint2_pos" joint="joint2" '
+                                      'kp="50"/>'),
+            (rf"actuator 'joint2_pos' <position> \(line {line_of(v, V2)}\): is a position "
+             r"servo \(kp = 50: force = kp \(ctrl - q\) - kv qdot\); the harness drives only "
+             r"<velocity> servos", r"Fix: replace it by <velocity joint=\.\.\. kv=\.\.\.>"),
+            mujoco_compiles=True),
+        Bad("position-actuator-unnamed", edit(v, V2, '<position joint="joint2" kp="50" '
+                                              'kv="5"/>'),
+            (rf"actuator '#1' <position> \(line {line_of(v, V2)}\): is a position servo",),
+            mujoco_compiles=True),
+        Bad("intvelocity-actuator", edit(v, V2, '<intvelocity name="iv" joint="joint2" kp="50" '
+                                         'actrange="-1 1"/>'),
+            (r"actuator 'iv' <intvelocity> \(line \d+\): is an actuator with internal dynamics "
+             r"\(mjDYN_INTEGRATOR",), mujoco_compiles=True),
+        Bad("damper-actuator", edit(v, V2, V2 + '\n    <damper name="d" joint="joint2" kv="3" '
+                                    'ctrlrange="0 1"/>'),
+            (r"actuator 'd' <damper> \(line \d+\): is an actuator with gain mjGAIN_AFFINE",),
+            mujoco_compiles=True),
+        Bad("second-velocity-servo", edit(v, V2, V2 + '\n    <velocity name="again" '
+                                          'joint="joint2" kv="3"/>'),
+            (r"actuator 'again' <velocity> \(line \d+\): is a second velocity servo on joint "
+             r"'joint2' \(first: actuator 'joint2_vel'",), mujoco_compiles=True),
+        Bad("velocity-servo-gear", edit(v, V2, V2.replace("/>", ' gear="2"/>')),
+            (r"actuator 'joint2_vel' <velocity> \(line \d+\): has gear 2",),
+            mujoco_compiles=True),
+        Bad("actuator-on-the-base", edit(v, V2, V2 + '\n    <motor name="push" '
+                                         'joint="base_free"/>'),
+            (r"actuator 'push' <motor> \(line \d+\): acts on the base's free joint",),
+            mujoco_compiles=True),
         Bad("joint-without-actuator",
             edit(v, '    <velocity name="joint2_vel" joint="joint2" kv="13"/>\n', ""),
             (r"s\.toml: \[model\] joints \['joint2'\] have no actuator", r"Fix: add <velocity"),

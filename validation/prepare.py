@@ -19,7 +19,7 @@ from freefloat.controller.protocol import RobotDescription
 from freefloat.controller.references import HandLine, JointPath
 from freefloat.controller.trajectory import OrientationPath, SpeedProfile, StraightLine
 from freefloat.validation import checks as checks_registry
-from freefloat.validation import mj_adapter
+from freefloat.validation import mj_adapter, servo
 from freefloat.validation.actuation import Actuation
 from freefloat.validation.budget import MAX_RUN_BYTES, memory_estimate, steps_per_period
 from freefloat.validation.controllers import build_controller
@@ -56,6 +56,7 @@ class RunSetup:
     notes: list[str] = field(default_factory=list)  # what the run did differently from asked
     memory_estimate: dict[str, int] = field(default_factory=dict)  # [bytes], memory_estimate()
     actuation: Actuation | None = None  # the servo and motor sets (validation.actuation)
+    servo_modes: dict[str, float] = field(default_factory=dict)  # validation/servo.py summary
 
     @property
     def ctrl_dt(self) -> float:
@@ -161,13 +162,26 @@ def prepare(scenario: Scenario, controller: Any = None) -> RunSetup:
 
     # ---- initial state
     d = mujoco.MjData(m)
+    setup_notes: list[str] = []
     ini = s.initial
-    if ini.keyframe is not None:
-        kid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, ini.keyframe)
+    keyframe = ini.keyframe
+    if (keyframe == "home" and s.where("initial.keyframe") == "initial.keyframe"
+            and mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home") < 0):
+        # the default keyframe, not asked for by name, and the model has none: the model's
+        # reference configuration (qpos0: the pose as written, base at its body pos/quat)
+        keyframe = None
+        if ini.joints is None:
+            q0 = " ".join(f"{x:g}" for x in m.qpos0[lm.mj_qpos_adr])
+            setup_notes.append(f"the model has no keyframe 'home' and [initial] gives no "
+                               f"joints: the run starts from the model's reference "
+                               f"configuration (joints {q0} rad).")
+    if keyframe is not None:
+        kid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, keyframe)
         if kid < 0:
             keys = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_KEY, i) for i in range(m.nkey)]
             raise ScenarioError(sp, s.where("initial.keyframe"), f"the model has no keyframe "
-                                f"{ini.keyframe!r}; it has: {', '.join(map(str, keys)) or 'none'}.")
+                                f"{keyframe!r}; it has: {', '.join(map(str, keys)) or 'none'}.",
+                                "name an existing keyframe, or give [initial] joints.")
         mujoco.mj_resetDataKeyframe(m, d, kid)
     joints = _vector(s, "initial.joints", ini.joints, n)
     if joints is not None:
@@ -195,7 +209,7 @@ def prepare(scenario: Scenario, controller: Any = None) -> RunSetup:
     setup = RunSetup(s, lm, d, dt, integrator, n_steps, ctrl_every, rec_every, np.r_[p, L],
                      act_ids=lm.actuator_of_joint.copy(), requested_dt=float(requested_dt),
                      requested_integrator=requested_integrator, memory_estimate=est,
-                     actuation=Actuation.of(m))
+                     actuation=Actuation.of(m), notes=setup_notes)
     for name in s.checks:  # the checks that need the loaded model and initial state to judge
         if (why := checks_registry.why_not(name, s, setup)) is not None:
             raise ScenarioError(sp, s.where(f"checks.{name}"), why,
@@ -218,6 +232,7 @@ def prepare(scenario: Scenario, controller: Any = None) -> RunSetup:
                         "segment_duration")
     if s.trajectory is not None:
         _hand_line(setup)
+    _servo_modes(setup)
     if isinstance(c.qd_max, tuple) and len(c.qd_max) != n:
         raise ScenarioError(sp, "controller.qd_max", f"has {len(c.qd_max)} limits but the model "
                             f"has {n} joints.", "give one limit [rad/s] per joint, or a single "
@@ -244,6 +259,41 @@ def _motors_for_torques(setup: RunSetup, controller: Any) -> None:
                             "add <motor name=\"jointN_motor\" joint=\"jointN\" gear=\"1\"/> "
                             "next to each velocity servo (models/README.md), or use a "
                             "joint-rate controller.")
+
+
+def _servo_modes(setup: RunSetup) -> None:
+    """The servos' modes over the run's known configurations (the start and the joint path's
+    waypoints), and a warning (a note, printed) for a controller gain they cannot follow."""
+    lm, d, s = setup.lm, setup.d, setup.scenario
+    configs = [d.qpos.copy()]
+    if setup.joint_path is not None:
+        for w in setup.joint_path.waypoints[1:]:
+            q = d.qpos.copy()
+            q[lm.mj_qpos_adr] = w
+            configs.append(q)
+    if np.any(lm.actuator_of_joint < 0) or lm.n == 0:
+        return
+    setup.servo_modes = servo.summary(servo.modes(lm.mj, lm.actuator_of_joint, lm.mj_dof_adr,
+                                                  configs), setup.dt)
+    lam = setup.servo_modes["lambda_min"]
+    c = s.controller
+    from freefloat.controller.builtin import TORQUE_CONTROLLERS
+
+    if c.type in TORQUE_CONTROLLERS:  # the servos are switched off in a torque run
+        return
+    gains = {"prescribed": ("joint_gain",)}.get(
+        c.type, () if c.type == "python" else ("gain_position",) +
+        (("gain_orientation",) if c.task == "pose" else ()))
+    for g in gains:
+        K = float(getattr(c, g))
+        if K > servo.SLOW_RATIO * lam:
+            zeta = 1.0 / (2.0 * np.sqrt(K / lam))
+            setup.notes.append(
+                f"warning: [controller] {g} = {K:g} 1/s is {K / lam:.3g}x the slowest servo "
+                f"mode ({lam:.3g} 1/s, time constant {1 / lam:.3g} s, from the model's kv and "
+                f"its joint-space inertia): the loop would ring (damping ratio {zeta:.2f} < "
+                f"{servo.MIN_DAMPING:g}). Fix: set {g} <= {servo.SLOW_RATIO * lam:.3g} 1/s, "
+                "or stiffen the servos (larger kv, within lambda_max dt <= 0.05).")
 
 
 def _hand_line(setup: RunSetup) -> None:

@@ -115,6 +115,9 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
     ``write`` is False. ``record`` writes the Rerun file; ``spawn``/``connect`` stream live.
     ``controller`` replaces the scenario's (a class or an object with ``command(t, state)``)."""
     setup = prepare(scenario, controller)
+    for note in setup.notes:  # warnings are said before the run (and kept in the summary)
+        if note.startswith("warning: "):
+            sys.stderr.write(f"freefloat: {note}\n")
     out = prepare_out_dir(out_dir, scenario.name) if write else None
     rrd_tmp = tmp_name(out / RECORDING) if (record and out is not None) else None
     # The handler stays installed until the last file is written: a second Ctrl-C during the
@@ -166,7 +169,7 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
         recorder.log_samples(new if live else analysis.columns())
         recorder.close()
     # the recording read back (the file as a viewer will see it), for its bookkeeping check
-    readback = _read_back(rrd_tmp) if rrd_tmp is not None else None
+    readback = _read_back(rrd_tmp, setup.lm.mj) if rrd_tmp is not None else None
     checks = analysis.checks(recording=readback)
     wall = time.perf_counter() - t0
     cols = analysis.columns()
@@ -183,12 +186,14 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
     return RunResult(summary, checks, out, cols, analysis.run_data())
 
 
-def _read_back(rrd: Path) -> dict[str, np.ndarray]:
+def _read_back(rrd: Path, m) -> dict[str, np.ndarray]:
     """What the recording holds of two series a reader compares with the parquet: the base
-    transform (float32 in Rerun) and the angular momentum error's z (float64)."""
+    transform (float32 in Rerun; entity ``world/<root body name>``) and the angular momentum
+    error's z (float64)."""
+    from freefloat.validation.rerun.geometry import body_name, free_base_body, part
     from freefloat.validation.rerun.readback import read_scalar_column, read_transform
 
-    t_ns, trans, _ = read_transform(rrd, "world/base")
+    t_ns, trans, _ = read_transform(rrd, f"world/{part(body_name(m, free_base_body(m)))}")
     t2_ns, lz = read_scalar_column(rrd, "plots/momentum/angular/Lz")
     return {"base_t_ns": t_ns, "base_pos": trans, "lz_t_ns": t2_ns, "ang_mom_err_z": lz}
 
@@ -242,6 +247,7 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
         "notes": list(setup.notes),
         "mujoco_warnings": list(raw.warnings),
         "memory_estimate_bytes": setup.memory_estimate,
+        "servo_modes": setup.servo_modes,
         "passed": passed,
         "steps": int(raw.steps),
         "samples": len(analysis.columns().get("t", [])),
@@ -258,7 +264,21 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
         out["singular_intervals"] = _singular_intervals(setup, raw, analysis)
     out["actuation"] = _actuation(setup, raw)
     if raw.diagnostics and "saturated" in raw.diagnostics[0][1]:
-        out["saturated_intervals"] = _saturated_intervals(raw)
+        out["torque_saturation_intervals"] = _saturated_intervals(raw)
+    sat = mj_adapter.saturation_intervals(lm.mj, raw.t[:raw.steps + 1],
+                                          raw.ctrl[:raw.steps + 1], setup.act_ids,
+                                          lm.joint_names)
+    out["servo_saturation_intervals"] = sat
+    if sat:
+        joints = sorted({x["joint"] for x in sat})
+        worst = max(sat, key=lambda x: abs(x["worst_command"] - x["limit"]))
+        out["notes"].append(
+            f"servo saturation: MuJoCo clamped the command of {', '.join(joints)} to its "
+            f"ctrlrange in {len(sat)} interval(s) (worst: {worst['joint']} commanded "
+            f"{worst['worst_command']:.4g} rad/s against a limit of {worst['limit']:g} at "
+            f"t = {worst['t_start']:.4g}-{worst['t_end']:.4g} s); the joints did not get the "
+            "controller's rates (summary servo_saturation_intervals). Fix: a slower motion, or a "
+            "wider ctrlrange if the hardware allows it.")
     if raw.controller_error is not None:
         out["controller_error"] = raw.controller_error
     costs = np.asarray(raw.tick_costs)
