@@ -10,7 +10,6 @@ error (a 1 % mass error gives 1e-3).
 
 from __future__ import annotations
 
-import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -129,8 +128,9 @@ def test_base_acceleration_conventions_round_trip():
         np.testing.assert_allclose(back, a, rtol=0, atol=1e-14)
 
 
-def test_route_cost_is_measured(capsys):
-    """crba + nonLinearEffects (the route used) vs crba + rnea at [a_b, qdd]: the same tau."""
+def test_the_two_inverse_dynamics_routes_agree():
+    """crba + nonLinearEffects (the route used) vs crba + rnea at [a_b, qdd]: the same tau (the
+    cost of each is in the benchmark: pin_crba_nle_us, pin_crba_rnea_us)."""
     lm = load_model(models.model_path("seed_3dof"))
     pm = lm.robot.model.copy()
     dyn = FreeFloatingDynamics(pm)
@@ -144,24 +144,6 @@ def test_route_cost_is_measured(capsys):
     tau_rnea = pin.rnea(pm, dyn.data, q, v, np.r_[inv.a_base_pin, qdd])
     np.testing.assert_allclose(tau_rnea[6:], inv.tau, rtol=1e-12, atol=1e-12)
     assert np.abs(tau_rnea[:6]).max() < 1e-9  # zero base wrench
-    n = 2000
-    t0 = time.perf_counter()
-    for _ in range(n):
-        dyn.inverse(st, qdd)
-    t_inv = (time.perf_counter() - t0) / n
-    t0 = time.perf_counter()
-    for _ in range(n):
-        pin.crba(pm, dyn.data, q)
-        pin.nonLinearEffects(pm, dyn.data, q, v)
-    t_nle = (time.perf_counter() - t0) / n
-    t0 = time.perf_counter()
-    for _ in range(n):
-        pin.crba(pm, dyn.data, q)
-        pin.rnea(pm, dyn.data, q, v, np.r_[inv.a_base_pin, qdd])
-    t_rnea = (time.perf_counter() - t0) / n
-    with capsys.disabled():
-        print(f"\ninverse dynamics per call: {t_inv * 1e6:.1f} us (crba + nle alone "
-              f"{t_nle * 1e6:.1f} us; crba + rnea {t_rnea * 1e6:.1f} us)")
 
 
 def test_a_one_percent_mass_error_on_the_controller_side_fails_joint_accel_model():

@@ -24,7 +24,12 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
-from freefloat.controller.conventions import FREE_NV, pin_q_from_state_into, state_from_mj
+from freefloat.controller.conventions import (
+    FREE_NV,
+    pin_q_from_state_into,
+    state_from_mj,
+    state_to_pin,
+)
 from freefloat.models import model_path
 from freefloat.validation.errors import UsageError
 from freefloat.validation.loader import load_model
@@ -171,6 +176,13 @@ def _torque_ticks(timed: Callable[[str, Callable[[], object]], None]) -> None:
     st = state_from_mj(setup.d.qpos, setup.d.qvel)
     qdd = np.full(setup.lm.n, 0.1)
     timed("inverse_dynamics_us", lambda: ctl.dyn.inverse(st, qdd))
+    # the two Pinocchio routes to the same tau (tests/test_dynamics.py shows they agree)
+    pm, pdata = ctl.dyn.model, ctl.dyn.data
+    q, v = state_to_pin(st)
+    a = np.r_[ctl.dyn.inverse(st, qdd).a_base_pin, qdd]
+    timed("pin_crba_nle_us", lambda: (pin.crba(pm, pdata, q), pin.nonLinearEffects(pm, pdata,
+                                                                                  q, v)))
+    timed("pin_crba_rnea_us", lambda: (pin.crba(pm, pdata, q), pin.rnea(pm, pdata, q, v, a)))
     timed("torque_rac_tick_us", lambda: ctl.command(1.5, st))
 
 

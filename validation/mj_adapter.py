@@ -94,25 +94,10 @@ def saturation_intervals(m: mujoco.MjModel, t: np.ndarray, ctrl: np.ndarray, act
     """Intervals where a servo's command lay outside its ctrlrange (MuJoCo clamped it): per
     joint, ``{joint, t_start, t_end, limit, worst_command}`` [s, rad/s], at the physics rate
     (``ctrl[k]`` is the command applied from t[k] to t[k + 1])."""
-    applied = applied_ctrl(m, ctrl, act)
-    out = []
-    for j, nm in enumerate(names):
-        cmd = np.asarray(ctrl[:, act[j]], dtype=float)
-        sat = cmd != applied[:, j]
-        k = 0
-        while k < len(sat):
-            if not sat[k]:
-                k += 1
-                continue
-            e = k
-            while e + 1 < len(sat) and sat[e + 1]:
-                e += 1
-            worst = int(k + np.argmax(np.abs(cmd[k:e + 1] - applied[k:e + 1, j])))
-            out.append({"joint": nm, "t_start": float(t[k]), "t_end": float(t[min(e + 1,
-                        len(t) - 1)]), "limit": float(applied[worst, j]),
-                        "worst_command": float(cmd[worst])})
-            k = e + 1
-    return sorted(out, key=lambda x: x["t_start"])
+    from freefloat.validation.intervals import servo_clamped
+
+    commanded = np.asarray(ctrl)[:, act]
+    return servo_clamped(t, commanded, applied_ctrl(m, ctrl, act), names)
 
 
 def full_mass_matrix(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:

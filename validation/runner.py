@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from freefloat.validation import mj_adapter
+from freefloat.validation import intervals, mj_adapter
 from freefloat.validation.analysis import Analysis
 from freefloat.validation.checks import Check, RunData
 from freefloat.validation.errors import UsageError
@@ -261,10 +261,11 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
     if analysis.reference_values:
         out["reference_values"] = analysis.reference_values
     if raw.diagnostics and "sigma_min" in raw.diagnostics[0][1]:
-        out["singular_intervals"] = _singular_intervals(setup, raw, analysis)
+        out["singular_intervals"] = intervals.singular(
+            raw.diagnostics, s.controller.sigma_threshold, analysis.columns(), setup.ctrl_dt)
     out["actuation"] = _actuation(setup, raw)
     if raw.diagnostics and "saturated" in raw.diagnostics[0][1]:
-        out["torque_saturation_intervals"] = _saturated_intervals(raw)
+        out["torque_saturation_intervals"] = intervals.torque_saturated(raw.diagnostics)
     sat = mj_adapter.saturation_intervals(lm.mj, raw.t[:raw.steps + 1],
                                           raw.ctrl[:raw.steps + 1], setup.act_ids,
                                           lm.joint_names)
@@ -293,34 +294,6 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
     return out
 
 
-def _singular_intervals(setup: RunSetup, raw, analysis: Analysis) -> list[dict]:
-    """Intervals where the controller's singularity measure was below its DLS threshold, with
-    the worst tracking error recorded inside each."""
-    thr = setup.scenario.controller.sigma_threshold
-    arr = np.array([(t, d["sigma_min"], d.get("damping_sq", 0.0)) for t, d in raw.diagnostics])
-    below = arr[:, 1] < thr
-    cols = analysis.columns()
-    out = []
-    i = 0
-    while i < len(below):
-        if not below[i]:
-            i += 1
-            continue
-        j = i
-        while j + 1 < len(below) and below[j + 1]:
-            j += 1
-        t0, t1 = float(arr[i, 0]), float(arr[j, 0])
-        worst = None
-        if "tracking_error" in cols:
-            sel = (cols["t"] >= t0) & (cols["t"] <= t1 + setup.ctrl_dt)
-            worst = float(cols["tracking_error"][sel].max()) if sel.any() else None
-        out.append({"t_start": t0, "t_end": t1, "sigma_min": float(arr[i:j + 1, 1].min()),
-                    "max_damping": float(np.sqrt(arr[i:j + 1, 2].max())),
-                    "worst_tracking_error": worst})
-        i = j + 1
-    return out
-
-
 def _actuation(setup: RunSetup, raw) -> dict:
     """Which actuator set the controller drove, and what the other set did."""
     from freefloat.validation.actuation import TORQUE, VELOCITY
@@ -334,25 +307,6 @@ def _actuation(setup: RunSetup, raw) -> dict:
         idle = "motors: ctrl = 0 (zero force)" if has_motors else "none"
     return {"driven": raw.drive or VELOCITY, "idle": idle,
             "torque_limits": [float(x) if np.isfinite(x) else None for x in act.tau_max]}
-
-
-def _saturated_intervals(raw) -> list[dict]:
-    """Intervals of control ticks where the controller clipped a joint torque to the motor
-    limit (its ``saturated`` diagnostic), with the peak unclipped torque inside each."""
-    arr = np.array([(t, d["saturated"], d.get("tau_peak", np.nan)) for t, d in raw.diagnostics])
-    sat = arr[:, 1] > 0
-    out, i = [], 0
-    while i < len(sat):
-        if not sat[i]:
-            i += 1
-            continue
-        j = i
-        while j + 1 < len(sat) and sat[j + 1]:
-            j += 1
-        out.append({"t_start": float(arr[i, 0]), "t_end": float(arr[j, 0]),
-                    "ticks": j - i + 1, "peak_unclipped_torque": float(np.max(arr[i:j + 1, 2]))})
-        i = j + 1
-    return out
 
 
 def print_progress(msg: str) -> None:
