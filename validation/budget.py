@@ -16,22 +16,29 @@ MAX_RUN_BYTES = 4 * 2**30
 #: per physics step, the vectorised prediction's temporaries (Jacobians, 4x4 RK4 stage maps) of
 #: one analysis batch, an upper bound of the measured ~2 kB for the seed arm
 PREDICTION_BYTES_PER_STEP = 4096
+#: per control tick, what the loop keeps as Python objects (its cost, the diagnostics dict, a
+#: torque controller's expectation): measured 330 B (RMRC) and 390 B (torque RAC) with
+#: tracemalloc on the seed runs; a user controller's larger diagnostics dict costs more
+TICK_BYTES = 512
 
 
-def memory_estimate(m: mujoco.MjModel, n_steps: int, rec_every: int) -> dict[str, int]:
+def memory_estimate(m: mujoco.MjModel, n_steps: int, rec_every: int, ctrl_every: int = 1
+                    ) -> dict[str, int]:
     """Peak memory [bytes] of a run, estimated up front (an upper bound, checked against
     ``ru_maxrss`` in tests/test_new_user.py): the physics-rate buffers (t, qpos, qvel, ctrl per
-    step), the recorded columns (held per batch and once concatenated, so twice), and one
-    analysis batch of the prediction's temporaries."""
+    step), what each control tick keeps (its cost, its diagnostics), the recorded columns (held
+    per batch and once concatenated, so twice), and one analysis batch of the prediction's
+    temporaries."""
     from freefloat.validation.analysis import PREDICTION_CHUNK
 
     n = m.nv - 6
     n_cols = 120 + 4 * n + 7 * m.nbody  # declared per-sample columns, with room to spare
     buffers = (n_steps + 1) * (1 + m.nq + m.nv + m.nu) * 8
+    ticks = (n_steps // ctrl_every + 1) * TICK_BYTES
     samples = (n_steps // rec_every + 1) * n_cols * 8 * 2
     analysis = min(n_steps + 1, PREDICTION_CHUNK) * PREDICTION_BYTES_PER_STEP
-    return {"buffers": buffers, "samples": samples, "analysis": analysis,
-            "total": buffers + samples + analysis}
+    return {"buffers": buffers, "ticks": ticks, "samples": samples, "analysis": analysis,
+            "total": buffers + ticks + samples + analysis}
 
 
 def steps_per_period(sc: Scenario, key: str, dt: float, rate: float | None, file_dt: float) -> int:

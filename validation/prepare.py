@@ -143,13 +143,14 @@ def prepare(scenario: Scenario, controller: Any = None) -> RunSetup:
                             f"({dt} s).")
     ctrl_every = steps_per_period(s, "controller.rate", dt, s.controller.rate, file_dt)
     rec_every = steps_per_period(s, "record.rate", dt, s.record_rate, file_dt)
-    est = memory_estimate(m, n_steps, rec_every)
+    est = memory_estimate(m, n_steps, rec_every, ctrl_every)
     if est["total"] > MAX_RUN_BYTES:
         gib = {k: v / 2**30 for k, v in est.items()}
         raise ScenarioError(sp, "duration", f"{s.duration:g} s at a timestep of {dt:g} s is "
                             f"{n_steps:.3g} steps and {n_steps // rec_every + 1:.3g} recorded "
                             f"samples: an estimated {gib['total']:.1f} GiB (buffers "
-                            f"{gib['buffers']:.2f}, samples {gib['samples']:.2f}, analysis "
+                            f"{gib['buffers']:.2f}, ticks {gib['ticks']:.2f}, samples "
+                            f"{gib['samples']:.2f}, analysis "
                             f"{gib['analysis']:.2f}), limit {MAX_RUN_BYTES / 2**30:.0f} GiB.",
                             "use a shorter duration, a larger timestep or a lower [record] "
                             "rate (e.g. --record-rate 100); durations are in seconds.")
