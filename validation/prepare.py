@@ -30,6 +30,7 @@ from freefloat.validation.scenario import Scenario
 # the MuJoCo enum of each integrator name (mjINT_ + the name in upper case)
 _INTEGRATOR = {i.value: getattr(mujoco.mjtIntegrator, f"mjINT_{i.value.upper()}")
                for i in Integrator}
+_INTEGRATOR_NAME = {int(v): k for k, v in _INTEGRATOR.items()}  # MuJoCo enum -> name
 
 
 @dataclass
@@ -120,7 +121,7 @@ def prepare(scenario: Scenario, controller: Any = None) -> RunSetup:
                             "set ee_site to an existing site, or add the site to the model."
                             ) from exc
     m = lm.mj
-    file_integrator = {int(v): k for k, v in _INTEGRATOR.items()}.get(int(m.opt.integrator), "")
+    file_integrator = _INTEGRATOR_NAME.get(int(m.opt.integrator), "")
     file_dt = float(m.opt.timestep)  # [s] what the model was written for
     requested_dt = s.physics.timestep if s.physics.timestep is not None else file_dt
     requested_integrator = s.physics.integrator or file_integrator
@@ -132,7 +133,7 @@ def prepare(scenario: Scenario, controller: Any = None) -> RunSetup:
     if not (np.isfinite(dt) and dt > 0):
         raise ScenarioError(sp, "physics.timestep", f"the timestep is {dt:g} s.",
                             "set a positive timestep in [physics] or in the model.")
-    integrator = {int(v): k for k, v in _INTEGRATOR.items()}.get(int(m.opt.integrator))
+    integrator = _INTEGRATOR_NAME.get(int(m.opt.integrator))
     if integrator is None:
         raise ScenarioError(sp, "physics.integrator", f"the model's integrator "
                             f"{mujoco.mjtIntegrator(m.opt.integrator).name} is not supported.",
