@@ -90,7 +90,8 @@ def build_controller(setup: Any, controller: Any = None) -> Any:
     hi = np.where(limited, m.jnt_range[jid, 1], np.inf)
     qd_max = np.broadcast_to(np.inf if c.qd_max is None else np.asarray(c.qd_max, dtype=float),
                              (lm.n,))
-    desc = RobotDescription(tuple(lm.joint_names), lo, hi, qd_max, setup.ctrl_dt, lm.robot,
+    robot = setup.controller_robot if setup.controller_robot is not None else lm.robot
+    desc = RobotDescription(tuple(lm.joint_names), lo, hi, qd_max, setup.ctrl_dt, robot,
                             setup.h0.copy(), Reference(setup.hand, setup.orientation,
                                                        setup.joint_path), s.ee_site,
                             tau_max=setup.actuation.tau_max)

@@ -58,6 +58,10 @@ class RunSetup:
     memory_estimate: dict[str, int] = field(default_factory=dict)  # [bytes], memory_estimate()
     actuation: Actuation | None = None  # the servo and motor sets (validation.actuation)
     servo_modes: dict[str, float] = field(default_factory=dict)  # validation/servo.py summary
+    # The controller's analytic model, when it is not the plant's own (``lm.robot``, which the
+    # predictions and checks always use): e.g. a rigid reduced model of a flexible arm, or the
+    # nominal model of a campaign whose plant is dispersed. None: the controller gets lm.robot.
+    controller_robot: Any = None
 
     @property
     def ctrl_dt(self) -> float:
