@@ -211,6 +211,19 @@ def _cmd_import_urdf(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_campaign(args: argparse.Namespace) -> int:
+    from freefloat.validation.campaign.cli import run_campaign_command
+
+    return run_campaign_command(args)
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from freefloat.validation.report import write_report
+
+    print(write_report(Path(args.dir)))
+    return EXIT_OK
+
+
 def _overrides(p: argparse.ArgumentParser, duration: bool = True) -> None:
     p.add_argument("--timestep", type=float, help="physics timestep override [s]")
     p.add_argument("--integrator", choices=names(Integrator),
@@ -285,6 +298,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--short", action="store_true", help="few repetitions (CI smoke run)")
     p.set_defaults(func=_cmd_bench)
+    p = sub.add_parser("campaign", help="run a campaign (sweeps, dispersions, model mismatch) "
+                       "on all cores or a Ray cluster; resumes when run again")
+    p.add_argument("file", help="campaign .toml file or a shipped campaign name")
+    p.add_argument("--out", help="campaign directory (default runs/<campaign name>; the same "
+                   "command resumes it)")
+    p.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
+    p.add_argument("--ray", metavar="ADDRESS|auto", help="run on a Ray cluster instead "
+                   "(pip install 'freefloat[ray]')")
+    p.add_argument("--samples", type=int, help="override the file's samples (e.g. a small "
+                   "CI-sized run of a shipped campaign)")
+    p.add_argument("--report", action="store_true", help="write the campaign report after")
+    p.set_defaults(func=_cmd_campaign)
+    p = sub.add_parser("report", help="report.html + PNGs of a run or campaign directory")
+    p.add_argument("dir", help="a run directory (summary.json) or a campaign directory "
+                   "(campaign.parquet)")
+    p.set_defaults(func=_cmd_report)
     return ap
 
 

@@ -18,6 +18,7 @@ element (and its line when the file says it) and the fix:
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import re
 from dataclasses import dataclass
@@ -35,6 +36,11 @@ from freefloat.validation.errors import MissingSiteError, ModelError
 _FREE, _BALL, _SLIDE, _HINGE = (int(mujoco.mjtJoint.mjJNT_FREE), int(mujoco.mjtJoint.mjJNT_BALL),
                               int(mujoco.mjtJoint.mjJNT_SLIDE), int(mujoco.mjtJoint.mjJNT_HINGE))
 _TRIANGLE_RTOL = 1e-9  # MuJoCo's own check is A + B >= C up to rounding of the compiled values
+# Per-process cache of loaded models, None = off. A campaign worker switches it on
+# (validation/campaign/worker.py) so that each distinct model file (by resolved path and the
+# sha256 of its bytes) is compiled and cross-checked once per process; every hit gets its own
+# copy of the MjModel, which a run mutates (timestep, integrator, idle actuators).
+MODEL_CACHE: dict | None = None
 
 
 @dataclass(frozen=True)
@@ -449,6 +455,19 @@ def load_model(path: str | Path, ee_site: str = "ee", allow_contacts: bool = Fal
         ModelError: for anything the harness cannot model (see the module docstring).
     """
     path = Path(path)
+    if MODEL_CACHE is not None:
+        import copy
+
+        ck = (str(path.resolve()), hashlib.sha256(path.read_bytes()).hexdigest(), ee_site,
+              allow_contacts)
+        if ck not in MODEL_CACHE:
+            MODEL_CACHE[ck] = _load_model(path, ee_site, allow_contacts)
+        hit = MODEL_CACHE[ck]
+        return dataclasses.replace(hit, mj=copy.copy(hit.mj))
+    return _load_model(path, ee_site, allow_contacts)
+
+
+def _load_model(path: Path, ee_site: str, allow_contacts: bool) -> LoadedModel:
     m, text = _compile(path)
     sp = str(path)
     _check_finite(m, sp, text)

@@ -244,6 +244,10 @@ def prepare(scenario: Scenario, controller: Any = None) -> RunSetup:
                             f"has {n} joints.", "give one limit [rad/s] per joint, or a single "
                             "number for all.")
     _motors_for_torques(setup, controller)
+    if s.controller_model is not None:  # model mismatch (validation/campaign/plant.py)
+        from freefloat.validation.campaign.plant import controller_model
+
+        setup.controller_robot = controller_model(setup)
     setup.controller = build_controller(setup, controller)
     return setup
 

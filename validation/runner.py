@@ -88,14 +88,16 @@ class _StopFlag:
             signal.signal(s, signal.SIG_IGN if self.stop else h)
 
 
-def prepare_out_dir(out: Path | None, scenario_name: str) -> Path:
-    """The output directory: new, or existing and empty. Never overwrite an earlier run."""
+def prepare_out_dir(out: Path | None, scenario_name: str, inputs: tuple[str, ...] = ()
+                    ) -> Path:
+    """The output directory: new, or existing and empty (but for the run's own ``inputs``,
+    e.g. a campaign's scenario and model files). Never overwrite an earlier run."""
     if out is None:
         out = default_run_dir(scenario_name)
     if out.exists() and not out.is_dir():
         raise UsageError(f"{out}: --out names an existing file, not a directory; refusing to "
                          "touch it. Give a new --out DIR.")
-    if out.exists() and any(out.iterdir()):
+    if out.exists() and any(p.name not in inputs for p in out.iterdir()):
         raise UsageError(f"{out}: output directory exists and is not empty; refusing to "
                          "overwrite an earlier run. Give a new --out DIR or omit --out (a new "
                          "runs/<scenario>-<timestamp> directory is made).")
@@ -109,16 +111,18 @@ def prepare_out_dir(out: Path | None, scenario_name: str) -> Path:
 
 def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool = True,
                  record: bool = True, spawn: bool = False, connect: str | None = None,
-                 progress: Callable[[str], None] | None = None, controller: Any = None
-                 ) -> RunResult:
+                 progress: Callable[[str], None] | None = None, controller: Any = None,
+                 inputs: tuple[str, ...] = ()) -> RunResult:
     """Run ``scenario``; write outputs into ``out_dir`` (a new default directory if None) unless
     ``write`` is False. ``record`` writes the Rerun file; ``spawn``/``connect`` stream live.
-    ``controller`` replaces the scenario's (a class or an object with ``command(t, state)``)."""
+    ``controller`` replaces the scenario's (a class or an object with ``command(t, state)``).
+    ``inputs``: file names already in ``out_dir`` that belong to this run (its scenario and
+    model files, written by a campaign) and do not make it an earlier run's directory."""
     setup = prepare(scenario, controller)
     for note in setup.notes:  # warnings are said before the run (and kept in the summary)
         if note.startswith("warning: "):
             sys.stderr.write(f"freefloat: {note}\n")
-    out = prepare_out_dir(out_dir, scenario.name) if write else None
+    out = prepare_out_dir(out_dir, scenario.name, inputs) if write else None
     rrd_tmp = tmp_name(out / RECORDING) if (record and out is not None) else None
     # The handler stays installed until the last file is written: a second Ctrl-C during the
     # writes must not abort them (the loop has stopped already; the writes take ~0.1 s).
@@ -238,6 +242,8 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
         "overrides": sorted(s.overrides),
         "model_file": str(lm.path),
         "model_sha256": lm.sha256,
+        "controller_model_file": (str(setup.controller_robot.source)
+                                  if s.controller_model is not None else None),
         "versions": versions(),
         "parameters": setup.parameters(),
         "status": raw.status,

@@ -60,6 +60,10 @@ class Scenario:
     path: Path | None = None
     allow_contacts: bool = key(False, types=bool, doc="opt-in: contacts allowed, momentum "
                                "checks refused")
+    controller_model: str | None = key(None, types=str, doc="model mismatch: the MJCF the "
+                                       "controller's analytic model is built from (shipped name "
+                                       "or a path relative to the scenario file), when it is not "
+                                       "the plant's; predictions and checks keep the plant's")
     checks_off: frozenset[str] = frozenset()  # default checks switched off (`name = false`)
     overrides: frozenset[str] = frozenset()  # keys set from the command line (for messages)
 
@@ -76,16 +80,18 @@ class Scenario:
         """Recording rate [Hz] (None: every physics step)."""
         return self.record.rate
 
-    def model_path(self) -> Path:
-        """The model file: a shipped model name or a path relative to the scenario file."""
+    def model_path(self, model: str | None = None) -> Path:
+        """The model file (``model``, default the plant's ``model`` key): a shipped model name or
+        a path relative to the scenario file."""
         from freefloat.models import MODELS_DIR
 
-        p = Path(self.model)
+        model = self.model if model is None else model
+        p = Path(model)
         if p.suffix or len(p.parts) > 1:  # a path (any extension or a directory part)
             if not p.is_absolute() and self.path is not None:
                 p = self.path.parent / p
             return p
-        return MODELS_DIR / f"{self.model}.xml"
+        return MODELS_DIR / f"{model}.xml"
 
     def where(self, dotted: str) -> str:
         """``section.key (line N)`` of a dotted key in the scenario file (for later errors)."""
@@ -216,7 +222,8 @@ def parse_table(raw: dict[str, Any], path: str | Path = "<string>", text: str = 
                   physics=physics, initial=initial, trajectory=trajectory,
                   prescribed=prescribed, record=record, checks=checks,
                   path=Path(path) if sp != "<string>" else None,
-                  allow_contacts=allow_contacts, checks_off=frozenset(checks_off))
+                  allow_contacts=allow_contacts, checks_off=frozenset(checks_off),
+                  controller_model=raw.get("controller_model"))
     for k in checks:
         if (why := why_not(k, sc)) is not None:
             fix = (f"remove {', '.join(c for c in checks if c in MOMENTUM_CHECKS)} or set "

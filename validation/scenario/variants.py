@@ -35,6 +35,8 @@ def to_dict(self: Scenario) -> dict[str, Any]:
                            "physics": table(self.physics), "initial": table(self.initial),
                            "controller": table(self.controller),
                            "record": table(self.record)}
+    if self.controller_model is not None:
+        raw["controller_model"] = self.controller_model
     if self.initial.keyframe is None:
         raw["initial"].pop("keyframe", None)
     for name in ("trajectory", "prescribed"):
