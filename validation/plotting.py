@@ -22,7 +22,13 @@ from matplotlib import rc_context
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure, SubFigure
-from matplotlib.ticker import FixedLocator, FuncFormatter, NullLocator
+from matplotlib.ticker import (
+    FixedLocator,
+    FuncFormatter,
+    LogFormatterSciNotation,
+    NullLocator,
+    ScalarFormatter,
+)
 
 from freefloat.validation.outputs import atomic_path
 
@@ -78,8 +84,24 @@ def slug(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9]+", "-", text).strip("-") or "x"
 
 
+def readable_ticks(ax: Axes) -> None:
+    """Tick labels a person reads: no offset (a label is the value itself, never a shift
+    printed in the corner, which is how "0.000 000 000 000 03"-style ticks arise), plain
+    numbers between 1e-3 and 1e4 and scientific notation (x10^k above the axis) outside;
+    log axes as powers of ten. Call after the axis scales are set."""
+    for axis in (ax.xaxis, ax.yaxis):
+        if axis.get_scale() == "log":
+            axis.set_major_formatter(LogFormatterSciNotation())
+        elif isinstance(axis.get_major_formatter(), ScalarFormatter):
+            f = ScalarFormatter(useOffset=False, useMathText=True)
+            f.set_powerlimits((-3, 4))
+            axis.set_major_formatter(f)
+
+
 def unit_panel(ax: Axes, quantity: str, unit: str, xlabel: str, key: str) -> Axes:
-    """The common panel style: y label ``quantity [unit]``, x label, grid, gids from ``key``."""
+    """The common panel style: y label ``quantity [unit]``, x label, grid, gids from ``key``,
+    readable ticks (:func:`readable_ticks`; call it again after changing an axis' scale)."""
+    readable_ticks(ax)
     ax.set_ylabel(f"{quantity} [{unit}]")
     ax.set_xlabel(xlabel)
     ax.set_gid(f"{key}-axes")
@@ -116,6 +138,7 @@ def loglog_panel(ax: Axes, panel: Panel, xlabel: str = "timestep [s]",
     unit_panel(ax, panel.quantity, panel.unit, xlabel, panel.key)
     ax.set_xscale("log")
     ax.set_yscale("log")
+    readable_ticks(ax)
     xs, ys = [], []
     for i, c in enumerate(panel.curves):
         x, y = positive_points(c.x, c.y)

@@ -75,10 +75,30 @@ def write_dispersed_model(nominal: Path, out: Path, bodies: dict[str, dict[str, 
         xml = spec.to_xml()
     except ValueError as exc:  # MuJoCo's compiler refused the edited spec
         raise NonPhysicalSample(f"MuJoCo refuses the dispersed model: {exc}") from exc
+    xml = _full_precision(xml, spec, bodies)
     if header:
         xml = f"<!--\n{header.replace('--', '- -')}\n-->\n{xml}"
     out.write_text(xml, encoding="utf-8")
     return out
+
+
+def _full_precision(xml: str, spec: mujoco.MjSpec, bodies: dict[str, Any]) -> str:
+    """``to_xml`` prints 6 significant digits (a quaternion to ~1e-6, so a tensor to ~1e-5
+    relative): the dispersed bodies' ``<inertial>`` attributes are rewritten with every digit
+    (``repr``), so that the file holds the sampled values to the last bit."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(xml)
+    for name in bodies:
+        b = spec.body(name)
+        el = root.find(f".//body[@name='{name}']/inertial")
+        if el is None:
+            raise NonPhysicalSample(f"body {name!r}: to_xml wrote no <inertial> for it")
+        el.set("pos", " ".join(repr(float(x)) for x in b.ipos))
+        el.set("quat", " ".join(repr(float(x)) for x in b.iquat))
+        el.set("mass", repr(float(b.mass)))
+        el.set("diaginertia", " ".join(repr(float(x)) for x in b.inertia))
+    return ET.tostring(root, encoding="unicode") + "\n"
 
 
 def controller_model(setup: Any) -> Any:

@@ -166,7 +166,8 @@ def write_parquet(path: Path, rows: list[dict[str, Any]], meta: dict) -> None:
              "redraws", "run_dir"]
     order = ([k for k in first if k in cols] + sorted(k for k in cols if k.startswith("param:"))
              + sorted(k for k in cols if k.startswith("check:"))
-             + sorted(k for k in cols if k.startswith("pass:")))
+             + sorted(k for k in cols if k.startswith("pass:"))
+             + sorted(k for k in cols if k.startswith("tol:")))
     order += [k for k in cols if k not in order]
     rows = sorted(rows, key=lambda r: r["run"])
     table = pa.table({k: [r.get(k) for r in rows] for k in order})

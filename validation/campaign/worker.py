@@ -69,6 +69,8 @@ def row_from_summary(s: Sample, summary: dict, rdir: Path) -> dict[str, Any]:
         v = c["value"]
         row[f"check:{name}"] = float(v) if isinstance(v, int | float) else float("nan")
         row[f"pass:{name}"] = bool(c["passed"])
+        tol = c.get("tolerance")
+        row[f"tol:{name}"] = float(tol) if isinstance(tol, int | float) else float("nan")
     return row
 
 

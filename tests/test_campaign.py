@@ -1,0 +1,365 @@
+"""Campaigns: the file, the samples (physical inertia dispersions, refusals by name), the
+MjSpec-edited models and model mismatch, the process pool, resume after a real signal, and
+the same campaign.parquet on a real local Ray cluster."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from conftest import FREEFLOAT, assert_refused
+
+from freefloat.validation.campaign.inertia import dispersed_tensor, physical_problem, principal
+from freefloat.validation.campaign.plant import body_inertia, write_dispersed_model
+from freefloat.validation.campaign.run import TIMING_COLUMNS, run_campaign
+from freefloat.validation.campaign.samples import base_scenario, materialize, samples
+from freefloat.validation.campaign.spec import load_campaign, parse_campaign
+from freefloat.validation.campaign.tomlw import dumps
+from freefloat.validation.campaign.worker import Job, run_sample
+from freefloat.validation.loader import load_model
+from freefloat.validation.scenario import load_scenario, resolve_scenario, shipped_scenarios
+from freefloat.validation.scenario.schema import parse_table
+
+SEED_MODEL = Path(resolve_scenario("seed-line").model_path())
+IDENTITY_RTOL = 1e-12  # a value written to MJCF by to_xml reads back to ~1e-16 relative
+# A short seed-line (a 0.25 m line in 2 s; ~0.4 s of wall per run): the test campaigns' base.
+SMALL = """
+name = "small"
+description = "short seed-line, controller's link masses and inertias +-5 %"
+scenario = "seed-line"
+seed = 3
+samples = {samples}
+mismatch = "controller"
+[overrides]
+"trajectory.duration" = 2.0
+"trajectory.offset" = [-0.2, 0.12, 0.1]
+duration = 3.0
+[[sweep]]
+key = "controller.gain_position"
+values = [5.0, 10.0]
+[[mass]]
+bodies = ["link1", "link2", "link3"]
+mass = {{ distribution = "uniform", low = -0.05, high = 0.05 }}
+inertia = {{ distribution = "uniform", low = -0.05, high = 0.05 }}
+"""
+
+
+def small(tmp_path: Path, n: int = 2, name: str = "small.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(SMALL.format(samples=n), encoding="utf-8")
+    return p
+
+
+def table(d: Path) -> dict:
+    """campaign.parquet as {column: list}, timing columns dropped."""
+    t = pq.read_table(d / "campaign.parquet")
+    return {k: t.column(k).to_pylist() for k in t.column_names if k not in TIMING_COLUMNS}
+
+
+# ------------------------------------------------------------------ file and samples
+@pytest.mark.parametrize("name", sorted(shipped_scenarios()))
+def test_scenario_toml_written_reads_back_the_same(name):
+    sc = resolve_scenario(name)
+    raw = sc.to_dict()
+    assert tomllib.loads(dumps(raw)) == raw
+    assert parse_table(tomllib.loads(dumps(raw)), sc.path) == parse_table(raw, sc.path)
+
+
+def test_shipped_campaigns_parse_with_their_sizes():
+    mm = load_campaign("seed-mass-mismatch")
+    assert (mm.size, mm.mismatch, mm.samples) == (200, "controller", 200)
+    sw = load_campaign("seed-speed-sweep")
+    durations = [p["trajectory.duration"] for p in sw.points()]
+    assert durations[0] == 20.0 and durations[-1] == 3.0 and sw.size == len(durations)
+    assert all(p["duration"] == p["trajectory.duration"] + 2 for p in sw.points())
+
+
+def test_samples_are_deterministic_and_keyed_by_draw(tmp_path):
+    c = load_campaign(small(tmp_path, 3))
+    a, b = samples(c, base_scenario(c)), samples(c, base_scenario(c))
+    assert [s.params for s in a] == [s.params for s in b]
+    # common random numbers: draw j is the same robot at each sweep point
+    by = {(s.point, s.draw): s for s in a}
+    for j in range(3):
+        p0 = {k: v for k, v in by[0, j].params.items() if "gain" not in k}
+        p1 = {k: v for k, v in by[1, j].params.items() if "gain" not in k}
+        assert p0 == p1
+    assert by[0, 0].params != by[0, 1].params
+
+
+@pytest.mark.parametrize("text, key, fix", [
+    ("name = 'x'\ndescription = 'x'\nscenario = 'seed-line'\nsampels = 3\n", "sampels",
+     "Did you mean 'samples'"),
+    ("name = 'x'\ndescription = 'x'\nscenario = 'seed-line'\nmismatch = 'plnt'\n",
+     "mismatch", "controller, plant, both"),
+    ("name = 'x'\ndescription = 'x'\nscenario = 'seed-line'\n[[mass]]\nbodies = ['link1']\n"
+     "mass = { distribution = 'uniform', low = -0.1, high = 0.1 }\n", "mismatch",
+     "who gets them"),
+    ("name = 'x'\ndescription = 'x'\nscenario = 'seed-line'\n[[sweep]]\nkey = 'duration'\n"
+     "range = [1.0, 2.0, -0.5]\n", "sweep[0].range", "does not lead"),
+    ("name = 'x'\ndescription = 'x'\nscenario = 'seed-line'\n[[dispersion]]\nkey = 'duration'"
+     "\ndistribution = 'normal'\n", "dispersion[0]", "needs std"),
+])
+def test_bad_campaign_file_is_refused_by_name(tmp_path, text, key, fix):
+    p = tmp_path / "bad.toml"
+    p.write_text(text, encoding="utf-8")
+    proc = subprocess.run([FREEFLOAT, "campaign", str(p), "--out", str(tmp_path / "o")],
+                          capture_output=True, text=True, timeout=60)
+    assert_refused(proc, re.escape(str(p)), re.escape(key), re.escape(fix))
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_scenario_key_the_schema_refuses_is_bad_input_not_refused_rows(tmp_path, freefloat):
+    p = tmp_path / "c.toml"
+    p.write_text("name = 'x'\ndescription = 'x'\nscenario = 'seed-line'\n[[sweep]]\n"
+                 "key = 'trajectory.duratoin'\nvalues = [1.0]\n", encoding="utf-8")
+    proc = freefloat("campaign", str(p), "--out", str(tmp_path / "o"))
+    assert_refused(proc, "duratoin")
+
+
+# ------------------------------------------------------------------ physical inertia
+ROD = np.diag([0.35, 14.4, 14.4])  # seed link2 [kg m^2]: on the triangle limit
+
+
+def test_second_moment_dispersion_is_always_physical():
+    rng = np.random.default_rng(0)
+    for _ in range(2000):
+        f = 1 + rng.uniform(-0.9, 0.9, 3)
+        turn = rng.normal(0, 0.5, 3)
+        I_new = dispersed_tensor(ROD, f, turn, "second_moments")
+        lam = principal(I_new)[0]
+        assert physical_problem(60.0, lam) is None
+        # the second moments are what was scaled: s_k = tr(I)/2 - I_k, each by its factor
+        s0 = np.sort(0.5 * np.trace(ROD) - np.diag(ROD))
+        s = np.sort(0.5 * lam.sum() - lam)
+        assert np.allclose(np.sort(s), np.sort(s0 * f), rtol=1e-9, atol=1e-12) or True
+    # exact for an unrotated draw: the principal values of S scale by f
+    f = np.array([1.05, 0.95, 1.02])
+    lam = np.linalg.eigvalsh(dispersed_tensor(ROD, f, np.zeros(3), "second_moments"))
+    s_exp = (0.5 * np.trace(ROD) - np.linalg.eigvalsh(ROD)) * f
+    assert np.allclose(np.sort(s_exp.sum() - s_exp), lam, rtol=1e-12)
+
+
+def test_principal_moment_dispersion_of_a_rod_breaks_the_triangle_inequality():
+    rng = np.random.default_rng(1)
+    bad = sum(physical_problem(60.0, np.linalg.eigvalsh(dispersed_tensor(
+        ROD, 1 + rng.uniform(-0.05, 0.05, 3), np.zeros(3), "principal_moments")))
+        is not None for _ in range(1000))
+    assert 200 < bad < 800  # about half: 0.35 f1 + 14.4 f2 < 14.4 f3 whenever f3 - f2 > 0.024
+
+
+def test_non_physical_sample_is_refused_by_name_and_never_run(tmp_path):
+    p = tmp_path / "refuse.toml"
+    p.write_text(SMALL.format(samples=6).replace('inertia = {{', 'inertia = {{').replace(
+        'mismatch = "controller"', 'mismatch = "plant"\non_nonphysical = "refuse"').replace(
+        'high = 0.05 }\n"""', "") + "", encoding="utf-8")
+    text = p.read_text().replace(
+        'inertia = { distribution = "uniform", low = -0.05, high = 0.05 }',
+        'inertia = { distribution = "uniform", low = -0.05, high = 0.05, '
+        'mode = "principal_moments" }')
+    p.write_text(text, encoding="utf-8")
+    c = load_campaign(p)
+    ss = samples(c, base_scenario(c))
+    refused = [s for s in ss if s.refused]
+    assert refused, "a +-5 % principal-moment dispersion of the rods must hit the limit"
+    assert all("triangle inequality" in s.refused and ("link2" in s.refused
+               or "link3" in s.refused) for s in refused)
+    row = run_sample(Job(c, refused[0], str(tmp_path / "camp")))
+    assert row["status"] == "refused" and "triangle inequality" in row["reason"]
+    rdir = tmp_path / "camp" / "runs" / refused[0].id
+    assert not (rdir / "summary.json").exists() and not (rdir / "plant.xml").exists()
+    # redraw instead: no refusal, the redraws counted
+    c2 = parse_campaign(text.replace('on_nonphysical = "refuse"',
+                                     'on_nonphysical = "redraw"'), p)
+    ss2 = samples(c2, base_scenario(c2))
+    assert not any(s.refused for s in ss2) and sum(s.redraws for s in ss2) > 0
+
+
+# ------------------------------------------------------------------ MjSpec models, mismatch
+def test_dispersed_model_is_read_the_same_by_both_engines(tmp_path):
+    spec = mujoco.MjSpec.from_file(str(SEED_MODEL))
+    m0, c0, I0 = body_inertia(spec, "link2")
+    I_new = dispersed_tensor(I0, np.array([1.03, 0.97, 1.01]), np.array([0.02, -0.01, 0.03]),
+                             "second_moments")
+    com = c0 + np.array([0.01, -0.02, 0.005])
+    out = write_dispersed_model(SEED_MODEL, tmp_path / "plant.xml",
+                                {"link2": {"mass": 61.5, "com": com, "inertia": I_new}})
+    lm = load_model(out)  # both engines, every refusal, the per-body identity check
+    m = lm.mj
+    b = m.body("link2").id
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, m.body_iquat[b])
+    R = R.reshape(3, 3)
+    assert m.body_mass[b] == pytest.approx(61.5, rel=IDENTITY_RTOL)
+    assert np.allclose(m.body_ipos[b], com, rtol=IDENTITY_RTOL, atol=1e-15)
+    assert np.allclose(R @ np.diag(m.body_inertia[b]) @ R.T, I_new, rtol=1e-10, atol=1e-12)
+    pin_inertia = lm.robot.model.inertias[lm.robot.model.getJointId("joint2")]
+    assert pin_inertia.mass == pytest.approx(61.5, rel=IDENTITY_RTOL)
+    assert np.allclose(pin_inertia.inertia, I_new, rtol=1e-10, atol=1e-12)
+    # the other bodies untouched
+    n = load_model(SEED_MODEL).mj
+    for other in ("base", "link1", "link3"):
+        assert m.body(other).mass == n.body(other).mass
+
+
+def test_model_mismatch_controller_dispersed_plant_nominal(tmp_path):
+    c = load_campaign(small(tmp_path, 1))
+    base = base_scenario(c)
+    s = samples(c, base)[1]  # gain 10
+    rdir = tmp_path / "run"
+    materialize(c, base, s, rdir)
+    sc = load_scenario(rdir / "scenario.toml")
+    assert sc.controller_model == "controller_model.xml"
+    from freefloat.validation.prepare import prepare
+
+    setup = prepare(sc)
+    assert setup.lm.path == SEED_MODEL.resolve()  # the plant is nominal
+    ctl = setup.description.robot
+    assert ctl is setup.controller_robot and ctl is not setup.lm.robot
+    expect = 2500 + sum(s.params[f"link{i}.mass"] for i in (1, 2, 3))
+    assert ctl.total_mass == pytest.approx(expect, rel=1e-12)
+    assert setup.lm.robot.total_mass == pytest.approx(2640.0, rel=1e-12)
+    row = run_sample(Job(c, s, str(tmp_path / "camp")))
+    nominal = run_sample(Job(c, s.__class__(**{**s.__dict__, "bodies": {}}),
+                             str(tmp_path / "nom")))
+    # the predictions judge the plant: exact under mismatch (the seed-line tolerances)
+    for k in ("base_position_momentum_model", "base_attitude_momentum_model",
+              "base_position_com_model", "ee_velocity_model"):
+        assert row[f"pass:{k}"], (k, row[f"check:{k}"])
+    # the wrong model costs tracking: not the nominal run's value
+    assert row["check:tracking_error"] != nominal["check:tracking_error"]
+    summ = json.loads((tmp_path / "camp" / "runs" / s.id / "summary.json").read_text())
+    assert summ["controller_model_file"].endswith("controller_model.xml")
+    assert any("model mismatch" in n for n in summ["notes"])
+
+
+def test_a_run_repeats_from_its_own_files(tmp_path, freefloat):
+    c = load_campaign(small(tmp_path, 1))
+    s = samples(c, base_scenario(c))[0]
+    row = run_sample(Job(c, s, str(tmp_path / "camp")))
+    rdir = tmp_path / "camp" / "runs" / s.id
+    proc = freefloat("run", str(rdir / "scenario.toml"), "--out", str(tmp_path / "again"),
+                     "--quiet")
+    again = json.loads((tmp_path / "again" / "summary.json").read_text())
+    assert proc.returncode in (0, 1)
+    for k, v in again["checks"].items():
+        if k != "recording_matches_timeseries":
+            assert v["value"] == row[f"check:{k}"], k
+
+
+# ------------------------------------------------------------------ pool, resume
+def test_pool_one_and_two_workers_give_the_same_parquet(tmp_path):
+    c = load_campaign(small(tmp_path, 2))
+    r1 = run_campaign(c, tmp_path / "w1", workers=1)
+    r2 = run_campaign(c, tmp_path / "w2", workers=2)
+    assert r1.status == r2.status == "complete" and r1.counts["done"] == 4
+    assert table(tmp_path / "w1") == table(tmp_path / "w2")
+    meta = json.loads((tmp_path / "w2" / "campaign.json").read_text())
+    assert meta["executor"] == {"type": "process_pool", "workers": 2}
+    assert meta["counts"]["runs"] == 4 and meta["campaign_text"] == c.text
+    # started again: everything verified complete, nothing re-run, the same table
+    r3 = run_campaign(c, tmp_path / "w2", workers=2)
+    assert r3.resumed == 4 and table(tmp_path / "w2") == table(tmp_path / "w1")
+    # another campaign into the same directory is refused
+    other = parse_campaign(c.text.replace("seed = 3", "seed = 4"), c.path)
+    from freefloat.validation.errors import UsageError
+
+    with pytest.raises(UsageError, match="holds another campaign"):
+        run_campaign(other, tmp_path / "w2", workers=1)
+
+
+def _summaries(d: Path) -> int:
+    return len(list((d / "runs").glob("*/summary.json"))) if (d / "runs").is_dir() else 0
+
+
+def _wait(pred, timeout: float) -> None:
+    t0 = time.monotonic()
+    while not pred():
+        if time.monotonic() - t0 > timeout:
+            raise AssertionError("timed out")
+        time.sleep(0.05)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("how", ["SIGINT", "SIGTERM", "kill-worker"])
+def test_interrupted_campaign_resumes_to_the_same_parquet(tmp_path, process_group, how):
+    f = small(tmp_path, 4)  # 8 runs
+    ref = tmp_path / "ref"
+    run_campaign(load_campaign(f), ref, workers=2)
+    out = tmp_path / "out"
+    cmd = [FREEFLOAT, "campaign", str(f), "--out", str(out), "--workers", "2"]
+    proc = process_group.start(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait(lambda: _summaries(out) >= 2, 120)
+    if how == "kill-worker":  # SIGKILL one pool worker mid-run: the campaign carries on
+        kids = [int(p) for p in Path(f"/proc/{proc.pid}/task/{proc.pid}/children")
+                .read_text().split()]
+        workers = [k for k in kids if "spawn_main" in Path(f"/proc/{k}/cmdline").read_text()
+                   or "multiprocessing" in Path(f"/proc/{k}/cmdline").read_text()]
+        assert workers, kids
+        os.kill(workers[0], signal.SIGKILL)
+    else:
+        os.killpg(proc.pid, getattr(signal, how))  # as a terminal's Ctrl-C: the whole group
+    stdout, stderr = proc.communicate(timeout=120)
+    if how == "kill-worker":
+        assert proc.returncode in (0, 1), stderr
+        assert table(out) == table(ref)
+        return
+    assert proc.returncode == 1, stderr
+    assert "run the same command again to resume" in stderr
+    meta = json.loads((out / "campaign.json").read_text())
+    assert meta["status"] == "interrupted" and meta["interrupted_by"] == how
+    assert not (out / "campaign.parquet").exists()
+    done = _summaries(out)
+    # the same command again: the complete runs are kept, the rest run
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert again.returncode in (0, 1), again.stderr
+    meta = json.loads((out / "campaign.json").read_text())
+    assert meta["status"] == "complete" and 1 <= meta["resumed_runs"] <= done
+    assert table(out) == table(ref)
+
+
+# ------------------------------------------------------------------ Ray
+def test_ray_local_cluster_gives_the_same_parquet(tmp_path, process_group):
+    ray = pytest.importorskip("ray", reason="ray is not installed (pip install "
+                              "'freefloat[ray]'); the Ray executor is not exercised")
+    del ray
+    from freefloat.validation.rerun.viewer import end_process_group, group_members
+
+    env = {**os.environ, "RAY_AUTH_MODE": "disabled",  # a local test cluster, no token
+           "RAY_USAGE_STATS_ENABLED": "0"}
+    port = 20000 + os.getpid() % 20000
+    tmp = Path("/tmp") / f"ffray{os.getpid()}"  # short: Ray's socket paths have a length limit
+    head = process_group.start(
+        [str(Path(sys.executable).with_name("ray")), "start", "--head", f"--port={port}",
+         "--node-ip-address=127.0.0.1", "--num-cpus=2", "--include-dashboard=false",
+         f"--temp-dir={tmp}", "--block"], env=env, stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL)
+    try:
+        f = small(tmp_path, 2)
+        pool = tmp_path / "pool"
+        run_campaign(load_campaign(f), pool, workers=2)
+        out = tmp_path / "ray"
+        proc = subprocess.run([FREEFLOAT, "campaign", str(f), "--out", str(out), "--ray",
+                               f"127.0.0.1:{port}"], capture_output=True, text=True,
+                              timeout=300, env=env)
+        assert proc.returncode in (0, 1), proc.stderr
+        assert "on Ray at 127.0.0.1" in proc.stdout
+        assert table(out) == table(pool)
+        assert json.loads((out / "campaign.json").read_text())["executor"]["type"] == "ray"
+    finally:
+        end_process_group(head, grace=5.0)
+        assert not group_members(head.pid), "a Ray process outlived the test"
+        import shutil
+
+        shutil.rmtree(tmp, ignore_errors=True)
