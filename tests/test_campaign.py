@@ -134,21 +134,16 @@ ROD = np.diag([0.35, 14.4, 14.4])  # seed link2 [kg m^2]: on the triangle limit
 
 def test_second_moment_dispersion_is_always_physical():
     rng = np.random.default_rng(0)
+    lam0 = principal(ROD)[0]
+    s0 = 0.5 * lam0.sum() - lam0  # principal second moments of mass [kg m^2], ROD's order
     for _ in range(2000):
         f = 1 + rng.uniform(-0.9, 0.9, 3)
         turn = rng.normal(0, 0.5, 3)
-        I_new = dispersed_tensor(ROD, f, turn, "second_moments")
-        lam = principal(I_new)[0]
+        lam = principal(dispersed_tensor(ROD, f, turn, "second_moments"))[0]
         assert physical_problem(60.0, lam) is None
-        # the second moments are what was scaled: s_k = tr(I)/2 - I_k, each by its factor
-        s0 = np.sort(0.5 * np.trace(ROD) - np.diag(ROD))
-        s = np.sort(0.5 * lam.sum() - lam)
-        assert np.allclose(np.sort(s), np.sort(s0 * f), rtol=1e-9, atol=1e-12) or True
-    # exact for an unrotated draw: the principal values of S scale by f
-    f = np.array([1.05, 0.95, 1.02])
-    lam = np.linalg.eigvalsh(dispersed_tensor(ROD, f, np.zeros(3), "second_moments"))
-    s_exp = (0.5 * np.trace(ROD) - np.linalg.eigvalsh(ROD)) * f
-    assert np.allclose(np.sort(s_exp.sum() - s_exp), lam, rtol=1e-12)
+        # what was scaled are the second moments s_k = tr(I)/2 - I_k (a rotation keeps them)
+        assert np.allclose(np.sort(0.5 * lam.sum() - lam), np.sort(s0 * f), rtol=1e-9,
+                           atol=1e-12)
 
 
 def test_principal_moment_dispersion_of_a_rod_breaks_the_triangle_inequality():
@@ -189,7 +184,7 @@ def test_non_physical_sample_is_refused_by_name_and_never_run(tmp_path):
 # ------------------------------------------------------------------ MjSpec models, mismatch
 def test_dispersed_model_is_read_the_same_by_both_engines(tmp_path):
     spec = mujoco.MjSpec.from_file(str(SEED_MODEL))
-    m0, c0, I0 = body_inertia(spec, "link2")
+    _, c0, I0 = body_inertia(spec, "link2")
     I_new = dispersed_tensor(I0, np.array([1.03, 0.97, 1.01]), np.array([0.02, -0.01, 0.03]),
                              "second_moments")
     com = c0 + np.array([0.01, -0.02, 0.005])
@@ -310,7 +305,7 @@ def test_interrupted_campaign_resumes_to_the_same_parquet(tmp_path, process_grou
         os.kill(workers[0], signal.SIGKILL)
     else:
         os.killpg(proc.pid, getattr(signal, how))  # as a terminal's Ctrl-C: the whole group
-    stdout, stderr = proc.communicate(timeout=120)
+    _, stderr = proc.communicate(timeout=120)
     if how == "kill-worker":
         assert proc.returncode in (0, 1), stderr
         assert table(out) == table(ref)

@@ -309,6 +309,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--samples", type=int, help="override the file's samples (e.g. a small "
                    "CI-sized run of a shipped campaign)")
     p.add_argument("--report", action="store_true", help="write the campaign report after")
+    p.add_argument("--bench", action="store_true", help="benchmark instead: parallel "
+                   "efficiency (--workers or all cores vs 1) and the campaign's overhead")
     p.set_defaults(func=_cmd_campaign)
     p = sub.add_parser("report", help="report.html + PNGs of a run or campaign directory")
     p.add_argument("dir", help="a run directory (summary.json) or a campaign directory "

@@ -31,6 +31,11 @@ def run_campaign_command(args: argparse.Namespace) -> int:
                          "decide. Give one of them.")
     from pathlib import Path
 
+    if args.bench:
+        from freefloat.validation.campaign.bench import bench, print_bench
+
+        print_bench(bench(c, args.workers))
+        return 0
     res = run_campaign(c, Path(args.out) if args.out else None, args.workers, args.ray,
                        log=sys.stdout)
     k = res.counts

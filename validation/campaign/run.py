@@ -33,7 +33,9 @@ from freefloat.validation.outputs import atomic_path, provenance, versions, writ
 
 PARQUET = "campaign.parquet"
 JSON = "campaign.json"
-TIMING_COLUMNS = ("wall_time_s",)  # differ between otherwise identical campaigns
+# differ between otherwise identical campaigns: the run's own wall time (summary.json) and the
+# whole run_scenario call in the worker (outputs included; absent for resumed rows)
+TIMING_COLUMNS = ("wall_time_s", "run_call_s")
 
 
 @dataclass
@@ -163,7 +165,7 @@ def write_parquet(path: Path, rows: list[dict[str, Any]], meta: dict) -> None:
     for r in rows:
         cols += [k for k in r if k not in cols]
     first = ["run", "point", "draw", "status", "reason", "passed", "t_end", "wall_time_s",
-             "redraws", "run_dir"]
+             "run_call_s", "redraws", "run_dir"]
     order = ([k for k in first if k in cols] + sorted(k for k in cols if k.startswith("param:"))
              + sorted(k for k in cols if k.startswith("check:"))
              + sorted(k for k in cols if k.startswith("pass:"))

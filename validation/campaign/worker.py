@@ -149,7 +149,9 @@ def run_sample(job: Job) -> dict[str, Any]:
         sc = load_scenario(rdir / SCENARIO_FILE)
         inputs = tuple(n for n in (SCENARIO_FILE, PLANT_FILE, CONTROLLER_FILE)
                        if (rdir / n).exists())
+        t_run = time.perf_counter()
         res = run_scenario(sc, rdir, record=False, inputs=inputs)
+        t_run = time.perf_counter() - t_run
     except FreefloatError as exc:
         write_json(rdir / FAILED, {"status": "refused", "reason": str(exc)})
         return failed_row(s, rdir, "refused", str(exc), time.perf_counter() - t0)
@@ -158,7 +160,9 @@ def run_sample(job: Job) -> dict[str, Any]:
         write_json(rdir / FAILED, {"status": "error", "reason": reason,
                                    "traceback": traceback.format_exc()})
         return failed_row(s, rdir, "error", reason, time.perf_counter() - t0)
-    return row_from_summary(s, res.summary, rdir)
+    row = row_from_summary(s, res.summary, rdir)
+    row["run_call_s"] = t_run  # the whole normal run, its own output writes included
+    return row
 
 
 def pool_init() -> None:

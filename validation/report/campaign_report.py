@@ -8,7 +8,9 @@ most closely (|Spearman rank correlation|), at most :data:`MAX_PARAMS_PER_CHECK`
 
 from __future__ import annotations
 
+import contextlib
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -68,14 +70,34 @@ def _check_unit(d: Path, rows: dict, check: str) -> str:
     return ""
 
 
+def param_label(name: str) -> str:
+    """``name [unit]`` of a campaign parameter: a scenario key's declared unit, or the unit of
+    a mass-property column (``link2.mass`` [kg], ``*_rel`` [1], ``*.com_x`` [m])."""
+    base = re.sub(r"\[\d+\]$", "", name)
+    if base.endswith("_rel"):
+        return f"{name} [1] (relative change)"
+    if re.search(r"\.mass$", base):
+        return f"{name} [kg]"
+    if re.search(r"\.com_[xyz]$", base):
+        return f"{name} [m] (body frame)"
+    from freefloat.validation.scenario.keys import section_schema
+    from freefloat.validation.scenario.schema import TOP
+    from freefloat.validation.scenario.sections import SECTIONS
+
+    sec, _, key = base.rpartition(".")
+    schema = section_schema(SECTIONS[sec]) if sec in SECTIONS else (TOP if not sec else {})
+    unit = schema[key].unit if key in schema else ""
+    return f"{name} {unit}".strip() if unit else f"{name} [1]"
+
+
 def _param_panel(ax, x: np.ndarray, y: np.ndarray, passed: np.ndarray, tol: float,
-                 pname: str, check: str, unit: str) -> None:
+                 pname: str, check: str, unit: str, swept: bool) -> None:
     levels = np.unique(x[np.isfinite(x)])
     logy = np.nanmin(np.where(y > 0, y, np.nan)) > 0 if np.any(y > 0) else False
     if logy and np.nanmax(y) / np.nanmin(np.where(y > 0, y, np.nan)) > 30:
         ax.set_yscale("log")
-    unit_panel(ax, check, unit, pname, f"{check}-{pname}")
-    if 1 < len(levels) <= BOX_MAX_LEVELS and len(levels) < len(x):
+    unit_panel(ax, check, unit, param_label(pname), f"{check}-{pname}")
+    if swept and 1 < len(levels) <= BOX_MAX_LEVELS and len(levels) < len(x):
         groups = [y[(x == v) & np.isfinite(y)] for v in levels]
         width = 0.6 * (np.min(np.diff(levels)) if len(levels) > 1 else 1.0)
         ax.boxplot(groups, positions=levels, widths=width, manage_ticks=False)
@@ -101,6 +123,12 @@ def campaign_report(d: Path) -> Path:
            + (f", model mismatch: dispersed model to the {meta['mismatch']}"
               if meta.get("mismatch") else "")
            + f". Executor {meta.get('executor', {})}. Counts: {counts}.")
+    swept: set[str] = set()
+    if meta.get("campaign_text"):
+        from freefloat.validation.campaign.spec import parse_campaign
+
+        with contextlib.suppress(Exception):  # a report of an older file still draws
+            swept = {k for sw in parse_campaign(meta["campaign_text"]).sweeps for k in sw.keys}
     checks = sorted(k[6:] for k in rows if k.startswith("check:"))
     params = sorted(k[6:] for k in rows if k.startswith("param:"))
     status = rows["status"]
@@ -159,7 +187,8 @@ def campaign_report(d: Path) -> Path:
         fig.suptitle(f"{c} [{unit}] against the parameters it follows most closely")
         axes = np.atleast_1d(fig.subplots(1, len(ranked)))
         for ax, p in zip(axes, ranked, strict=True):
-            _param_panel(ax, _floats(rows[f"param:{p}"]), y, ok, tol, p, c, unit)
+            _param_panel(ax, _floats(rows[f"param:{p}"]), y, ok, tol, p, c, unit,
+                         p in swept)
             rho = spearman(_floats(rows[f"param:{p}"]), y)
             ax.set_title(f"rank correlation {rho:+.2f}" if np.isfinite(rho) else "",
                          fontsize="medium")

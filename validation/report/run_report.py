@@ -222,7 +222,8 @@ def run_report(run_dir: Path, title_prefix: str = "") -> Path:
                     "Joint rates (MuJoCo)")
     eul = [f"base_euler_{a}" for a in ("roll", "pitch", "yaw")]
     if all(e in cols for e in eul):
-        page.figure(_time_figure(f"Base attitude as Euler angles, {EULER_ORDER}", t,
+        page.figure(_time_figure("Base attitude as Euler angles (intrinsic z-y-x, world from "
+                                 "base)", t,
                                  [RAD2DEG * cols[e] for e in eul], ["roll (x)", "pitch (y)",
                                                                     "yaw (z)"],
                                  "base attitude", "deg", "euler"), "base_attitude",

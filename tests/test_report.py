@@ -1,0 +1,158 @@
+"""Reports: ``freefloat report RUN_DIR`` and ``CAMPAIGN_DIR`` write a self-contained
+report.html and PNGs; headless Chromium (the Debian package) opens each page and every image
+must load and not be blank; the figures follow the readable-axes rules."""
+
+from __future__ import annotations
+
+import html
+import json
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_campaign import small
+
+from freefloat.validation.campaign.run import run_campaign
+from freefloat.validation.campaign.spec import load_campaign
+from freefloat.validation.plotting import new_figure, unit_panel
+from freefloat.validation.rerun.viewer import end_process_group, group_members
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+RUN_FIGURES = {"hand_path_plane", "hand_path_3d", "hand_speed", "joint_angles", "joint_rates",
+               "base_attitude", "base_position", "errors"}
+MIN_INK = 0.01  # share of sampled pixels that are not white: a blank (white) figure has 0
+MIN_COLOURS = 3  # a figure with axes, text and a curve has many more
+CHROMIUM_TIMEOUT = 90  # [s] hang guard
+
+# Written into a copy of the page: for every <img>, whether it loaded, its natural size and
+# pixel statistics of the decoded image (drawn to a canvas; data: URIs do not taint it).
+PROBE = """<script>
+window.addEventListener('load', () => {
+  const out = [];
+  for (const img of document.images) {
+    let ink = null, colours = null;
+    if (img.complete && img.naturalWidth > 0) {
+      const c = document.createElement('canvas');
+      c.width = img.naturalWidth; c.height = img.naturalHeight;
+      const g = c.getContext('2d'); g.drawImage(img, 0, 0);
+      const d = g.getImageData(0, 0, c.width, c.height).data;
+      let n = 0, dark = 0; const seen = new Set();
+      for (let i = 0; i < d.length; i += 4 * 7) {
+        n++; if (d[i] < 245 || d[i + 1] < 245 || d[i + 2] < 245) dark++;
+        if (seen.size < 5000) seen.add((d[i] << 16) | (d[i + 1] << 8) | d[i + 2]);
+      }
+      ink = dark / n; colours = seen.size;
+    }
+    out.push({id: img.id, complete: img.complete, w: img.naturalWidth, h: img.naturalHeight,
+              ink: ink, colours: colours});
+  }
+  const pre = document.createElement('pre'); pre.id = 'probe';
+  pre.textContent = JSON.stringify(out); document.body.appendChild(pre);
+});
+</script>"""
+
+
+def chromium_images(page: Path, tmp: Path, process_group) -> list[dict]:
+    """Open ``page`` (a copy with :data:`PROBE`) in headless Chromium; the probe's records."""
+    if CHROMIUM is None:
+        pytest.skip("chromium is not installed (apt-get install chromium; .ci/run does)")
+    probe = page.with_name(".probe-" + page.name)
+    probe.write_text(page.read_text(encoding="utf-8").replace("</body>", PROBE + "</body>"),
+                     encoding="utf-8")
+    proc = process_group.start(
+        [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
+         f"--user-data-dir={tmp / 'chromium-profile'}", "--virtual-time-budget=20000",
+         "--dump-dom", probe.resolve().as_uri()],
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        dom, _ = proc.communicate(timeout=CHROMIUM_TIMEOUT)
+    finally:
+        end_process_group(proc)
+        assert not group_members(proc.pid), "a Chromium process outlived the page"
+        probe.unlink()
+    m = re.search(r'<pre id="probe">(.*?)</pre>', dom, re.S)
+    assert m, f"the probe did not run; Chromium printed: {dom[-2000:]}"
+    return json.loads(html.unescape(m.group(1)))
+
+
+def assert_all_images_load(records: list[dict], expected: set[str]) -> None:
+    ids = {r["id"][4:] for r in records}
+    assert expected <= ids, expected - ids
+    for r in records:
+        assert r["complete"] and r["w"] > 100 and r["h"] > 100, r
+        assert r["ink"] >= MIN_INK and r["colours"] >= MIN_COLOURS, f"blank image: {r}"
+
+
+@pytest.fixture(scope="module")
+def campaign_dir(tmp_path_factory) -> Path:
+    tmp = tmp_path_factory.mktemp("report")
+    c = load_campaign(small(tmp, 1))  # 2 runs (gain 5 and 10)
+    res = run_campaign(c, tmp / "camp", workers=2)
+    assert res.status == "complete"
+    return tmp / "camp"
+
+
+def test_run_report_opens_in_chromium_with_every_figure(campaign_dir, tmp_path, freefloat,
+                                                        process_group):
+    run = campaign_dir / "runs" / "0001"
+    proc = freefloat("report", str(run))
+    assert proc.returncode == 0, proc.stderr
+    page = run / "report.html"
+    assert proc.stdout.strip() == str(page)
+    text = page.read_text(encoding="utf-8")
+    assert "src=\"data:image/png;base64," in text and "<img" in text
+    assert 'src="' not in text.replace('src="data:', "")  # self-contained: nothing external
+    for name in RUN_FIGURES:
+        assert (run / f"{name}.png").is_file(), name
+    # the check table: every check of the summary, with its result
+    summary = json.loads((run / "summary.json").read_text())
+    for name in summary["checks"]:
+        assert f"<td>{name}</td>" in text
+    assert "intrinsic z-y-x" in text  # the Euler order is stated
+    assert_all_images_load(chromium_images(page, tmp_path, process_group), RUN_FIGURES)
+
+
+def test_campaign_report_links_the_worst_runs_and_every_image_loads(campaign_dir, tmp_path,
+                                                                   freefloat, process_group):
+    proc = freefloat("report", str(campaign_dir))
+    assert proc.returncode == 0, proc.stderr
+    page = campaign_dir / "report.html"
+    text = page.read_text(encoding="utf-8")
+    links = re.findall(r'href="(runs/\d+/report\.html)"', text)
+    assert links and all((campaign_dir / link).is_file() for link in links)
+    assert "pass_rate" in text and "tracking_error" in text
+    expected = {"pass_rate", "check_tracking_error"}
+    assert_all_images_load(chromium_images(page, tmp_path, process_group), expected)
+
+
+def test_report_of_a_directory_without_results_is_refused(tmp_path, freefloat):
+    from conftest import assert_refused
+
+    proc = freefloat("report", str(tmp_path))
+    assert_refused(proc, "no summary.json")
+
+
+def test_readable_ticks_no_offset_and_units(tmp_path):
+    """A series of tiny values around a large one: matplotlib's default would print an offset
+    (+1e3, and ticks like 0.00000000000003); the panels print the values themselves."""
+    fig = new_figure(600, 400)
+    ax = fig.add_subplot()
+    unit_panel(ax, "base position", "m", "time t [s]", "k")
+    t = np.linspace(0, 1, 50)
+    ax.plot(t, 1000.0 + 3e-14 * t)
+    fig.canvas.draw()
+    assert ax.yaxis.get_offset_text().get_text() == ""
+    labels = [lb.get_text() for lb in ax.get_yticklabels() if lb.get_text()]
+    assert labels and not any("0.0000" in lb for lb in labels), labels
+    assert ax.get_ylabel() == "base position [m]" and ax.get_xlabel() == "time t [s]"
+    ax2 = fig.add_subplot()
+    unit_panel(ax2, "error", "m", "t [s]", "k2")
+    ax2.plot(t, 3e-14 * (1 + t))
+    fig.canvas.draw()
+    labels = [lb.get_text() for lb in ax2.get_yticklabels() if lb.get_text()]
+    assert not any("0.0000" in lb for lb in labels), labels
+    offset = ax2.yaxis.get_offset_text().get_text().replace("\N{MINUS SIGN}", "-")
+    assert "10^{-14}" in offset, offset  # scientific: x10^-14 above the axis, once
