@@ -341,14 +341,16 @@ def test_ray_local_cluster_gives_the_same_parquet(tmp_path, process_group):
          f"--temp-dir={tmp}", "--block"], env=env, stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL)
     try:
-        f = small(tmp_path, 2)
+        # the shipped campaign, CI-sized: 2 of its 200 samples, through the pool and on Ray
+        cmd = [FREEFLOAT, "campaign", "seed-mass-mismatch", "--samples", "2"]
         pool = tmp_path / "pool"
-        run_campaign(load_campaign(f), pool, workers=2)
+        proc = subprocess.run([*cmd, "--out", str(pool), "--workers", "2"], capture_output=True,
+                              text=True, timeout=300)
+        assert proc.returncode == 0, proc.stdout + proc.stderr
         out = tmp_path / "ray"
-        proc = subprocess.run([FREEFLOAT, "campaign", str(f), "--out", str(out), "--ray",
-                               f"127.0.0.1:{port}"], capture_output=True, text=True,
-                              timeout=300, env=env)
-        assert proc.returncode in (0, 1), proc.stderr
+        proc = subprocess.run([*cmd, "--out", str(out), "--ray", f"127.0.0.1:{port}"],
+                              capture_output=True, text=True, timeout=300, env=env)
+        assert proc.returncode == 0, proc.stdout + proc.stderr  # every run passes
         assert "on Ray at 127.0.0.1" in proc.stdout
         assert table(out) == table(pool)
         assert json.loads((out / "campaign.json").read_text())["executor"]["type"] == "ray"
@@ -358,3 +360,27 @@ def test_ray_local_cluster_gives_the_same_parquet(tmp_path, process_group):
         import shutil
 
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+# ------------------------------------------------------------------ shipped campaigns
+@pytest.mark.slow
+def test_shipped_speed_sweep_finds_where_tracking_fails(tmp_path, freefloat):
+    """The servo lag makes the hand error ~ tau_h a_max / K with a_max ~ L / T^2: the error
+    times T^2 stays constant (measured 64-70 mm s^2 over T = 20..3 s: the velocity products
+    add at the fastest lines), and the sweep fails tracking_error (2.5 mm) below ~5.1 s."""
+    out = tmp_path / "speed"
+    proc = freefloat("campaign", "seed-speed-sweep", "--out", str(out), timeout=600)
+    assert proc.returncode == 1, proc.stdout + proc.stderr  # the fast lines fail, as designed
+    t = table(out)
+    T = np.array(t["param:trajectory.duration"])
+    e = np.array(t["check:tracking_error"])
+    assert set(t["status"]) == {"completed"}
+    assert np.all(np.diff(e[np.argsort(-T)]) > 0)  # faster line, larger error
+    k = e * T**2
+    assert k.max() / k.min() < 1.15, k  # the 1/T^2 law of the servo lag
+    passed = dict(zip(T, t["pass:tracking_error"], strict=True))
+    assert all(passed[x] for x in T if x >= 5.5) and not any(passed[x] for x in T if x <= 5.0)
+    # every other check (the physics) passes at every speed
+    for name in t:
+        if name.startswith("pass:") and name != "pass:tracking_error":
+            assert all(t[name]), name

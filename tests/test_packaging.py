@@ -102,7 +102,11 @@ def _imported_top_modules() -> set[str]:
 
 
 def test_every_imported_distribution_is_declared():
-    deps = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    # an optional extra's distribution (ray: imported only by `--ray`, with an ImportError
+    # message naming the extra) counts as declared; the test/dev tools do not
+    deps = project["dependencies"] + [d for extra, ds in project["optional-dependencies"].items()
+                                      if extra not in ("test", "dev") for d in ds]
     declared = {d.split(">")[0].split("<")[0].split("=")[0].split("[")[0].strip().lower()
                 for d in deps}
     dist_of = metadata.packages_distributions()
