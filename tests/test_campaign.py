@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from conftest import FREEFLOAT, assert_refused
+from conftest import FREEFLOAT, assert_refused, shipped_scenario_text
 
 from freefloat.validation.campaign.inertia import dispersed_tensor, physical_problem, principal
 from freefloat.validation.campaign.plant import body_inertia, write_dispersed_model
@@ -251,6 +251,38 @@ def test_a_run_repeats_from_its_own_files(tmp_path, freefloat):
     for k, v in again["checks"].items():
         if k != "recording_matches_timeseries":
             assert v["value"] == row[f"check:{k}"], k
+
+
+def test_model_cache_gives_the_same_run_and_a_fresh_mjmodel_each_time():
+    from freefloat.validation import loader
+    from freefloat.validation.runner import run_scenario
+
+    sc = resolve_scenario("seed-line-torque").with_overrides(duration=1.5)  # edits its MjModel
+    plain = run_scenario(sc, write=False, record=False).summary["checks"]
+    loader.MODEL_CACHE = {}
+    try:
+        a, b = load_model(SEED_MODEL), load_model(SEED_MODEL)
+        assert a.mj is not b.mj and a.robot is b.robot and len(loader.MODEL_CACHE) == 1
+        cached = [run_scenario(sc, write=False, record=False).summary["checks"]
+                  for _ in range(2)]
+    finally:
+        loader.MODEL_CACHE = None
+    for c in cached:
+        assert {k: v["value"] for k, v in c.items()} == {k: v["value"] for k, v in
+                                                          plain.items()}
+
+
+def test_controller_model_of_another_robot_is_refused(case):
+    text = shipped_scenario_text("seed-line").replace(
+        'model = "seed_3dof"', 'model = "seed_3dof"\ncontroller_model = "planar_2dof"')
+    p = case.write_scenario(text)
+    proc = subprocess.run([FREEFLOAT, "run", str(p), "--out", str(case.root / "o")],
+                          capture_output=True, text=True, timeout=60)
+    assert_refused(proc, re.escape(str(p)), r"controller_model \(line 7\)", "same robot")
+    missing = case.write_scenario(text.replace('"planar_2dof"', '"nothere.xml"'))
+    proc = subprocess.run([FREEFLOAT, "run", str(missing), "--out", str(case.root / "o2")],
+                          capture_output=True, text=True, timeout=60)
+    assert_refused(proc, "controller_model", "nothere.xml", "not found")
 
 
 # ------------------------------------------------------------------ pool, resume

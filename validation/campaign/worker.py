@@ -135,8 +135,7 @@ def run_sample(job: Job) -> dict[str, Any]:
     from freefloat.validation.runner import run_scenario
     from freefloat.validation.scenario import load_scenario
 
-    enable_model_cache()
-    s = job.sample
+    s = job.sample  # (the model cache is the worker's: pool_init / the Ray task switch it on)
     rdir = run_dir(job.campaign_dir, s)
     t0 = time.perf_counter()
     _clear(rdir)
