@@ -278,7 +278,7 @@ def test_controller_model_of_another_robot_is_refused(case):
     p = case.write_scenario(text)
     proc = subprocess.run([FREEFLOAT, "run", str(p), "--out", str(case.root / "o")],
                           capture_output=True, text=True, timeout=60)
-    assert_refused(proc, re.escape(str(p)), r"controller_model \(line 7\)", "same robot")
+    assert_refused(proc, re.escape(str(p)), r"controller_model \(line 8\)", "same robot")
     missing = case.write_scenario(text.replace('"planar_2dof"', '"nothere.xml"'))
     proc = subprocess.run([FREEFLOAT, "run", str(missing), "--out", str(case.root / "o2")],
                           capture_output=True, text=True, timeout=60)
