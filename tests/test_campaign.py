@@ -416,3 +416,43 @@ def test_shipped_speed_sweep_finds_where_tracking_fails(tmp_path, freefloat):
     for name in t:
         if name.startswith("pass:") and name != "pass:tracking_error":
             assert all(t[name]), name
+
+
+BOOM = '''
+import numpy as np
+
+
+class Boom:
+    """Holds the joints; raises at t >= fail_at [s]."""
+
+    def __init__(self, robot, fail_at=1e9):
+        self.n, self.fail_at = len(robot.joint_names), fail_at
+
+    def command(self, t, state):
+        if t >= self.fail_at:
+            raise RuntimeError(f"boom at t = {t:.3f} s")
+        return np.zeros(self.n)
+'''
+
+
+def test_a_failing_run_is_a_row_with_status_and_reason_not_the_end(tmp_path, freefloat):
+    (tmp_path / "boom.py").write_text(BOOM, encoding="utf-8")
+    sc = shipped_scenario_text("seed-line").replace(
+        'type = "gjm_rmrc"', 'type = "python"\nentry = "boom.py:Boom"').replace(
+        "gain_position = 10.0", "").replace('task = "position"', "")
+    (tmp_path / "boom.toml").write_text(sc, encoding="utf-8")
+    (tmp_path / "c.toml").write_text(
+        "name = 'boom'\ndescription = 'a controller that raises'\nscenario = 'boom.toml'\n"
+        "[overrides]\nduration = 1.0\n'trajectory.start_time' = 0.0\n"
+        "'trajectory.duration' = 0.5\n[[sweep]]\nkey = 'controller.params'\n"
+        "values = [{fail_at = 0.3}, {fail_at = 100.0}, {fail_at = -1.0}]\n", encoding="utf-8")
+    proc = freefloat("campaign", str(tmp_path / "c.toml"), "--out", str(tmp_path / "o"),
+                     "--workers", "1")
+    assert proc.returncode == 1, proc.stderr
+    assert "3/3 runs" in proc.stdout and "failed, ETA" in proc.stdout  # the progress line
+    t = table(tmp_path / "o")
+    assert t["status"][0] == "controller_error" and "boom at t = 0.300" in str(
+        (tmp_path / "o" / "runs" / "0000" / "summary.json").read_text())
+    assert t["status"][1] == "completed" and not t["passed"][1]  # holds: misses the line
+    assert t["status"][2] in ("controller_error", "refused")  # raises at the first tick
+    assert t["reason"][0] and t["reason"][2] and not t["reason"][1]

@@ -153,7 +153,10 @@ def campaign_report(d: Path) -> Path:
     fig.suptitle(f"Pass rate per check over {n} runs (runs that were refused or raised count "
                  "as not passed)")
     ax = fig.add_subplot()
-    ax.barh(checks, 100 * np.nan_to_num(np.array(rates)), color="C0")
+    pct = 100 * np.nan_to_num(np.array(rates))
+    ax.barh(checks, pct, color="C0")
+    for i, v in enumerate(pct):
+        ax.text(min(v, 88) + 1, i, f"{v:.0f} %", va="center", fontsize="small")
     ax.set_xlim(0, 100)
     ax.set_xlabel("runs passing [%]")
     ax.set_ylabel("check")

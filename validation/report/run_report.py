@@ -119,17 +119,14 @@ def path_figures(page: Page, summary: dict, cols: dict) -> None:
     ax = fig.add_subplot(projection="3d")
     ax.plot(*np.c_[a, b], color="0.3", linestyle="--", linewidth=2.5, label="planned line")
     ax.plot(p[:, 0], p[:, 1], p[:, 2], color="C0", linewidth=1.4, label="hand (MuJoCo)")
-    base = _vec(cols, "base_pos")
-    if base is not None:
-        ax.plot(base[:, 0], base[:, 1], base[:, 2], color="C3", linewidth=1.4,
-                label="base origin")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
     for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
         axis.get_major_formatter().set_useOffset(False)
     ax.legend(fontsize="small")
-    page.figure(fig, "hand_path_3d", "Hand path, planned line and base origin in 3-D (world)")
+    page.figure(fig, "hand_path_3d", "Hand path and planned line in 3-D (world frame; the "
+                "base's drift is in base_position)")
 
 
 def error_figure(page: Page, summary: dict, cols: dict) -> None:
