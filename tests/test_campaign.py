@@ -318,12 +318,20 @@ def _wait(pred, timeout: float) -> None:
         time.sleep(0.05)
 
 
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory) -> tuple[Path, Path]:
+    """(campaign file of 8 runs, its directory run without interruption)."""
+    tmp = tmp_path_factory.mktemp("uninterrupted")
+    f = small(tmp, 4)
+    run_campaign(load_campaign(f), tmp / "ref", workers=2)
+    return f, tmp / "ref"
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("how", ["SIGINT", "SIGTERM", "kill-worker"])
-def test_interrupted_campaign_resumes_to_the_same_parquet(tmp_path, process_group, how):
-    f = small(tmp_path, 4)  # 8 runs
-    ref = tmp_path / "ref"
-    run_campaign(load_campaign(f), ref, workers=2)
+def test_interrupted_campaign_resumes_to_the_same_parquet(tmp_path, process_group, how,
+                                                          uninterrupted):
+    f, ref = uninterrupted
     out = tmp_path / "out"
     cmd = [FREEFLOAT, "campaign", str(f), "--out", str(out), "--workers", "2"]
     proc = process_group.start(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
