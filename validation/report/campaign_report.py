@@ -181,8 +181,17 @@ def campaign_report(d: Path) -> Path:
             continue  # constant (e.g. exactly 0): nothing to show against parameters
         ok = np.array([bool(v) if v is not None else False for v in rows[f"pass:{c}"]])
         tol = float(np.nanmax(_floats(rows[f"tol:{c}"]))) if f"tol:{c}" in rows else np.nan
-        ranked = sorted(varying, key=lambda p: -abs(np.nan_to_num(
-            spearman(_floats(rows[f"param:{p}"]), y))))[:MAX_PARAMS_PER_CHECK]
+        ranked = []
+        for p in sorted(varying, key=lambda p: -abs(np.nan_to_num(
+                spearman(_floats(rows[f"param:{p}"]), y)))):
+            x = _floats(rows[f"param:{p}"])
+            # a parameter that moves in lockstep with one shown (a zipped sweep key, a mass
+            # and its relative change) adds nothing: skip it
+            if any(abs(spearman(x, _floats(rows[f"param:{q}"]))) > 1 - 1e-12 for q in ranked):
+                continue
+            ranked.append(p)
+            if len(ranked) == MAX_PARAMS_PER_CHECK:
+                break
         if not ranked:
             continue
         unit = _check_unit(d, rows, c)
