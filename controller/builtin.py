@@ -29,6 +29,7 @@ from freefloat.controller.choices import ControllerType, Nullspace
 from freefloat.controller.conventions import RobotState
 from freefloat.controller.dynamics import FreeFloatingDynamics, saturate
 from freefloat.controller.errors import ControllerError
+from freefloat.controller.nullspace import reactionless_solve
 from freefloat.controller.protocol import Command, RobotDescription
 from freefloat.controller.rmrc import (
     DampedInverse,
@@ -40,13 +41,13 @@ from freefloat.controller.rmrc import (
 
 def _rate_controller(robot: RobotDescription, jacobian: str, task: str, gain_position: float,
                      gain_orientation: float, sigma_threshold: float, damping_max: float,
-                     qd_max: float | tuple[float, ...] | None, nullspace: str
-                     ) -> ResolvedRateController:
+                     qd_max: float | tuple[float, ...] | None, nullspace: str,
+                     nullspace_gain: float = 1.0) -> ResolvedRateController:
     return ResolvedRateController(
         robot.robot, task=task, jacobian=jacobian, gain_position=gain_position,
         gain_orientation=gain_orientation, dls=DampedInverse(sigma_threshold, damping_max),
         qd_max=qd_max, nullspace=None if nullspace == Nullspace.NONE else nullspace,
-        momentum=np.array(robot.momentum))
+        momentum=np.array(robot.momentum), nullspace_gain=nullspace_gain)
 
 
 def _needs_hand(robot: RobotDescription, name: str) -> None:
@@ -66,12 +67,12 @@ class GjmRmrc:
                  gain_position: float = 2.0, gain_orientation: float = 2.0,
                  sigma_threshold: float = 0.05, damping_max: float = 0.05,
                  qd_max: float | tuple[float, ...] | None = None,
-                 nullspace: str = "none") -> None:
+                 nullspace: str = "none", nullspace_gain: float = 1.0) -> None:
         _needs_hand(robot, type(self).__name__)
         self.ref = robot.reference
         self.rate = _rate_controller(robot, self.jacobian, task, gain_position,
                                      gain_orientation, sigma_threshold, damping_max, qd_max,
-                                     nullspace)
+                                     nullspace, nullspace_gain)
 
     def _state(self, state: RobotState) -> RobotState:
         return state
@@ -184,11 +185,18 @@ class GjmRacTorque(_TorqueLevel):
 
     def __init__(self, robot: RobotDescription, task: str = "position",
                  sigma_threshold: float = 0.05, damping_max: float = 0.05, kp: float = 4.0,
-                 kv: float = 4.0) -> None:
+                 kv: float = 4.0, nullspace: str = "none") -> None:
         _needs_hand(robot, type(self).__name__)
+        if nullspace not in (Nullspace.NONE, Nullspace.REACTIONLESS):
+            raise ControllerError(f"gjm_rac_torque takes nullspace 'none' or 'reactionless', "
+                                  f"not {nullspace!r}.")
         self.ref = robot.reference
         rate = _rate_controller(robot, "generalized", task, 0.0, 0.0, sigma_threshold,
                                 damping_max, None, Nullspace.NONE)
+        if nullspace == Nullspace.REACTIONLESS and robot.n < rate.rows + 3:
+            raise ControllerError(f"nullspace 'reactionless' needs n >= {rate.rows} task rows "
+                                  f"+ 3 base-rotation rows; the arm has {robot.n} joints.")
+        self.reactionless = nullspace == Nullspace.REACTIONLESS
         self.acc = ResolvedAccelerationController(rate, kp=kp, kv=kv)
         self._init_dynamics(robot)
 
@@ -197,9 +205,20 @@ class GjmRacTorque(_TorqueLevel):
         hand, orient = self.ref.hand, self.ref.orientation
         p, v, a = hand(t)
         R, w, dw = orient(t - hand.start_time) if orient is not None else (None, None, None)
-        cmd = self.acc.command(state, p, v, a, R, w, dw)
-        return self._torques(state, cmd.qd, {"sigma_min": cmd.sigma_min,
-                                             "damping_sq": cmd.damping_sq})
+        if not self.reactionless:
+            cmd = self.acc.command(state, p, v, a, R, w, dw)
+            qdd, smin, lam2 = cmd.qd, cmd.sigma_min, cmd.damping_sq
+        else:
+            # the reaction null space at acceleration level: the base angular acceleration
+            # (world-aligned) is J_bw qdd + b, b its value at qdd = 0 from the inverse dynamics;
+            # asking J_bw qdd = -b - kv w_b keeps the base rate at zero and damps what the
+            # integration leaves (kv: the same velocity gain as the hand's)
+            J, u, _, kin = self.acc.terms(state, p, v, a, R, w, dw)
+            b = self.dyn.inverse(state, np.zeros(len(state.q))).a_base[3:]
+            qdd, smin, lam2 = reactionless_solve(J, u, kin.J_base[3:],
+                                                 b + self.acc.kv * state.w_world_base,
+                                                 self.acc.rate.dls)
+        return self._torques(state, qdd, {"sigma_min": smin, "damping_sq": lam2})
 
 
 class ComputedTorque(_TorqueLevel):
@@ -229,15 +248,16 @@ class ComputedTorque(_TorqueLevel):
 BUILTIN: dict[str, tuple[type, tuple[str, ...]]] = {
     ControllerType.GJM_RMRC: (GjmRmrc, ("task", "gain_position", "gain_orientation",
                                         "sigma_threshold", "damping_max", "qd_max",
-                                        "nullspace")),
+                                        "nullspace", "nullspace_gain")),
     ControllerType.FIXED_BASE_RMRC: (FixedBaseRmrc, ("task", "gain_position",
                                                      "gain_orientation", "sigma_threshold",
-                                                     "damping_max", "qd_max", "nullspace")),
+                                                     "damping_max", "qd_max", "nullspace",
+                                                     "nullspace_gain")),
     ControllerType.GJM_RAC: (GjmRac, ("task", "gain_position", "gain_orientation",
                                       "sigma_threshold", "damping_max", "qd_max", "kp", "kv")),
     ControllerType.PRESCRIBED: (Prescribed, ("joint_gain",)),
     ControllerType.GJM_RAC_TORQUE: (GjmRacTorque, ("task", "sigma_threshold", "damping_max",
-                                                   "kp", "kv")),
+                                                   "kp", "kv", "nullspace")),
     ControllerType.COMPUTED_TORQUE: (ComputedTorque, ("kp", "kv")),
 }
 

@@ -55,7 +55,10 @@ class Nullspace(enum.StrEnum):
     """Null-space objectives of a redundant arm (``none``: no null-space term)."""
 
     NONE = "none"
-    MIN_BASE_ROTATION = "min_base_rotation"
+    MIN_BASE_ROTATION = "min_base_rotation"  # least-squares base rate in the task null space
+    REACTIONLESS = "reactionless"  # exact: zero base angular rate (reaction null space)
+    JOINT_LIMITS = "joint_limits"  # gradient away from the joint-range limits
+    MANIPULABILITY = "manipulability"  # gradient up sqrt(det(J J^T)) of the task Jacobian
 
 
 def names(choices: type[enum.StrEnum]) -> tuple[str, ...]:

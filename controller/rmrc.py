@@ -12,8 +12,14 @@ Rates are limited by scaling the whole command, which keeps its direction (so th
 the line, only slower) when the momentum is zero; with a drift term d the scaled command gives
 the hand s (xd + K e) + (1 - s) d, i.e. the uncompensated part of the drift leaks in.
 Tasks: ``"position"`` (3 rows), ``"planar"`` (x, y only: planar arms whose z row is identically
-zero) or ``"pose"`` (6 rows, orientation error ``log(R_des R^T)`` on SO(3)). For redundant arms a
-null-space term can minimise the base angular velocity (reaction null space, Nenchev & Yoshida).
+zero) or ``"pose"`` (6 rows, orientation error ``log(R_des R^T)`` on SO(3)).
+
+Redundant arms (n > m) have null-space options (:mod:`freefloat.controller.nullspace`):
+``"reactionless"`` solves the task inside the reaction null space (Nenchev & Yoshida 1999), so the
+base angular rate is zero exactly whenever the stacked task + base-rotation rows have full rank
+(m + 3 <= n); ``"min_base_rotation"`` minimises the base rate in the task null space (least
+squares, for m + 3 > n); ``"joint_limits"`` and ``"manipulability"`` follow a gradient in the
+task null space.
 """
 
 from __future__ import annotations
@@ -28,6 +34,12 @@ import pinocchio as pin
 from freefloat.controller.choices import TASK_ROWS, Nullspace, Task, names
 from freefloat.controller.conventions import RobotState, matrix_to_quat_wxyz, quat_wxyz_to_matrix
 from freefloat.controller.errors import ControllerError
+from freefloat.controller.nullspace import (
+    joint_limit_gradient,
+    manipulability_gradient,
+    reactionless_solve,
+    task_null_projector,
+)
 from freefloat.controller.robot import FreeFloatingKinematics, FreeFloatingRobot
 from freefloat.controller.trajectory import orientation_error
 
@@ -153,7 +165,11 @@ class ResolvedRateController:
         gain_orientation: K on the orientation error [1/s] (pose task).
         dls: singularity-robust inverse.
         qd_max: joint-rate limits [rad/s] (scalar or (n,)), or None.
-        nullspace: None or ``"min_base_rotation"`` (redundant arms only).
+        nullspace: None or a null-space objective (redundant arms only):
+            ``"reactionless"``, ``"min_base_rotation"``, ``"joint_limits"``,
+            ``"manipulability"`` (:mod:`freefloat.controller.nullspace`).
+        nullspace_gain: gain k [1/s] of the gradient objectives (joint_limits,
+            manipulability): qd += k N grad.
         momentum: conserved system momentum h (6,) [kg m/s; N m s] at the CoM (world), or None
             to read it from each state's velocities. Zero for a system that starts at rest.
     """
@@ -167,6 +183,7 @@ class ResolvedRateController:
     qd_max: np.ndarray | float | None = None
     nullspace: str | None = None
     momentum: np.ndarray | None = None
+    nullspace_gain: float = 1.0
 
     def __post_init__(self) -> None:
         if self.task not in TASKS:
@@ -176,12 +193,15 @@ class ResolvedRateController:
                                   f"{', '.join(JACOBIANS)}")
         if self.nullspace not in NULLSPACE:
             raise ControllerError(f"nullspace {self.nullspace!r} unknown; allowed: None, "
-                                  "'min_base_rotation'")
+                                  f"{', '.join(repr(n) for n in NULLSPACE[1:])}")
         m = _ROWS[self.task]
         if self.nullspace and self.robot.n <= m:
             raise ControllerError(f"a null-space term needs a redundant arm: n = {self.robot.n}"
                                   f" joints for a {m}-row task")
-        if self.gain_position < 0 or self.gain_orientation < 0:
+        if self.nullspace == Nullspace.REACTIONLESS and self.jacobian != "generalized":
+            raise ControllerError("nullspace 'reactionless' needs the generalized Jacobian: the "
+                                  "fixed-base Jacobian has no base reaction")
+        if self.gain_position < 0 or self.gain_orientation < 0 or self.nullspace_gain < 0:
             raise ControllerError("gains must be >= 0 [1/s]")
         if self.qd_max is not None:
             self.qd_max = np.broadcast_to(np.asarray(self.qd_max, dtype=float),
@@ -233,9 +253,19 @@ class ResolvedRateController:
         gains = self.gain_position if m < 6 else np.r_[
             np.full(3, self.gain_position), np.full(3, self.gain_orientation)]
         u = xd + gains * e - drift
-        qd, sigma_min, lam2 = self.dls.solve(J, u)
-        if self.nullspace == "min_base_rotation":
+        if self.nullspace == Nullspace.REACTIONLESS:
+            qd, sigma_min, lam2 = reactionless_solve(J, u, kin.J_base[3:], kin.base_drift[3:],
+                                                     self.dls)
+        else:
+            qd, sigma_min, lam2 = self.dls.solve(J, u)
+        if self.nullspace == Nullspace.MIN_BASE_ROTATION:
             qd = _min_base_rotation(J, qd, kin.J_base[3:], kin.base_drift[3:])
+        elif self.nullspace == Nullspace.JOINT_LIMITS:
+            qd = qd + self.nullspace_gain * task_null_projector(J) @ joint_limit_gradient(
+                state.q, self.robot.q_lower, self.robot.q_upper)
+        elif self.nullspace == Nullspace.MANIPULABILITY:
+            grad = manipulability_gradient(self.robot, state, self.rows)
+            qd = qd + self.nullspace_gain * task_null_projector(J) @ grad
         qd, scale = _limit(qd, self.qd_max)
         return RateCommand(qd, sigma_min, lam2, scale, e)
 
@@ -243,7 +273,7 @@ class ResolvedRateController:
 def _min_base_rotation(J: np.ndarray, qd0: np.ndarray, J_bw: np.ndarray,
                        w_drift: np.ndarray) -> np.ndarray:
     """Add the null-space motion of J that minimises |J_bw qd + w_drift| (base angular rate)."""
-    N = np.eye(J.shape[1]) - np.linalg.pinv(J) @ J
+    N = task_null_projector(J)
     return qd0 - N @ np.linalg.pinv(J_bw @ N, rcond=1e-10) @ (J_bw @ qd0 + w_drift)
 
 
@@ -303,6 +333,17 @@ class ResolvedAccelerationController:
                 w_des: np.ndarray | None = None, dw_des: np.ndarray | None = None
                 ) -> RateCommand:
         """Joint accelerations [rad/s^2] tracking the task reference (world frame)."""
+        J, u, e, _ = self.terms(state, p_des, v_des, a_des, R_des, w_des, dw_des)
+        qdd, sigma_min, lam2 = self.rate.dls.solve(J, u)
+        return RateCommand(qdd, sigma_min, lam2, 1.0, e)
+
+    def terms(self, state: RobotState, p_des: np.ndarray, v_des: np.ndarray,
+              a_des: np.ndarray, R_des: np.ndarray | None = None,
+              w_des: np.ndarray | None = None, dw_des: np.ndarray | None = None
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, FreeFloatingKinematics]:
+        """(J (m, n), u (m,), task error e, kinematics) of ``J qdd = u``, the task at
+        acceleration level, for a caller that solves it its own way (e.g. in the reaction
+        null space)."""
         r = self.rate
         xd, kin = self._task_velocity(state)
         J, _ = r.task_jacobian(kin)
@@ -314,5 +355,4 @@ class ResolvedAccelerationController:
             xd_des = np.r_[v_des, z if w_des is None else w_des]
             xdd_des = np.r_[a_des, z if dw_des is None else dw_des]
         u = xdd_des + self.kv * (xd_des - xd) + self.kp * e - self.bias(state)
-        qdd, sigma_min, lam2 = r.dls.solve(J, u)
-        return RateCommand(qdd, sigma_min, lam2, 1.0, e)
+        return J, u, e, kin

@@ -101,6 +101,9 @@ class FreeFloatingRobot:
         self.ee_frame_id = model.getFrameId(ee_frame)
         self.n = model.nv - FREE_NV
         self.joint_names: tuple[str, ...] = tuple(model.names[2:])
+        # joint ranges [rad] (hinges; Pinocchio reads the MJCF range, a huge number where none)
+        self.q_lower = model.lowerPositionLimit[FREE_NQ:].copy()
+        self.q_upper = model.upperPositionLimit[FREE_NQ:].copy()
         self.total_mass = float(sum(model.inertias[i].mass for i in range(1, model.njoints)))
         self._q = pin.neutral(model)
         self._v = np.zeros(model.nv)

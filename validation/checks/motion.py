@@ -40,6 +40,22 @@ def _attitude_deg(d: RunData) -> float:
     return float(np.degrees(max_or_nan(quat_angle(q, q[:1]))))
 
 
+def _attitude_rad(d: RunData) -> float:
+    q = np.stack([d.cols[f"base_quat_{a}"] for a in WXYZ], axis=1)
+    return max_or_nan(quat_angle(q, q[:1]))
+
+
+def _gyro_bias(d: RunData, tol: float) -> RunData:
+    # the attitude read from a drifting estimate (a gyro bias): a slow spin about world z of
+    # 10 tolerances over the run, composed with the true attitude
+    t = d.t
+    th = 10.0 * tol * (t / t[-1] if len(t) and t[-1] > 0 else np.ones_like(t))
+    c, s = np.cos(th / 2), np.sin(th / 2)
+    w, x, y, z = (d.cols[f"base_quat_{a}"] for a in WXYZ)
+    return d.with_cols(base_quat_w=c * w - s * z, base_quat_x=c * x - s * y,
+                       base_quat_y=c * y + s * x, base_quat_z=c * z + s * w)
+
+
 def _half_angle_slip(d: RunData, tol: float) -> RunData:
     # a half-angle slip: the attitude applied twice (q (x) q), i.e. every rotation doubled
     w, x, y, z = (d.cols[f"base_quat_{a}"] for a in WXYZ)
@@ -85,5 +101,12 @@ SPECS = (
         _attitude_deg,
         Corruption("wrong quantity", "every base rotation doubled (a half-angle slip)",
                    _half_angle_slip),
+        inputs=("base_quat",)),
+    CheckSpec(
+        "base_attitude_change", "rad", Bound.MAX,
+        "max rotation angle of the base from its initial attitude (reactionless runs: the "
+        "analytic value is zero)", _attitude_rad,
+        Corruption("wrong quantity", "the attitude from a drifting estimate (a gyro bias "
+                   "turning it 10 tolerances over the run)", _gyro_bias),
         inputs=("base_quat",)),
 )

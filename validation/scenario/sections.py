@@ -66,6 +66,9 @@ class Controller:
     sigma_threshold: float = key(_DLS["sigma_threshold"], types=NUMBER, rule="nonneg")
     damping_max: float = key(_DLS["damping_max"], types=NUMBER, rule="nonneg")
     nullspace: str = key("none", types=str, rule="choice", choices=NULLSPACES)
+    nullspace_gain: float = key(_RATE["nullspace_gain"], types=NUMBER, unit="[1/s]",
+                                rule="nonneg", doc="gain of the joint_limits / manipulability "
+                                "null-space gradient")
     joint_gain: float = key(5.0, types=NUMBER, unit="[1/s]", rule="nonneg",
                             doc="prescribed path: feedback on the joint error")
     entry: str | None = key(None, types=str, doc="type = \"python\": \"package.module:Class\" "
