@@ -42,12 +42,14 @@ from freefloat.controller.rmrc import (
 def _rate_controller(robot: RobotDescription, jacobian: str, task: str, gain_position: float,
                      gain_orientation: float, sigma_threshold: float, damping_max: float,
                      qd_max: float | tuple[float, ...] | None, nullspace: str,
-                     nullspace_gain: float = 1.0) -> ResolvedRateController:
+                     nullspace_gain: float = 1.0, attitude_gain: float = 0.0
+                     ) -> ResolvedRateController:
     return ResolvedRateController(
         robot.robot, task=task, jacobian=jacobian, gain_position=gain_position,
         gain_orientation=gain_orientation, dls=DampedInverse(sigma_threshold, damping_max),
         qd_max=qd_max, nullspace=None if nullspace == Nullspace.NONE else nullspace,
-        momentum=np.array(robot.momentum), nullspace_gain=nullspace_gain)
+        momentum=np.array(robot.momentum), nullspace_gain=nullspace_gain,
+        attitude_gain=attitude_gain)
 
 
 def _needs_hand(robot: RobotDescription, name: str) -> None:
@@ -67,12 +69,13 @@ class GjmRmrc:
                  gain_position: float = 2.0, gain_orientation: float = 2.0,
                  sigma_threshold: float = 0.05, damping_max: float = 0.05,
                  qd_max: float | tuple[float, ...] | None = None,
-                 nullspace: str = "none", nullspace_gain: float = 1.0) -> None:
+                 nullspace: str = "none", nullspace_gain: float = 1.0,
+                 attitude_gain: float = 0.0) -> None:
         _needs_hand(robot, type(self).__name__)
         self.ref = robot.reference
         self.rate = _rate_controller(robot, self.jacobian, task, gain_position,
                                      gain_orientation, sigma_threshold, damping_max, qd_max,
-                                     nullspace, nullspace_gain)
+                                     nullspace, nullspace_gain, attitude_gain)
 
     def _state(self, state: RobotState) -> RobotState:
         return state
@@ -248,11 +251,11 @@ class ComputedTorque(_TorqueLevel):
 BUILTIN: dict[str, tuple[type, tuple[str, ...]]] = {
     ControllerType.GJM_RMRC: (GjmRmrc, ("task", "gain_position", "gain_orientation",
                                         "sigma_threshold", "damping_max", "qd_max",
-                                        "nullspace", "nullspace_gain")),
+                                        "nullspace", "nullspace_gain", "attitude_gain")),
     ControllerType.FIXED_BASE_RMRC: (FixedBaseRmrc, ("task", "gain_position",
                                                      "gain_orientation", "sigma_threshold",
                                                      "damping_max", "qd_max", "nullspace",
-                                                     "nullspace_gain")),
+                                                     "nullspace_gain", "attitude_gain")),
     ControllerType.GJM_RAC: (GjmRac, ("task", "gain_position", "gain_orientation",
                                       "sigma_threshold", "damping_max", "qd_max", "kp", "kv")),
     ControllerType.PRESCRIBED: (Prescribed, ("joint_gain",)),

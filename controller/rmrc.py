@@ -170,6 +170,11 @@ class ResolvedRateController:
             ``"manipulability"`` (:mod:`freefloat.controller.nullspace`).
         nullspace_gain: gain k [1/s] of the gradient objectives (joint_limits,
             manipulability): qd += k N grad.
+        attitude_gain: reactionless only: K_b [1/s] of a feedback on the base attitude error
+            (to the attitude of the first state commanded) in the constraint rows,
+            J_bw qd = -w_drift + K_b log(R_b0 R_b^T). 0 (default): the pure reaction null
+            space. The servos' lag leaves the commanded motion and turns the base by what it
+            leaves; the feedback turns it back (e' = -K_b e + f, so |e| <= max |f| / K_b).
         momentum: conserved system momentum h (6,) [kg m/s; N m s] at the CoM (world), or None
             to read it from each state's velocities. Zero for a system that starts at rest.
     """
@@ -184,6 +189,7 @@ class ResolvedRateController:
     nullspace: str | None = None
     momentum: np.ndarray | None = None
     nullspace_gain: float = 1.0
+    attitude_gain: float = 0.0
 
     def __post_init__(self) -> None:
         if self.task not in TASKS:
@@ -198,10 +204,16 @@ class ResolvedRateController:
         if self.nullspace and self.robot.n <= m:
             raise ControllerError(f"a null-space term needs a redundant arm: n = {self.robot.n}"
                                   f" joints for a {m}-row task")
+        if self.nullspace == Nullspace.REACTIONLESS and self.robot.n < m + 3:
+            raise ControllerError(f"nullspace 'reactionless' needs n >= {m} task rows + 3 "
+                                  f"base-rotation rows; the arm has {self.robot.n} joints "
+                                  "(use 'min_base_rotation', the least-squares version)")
         if self.nullspace == Nullspace.REACTIONLESS and self.jacobian != "generalized":
             raise ControllerError("nullspace 'reactionless' needs the generalized Jacobian: the "
                                   "fixed-base Jacobian has no base reaction")
-        if self.gain_position < 0 or self.gain_orientation < 0 or self.nullspace_gain < 0:
+        self._R_base0: np.ndarray | None = None
+        if min(self.gain_position, self.gain_orientation, self.nullspace_gain,
+               self.attitude_gain) < 0:
             raise ControllerError("gains must be >= 0 [1/s]")
         if self.qd_max is not None:
             self.qd_max = np.broadcast_to(np.asarray(self.qd_max, dtype=float),
@@ -254,8 +266,13 @@ class ResolvedRateController:
             np.full(3, self.gain_position), np.full(3, self.gain_orientation)]
         u = xd + gains * e - drift
         if self.nullspace == Nullspace.REACTIONLESS:
-            qd, sigma_min, lam2 = reactionless_solve(J, u, kin.J_base[3:], kin.base_drift[3:],
-                                                     self.dls)
+            w_drift = kin.base_drift[3:]
+            if self.attitude_gain > 0:
+                R_b = quat_wxyz_to_matrix(state.quat_world_base)
+                if self._R_base0 is None:
+                    self._R_base0 = R_b
+                w_drift = w_drift - self.attitude_gain * orientation_error(self._R_base0, R_b)
+            qd, sigma_min, lam2 = reactionless_solve(J, u, kin.J_base[3:], w_drift, self.dls)
         else:
             qd, sigma_min, lam2 = self.dls.solve(J, u)
         if self.nullspace == Nullspace.MIN_BASE_ROTATION:

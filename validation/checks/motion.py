@@ -109,4 +109,13 @@ SPECS = (
         Corruption("wrong quantity", "the attitude from a drifting estimate (a gyro bias "
                    "turning it 10 tolerances over the run)", _gyro_bias),
         inputs=("base_quat",)),
+    CheckSpec(
+        "base_attitude_change_min", "rad", Bound.MIN,
+        "max base rotation from the start must be AT LEAST this (contrast runs: the motion "
+        "that is not reactionless turns the base)", _attitude_rad,
+        Corruption("stale read-out", "the base attitude read once at the start and never "
+                   "refreshed (the contrast lost)",
+                   lambda d, tol: d.with_cols(**{f"base_quat_{a}": np.full_like(
+                       d.cols[f"base_quat_{a}"], d.cols[f"base_quat_{a}"][0]) for a in WXYZ})),
+        inputs=("base_quat",)),
 )

@@ -69,6 +69,9 @@ class Controller:
     nullspace_gain: float = key(_RATE["nullspace_gain"], types=NUMBER, unit="[1/s]",
                                 rule="nonneg", doc="gain of the joint_limits / manipulability "
                                 "null-space gradient")
+    attitude_gain: float = key(_RATE["attitude_gain"], types=NUMBER, unit="[1/s]",
+                               rule="nonneg", doc="nullspace = \"reactionless\": feedback on "
+                               "the base attitude error in the constraint rows (0: pure)")
     joint_gain: float = key(5.0, types=NUMBER, unit="[1/s]", rule="nonneg",
                             doc="prescribed path: feedback on the joint error")
     entry: str | None = key(None, types=str, doc="type = \"python\": \"package.module:Class\" "
