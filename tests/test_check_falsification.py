@@ -21,10 +21,8 @@ from freefloat.validation.runner import run_scenario
 from freefloat.validation.scenario import load_scenario, shipped_scenarios
 
 #: checks no shipped scenario can exercise, and why
-NOT_EXERCISED = {
-    "orientation_tracking_error": "needs a pose task (6 task rows): no shipped arm has >= 6 "
-                                  "joints until the redundant-arm model lands",
-}
+NOT_EXERCISED: dict[str, str] = {}  # every check has a shipped scenario (seed7-pose-line has
+# the pose task orientation_tracking_error needs: a 6-row task on the 7-joint arm)
 
 
 def _scenario_for() -> dict[str, str]:
