@@ -183,7 +183,7 @@ def test_reactionless_residual_falls_as_the_servos_stiffen(seed7_runs, tmp_path)
     text = model_path("seed_7dof").read_text()
     residual = {1.0: _attitude(seed7_runs["seed7-line-reactionless"])}
     for c in (2.0, 4.0):
-        stiff = re.sub(r'kv="([0-9.]+)"', lambda mm: f'kv="{float(mm.group(1)) * c:g}"', text)
+        stiff = re.sub(r'kv="([0-9.]+)"', lambda mm, c=c: f'kv="{float(mm.group(1)) * c:g}"', text)
         path = Path(tmp_path) / f"seed_7dof_kv{c:g}.xml"
         path.write_text(stiff)
         sc = base.replace(model=str(path), physics={"timestep": 1e-3 / c},
