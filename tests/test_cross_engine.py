@@ -30,7 +30,13 @@ BASE_POS_SCALE = 5.0  # [m] std of the random base position
 BASE_TWIST_SCALE = 1.0  # [m/s, rad/s] std of the random base twist
 JOINT_RATE_SCALE = 1.0  # [rad/s] std of the random joint rates
 REL_TOL = 1e-10  # two independent O(n) recursions in float64: ~1e-14 seen, 1e-10 leaves margin
-EE_SITE = "ee"  # the end-effector site every shipped model has (models/README.md)
+EE_SITE = "ee"  # the end-effector site of every one-arm shipped model (models/README.md)
+
+
+def ee_sites(m: mujoco.MjModel) -> list[str]:
+    """The end-effector sites: ``ee``, or ``<arm>_ee`` per arm of a multi-arm model."""
+    return [m.site(i).name for i in range(m.nsite)
+            if m.site(i).name == EE_SITE or m.site(i).name.endswith("_" + EE_SITE)]
 
 MODELS = models.shipped_models()
 QUANTITIES = ("mass_matrix", "com", "momentum_linear", "momentum_angular",
@@ -77,9 +83,8 @@ def test_engines_agree_at_random_states(path: Path):
     d = mujoco.MjData(m)
     pm = pin.buildModelFromMJCF(str(path))
     pdata = pm.createData()
-    robot = FreeFloatingRobot.from_mjcf(path, EE_SITE)
-    site = m.site(EE_SITE).id
-    frame = pm.getFrameId(EE_SITE)
+    sites = ee_sites(m)
+    robot = FreeFloatingRobot.from_mjcf(path, sites[0])
     assert pm.nq == m.nq and pm.nv == m.nv
     rng = np.random.default_rng(SEED)
     M_mj = np.zeros((m.nv, m.nv))
@@ -106,11 +111,14 @@ def test_engines_agree_at_random_states(path: Path):
         errs["momentum_robot"].append(rel_err(np.r_[p_mj, L_mj], h_robot))
 
         pin.framesForwardKinematics(pm, pdata, q)
-        errs["ee_position"].append(rel_err(d.site_xpos[site], pdata.oMf[frame].translation))
-
         pin.computeJointJacobians(pm, pdata, q)
-        J_pin = pin.getFrameJacobian(pm, pdata, frame, pin.LOCAL_WORLD_ALIGNED)
-        errs["ee_jacobian"].append(rel_err(mj_adapter.site_jacobian(m, d, site), J_pin @ T))
+        for name in sites:  # every hand of a multi-arm tree
+            site, frame = m.site(name).id, pm.getFrameId(name)
+            errs["ee_position"].append(rel_err(d.site_xpos[site],
+                                               pdata.oMf[frame].translation))
+            J_pin = pin.getFrameJacobian(pm, pdata, frame, pin.LOCAL_WORLD_ALIGNED)
+            errs["ee_jacobian"].append(rel_err(mj_adapter.site_jacobian(m, d, site),
+                                               J_pin @ T))
 
     for quantity, values in errs.items():
         record(name, quantity, max(values))

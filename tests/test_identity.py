@@ -25,7 +25,9 @@ SHIPPED = sorted(MODELS_DIR.glob("*.xml"))
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
 def test_shipped_models_agree_per_body_and_joint(path):
-    lm = load_model(path)
+    mj = mujoco.MjModel.from_xml_path(str(path))
+    hands = [mj.site(i).name for i in range(mj.nsite) if mj.site(i).name.endswith("ee")]
+    lm = load_model(path, hands[0])  # `ee`, or the first arm's `left_ee` (dual_arm.xml)
     m = lm.mj
     bodies = [k for k in lm.identity if k.startswith("body ")]
     joints = [k for k in lm.identity if k.startswith("joint ")]

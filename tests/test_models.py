@@ -74,16 +74,21 @@ def test_contract_names(model):
     """The shipped files' naming (models/README.md, 'Conventions of the shipped files'; the
     loader does not require it of other models, see tests/test_naming.py)."""
     _, m = model
-    n = m.njnt - 1
+    sites = {m.site(s).name for s in range(m.nsite)}
+    # one arm: joints joint1..n, site ee; several arms (dual_arm.xml): each arm's names carry
+    # its prefix (left_joint1, left_ee, ...), the arms in order
+    arms = sorted(s[:-2] for s in sites if s == "ee" or s.endswith("_ee"))
+    assert arms and "base_site" in sites
+    n = (m.njnt - 1) // len(arms)
     assert m.body(1).name == "base" and m.joint(0).name == "base_free"
     assert m.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE
-    assert [m.joint(j).name for j in range(1, m.njnt)] == [f"joint{i}" for i in range(1, n + 1)]
+    joints = [f"{a}joint{i}" for a in arms for i in range(1, n + 1)]
+    assert [m.joint(j).name for j in range(1, m.njnt)] == joints
     # a velocity servo per joint, then a motor per joint (the torque controllers drive those)
     assert [m.actuator(a).name for a in range(m.nu)] == (
-        [f"joint{i}_vel" for i in range(1, n + 1)] + [f"joint{i}_motor" for i in range(1, n + 1)])
-    assert {"ee", "base_site"} <= {m.site(s).name for s in range(m.nsite)}
+        [f"{j}_vel" for j in joints] + [f"{j}_motor" for j in joints])
     for j in range(1, m.njnt):
-        assert m.body(m.jnt_bodyid[j]).name == f"link{j}"
+        assert m.body(m.jnt_bodyid[j]).name == joints[j - 1].replace("joint", "link")
 
 
 def test_home_keyframe(model):
