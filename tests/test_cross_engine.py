@@ -112,8 +112,8 @@ def test_engines_agree_at_random_states(path: Path):
 
         pin.framesForwardKinematics(pm, pdata, q)
         pin.computeJointJacobians(pm, pdata, q)
-        for name in sites:  # every hand of a multi-arm tree
-            site, frame = m.site(name).id, pm.getFrameId(name)
+        for hand in sites:  # every hand of a multi-arm tree
+            site, frame = m.site(hand).id, pm.getFrameId(hand)
             errs["ee_position"].append(rel_err(d.site_xpos[site],
                                                pdata.oMf[frame].translation))
             J_pin = pin.getFrameJacobian(pm, pdata, frame, pin.LOCAL_WORLD_ALIGNED)
