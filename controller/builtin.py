@@ -29,6 +29,7 @@ from freefloat.controller.choices import ControllerType, Nullspace
 from freefloat.controller.conventions import RobotState
 from freefloat.controller.dynamics import FreeFloatingDynamics, saturate
 from freefloat.controller.errors import ControllerError
+from freefloat.controller.multisite import multi_site_controller
 from freefloat.controller.nullspace import reactionless_solve
 from freefloat.controller.protocol import Command, RobotDescription
 from freefloat.controller.rmrc import (
@@ -76,12 +77,17 @@ class GjmRmrc:
         self.rate = _rate_controller(robot, self.jacobian, task, gain_position,
                                      gain_orientation, sigma_threshold, damping_max, qd_max,
                                      nullspace, nullspace_gain, attitude_gain)
+        self.multi = None  # several hand lines: the stacked J* of all their sites
+        if len(self.ref.hands) > 1:
+            self.multi = multi_site_controller(robot, self.rate, self.jacobian)
 
     def _state(self, state: RobotState) -> RobotState:
         return state
 
     def command(self, t: float, state: RobotState) -> Command:
-        """Joint rates [rad/s] for the hand line at t [s]."""
+        """Joint rates [rad/s] for the hand line(s) at t [s]."""
+        if self.multi is not None:
+            return self.multi(t, self._state(state))
         hand, orient = self.ref.hand, self.ref.orientation
         p, v, _ = hand(t)
         R, w = orient(t - hand.start_time)[:2] if orient is not None else (None, None)

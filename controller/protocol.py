@@ -49,11 +49,20 @@ class Reference:
         orientation: for pose tasks, ``orientation(t - hand.start_time) -> (R, w [rad/s],
             dw [rad/s^2])``, world.
         joints: a joint-space path, ``joints(t) -> (q [rad], qd [rad/s])``.
+        hands: every hand line, one per end-effector site (``hands[0]`` is ``hand``); a
+            multi-arm scenario (``[[trajectory]]``) has several.
+        orientations: the orientation path of each hand (pose tasks; else None entries).
+        sites: the site each hand line moves, in the order of ``hands`` (``sites[0]`` is the
+            description's ``ee_frame``). J* of all of them at once:
+            ``robot.multi_site_kinematics(state, sites, momentum)``.
     """
 
     hand: HandLine | None = None
     orientation: OrientationPath | None = None
     joints: JointPath | None = None
+    hands: tuple[HandLine, ...] = ()
+    orientations: tuple[OrientationPath | None, ...] = ()
+    sites: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -62,6 +62,37 @@ class FreeFloatingKinematics(NamedTuple):
     p_world_com: np.ndarray
 
 
+class MultiSiteKinematics(NamedTuple):
+    """Free-floating maps of several end-effector frames at one state (a tree with several
+    hands), world-aligned, SI units; k = number of sites, one block per site in ``sites`` order.
+
+    Attributes:
+        sites: the frame names.
+        J_star: (k, 6, n) generalized Jacobian of each site [linear [m/s]; angular [rad/s]] per
+            unit joint rate (the same formula as :attr:`FreeFloatingKinematics.J_star`).
+        ee_drift: (k, 6) each site's twist due to the system momentum alone.
+        p_world_ee: (k, 3) site positions [m]; R_world_ee: (k, 3, 3) site orientations.
+        J_base: (6, n) base reaction map; base_drift: (6,) (as in FreeFloatingKinematics).
+        momentum: (6,) the momentum h = [p; L_G] the terms assume.
+    """
+
+    sites: tuple[str, ...]
+    J_star: np.ndarray
+    ee_drift: np.ndarray
+    p_world_ee: np.ndarray
+    R_world_ee: np.ndarray
+    J_base: np.ndarray
+    base_drift: np.ndarray
+    momentum: np.ndarray
+
+    def stacked(self, rows: int = 3) -> tuple[np.ndarray, np.ndarray]:
+        """(J (k rows, n), drift (k rows,)): the task Jacobian of all sites, the first ``rows``
+        rows of each block (3: positions, 6: poses), blocks in site order."""
+        n = self.J_star.shape[2]
+        return (self.J_star[:, :rows].reshape(-1, n).copy(),
+                self.ee_drift[:, :rows].reshape(-1).copy())
+
+
 def _shift_matrix(r: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """X = [[I, -[r]x], [0, I]] (6, 6): moves a twist [v; w] to the point at offset r [m]
     (v' = v + w x r). With ``out`` (an identity buffer, reused) only the 6 entries of -[r]x are
@@ -179,6 +210,42 @@ class FreeFloatingRobot:
                                       Mb @ h, h, self._p_ee_view.copy(),
                                       d.oMf[self.ee_frame_id].rotation.copy(), p_com)
 
+    def site_ids(self, frames: tuple[str, ...] | list[str]) -> tuple[int, ...]:
+        """Pinocchio frame ids of end-effector frames (FrameError naming the available sites)."""
+        out = []
+        for f in frames:
+            if not self.model.existFrame(f):
+                names = sorted({fr.name for fr in self.model.frames
+                                if fr.type == pin.FrameType.OP_FRAME})
+                raise FrameError(f"{self.source}: end-effector frame {f!r} does not exist; "
+                                 f"available sites: {', '.join(names) or '(none)'}")
+            out.append(self.model.getFrameId(f))
+        return tuple(out)
+
+    def multi_site_kinematics(self, state: RobotState, sites: tuple[str, ...] | list[str],
+                              momentum: np.ndarray | None = None) -> MultiSiteKinematics:
+        """The free-floating maps of several end-effector frames at ``state`` (a tree with
+        several hands): one J* block per site, J*_s = J_s,m - X_sG I_G^-1 A_m, from one ccrba.
+        ``momentum`` as in :meth:`kinematics`."""
+        ids = self.site_ids(sites)
+        self._centroidal(state, with_velocity=momentum is None)
+        d = self.data
+        h = d.hg.vector.copy() if momentum is None else np.asarray(momentum, dtype=float)
+        Ig_inv = self._Ig_ref.inverse()
+        p_com = self._com_view.copy()
+        Am = self._Agm_view
+        k, n = len(ids), self.n
+        J_star, drift = np.empty((k, 6, n)), np.empty((k, 6))
+        P, R = np.empty((k, 3)), np.empty((k, 3, 3))
+        for i, fid in enumerate(ids):
+            J = pin.getFrameJacobian(self.model, d, fid, pin.LOCAL_WORLD_ALIGNED)[:, FREE_NV:]
+            P[i], R[i] = d.oMf[fid].translation, d.oMf[fid].rotation  # placed by the Jacobian
+            Me = _shift_matrix(P[i] - p_com) @ Ig_inv
+            J_star[i] = J - Me @ Am
+            drift[i] = Me @ h
+        Mb = _shift_matrix(state.p_world_base - p_com) @ Ig_inv
+        return MultiSiteKinematics(tuple(sites), J_star, drift, P, R, -(Mb @ Am), Mb @ h, h)
+
     def task_terms(self, state: RobotState, momentum: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Lean path for the control loop: (J* (6, n), ee_drift (6,), p_world_ee, R_world_ee)
@@ -281,4 +348,5 @@ def singularity_measures(J: np.ndarray) -> tuple[float, float]:
     return float(s[-1]), float(np.prod(s))
 
 
-__all__ = ["FREE_NQ", "FreeFloatingKinematics", "FreeFloatingRobot", "singularity_measures"]
+__all__ = ["FREE_NQ", "FreeFloatingKinematics", "FreeFloatingRobot", "MultiSiteKinematics",
+           "singularity_measures"]

@@ -124,8 +124,12 @@ class Analysis:
         xpos = np.empty((k_rec, nb, 3))
         xquat = np.empty((k_rec, nb, 4))
         rows = TASK_ROWS[s.scenario.controller.task]
+        several = len(s.hands) > 1  # a multi-hand run: every hand's columns, stacked J*
+        hand_pos = np.empty((k_rec, len(s.hands), 3))
         for i, k in enumerate(rec):
             self._set(k)
+            if several:
+                hand_pos[i] = d.site_xpos[list(s.hand_site_ids)]
             p, L = mj_adapter.momentum(m, d)
             mom[i] = np.r_[p, L]
             com[i] = d.subtree_com[0]
@@ -141,7 +145,12 @@ class Analysis:
             kin = self.robot.kinematics(st, s.h0)
             ee_pred[i] = kin.J_star @ st.qd + kin.ee_drift
             base_pred[i] = kin.J_base @ st.qd + kin.base_drift
-            sig[i] = singularity_measures(kin.J_star[:rows])[0]
+            if several:  # the stacked task of all hands (one block per site)
+                J_all = self.robot.multi_site_kinematics(st, s.hand_sites, s.h0).stacked(
+                    min(rows, 6))[0]
+                sig[i] = singularity_measures(J_all)[0]
+            else:
+                sig[i] = singularity_measures(kin.J_star[:rows])[0]
             Am = self.robot.data.Ag[:, FREE_NV:] @ st.qd  # momentum the joints alone inject
             self._exchanged = np.maximum(self._exchanged, [np.linalg.norm(Am[:3]),
                                                            np.linalg.norm(Am[3:])])
@@ -175,6 +184,13 @@ class Analysis:
             if s.orientation is not None:
                 out["orientation_tracking_error"] = ori_err
             out["ee_ref_speed"] = np.linalg.norm(vref, axis=1)
+        if several:
+            for j, (site, hand) in enumerate(zip(s.hand_sites, s.hands, strict=True)):
+                ref_j = hand(t)[0]
+                _put(out, f"hand_{site}_pos", hand_pos[:, j], XYZ)
+                _put(out, f"hand_{site}_ref", ref_j, XYZ)
+                out[f"hand_{site}_tracking_error"] = np.linalg.norm(hand_pos[:, j] - ref_j,
+                                                                    axis=1)
         out["ee_speed"] = np.linalg.norm(ee_tw[:, :3], axis=1)
         _put(out, "ee_vel", ee_tw[:, :3], XYZ)
         _put(out, "ee_vel_pred", ee_pred[:, :3], XYZ)

@@ -7,7 +7,8 @@ column = adding one :class:`Column` to :data:`COLUMNS`.
 
 Names are exact (``sigma_min``) or patterns with fields in braces:
 
-* ``{joint}`` / ``{body}``: a MuJoCo joint or body name (``q_{joint}`` matches ``q_joint1``);
+* ``{joint}`` / ``{body}`` / ``{site}``: a MuJoCo joint, body or site name (``q_{joint}``
+  matches ``q_joint1``);
 * ``{x,y,z}``, ``{w,x,y,z}``, ``{roll,pitch,yaw}``: one of the listed components (``{axis}``).
 
 A description may use the same fields; :func:`column` fills them in.
@@ -65,6 +66,11 @@ COLUMNS: tuple[Column, ...] = (
     Column("ee_speed", "m/s", NONE, "end-effector speed |ee_vel| (paper Fig. 4)"),
     Column("ee_ref_speed", "m/s", NONE, "planned end-effector speed along the line"),
     Column("tracking_error", "m", NONE, "|ee_pos - ee_ref|"),
+    # every hand of a multi-hand run ([[trajectory]]), by its site (the first is also ee_*)
+    Column(f"hand_{{site}}_pos_{XYZ}", "m", WORLD, "position of hand site {site}, {axis}"),
+    Column(f"hand_{{site}}_ref_{XYZ}", "m", WORLD,
+           "planned point of hand {site} on its line, {axis}"),
+    Column("hand_{site}_tracking_error", "m", NONE, "|hand_{site}_pos - hand_{site}_ref|"),
     Column("orientation_tracking_error", "rad", NONE,
            "angle of the hand's orientation error |log(R_des R_ee^T)| (pose tasks)"),
     # momentum and centre of mass (MuJoCo's read-outs)

@@ -93,7 +93,9 @@ def build_controller(setup: Any, controller: Any = None) -> Any:
     robot = setup.controller_robot if setup.controller_robot is not None else lm.robot
     desc = RobotDescription(tuple(lm.joint_names), lo, hi, qd_max, setup.ctrl_dt, robot,
                             setup.h0.copy(), Reference(setup.hand, setup.orientation,
-                                                       setup.joint_path), s.ee_site,
+                                                       setup.joint_path, setup.hands,
+                                                       setup.orientations, setup.hand_sites),
+                            s.ee_site,
                             tau_max=setup.actuation.tau_max)
     setup.description = desc
     src = str(s.path or s.name)

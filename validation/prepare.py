@@ -62,6 +62,12 @@ class RunSetup:
     # predictions and checks always use): e.g. a rigid reduced model of a flexible arm, or the
     # nominal model of a campaign whose plant is dispersed. None: the controller gets lm.robot.
     controller_robot: Any = None
+    # every hand line, in the scenario's order (the first is ``hand``/``orientation``, the
+    # ee_site's); one entry per ``[[trajectory]]`` table, MuJoCo site ids and names with them
+    hands: tuple[HandLine, ...] = ()
+    orientations: tuple[OrientationPath | None, ...] = ()
+    hand_sites: tuple[str, ...] = ()
+    hand_site_ids: tuple[int, ...] = ()
 
     @property
     def ctrl_dt(self) -> float:
@@ -95,11 +101,11 @@ def _vector(sc: Scenario, key: str, value: tuple[float, ...] | None, n: int
     return np.array(value)
 
 
-def _reach(lm: LoadedModel, d: mujoco.MjData) -> tuple[np.ndarray, float]:
-    """(first joint anchor [m], max distance from it to the ee site [m]): an upper bound of the
-    workspace from the sum of link lengths along the chain."""
+def _reach(lm: LoadedModel, d: mujoco.MjData, sid: int) -> tuple[np.ndarray, float]:
+    """(first joint anchor [m], max distance from it to site ``sid`` [m]): an upper bound of the
+    workspace from the sum of link lengths along the path from the base to the site (in a
+    tree, that hand's own branch)."""
     m = lm.mj
-    sid = lm.mj_ee_site_id
     b = int(m.site_bodyid[sid])
     total = float(np.linalg.norm(m.site_pos[sid]))
     base = int(m.jnt_bodyid[0])
@@ -303,29 +309,50 @@ def _servo_modes(setup: RunSetup) -> None:
 
 
 def _hand_line(setup: RunSetup) -> None:
-    """The hand line (and orientation path) of ``[trajectory]``, from where the hand is."""
+    """The hand lines (and orientation paths) of ``[trajectory]`` / ``[[trajectory]]``, each
+    from where its hand is."""
     s, lm, d = setup.scenario, setup.lm, setup.d
-    sp, c, tr = str(s.path or s.name), s.controller, s.trajectory
-    p_ee = d.site_xpos[lm.mj_ee_site_id].copy()
-    end = np.array(tr.end) if tr.end is not None else p_ee + np.array(tr.offset)
-    anchor, reach = _reach(lm, d)
-    if np.linalg.norm(end - anchor) > reach:
-        raise ScenarioError(sp, s.where("trajectory.end" if tr.end else "trajectory.offset"),
-                            f"the line ends at {end.round(3).tolist()} m, "
-                            f"{np.linalg.norm(end - anchor):.3f} m from the arm's first joint, "
-                            f"beyond its reach of {reach:.3f} m.",
-                            "choose an end point inside the workspace.")
-    profile = SpeedProfile(tr.profile, tr.accel_fraction)
-    setup.hand = HandLine(StraightLine(p_ee, end, tr.duration, profile), tr.start_time)
-    _reference_fits(setup, setup.hand.end_time, "hand line", "trajectory.duration")
-    if c.task == "pose":
-        R0 = d.site_xmat[lm.mj_ee_site_id].reshape(3, 3).copy()
-        R1 = None
-        if tr.orientation_offset is not None:
-            import pinocchio as pin
+    sp, c = str(s.path or s.name), s.controller
+    hands, orients, names, ids = [], [], [], []
+    for i, tr in enumerate(s.trajectories or (s.trajectory,)):
+        site = tr.site or s.ee_site
+        sid = mujoco.mj_name2id(lm.mj, mujoco.mjtObj.mjOBJ_SITE, site)
+        if sid < 0:
+            sites = [mujoco.mj_id2name(lm.mj, mujoco.mjtObj.mjOBJ_SITE, k)
+                     for k in range(lm.mj.nsite)]
+            raise ScenarioError(sp, s.where("trajectory.site"), f"hand line {i + 1} names site "
+                                f"{site!r}, which {lm.path} does not have; it has: "
+                                f"{', '.join(map(str, sites))}.", "name an existing site.")
+        key = "trajectory.end" if tr.end else "trajectory.offset"
+        p_ee = d.site_xpos[sid].copy()
+        end = np.array(tr.end) if tr.end is not None else p_ee + np.array(tr.offset)
+        anchor, reach = _reach(lm, d, sid)
+        if np.linalg.norm(end - anchor) > reach:
+            raise ScenarioError(sp, s.where(key),
+                                f"the line {'of ' + site + ' ' if i else ''}ends at "
+                                f"{end.round(3).tolist()} m, "
+                                f"{np.linalg.norm(end - anchor):.3f} m from the arm's first joint, "
+                                f"beyond its reach of {reach:.3f} m.",
+                                "choose an end point inside the workspace.")
+        profile = SpeedProfile(tr.profile, tr.accel_fraction)
+        hand = HandLine(StraightLine(p_ee, end, tr.duration, profile), tr.start_time)
+        _reference_fits(setup, hand.end_time, "hand line", "trajectory.duration")
+        orient = None
+        if c.task == "pose":
+            R0 = d.site_xmat[sid].reshape(3, 3).copy()
+            R1 = None
+            if tr.orientation_offset is not None:
+                import pinocchio as pin
 
-            R1 = pin.exp3(np.array(tr.orientation_offset)) @ R0
-        setup.orientation = OrientationPath(R0, R1, tr.duration, profile)
+                R1 = pin.exp3(np.array(tr.orientation_offset)) @ R0
+            orient = OrientationPath(R0, R1, tr.duration, profile)
+        hands.append(hand)
+        orients.append(orient)
+        names.append(site)
+        ids.append(int(sid))
+    setup.hand, setup.orientation = hands[0], orients[0]
+    setup.hands, setup.orientations = tuple(hands), tuple(orients)
+    setup.hand_sites, setup.hand_site_ids = tuple(names), tuple(ids)
 
 
 def _check_joint_range(path: str, lm: LoadedModel, wps: np.ndarray, key: str = "prescribed",

@@ -20,7 +20,13 @@ from freefloat.validation.checks.base import (
 
 
 def _track(d: RunData) -> float:
-    return max_or_nan(norms(d.vec("ee_pos") - d.vec("ee_ref")))
+    """max over samples and hands of |hand - its planned point| (ee_*; every hand_<site>_* of
+    a multi-hand run). NaN if any hand's value is NaN."""
+    vals = [max_or_nan(norms(d.vec("ee_pos") - d.vec("ee_ref")))]
+    sites = getattr(d.setup, "hand_sites", ())
+    for site in sites[1:] if len(sites) > 1 else ():
+        vals.append(max_or_nan(norms(d.vec(f"hand_{site}_pos") - d.vec(f"hand_{site}_ref"))))
+    return max_or_nan(np.array(vals))
 
 
 def _needs_line(scenario, setup) -> str | None:

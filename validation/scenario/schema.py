@@ -61,6 +61,9 @@ class Scenario:
     allow_contacts: bool = key(False, types=bool, doc="opt-in: contacts allowed, momentum "
                                "checks refused")
     checks_off: frozenset[str] = frozenset()  # default checks switched off (`name = false`)
+    # every hand line: ``[[trajectory]]`` entries in file order (the first is ``trajectory``);
+    # a single ``[trajectory]`` table gives one entry
+    trajectories: tuple[Trajectory, ...] = ()
     overrides: frozenset[str] = frozenset()  # keys set from the command line (for messages)
 
     def __post_init__(self) -> None:
@@ -154,6 +157,9 @@ def parse_table(raw: dict[str, Any], path: str | Path = "<string>", text: str = 
     sp = str(path)
     if not isinstance(raw, dict):
         raise ScenarioError(sp, "", f"a scenario is a table of keys, got {type(raw).__name__}.")
+    hand_tables = _hand_tables(sp, text, raw)
+    if hand_tables:
+        raw = {**raw, "trajectory": hand_tables[0]}
     check_table(sp, text, "", raw, TOP)
     for sec, cls in SECTIONS.items():
         if sec in raw:
@@ -181,16 +187,20 @@ def parse_table(raw: dict[str, Any], path: str | Path = "<string>", text: str = 
         raise ScenarioError(sp, "controller.qd_max", f"must be > 0 [rad/s], got {qd_max!r}.")
     controller = Controller(**{**cv, "qd_max": qd_max})
 
-    trajectory = None
-    if "trajectory" in raw:
-        t = raw["trajectory"]
-        tv = _section(sp, text, "trajectory", t)
-        if ("end" in t) == ("offset" in t):
-            raise ScenarioError(sp, "trajectory.end", "give exactly one of `end` or `offset` "
-                                "[m, world].")
-        if t.get("start_time", 0) < 0:
-            raise ScenarioError(sp, "trajectory.start_time", "must be >= 0 [s].")
-        trajectory = Trajectory(**tv)
+    trajectories = tuple(_trajectory(sp, text, t, len(hand_tables) > 1)
+                         for t in hand_tables)
+    trajectory = trajectories[0] if trajectories else None
+    # the first hand line moves the scenario's ee_site (its default: the first line's site)
+    ee_site = raw.get("ee_site", trajectory.site if trajectory and trajectory.site else "ee")
+    if trajectory is not None and trajectory.site not in (None, ee_site):
+        raise ScenarioError(sp, "trajectory.site", f"the first hand line names site "
+                            f"{trajectory.site!r}, but ee_site is {ee_site!r}: the first line "
+                            "is the ee_site's.", "drop ee_site, or list its line first.")
+    sites = [t.site or ee_site for t in trajectories]
+    if len(set(sites)) != len(sites):
+        raise ScenarioError(sp, "trajectory.site", f"two hand lines name the same site "
+                            f"({', '.join(sites)}).", "give each [[trajectory]] entry its own "
+                            "`site`.")
 
     prescribed = None
     if "prescribed" in raw:
@@ -212,11 +222,12 @@ def parse_table(raw: dict[str, Any], path: str | Path = "<string>", text: str = 
     checks, checks_off = _checks(sp, text, raw.get("checks", {}))
     allow_contacts = raw.get("allow_contacts", False)
     sc = Scenario(name=raw["name"], description=raw["description"], model=raw["model"],
-                  duration=duration, controller=controller, ee_site=raw.get("ee_site", "ee"),
+                  duration=duration, controller=controller, ee_site=ee_site,
                   physics=physics, initial=initial, trajectory=trajectory,
                   prescribed=prescribed, record=record, checks=checks,
                   path=Path(path) if sp != "<string>" else None,
-                  allow_contacts=allow_contacts, checks_off=frozenset(checks_off))
+                  allow_contacts=allow_contacts, checks_off=frozenset(checks_off),
+                  trajectories=trajectories)
     for k in checks:
         if (why := why_not(k, sc)) is not None:
             fix = (f"remove {', '.join(c for c in checks if c in MOMENTUM_CHECKS)} or set "
@@ -224,6 +235,38 @@ def parse_table(raw: dict[str, Any], path: str | Path = "<string>", text: str = 
                    else f"remove {k} from [checks].")
             raise ScenarioError(sp, at(text, "checks", k), why, fix)
     return sc
+
+
+def _hand_tables(sp: str, text: str, raw: dict[str, Any]) -> list[dict[str, Any]]:
+    """The hand-line tables: ``[trajectory]`` (one) or ``[[trajectory]]`` (one per hand)."""
+    t = raw.get("trajectory")
+    if t is None:
+        return []
+    if isinstance(t, dict):
+        return [t]
+    if not (isinstance(t, list) and t and all(isinstance(x, dict) for x in t)):
+        raise ScenarioError(sp, "trajectory" + line_of(text, "", "trajectory"),
+                            "must be a table ([trajectory]) or an array of tables "
+                            "([[trajectory]], one per hand).",
+                            "write [trajectory] for one hand line, or one [[trajectory]] "
+                            "entry with its `site` per hand.")
+    return t
+
+
+def _trajectory(sp: str, text: str, t: dict[str, Any], several: bool) -> Trajectory:
+    """One hand line's table, validated (``several``: one of several, so it names its site)."""
+    check_table(sp, text, "trajectory", t, section_schema(Trajectory))
+    tv = _section(sp, text, "trajectory", t)
+    if ("end" in t) == ("offset" in t):
+        raise ScenarioError(sp, "trajectory.end", "give exactly one of `end` or `offset` "
+                            "[m, world].")
+    if t.get("start_time", 0) < 0:
+        raise ScenarioError(sp, "trajectory.start_time", "must be >= 0 [s].")
+    if several and "site" not in t:
+        raise ScenarioError(sp, "trajectory.site", "several [[trajectory]] entries: each "
+                            "names the hand it moves.", "add site = \"left_ee\" (a site "
+                            "of the model) to every entry.")
+    return Trajectory(**tv)
 
 
 def _cross_checks(sp: str, text: str, controller: Controller, trajectory: Trajectory | None,

@@ -95,6 +95,8 @@ class Trajectory:
     accel_fraction: float = key(0.25, types=NUMBER, rule="fraction")
     orientation_offset: tuple[float, float, float] | None = key(None, types=list, unit="[rad]",
                                                                 rule="floats", length=3)
+    site: str | None = key(None, types=str, doc="the hand's site (None: the scenario's "
+                           "ee_site); several hands: one [[trajectory]] entry per site")
 
 
 @dataclass(frozen=True)

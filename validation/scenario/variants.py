@@ -40,6 +40,8 @@ def to_dict(self: Scenario) -> dict[str, Any]:
     for name in ("trajectory", "prescribed"):
         if getattr(self, name) is not None:
             raw[name] = table(getattr(self, name))
+    if len(self.trajectories) > 1:  # [[trajectory]]: one table per hand
+        raw["trajectory"] = [table(t) for t in self.trajectories]
     raw["checks"] = {**self.checks, **{k: False for k in self.checks_off}}
     return raw
 
