@@ -13,7 +13,7 @@ import pytest
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 SCRIPTS = sorted(EXAMPLES.glob("*.py"))
-LIBRARIES = {"damped_jstar.py"}  # imported by the scripts, not run on their own
+LIBRARIES = {"damped_jstar.py", "stacked_reactionless.py"}  # imported by the scripts, not run on their own
 TIMEOUT = 300  # [s] wall: each script runs one or two 12 s scenarios (~2 s each)
 
 
