@@ -13,7 +13,8 @@ import pytest
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 SCRIPTS = sorted(EXAMPLES.glob("*.py"))
-LIBRARIES = {"damped_jstar.py", "stacked_reactionless.py"}  # imported by the scripts, not run on their own
+# imported by the scripts, not run on their own
+LIBRARIES = {"damped_jstar.py", "stacked_reactionless.py"}
 TIMEOUT = 300  # [s] wall: each script runs one or two 12 s scenarios (~2 s each)
 
 

@@ -124,7 +124,7 @@ def test_trajectory_array_syntax():
         parse_scenario(DUAL.replace('site = "right_ee"\n', ""))
     with pytest.raises(ScenarioError, match="the first line is the ee_site's"):
         parse_scenario('ee_site = "right_ee"\n' + DUAL)
-    with pytest.raises(ScenarioError, match="names site 'middle_ee', which .* does not have"):
+    with pytest.raises(ScenarioError, match=r"names site 'middle_ee', which .* does not have"):
         run_scenario(parse_scenario(DUAL.replace('site = "right_ee"', 'site = "middle_ee"')),
                      write=False, record=False)
 
