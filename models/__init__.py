@@ -12,6 +12,15 @@ def shipped_models() -> list[Path]:
     return sorted(MODELS_DIR.glob("*.xml"))
 
 
+def hand_sites(path: str | Path) -> list[str]:
+    """The end-effector sites of a shipped-convention model file, in file order: ``ee``, or
+    ``<arm>_ee`` per arm of a multi-arm model (models/README.md, 'Conventions')."""
+    import re
+
+    text = Path(path).read_text(encoding="utf-8")
+    return re.findall(r'<site name="((?:[a-z]+_)?ee)"', text)
+
+
 def model_path(name: str) -> Path:
     """Resolve a model given as a path, or a shipped one by stem (``seed_3dof``) or file name."""
     p = Path(name)

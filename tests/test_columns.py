@@ -62,7 +62,7 @@ def test_no_repeated_columns(tables, name):
     names = tables[name].schema.names
     assert not [n for n in names if n.startswith(("base_disp_", "body_base_"))]
     assert {"base_pos_x", "base_quat_w"} <= set(names)
-    assert any(n.startswith("body_link1_pos_") for n in names)
+    assert any(n.startswith("body_") and n.endswith("link1_pos_x") for n in names)  # left_link1
 
 
 def test_patterns_resolve_with_their_fields():

@@ -56,7 +56,7 @@ def _random_state(m: mujoco.MjModel, rng: np.random.Generator):
 
 
 def _loaded():
-    out = [(p.stem, load_model(p)) for p in MODELS]
+    out = [(p.stem, load_model(p, models.hand_sites(p)[0])) for p in MODELS]
     return out
 
 

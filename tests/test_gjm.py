@@ -18,7 +18,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from freefloat.controller.robot import singularity_measures
-from freefloat.models import model_path, shipped_models
+from freefloat.models import hand_sites, model_path, shipped_models
 from freefloat.validation.loader import LoadedModel, load_model
 from freefloat.validation.mj_adapter import (
     generalized_jacobian_mj,
@@ -53,7 +53,7 @@ RESULTS: dict[str, float] = {}  # max errors, printed for the issue note
 
 # ---------------------------------------------------------------- helpers
 def _load(name: str) -> LoadedModel:
-    return load_model(model_path(name))
+    return load_model(model_path(name), hand_sites(model_path(name))[0])
 
 
 def _random_state(lm: LoadedModel, d: mujoco.MjData, rng: np.random.Generator,
@@ -87,7 +87,7 @@ def _rel(a: np.ndarray, ref: np.ndarray) -> float:
 def test_gjm_matches_mujoco_route(path: Path) -> None:
     """J* (kinematics().J_star and the fast generalized_jacobian) equals the MuJoCo-only
     J_m - J_b H_b^-1 H_bm at random base poses, joint angles and rates."""
-    lm = load_model(path)
+    lm = load_model(path, hand_sites(path)[0])
     d = mujoco.MjData(lm.mj)
     rng = np.random.default_rng(20240611)
     err_kin = err_fast = 0.0
@@ -110,7 +110,7 @@ def test_three_routes_share_one_formula(path: Path) -> None:
     two are bitwise equal (J*, drift, pose), with and without momentum, whatever was computed
     before (the routine's buffers carry no state across calls); the fast path, which leaves the
     base position out (J* is translation invariant), agrees to round-off."""
-    lm = load_model(path)
+    lm = load_model(path, hand_sites(path)[0])
     d = mujoco.MjData(lm.mj)
     rng = np.random.default_rng(3)
     robot = lm.robot
@@ -135,7 +135,7 @@ def test_base_reaction_and_momentum_terms(path: Path) -> None:
     """At states with nonzero momentum (computed from the state: momentum=None),
     J_base qd + base_drift is MuJoCo's base twist [qvel[0:3]; R qvel[3:6]] and
     J* qd + ee_drift is MuJoCo's site twist; kinematics().momentum is MuJoCo's momentum."""
-    lm = load_model(path)
+    lm = load_model(path, hand_sites(path)[0])
     m, d = lm.mj, mujoco.MjData(lm.mj)
     rng = np.random.default_rng(7)
     err_base = err_ee = err_h = 0.0
@@ -379,7 +379,7 @@ def test_fixed_base_jacobian_and_heavy_base_limit(tmp_path: Path) -> None:
         base.inertia = np.asarray(base.inertia) * k
         path = tmp_path / f"heavy_{k:g}.xml"
         path.write_text(spec.to_xml())
-        gaps[k] = rel_gap(load_model(path).robot)
+        gaps[k] = rel_gap(load_model(path, hand_sites(path)[0]).robot)
     print(f"\n|J* - J_fixed| / |J_fixed| vs base scale: {gaps}")
     assert gaps[1.0] > BASE_EFFECT_MIN  # the base matters
     assert gaps[HEAVY_BASE_SCALE] < HEAVY_GAP_MAX

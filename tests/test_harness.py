@@ -68,14 +68,18 @@ def test_outputs_agree(runs, name):
         for a in axes:
             assert f"{pre}_{a}" in cols
     assert "sigma_min" in cols and "t" in cols
-    assert any(k.startswith("q_joint") for k in cols) and any(k.startswith("qd_") for k in cols)
+    assert any(k.startswith("q_") and k.endswith("joint1") for k in cols)  # left_joint1 too
+    assert any(k.startswith("qd_") for k in cols)
     if joints.get("trajectory"):
         assert all(f"ee_ref_{a}" in cols for a in "xyz")
     # summary values recomputed from the parquet
     chk = summary["checks"]
     if "tracking_error" in chk:
-        assert chk["tracking_error"]["value"] == pytest.approx(cols["tracking_error"].max(),
-                                                               rel=1e-12)
+        # the worst hand: ee_* and, in a multi-hand run, every hand_<site>_*
+        hands = [v.max() for k, v in cols.items() if k.startswith("hand_")
+                 and k.endswith("_tracking_error")]
+        assert chk["tracking_error"]["value"] == pytest.approx(
+            max([cols["tracking_error"].max(), *hands]), rel=1e-12)
     if "base_attitude_momentum_model" in chk:
         assert chk["base_attitude_momentum_model"]["value"] == pytest.approx(
             cols["base_attitude_momentum_model"].max(), rel=1e-12)

@@ -103,7 +103,7 @@ def _check_mapping(loaded: LoadedModel, rng: np.random.Generator) -> None:
 
 @pytest.mark.parametrize("path", models.shipped_models(), ids=lambda p: p.stem)
 def test_shipped_models_load_consistently(path):
-    loaded = load_model(path)
+    loaded = load_model(path, models.hand_sites(path)[0])
     assert loaded.path == path.resolve() and not loaded.contacts_allowed
     np.testing.assert_array_equal(loaded.actuator_of_joint, np.arange(loaded.n))
     _check_mapping(loaded, np.random.default_rng(SEED))
