@@ -122,6 +122,8 @@ def test_trajectory_array_syntax():
         parse_scenario(DUAL.replace('site = "right_ee"', 'site = "left_ee"'))
     with pytest.raises(ScenarioError, match="each names the hand it moves"):
         parse_scenario(DUAL.replace('site = "right_ee"\n', ""))
+    with pytest.raises(ScenarioError, match="controller type 'gjm_rac' drives one hand"):
+        parse_scenario(DUAL.replace('type = "gjm_rmrc"', 'type = "gjm_rac"'))
     with pytest.raises(ScenarioError, match="the first line is the ee_site's"):
         parse_scenario('ee_site = "right_ee"\n' + DUAL)
     with pytest.raises(ScenarioError, match=r"names site 'middle_ee', which .* does not have"):

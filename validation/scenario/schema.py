@@ -218,6 +218,13 @@ def parse_table(raw: dict[str, Any], path: str | Path = "<string>", text: str = 
         prescribed = Prescribed(**pv)
 
     _cross_checks(sp, text, controller, trajectory, prescribed)
+    if len(trajectories) > 1 and controller.type not in (ControllerType.GJM_RMRC,
+                                                         ControllerType.PYTHON):
+        raise ScenarioError(sp, at(text, "controller", "type"), f"{len(trajectories)} hand "
+                            f"lines ([[trajectory]]): controller type {controller.type!r} "
+                            "drives one hand.", "use type = \"gjm_rmrc\" (the stacked J* of "
+                            "every hand) or your own (type = \"python\"; "
+                            "RobotDescription.reference.hands).")
     record = Record(**_section(sp, text, "record", raw.get("record", {})))
     checks, checks_off = _checks(sp, text, raw.get("checks", {}))
     allow_contacts = raw.get("allow_contacts", False)
