@@ -11,6 +11,7 @@ MuJoCo)::
 - :func:`load`, :func:`parse`: a scenario (shipped name, file, or TOML text);
   ``Scenario.replace(**changes)`` derives a validated variant.
 - :func:`run` -> :class:`Result`.
+- :func:`campaign`: sweeps, dispersions, model mismatch over many runs (resumable).
 - The controller protocol: :class:`RobotDescription`, :class:`Command`, :class:`RobotState`,
   :class:`Controller`, :class:`Reference` (:mod:`freefloat.controller.protocol`).
 - :class:`FreefloatError`: every error bad input causes.
@@ -29,6 +30,7 @@ from typing import Any
 __version__ = "0.2.0"
 
 _API = {"load": "freefloat.api", "parse": "freefloat.api", "run": "freefloat.api",
+        "campaign": "freefloat.api",
         "Result": "freefloat.api", "Scenario": "freefloat.validation.scenario",
         "RobotDescription": "freefloat.controller.protocol",
         "Command": "freefloat.controller.protocol", "Controller": "freefloat.controller.protocol",

@@ -86,3 +86,22 @@ def run(scenario: Scenario | str | Path, controller: Any = None, *,
     res = run_scenario(sc, Path(out) if out is not None else None, write=write,
                        record=record and write, controller=controller)
     return Result(res.summary, res.out_dir, res)
+
+
+def campaign(file: str | Path, out: str | Path | None = None, *, workers: int | None = None,
+             ray: str | None = None, samples: int | None = None) -> Any:
+    """Run (or resume) a campaign: a campaign TOML file or a shipped campaign's name
+    (``validation/campaigns``), into ``out`` (default ``runs/<name>``), on ``workers`` local
+    processes (default all cores) or the Ray cluster at ``ray`` (an address or ``"auto"``).
+    ``samples`` overrides the file's (a smaller run of a shipped campaign). Returns a
+    :class:`~freefloat.validation.campaign.run.CampaignResult` (``status``, ``rows``,
+    ``counts``, ``out_dir``, ``passed``); ``campaign.parquet`` holds the table."""
+    import dataclasses
+
+    from freefloat.validation.campaign.run import run_campaign
+    from freefloat.validation.campaign.spec import load_campaign
+
+    c = load_campaign(file)
+    if samples is not None:
+        c = dataclasses.replace(c, samples=samples, text=c.text + f"\n# --samples {samples}\n")
+    return run_campaign(c, Path(out) if out is not None else None, workers, ray)

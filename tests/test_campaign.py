@@ -298,6 +298,11 @@ def test_pool_one_and_two_workers_give_the_same_parquet(tmp_path):
     # started again: everything verified complete, nothing re-run, the same table
     r3 = run_campaign(c, tmp_path / "w2", workers=2)
     assert r3.resumed == 4 and table(tmp_path / "w2") == table(tmp_path / "w1")
+    # the Python API: the same campaign, resumed from the same directory
+    import freefloat
+
+    r4 = freefloat.campaign(c.path, tmp_path / "w1", workers=1)
+    assert r4.resumed == 4 and r4.passed == r1.passed and r4.status == "complete"
     # another campaign into the same directory is refused
     other = parse_campaign(c.text.replace("seed = 3", "seed = 4"), c.path)
     from freefloat.validation.errors import UsageError
