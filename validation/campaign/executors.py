@@ -104,11 +104,10 @@ def _ray_task(job: Job) -> dict[str, Any]:
     return run_sample(job)
 
 
-def ray_map(jobs: list[Job], address: str, stop: Callable[[], bool]
-            ) -> Iterator[tuple[Job, dict[str, Any]]]:
-    """Run ``jobs`` as Ray tasks (one CPU each) on the cluster at ``address`` (``auto``: the
-    one this machine belongs to). The campaign directory must be on a file system every node
-    sees (the workers write their run directories there)."""
+def ray_connect(address: str):
+    """Connect to the Ray cluster at ``address`` (idempotent); the ``ray`` module. Bad
+    addresses and a missing extra are :class:`UsageError` (exit 2), said before anything is
+    written."""
     try:
         import ray
     except ImportError:
@@ -119,6 +118,15 @@ def ray_map(jobs: list[Job], address: str, stop: Callable[[], bool]
     except (ConnectionError, RuntimeError, ValueError) as exc:
         raise UsageError(f"--ray {address}: cannot connect to a Ray cluster ({exc}). Start "
                          "one (ray start --head) or give its address.") from exc
+    return ray
+
+
+def ray_map(jobs: list[Job], address: str, stop: Callable[[], bool]
+            ) -> Iterator[tuple[Job, dict[str, Any]]]:
+    """Run ``jobs`` as Ray tasks (one CPU each) on the cluster at ``address`` (``auto``: the
+    one this machine belongs to). The campaign directory must be on a file system every node
+    sees (the workers write their run directories there)."""
+    ray = ray_connect(address)
     try:
         task = ray.remote(num_cpus=1, max_retries=MAX_WORKER_DEATHS - 1)(_ray_task)
         refs = {task.remote(j): j for j in jobs}

@@ -182,7 +182,12 @@ def run_campaign(c: Campaign, out: Path | None = None, workers: int | None = Non
                  ray_address: str | None = None, log=None) -> CampaignResult:
     """Run (or resume) campaign ``c`` into ``out``; ``log``: a text stream for progress lines
     when stderr is not a terminal (None: quiet)."""
-    from freefloat.validation.campaign.executors import default_workers, pool_map, ray_map
+    from freefloat.validation.campaign.executors import (
+        default_workers,
+        pool_map,
+        ray_connect,
+        ray_map,
+    )
 
     t0 = time.perf_counter()
     out = Path(out) if out is not None else default_dir(c)
@@ -191,7 +196,15 @@ def run_campaign(c: Campaign, out: Path | None = None, workers: int | None = Non
     # The first sample's scenario is validated here: a key the schema refuses is bad input
     # (exit 2), not 200 refused rows.
     materialize(c, base, all_samples[0], None)
-    _claim(out, c)
+    if ray_address:  # a cluster that cannot be reached is said before anything is written
+        ray = ray_connect(ray_address)
+        try:
+            _claim(out, c)
+        except BaseException:
+            ray.shutdown()
+            raise
+    else:
+        _claim(out, c)
     jobs = [Job(c, s, str(out)) for s in all_samples]
     rows: dict[str, dict[str, Any]] = {}
     for j in jobs:
