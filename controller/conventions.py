@@ -208,16 +208,23 @@ def planar_yaw(quat_wxyz: np.ndarray) -> np.ndarray:
 
 
 # ---------------------------------------------------------------- MuJoCo <-> RobotState
-def state_from_mj(qpos: np.ndarray, qvel: np.ndarray) -> RobotState:
-    """RobotState from MuJoCo ``qpos``/``qvel`` (free joint first, then the n joints)."""
+def state_from_mj(qpos: np.ndarray, qvel: np.ndarray, joints: np.ndarray | None = None
+                  ) -> RobotState:
+    """RobotState from MuJoCo ``qpos``/``qvel`` (free joint first, then the n joints).
+
+    ``joints``: indices (into the n joints) of the joints the state carries, e.g. the actuated
+    joints of a flexible arm whose controller does not know its elastic joints (hinges and
+    slides have one qpos and one qvel entry each, so the index is the same in both); None: all.
+    The base part is the true base state either way."""
     quat = np.array(qpos[3:7], dtype=float)
+    q, qd = qpos[FREE_NQ:], qvel[FREE_NV:]
     return RobotState(
         p_world_base=np.array(qpos[0:3], dtype=float),
         quat_world_base=quat,
         v_world_base=np.array(qvel[0:3], dtype=float),
         w_world_base=np.array(quat_rotate(*quat.tolist(), qvel[3:6].tolist())),
-        q=np.array(qpos[FREE_NQ:], dtype=float),
-        qd=np.array(qvel[FREE_NV:], dtype=float),
+        q=np.array(q if joints is None else q[joints], dtype=float),
+        qd=np.array(qd if joints is None else qd[joints], dtype=float),
     )
 
 

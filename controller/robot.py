@@ -141,6 +141,20 @@ class FreeFloatingRobot:
                                  "correct the body's <inertial> values.")
         return cls(model, ee_frame, str(path))
 
+    def locked(self, joint_names: tuple[str, ...] | list[str]) -> FreeFloatingRobot:
+        """The same robot with ``joint_names`` locked at 0 (their reference angle): Pinocchio's
+        ``buildReducedModel``, whose bodies on either side of a locked joint are merged into one
+        rigid body (mass, CoM and inertia composed exactly). For a flexible arm locked at its
+        springs' rest angle this is the rigid arm a quasi-rigid controller believes in."""
+        ids = [self.model.getJointId(nm) for nm in joint_names]
+        missing = [nm for nm, i in zip(joint_names, ids, strict=True) if i >= self.model.njoints]
+        if missing:
+            raise ModelError(self.source, "joints", f"cannot lock {missing}: no such joints; "
+                             f"the model has {list(self.joint_names)}.")
+        reduced = pin.buildReducedModel(self.model, ids, pin.neutral(self.model))
+        return FreeFloatingRobot(reduced, self.ee_frame, f"{self.source} (locked: "
+                                 f"{', '.join(joint_names)})")
+
     # ------------------------------------------------------------------ core
     def _centroidal(self, state: RobotState, with_velocity: bool = False) -> None:
         """ccrba at ``state``: fills data.Ag, data.Ig, data.com[0], data.oMi, data.J, and

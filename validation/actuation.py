@@ -65,6 +65,12 @@ class Actuation:
                 lim[j] = min(lim[j], float(np.max(np.abs(m.actuator_forcerange[a]))))
         return cls(servo, motor, lim)
 
+    def of_joints(self, idx: np.ndarray) -> Actuation:
+        """The sets restricted to the joints ``idx`` (a flexible arm's actuated joints)."""
+        if len(idx) == len(self.servo):
+            return self
+        return Actuation(self.servo[idx], self.motor[idx], self.tau_max[idx])
+
     def drive_torques(self, m: mujoco.MjModel, joint_names: tuple[str, ...]) -> np.ndarray:
         """Switch model ``m`` (the run's own copy) to torque control: zero every servo's gain and
         bias; return the motor ids, one per joint (ctrl = torque / gear; gear must be 1).

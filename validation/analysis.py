@@ -164,9 +164,10 @@ class Analysis:
         for j, nm in enumerate(lm.joint_names):
             out[f"q_{nm}"] = raw.qpos[rec, lm.mj_qpos_adr[j]]
             out[f"qd_{nm}"] = raw.qvel[rec, lm.mj_dof_adr[j]]
-            out[f"ctrl_{nm}"] = applied[:, j]
+        for i, nm in enumerate(lm.actuated_names):  # the joints with actuators
+            out[f"ctrl_{nm}"] = applied[:, i]
             if raw.drive == TORQUE:
-                out[f"tau_{nm}"] = raw.ctrl[rec, s.actuation.motor[j]]
+                out[f"tau_{nm}"] = raw.ctrl[rec, s.actuation.motor[i]]
         _put(out, "ee_pos", ee, XYZ)
         if s.hand is not None:
             ref, vref, _ = s.hand(t)

@@ -84,14 +84,14 @@ def build_controller(setup: Any, controller: Any = None) -> Any:
     s, lm = setup.scenario, setup.lm
     c = s.controller
     m = lm.mj
-    jid = np.arange(1, m.njnt)
+    jid = 1 + lm.actuated  # the controller's joints (a flexible arm's elastic ones are not)
     limited = m.jnt_limited[jid].astype(bool)
     lo = np.where(limited, m.jnt_range[jid, 0], -np.inf)
     hi = np.where(limited, m.jnt_range[jid, 1], np.inf)
     qd_max = np.broadcast_to(np.inf if c.qd_max is None else np.asarray(c.qd_max, dtype=float),
-                             (lm.n,))
+                             (len(jid),))
     robot = setup.controller_robot if setup.controller_robot is not None else lm.robot
-    desc = RobotDescription(tuple(lm.joint_names), lo, hi, qd_max, setup.ctrl_dt, robot,
+    desc = RobotDescription(lm.actuated_names, lo, hi, qd_max, setup.ctrl_dt, robot,
                             setup.h0.copy(), Reference(setup.hand, setup.orientation,
                                                        setup.joint_path), s.ee_site,
                             tau_max=setup.actuation.tau_max)

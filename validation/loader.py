@@ -13,7 +13,11 @@ element (and its line when the file says it) and the fix:
 - actuators: ``<velocity>`` servos (one per joint) and ``<motor>`` actuators only
   (:func:`check_actuator_types`); position servos and every other type are refused by name;
 - both engines read the same mass properties and joints (``validation/identity.py``);
-- the end-effector site exists.
+- the end-effector site exists;
+- a joint without an actuator only where the model marks it elastic (:func:`_elastic_joints`):
+  a passive spring hinge in the MJCF default class ``"elastic"`` (a flexible link's lumped
+  beam), with positive stiffness and no actuator. The harness's controller never sees them
+  (it drives the other, actuated joints); the predictions and checks use them all.
 """
 
 from __future__ import annotations
@@ -71,11 +75,26 @@ class LoadedModel:
     actuator_of_joint: np.ndarray
     contacts_allowed: bool = False
     identity: dict = dc_field(default_factory=dict)  # {element: {quantity: rel gap}} across engines
+    # (n,) True for the passive spring joints of class "elastic" (flexible links); empty: none
+    elastic: np.ndarray = dc_field(default_factory=lambda: np.zeros(0, dtype=bool))
 
     @property
     def n(self) -> int:
         """Number of hinge/slide joints."""
         return len(self.joint_names)
+
+    @property
+    def actuated(self) -> np.ndarray:
+        """(n_a,) indices (into the joints) of the joints the controller drives: all but the
+        elastic ones, in model order (the controller's joint order)."""
+        if not self.elastic.any():
+            return np.arange(self.n)
+        return np.flatnonzero(~self.elastic)
+
+    @property
+    def actuated_names(self) -> tuple[str, ...]:
+        """Names of :attr:`actuated`."""
+        return tuple(self.joint_names[j] for j in self.actuated)
 
 
 def _outside_defaults(text: str) -> str:
@@ -436,6 +455,45 @@ def _actuators(m: mujoco.MjModel, joint_ids: list[int]) -> np.ndarray:
     return act
 
 
+ELASTIC_CLASS = "elastic"  # the MJCF default class that marks a passive spring joint
+
+
+def _elastic_joints(m: mujoco.MjModel, path: Path, text: str) -> np.ndarray:
+    """(njnt - 1,) True for the joints in the default class ``"elastic"``, each checked: a
+    hinge with positive stiffness and no actuator (a servo or motor on it would make it an
+    actuated joint the controller does not know of). MuJoCo's compiled model forgets classes,
+    so the file is read again as a spec (the same file, no second compile)."""
+    out = np.zeros(m.njnt - 1, dtype=bool)
+    if ELASTIC_CLASS not in text:  # fast path: no class of that name anywhere in the file
+        return out
+    spec = mujoco.MjSpec.from_file(str(path))
+    marked = {j.name for j in spec.joints if j.classname.name == ELASTIC_CLASS}
+    driven = {int(m.actuator_trnid[a, 0]) for a in range(m.nu)
+              if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT}
+    sp = str(path)
+    for j in range(1, m.njnt):
+        nm = _name(m, mujoco.mjtObj.mjOBJ_JOINT, j)
+        if nm not in marked:
+            continue
+        where = f"joint '{nm}'{_line_of(text, 'joint', nm)}"
+        if m.jnt_type[j] != _HINGE:
+            raise ModelError(sp, where, f"is in class {ELASTIC_CLASS!r} but is not a hinge; an "
+                             "elastic joint is a bending spring of a lumped beam.",
+                             'make it type="hinge", or take it out of the class.')
+        if not m.jnt_stiffness[j] > 0:
+            raise ModelError(sp, where, f"is in class {ELASTIC_CLASS!r} with stiffness "
+                             f"{m.jnt_stiffness[j]:g}; a passive joint without stiffness "
+                             "would swing freely, which no controller here accounts for.",
+                             'give it stiffness="k" [N m/rad] (and damping), or an actuator '
+                             "and no elastic class.")
+        if j in driven:
+            raise ModelError(sp, where, f"is in class {ELASTIC_CLASS!r} but an actuator drives "
+                             "it; elastic joints are passive (the controller does not see "
+                             "them).", "remove the actuator, or take the joint out of the class.")
+        out[j - 1] = True
+    return out
+
+
 def load_model(path: str | Path, ee_site: str = "ee", allow_contacts: bool = False
                ) -> LoadedModel:
     """Load one MJCF file into MuJoCo and Pinocchio, validate it and map the two.
@@ -499,4 +557,5 @@ def load_model(path: str | Path, ee_site: str = "ee", allow_contacts: bool = Fal
         actuator_of_joint=_actuators(m, joint_ids),
         contacts_allowed=allow_contacts,
         identity=identity.figures(diffs),
+        elastic=_elastic_joints(m, path, text),
     )

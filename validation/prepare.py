@@ -19,7 +19,7 @@ from freefloat.controller.protocol import RobotDescription
 from freefloat.controller.references import HandLine, JointPath
 from freefloat.controller.trajectory import OrientationPath, SpeedProfile, StraightLine
 from freefloat.validation import checks as checks_registry
-from freefloat.validation import mj_adapter, servo
+from freefloat.validation import flexible, mj_adapter, servo
 from freefloat.validation.actuation import Actuation
 from freefloat.validation.budget import MAX_RUN_BYTES, memory_estimate, steps_per_period
 from freefloat.validation.controllers import build_controller
@@ -82,6 +82,8 @@ class RunSetup:
             out["line_end"] = self.hand.line.end.tolist()
         if s.prescribed is not None:
             out["prescribed"] = vars(s.prescribed)
+        if self.lm.elastic.any():
+            out["stiffness_scale"] = s.physics.stiffness_scale
         return out
 
 
@@ -159,12 +161,17 @@ def prepare(scenario: Scenario, controller: Any = None) -> RunSetup:
                             f"{gib['analysis']:.2f}), limit {MAX_RUN_BYTES / 2**30:.0f} GiB.",
                             "use a shorter duration, a larger timestep or a lower [record] "
                             "rate (e.g. --record-rate 100); durations are in seconds.")
-    n = lm.n
-    if np.any(lm.actuator_of_joint < 0):
-        missing = [nm for nm, a in zip(lm.joint_names, lm.actuator_of_joint, strict=True) if a < 0]
+    act = lm.actuated  # the controller's joints: all but a flexible arm's elastic ones
+    n = len(act)
+    if np.any(lm.actuator_of_joint[act] < 0):
+        missing = [lm.joint_names[j] for j in act if lm.actuator_of_joint[j] < 0]
         raise ScenarioError(sp, "model", f"joints {missing} have no actuator; the harness drives "
-                            "every joint with a velocity servo.",
-                            "add <velocity joint=... kv=...> actuators to the model.")
+                            "every joint with a velocity servo (only a passive spring joint "
+                            "of the default class \"elastic\" may have none).",
+                            "add <velocity joint=... kv=...> actuators to the model, or mark a "
+                            "spring joint elastic (models/README.md).")
+    if lm.elastic.any():
+        flexible.apply_stiffness_scale(lm, s.physics.stiffness_scale)
 
     # ---- initial state
     d = mujoco.MjData(m)
@@ -194,10 +201,10 @@ def prepare(scenario: Scenario, controller: Any = None) -> RunSetup:
         _check_joint_range(sp, lm, joints[None, :], key=s.where("initial.joints"),
                            what="starts at", fix="give initial joints inside the range, in "
                            "radians (not degrees).")
-        d.qpos[lm.mj_qpos_adr] = joints
+        d.qpos[lm.mj_qpos_adr[act]] = joints
     rates = _vector(s, "initial.joint_rates", ini.joint_rates, n)
     if rates is not None:
-        d.qvel[lm.mj_dof_adr] = rates
+        d.qvel[lm.mj_dof_adr[act]] = rates
     if ini.base_twist is not None:
         tw = np.array(ini.base_twist)
         st = state_from_mj(d.qpos, d.qvel)._replace(v_world_base=tw[:3], w_world_base=tw[3:])
@@ -209,13 +216,16 @@ def prepare(scenario: Scenario, controller: Any = None) -> RunSetup:
         d.qvel[:FREE_NV] = np.linalg.solve(A[:, :FREE_NV], h - A[:, FREE_NV:] @ d.qvel[FREE_NV:])
         mujoco.mj_forward(m, d)
     d.ctrl[:] = 0.0
-    d.ctrl[lm.actuator_of_joint] = d.qvel[lm.mj_dof_adr]  # servos start matched: no kick
+    d.ctrl[lm.actuator_of_joint[act]] = d.qvel[lm.mj_dof_adr[act]]  # servos matched: no kick
     d.time = 0.0  # a keyframe may carry a time; every reference here is relative to the start
     p, L = mj_adapter.momentum(m, d)
     setup = RunSetup(s, lm, d, dt, integrator, n_steps, ctrl_every, rec_every, np.r_[p, L],
-                     act_ids=lm.actuator_of_joint.copy(), requested_dt=float(requested_dt),
+                     act_ids=lm.actuator_of_joint[act].copy(),
+                     requested_dt=float(requested_dt),
                      requested_integrator=requested_integrator, memory_estimate=est,
-                     actuation=Actuation.of(m), notes=setup_notes)
+                     actuation=Actuation.of(m).of_joints(act), notes=setup_notes)
+    if lm.elastic.any():  # the quasi-rigid controller: the arm with its springs locked at rest
+        setup.controller_robot = flexible.rigid_robot(lm)
     for name in s.checks:  # the checks that need the loaded model and initial state to judge
         if (why := checks_registry.why_not(name, s, setup)) is not None:
             raise ScenarioError(sp, s.where(f"checks.{name}"), why,
@@ -225,7 +235,7 @@ def prepare(scenario: Scenario, controller: Any = None) -> RunSetup:
     c = s.controller
     if s.prescribed is not None:
         pr = s.prescribed
-        q0 = d.qpos[lm.mj_qpos_adr].copy()
+        q0 = d.qpos[lm.mj_qpos_adr[act]].copy()
         if pr.q1 is not None:
             wps = [q0, _vector(s, "prescribed.q1", pr.q1, n)]
         else:
@@ -257,7 +267,8 @@ def _motors_for_torques(setup: RunSetup, controller: Any) -> None:
     if controller is not None or s.controller.type not in TORQUE_CONTROLLERS:
         return
     lm = setup.lm
-    missing = [nm for nm, a in zip(lm.joint_names, setup.actuation.motor, strict=True) if a < 0]
+    missing = [nm for nm, a in zip(lm.actuated_names, setup.actuation.motor, strict=True)
+               if a < 0]
     if missing:
         raise ScenarioError(str(s.path or s.name), s.where("controller.type"),
                             f"controller type {s.controller.type!r} drives joint torques, but "
@@ -275,9 +286,9 @@ def _servo_modes(setup: RunSetup) -> None:
     if setup.joint_path is not None:
         for w in setup.joint_path.waypoints[1:]:
             q = d.qpos.copy()
-            q[lm.mj_qpos_adr] = w
+            q[lm.mj_qpos_adr[lm.actuated]] = w
             configs.append(q)
-    if np.any(lm.actuator_of_joint < 0) or lm.n == 0:
+    if np.any(lm.actuator_of_joint[lm.actuated] < 0) or lm.n == 0:
         return
     setup.servo_modes = servo.summary(servo.modes(lm.mj, lm.actuator_of_joint, lm.mj_dof_adr,
                                                   configs), setup.dt)
@@ -333,7 +344,7 @@ def _check_joint_range(path: str, lm: LoadedModel, wps: np.ndarray, key: str = "
                        fix: str = "keep waypoints inside the range.") -> None:
     """Refuse joint angles [rad] (rows of ``wps``) outside a limited joint's range."""
     m = lm.mj
-    for j, (nm, jid) in enumerate(zip(lm.joint_names, range(1, m.njnt), strict=True)):
+    for j, (nm, jid) in enumerate(zip(lm.actuated_names, 1 + lm.actuated, strict=True)):
         if m.jnt_limited[jid]:
             lo, hi = m.jnt_range[jid]
             bad = (wps[:, j] < lo) | (wps[:, j] > hi)

@@ -268,7 +268,7 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
         out["torque_saturation_intervals"] = intervals.torque_saturated(raw.diagnostics)
     sat = mj_adapter.saturation_intervals(lm.mj, raw.t[:raw.steps + 1],
                                           raw.ctrl[:raw.steps + 1], setup.act_ids,
-                                          lm.joint_names)
+                                          lm.actuated_names)
     out["servo_saturation_intervals"] = sat
     if sat:
         joints = sorted({x["joint"] for x in sat})

@@ -191,7 +191,10 @@ class _Tick:
     def __init__(self, setup: RunSetup, raw: RawRun) -> None:
         self.setup = setup
         self.command = setup.controller.command
-        self.n = setup.lm.n
+        lm = setup.lm
+        self.n = len(lm.actuated)
+        # the joints the controller knows (a flexible arm's elastic joints are not among them)
+        self.joints = None if self.n == lm.n else lm.actuated
         self.raw = raw
         self.diag = raw.diagnostics
         self.costs = raw.tick_costs
@@ -209,7 +212,8 @@ class _Tick:
             if torque:
                 s = self.setup
                 try:
-                    self.sel = _as_slice(s.actuation.drive_torques(s.lm.mj, s.lm.joint_names))
+                    self.sel = _as_slice(s.actuation.drive_torques(s.lm.mj,
+                                                                   s.lm.actuated_names))
                 except ValueError as exc:
                     raise ControllerFault(f"{exc} (model {s.lm.path})") from None
         elif torque != self.torque:
@@ -218,7 +222,7 @@ class _Tick:
                                   "picks the actuator set for the whole run; return one kind")
 
     def __call__(self, t: float, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
-        state = state_from_mj(qpos, qvel)
+        state = state_from_mj(qpos, qvel, self.joints)
         c0 = self.clock()
         out = self.command(t, state)
         self.costs.append(self.clock() - c0)
@@ -251,4 +255,7 @@ class _Tick:
         if out.base_accel is not None:
             row[:6] = out.base_accel
         if out.qdd is not None:
-            row[6:] = out.qdd
+            if self.joints is None:
+                row[6:] = out.qdd
+            else:
+                row[6 + self.joints] = out.qdd

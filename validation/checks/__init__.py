@@ -13,6 +13,7 @@ from freefloat.validation.checks import (
     bookkeeping,
     conservation,
     dynamics,
+    flexible,
     motion,
     planar,
     prediction,
@@ -27,7 +28,8 @@ from freefloat.validation.checks.base import (
     RunData,
 )
 
-_FAMILIES = (conservation, prediction, tracking, planar, motion, dynamics, bookkeeping)
+_FAMILIES = (conservation, prediction, tracking, planar, motion, dynamics, bookkeeping,
+             flexible)
 
 #: name -> declaration, in family order
 CHECKS: dict[str, CheckSpec] = {s.name: s for f in _FAMILIES for s in f.SPECS}

@@ -55,7 +55,7 @@ def _offset_hand(d: RunData, tol: float) -> RunData:
 
 def _joint_error(d: RunData) -> float:
     """max over samples and joints of |q - q_ref(t)| [rad] (the prescribed joint path)."""
-    path, names = d.setup.joint_path, d.setup.lm.joint_names
+    path, names = d.setup.joint_path, d.setup.lm.actuated_names
     ref = np.array([path(float(t))[0] for t in d.t]).reshape(len(d.t), len(names))
     q = np.stack([d.cols[f"q_{nm}"] for nm in names], axis=1)
     return max_or_nan(np.abs(q - ref).max(axis=1)) if len(q) else float("nan")
@@ -83,7 +83,7 @@ def _needs_path(scenario, setup) -> str | None:
 
 def _joint_off(d: RunData, tol: float) -> RunData:
     # a joint read 10 tolerances away from where it is (e.g. the wrong qpos address)
-    nm = d.setup.lm.joint_names[-1]
+    nm = d.setup.lm.actuated_names[-1]
     return d.with_cols(**{f"q_{nm}": d.cols[f"q_{nm}"] + 10 * tol})
 
 

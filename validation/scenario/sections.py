@@ -31,6 +31,9 @@ class Physics:
 
     timestep: float | None = key(None, types=NUMBER, unit="[s]", rule="positive")
     integrator: str | None = key(None, types=str, rule="choice", choices=INTEGRATORS)
+    # scales the stiffness and damping of a flexible model's elastic joints (class "elastic")
+    # at load time; 1: the file's values. A model without elastic joints ignores it.
+    stiffness_scale: float = key(1.0, types=NUMBER, unit="[1]", rule="positive")
 
 
 @dataclass(frozen=True)
