@@ -279,7 +279,38 @@ def _cases() -> list[Bad]:
             cli_file="s.toml", routes=("cli",),
             why="the loader accepts unactuated joints (actuator_of_joint -1, see "
             "test_branched_model_loads_consistently); the scenario setup refuses them"),
+        Bad("elastic-without-stiffness", _elastic(v, stiffness=None),
+            (r"joint 'joint2' \(line \d+\): is in class 'elastic' with stiffness 0",
+             r'Fix: give it stiffness="k"'), mujoco_compiles=True),
+        Bad("elastic-with-actuator", _elastic(v, keep_servo=True),
+            (r"joint 'joint2' \(line \d+\): is in class 'elastic' but an actuator drives it",
+             r"Fix: remove the actuator, or take the joint out of the class"),
+            mujoco_compiles=True),
+        Bad("elastic-slide", _elastic(v, kind="slide"),
+            (r"joint 'joint2' \(line \d+\): is in class 'elastic' but is not a hinge",),
+            mujoco_compiles=True),
+        Bad("spring-joint-not-marked-elastic",
+            edit(edit(v, '    <velocity name="joint2_vel" joint="joint2" kv="13"/>\n', ""),
+                 JOINT2, JOINT2.replace("/>", ' stiffness="50" damping="0.1"/>')),
+            (r"s\.toml: \[model\] joints \['joint2'\] have no actuator",
+             r'only a passive spring joint of the default class "elastic" may have none'),
+            cli_file="s.toml", routes=("cli",),
+            why="stiffness alone does not make a joint elastic: the loader accepts it, the "
+            "scenario setup refuses an unactuated joint that is not marked elastic"),
     ]
+
+
+def _elastic(v: str, stiffness: str | None = "50", keep_servo: bool = False,
+             kind: str = "hinge") -> str:
+    """VALID_MJCF with joint2 in the default class "elastic" (a passive spring joint)."""
+    out = edit(v, "    </default>\n  </default>", '    </default>\n    <default class="elastic">'
+               '\n      <joint damping="0.1"/>\n    </default>\n  </default>')
+    spring = f' stiffness="{stiffness}"' if stiffness else ""
+    out = edit(out, JOINT2, f'<joint name="joint2" class="elastic" type="{kind}" axis="0 0 1" '
+               f'range="-2.5 2.5"{spring}/>')
+    if not keep_servo:
+        out = edit(out, '    <velocity name="joint2_vel" joint="joint2" kv="13"/>\n', "")
+    return out
 
 
 CASES = _cases()

@@ -175,6 +175,12 @@ def _cmd_view(args: argparse.Namespace) -> int:
                           window_size=args.window_size, timeout=args.timeout)
 
 
+def _cmd_stiffness(args: argparse.Namespace) -> int:
+    from freefloat.validation.stiffness import run_stiffness
+
+    return run_stiffness(args)
+
+
 def _cmd_converge(args: argparse.Namespace) -> int:
     from freefloat.validation.converge import run_convergence
 
@@ -272,6 +278,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="shorter ladder (CI)")
     p.add_argument("--duration", type=float, help="duration override [s]")
     p.set_defaults(func=_cmd_converge)
+    p = sub.add_parser("stiffness", help="flexible arm: tracking error and elastic deflection "
+                       "of the quasi-rigid controller against the springs' stiffness")
+    p.add_argument("scenario", nargs="?", default="seed-line-flexible")
+    p.add_argument("--out", help="output directory for stiffness.json and the figure "
+                   "(default runs/stiffness-<scenario>)")
+    p.add_argument("--format", choices=["png", "svg", "pdf"], default="png",
+                   help="figure format (default %(default)s)")
+    p.add_argument("--quick", action="store_true", help="two points only (CI)")
+    p.add_argument("--duration", type=float, help="duration override [s]")
+    p.set_defaults(func=_cmd_stiffness)
     p = sub.add_parser("import-urdf", help="URDF -> an MJCF file the harness accepts (free "
                        "base, no gravity, no contacts, velocity servos sized from the inertia)")
     p.add_argument("urdf", help="the URDF file")
