@@ -148,10 +148,17 @@ def test_marked_spring_joint_is_accepted_and_runs(tmp_path):
     sc = tmp_path / "s.toml"
     sc.write_text('name = "tiny-elastic"\ndescription = "one spring joint"\nmodel = "robot.xml"\n'
                   "duration = 0.2\n[prescribed]\nq1 = [0.4]\nsegment_duration = 0.1\n"
-                  '[controller]\ntype = "prescribed"\n[checks]\nlinear_momentum_rel = 1e-9\n')
-    res = run_scenario(load_scenario(sc), write=False, record=False)
-    assert res.summary["status"] == "completed" and res.passed, res.summary["checks"]
-    assert "q_joint2" in res.columns and "ctrl_joint2" not in res.columns
+                  '[controller]\ntype = "prescribed"\n')
+    err = []
+    for dt in (1e-3, 5e-4):
+        res = run_scenario(load_scenario(sc).with_overrides(timestep=dt), write=False,
+                           record=False)
+        assert res.summary["status"] == "completed"
+        assert "q_joint2" in res.columns and "ctrl_joint2" not in res.columns
+        err.append(res.summary["checks"]["linear_momentum_rel"]["value"])
+    # the spring is internal: what momentum error there is, is RK4's truncation (order 4:
+    # measured 6.85e-9 -> 4.24e-10, order 4.01), not a leak (which would not shrink with dt)
+    assert math.log2(err[0] / err[1]) == pytest.approx(4.0, abs=0.3), err
 
 
 def test_stiffness_scale_scales_springs_and_dampers():

@@ -105,7 +105,10 @@ def _check_mapping(loaded: LoadedModel, rng: np.random.Generator) -> None:
 def test_shipped_models_load_consistently(path):
     loaded = load_model(path)
     assert loaded.path == path.resolve() and not loaded.contacts_allowed
-    np.testing.assert_array_equal(loaded.actuator_of_joint, np.arange(loaded.n))
+    # the actuated joints' servos in order; a flexible model's elastic joints have none
+    np.testing.assert_array_equal(loaded.actuator_of_joint[loaded.actuated],
+                                  np.arange(len(loaded.actuated)))
+    assert np.all(loaded.actuator_of_joint[loaded.elastic] == -1)
     _check_mapping(loaded, np.random.default_rng(SEED))
 
 

@@ -70,20 +70,33 @@ def test_every_element_is_named(model):
         assert not unnamed, f"{path.name}: unnamed {kind} ids {unnamed}"
 
 
+def _elastic(path: Path, m: mujoco.MjModel) -> list[int]:
+    """Ids of the joints of class "elastic" (a flexible model's passive springs)."""
+    spec = mujoco.MjSpec.from_file(str(path))
+    names = {j.name for j in spec.joints if j.classname.name == "elastic"}
+    return [j for j in range(1, m.njnt) if m.joint(j).name in names]
+
+
 def test_contract_names(model):
     """The shipped files' naming (models/README.md, 'Conventions of the shipped files'; the
-    loader does not require it of other models, see tests/test_naming.py)."""
-    _, m = model
-    n = m.njnt - 1
+    loader does not require it of other models, see tests/test_naming.py). A flexible model's
+    elastic joints are ``link<i>_flex<s>`` in bodies ``link<i>_seg<s>`` (no actuator)."""
+    path, m = model
+    elastic = _elastic(path, m)
+    actuated = [j for j in range(1, m.njnt) if j not in elastic]
+    n = len(actuated)
     assert m.body(1).name == "base" and m.joint(0).name == "base_free"
     assert m.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE
-    assert [m.joint(j).name for j in range(1, m.njnt)] == [f"joint{i}" for i in range(1, n + 1)]
+    assert [m.joint(j).name for j in actuated] == [f"joint{i}" for i in range(1, n + 1)]
     # a velocity servo per joint, then a motor per joint (the torque controllers drive those)
     assert [m.actuator(a).name for a in range(m.nu)] == (
         [f"joint{i}_vel" for i in range(1, n + 1)] + [f"joint{i}_motor" for i in range(1, n + 1)])
     assert {"ee", "base_site"} <= {m.site(s).name for s in range(m.nsite)}
-    for j in range(1, m.njnt):
-        assert m.body(m.jnt_bodyid[j]).name == f"link{j}"
+    for i, j in enumerate(actuated, start=1):
+        assert m.body(m.jnt_bodyid[j]).name == f"link{i}"
+    for j in elastic:
+        link, _, seg = m.joint(j).name.partition("_flex")
+        assert m.body(m.jnt_bodyid[j]).name == f"{link}_seg{seg}", m.joint(j).name
 
 
 def test_home_keyframe(model):
@@ -121,10 +134,14 @@ def test_no_geom_can_collide(model):
 
 
 def test_no_armature_damping_friction(model):
-    """README contract: they would break the momentum model (armature) or add forces."""
-    _, m = model
+    """README contract: they would break the momentum model (armature) or add forces. Damping
+    and stiffness only on a flexible model's elastic joints (internal forces of the beam)."""
+    path, m = model
+    elastic = _elastic(path, m)
+    rigid = [j for j in range(1, m.njnt) if j not in elastic]
     np.testing.assert_array_equal(m.dof_armature, 0)
-    np.testing.assert_array_equal(m.dof_damping, 0)
+    np.testing.assert_array_equal(m.dof_damping[m.jnt_dofadr[rigid]], 0)
+    np.testing.assert_array_equal(m.jnt_stiffness[rigid], 0)
     np.testing.assert_array_equal(m.dof_frictionloss, 0)
 
 
