@@ -22,7 +22,8 @@ from freefloat.validation.checks.base import (
 
 ELASTIC = "elastic joints (a flexible model)"
 SETTLE = 0.5  # [s] after the joint path ends: the fast modes (>= 40 rad/s, zeta >= 0.05) decay
-RING_RATE = 200.0  # [Hz] samples fed to the matrix pencil (the first mode is < 2 Hz)
+RING_RATE = 50.0  # [Hz] samples fed to the matrix pencil: the first mode is 0.74 Hz, the
+# fastest one left after SETTLE (24 Hz, decayed to 3e-3 of its amplitude) just below Nyquist
 
 
 def _no_elastic(scenario, setup) -> str | None:
@@ -47,7 +48,21 @@ def ring_down(d: RunData, stiffness_error: float = 1.0) -> tuple[fx.Mode, fx.Mod
     """(measured, analytic) first elastic mode of the hold after the joint path: measured by the
     matrix pencil on the elastic joints' angles (physics-rate buffers, decimated to
     ``RING_RATE``); analytic from the linearised plant at the hold's mean configuration
-    (springs at rest), with the springs' stiffness times ``stiffness_error`` (1: the run's)."""
+    (springs at rest), with the springs' stiffness times ``stiffness_error`` (1: the run's).
+    Cached on ``d`` per buffer and stiffness_error (two checks read it)."""
+    cache = d.__dict__.setdefault("_ring_down", {})
+    key = (id(d.raw.qpos), stiffness_error)
+    if key not in cache:
+        cache[key] = _measure(d, stiffness_error)
+    measured, analytic = cache[key]
+    d.references.update(elastic_frequency_measured=measured.omega_d,
+                        elastic_frequency_analytic=analytic.omega_d,
+                        elastic_damping_measured=measured.zeta,
+                        elastic_damping_analytic=analytic.zeta)
+    return measured, analytic
+
+
+def _measure(d: RunData, stiffness_error: float) -> tuple[fx.Mode, fx.Mode]:
     setup, raw, lm = d.setup, d.raw, d.setup.lm
     n = raw.steps + 1
     t0 = setup.joint_path.end_time + SETTLE
@@ -56,6 +71,8 @@ def ring_down(d: RunData, stiffness_error: float = 1.0) -> tuple[fx.Mode, fx.Mod
     if len(ks) < 50:
         return fx.Mode(np.nan, np.nan, np.nan), fx.Mode(np.nan, np.nan, np.nan)
     y = raw.qpos[ks][:, lm.mj_qpos_adr[lm.elastic]]
+    if not np.all(np.isfinite(raw.qpos[ks])):
+        return fx.Mode(np.nan, np.nan, np.nan), fx.Mode(np.nan, np.nan, np.nan)
     lam, amp = fx.matrix_pencil(y, step * setup.dt, order=2 * lm.n)
     measured = fx.dominant_mode(lam, amp)
     q = raw.qpos[ks].mean(axis=0)
@@ -64,12 +81,7 @@ def ring_down(d: RunData, stiffness_error: float = 1.0) -> tuple[fx.Mode, fx.Mod
     plant = fx.linear_plant(lm, q)
     if stiffness_error != 1.0:
         plant = replace(plant, K=plant.K * stiffness_error)
-    analytic = fx.modes(plant)[0]
-    d.references.update(elastic_frequency_measured=measured.omega_d,
-                        elastic_frequency_analytic=analytic.omega_d,
-                        elastic_damping_measured=measured.zeta,
-                        elastic_damping_analytic=analytic.zeta)
-    return measured, analytic
+    return measured, fx.modes(plant)[0]
 
 
 def _frequency(d: RunData) -> float:
@@ -111,6 +123,8 @@ def rigid_attitude(d: RunData) -> tuple[float, float, float]:
     n = raw.steps + 1
     rigid = setup.controller_robot if setup.controller_robot is not None else fx.rigid_robot(lm)
     t, qpos, qvel = raw.t[:n], raw.qpos[:n], raw.qvel[:n]
+    if not (np.all(np.isfinite(qpos)) and np.all(np.isfinite(qvel))):
+        return float("nan"), float("nan"), float("nan")
     P, Q = fx.rigid_base_prediction(lm, rigid, t, qpos, qvel, setup.h0)
     p_mj, q_mj = mj_base_pose(qpos)
     err = float(np.max(quat_angle(q_mj, Q)))
@@ -157,7 +171,7 @@ SPECS = (
         Corruption("perturbed model", "the elastic series of a plant 10 tolerances faster (its "
                    "stiffness wrong by ~20 tolerances)",
                    lambda d, tol: _stretched(d, 1.0 + 10 * tol)),
-        inputs=("raw",), assumes=(NO_EXTERNAL_FORCE, JOINT_PATH, ELASTIC),
+        inputs=("raw qpos",), assumes=(NO_EXTERNAL_FORCE, JOINT_PATH, ELASTIC),
         why_not=_ring_down),
     CheckSpec(
         "elastic_damping", "1", Bound.MAX,
@@ -166,7 +180,7 @@ SPECS = (
         Corruption("perturbed model", "the elastic series of a plant oscillating 10% faster "
                    "(same decay rate per second, so a smaller damping ratio)",
                    lambda d, tol: _stretched(d, 1.0 + max(0.1, 10 * tol))),
-        inputs=("raw",), assumes=(NO_EXTERNAL_FORCE, JOINT_PATH, ELASTIC),
+        inputs=("raw qpos",), assumes=(NO_EXTERNAL_FORCE, JOINT_PATH, ELASTIC),
         why_not=_ring_down),
     CheckSpec(
         "base_attitude_rigid_model", "1", Bound.MAX,
@@ -176,6 +190,6 @@ SPECS = (
         _rigid_ratio,
         Corruption("wrong quantity", "MuJoCo's base attitude turned about z by up to 3x the "
                    "bound (a biased rate integrated)", _gyro_bias),
-        inputs=("raw",), assumes=(NO_EXTERNAL_FORCE, ZERO_MOMENTUM, ELASTIC),
+        inputs=("raw qpos", "raw qvel"), assumes=(NO_EXTERNAL_FORCE, ZERO_MOMENTUM, ELASTIC),
         why_not=_zero_momentum),
 )
