@@ -22,6 +22,7 @@ makes the composite inertia exactly Table 1's (see :func:`link_mass_split`). Axi
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -44,8 +45,10 @@ TUBE_RADIUS = 0.025  # [m] outer radius
 N_SPRINGS = 2
 
 # stiffness-proportional (Rayleigh) structural damping: c = BETA k per spring, a material
-# property; chosen so that the first elastic mode of the shipped arm has a damping ratio of ~1 %
-# of its own (zeta = BETA omega / 2 for a mode whose strain energy is all in the springs)
+# property (chosen): a mode whose strain energy is all in the springs gets zeta = BETA omega / 2,
+# 5e-4 at the first mode (4.6 rad/s), 0.015 at the fastest (150 rad/s); the servos add far more
+# (the first mode's zeta is 0.27 with them, validation/flexible.py), and c keeps the lumped
+# modes' real parts small against RK4's stability (BETA omega^2 dt << 1 at 0.25 ms)
 BETA = 2.0e-4  # [s]
 
 
@@ -78,11 +81,11 @@ def segments(n: int) -> list[tuple[float, float, float, tuple[float, float, floa
     """The n + 1 rigid segments of one link (Hencky chain with n springs): per segment
     (start x [m], mass [kg], CoM x in the segment frame [m], (Ixx, Iyy, Izz) about its CoM)."""
     m_t, m_c = link_mass_split()
-    L, l = LINK_LENGTH, LINK_LENGTH / n
-    bounds = [0.0] + [(i - 0.5) * l for i in range(1, n + 1)] + [L]
+    L, seg = LINK_LENGTH, LINK_LENGTH / n
+    bounds = [0.0, *[(i - 0.5) * seg for i in range(1, n + 1)], L]
     x_c = L / 2
     out = []
-    for s, (a, b) in enumerate(zip(bounds[:-1], bounds[1:], strict=True)):
+    for s, (a, b) in enumerate(itertools.pairwise(bounds)):
         ln = b - a
         mt = m_t * ln / L
         ixx_t = LINK_IXX * mt / LINK_MASS
@@ -136,8 +139,8 @@ def model_xml(n: int = N_SPRINGS, stiffness_scale: float = 1.0) -> str:
     springs' stiffness and damping scaled by ``stiffness_scale``."""
     EI, t, area_moment = bending_stiffness()
     m_t, m_c = link_mass_split()
-    l = LINK_LENGTH / n
-    k = stiffness_scale * EI / l
+    seg = LINK_LENGTH / n  # [m] spacing of the springs
+    k = stiffness_scale * EI / seg
     c = BETA * k
     j2 = ["<!-- joint2: shoulder pitch, as seed_3dof.xml -->",
           '<joint name="joint2" type="hinge" axis="0 1 0" range="-1.4 0.1"/>']
@@ -150,18 +153,19 @@ def model_xml(n: int = N_SPRINGS, stiffness_scale: float = 1.0) -> str:
                 f'{ind}<site name="ee" pos="{end} 0 0" size="0.05"/>']
 
     def link3(depth: int, end: str) -> list[str]:
-        return ["  " * depth + "<!-- link3 at the tip of link2 (3.5 m from joint2) -->"] + \
-            _link_lines(3, n, k, c, depth, f"{end} 0 0", j3, ee)
+        return ["  " * depth + "<!-- link3 at the tip of link2 (3.5 m from joint2) -->",
+                *_link_lines(3, n, k, c, depth, f"{end} 0 0", j3, ee)]
 
-    link2 = "\n".join(["        <!-- link2 on top of link1 (0.25 m riser) -->"] +
-                      _link_lines(2, n, k, c, 4, "0 0 0.25", j2, link3))
+    link2 = "\n".join(["        <!-- link2 on top of link1 (0.25 m riser) -->",
+                       *_link_lines(2, n, k, c, 4, "0 0 0.25", j2, link3)])
     seg_table = "\n".join(
         f"      segment {s}: starts at x = {_f(a)} m, mass {mass:.6g} kg, CoM x = {com:.6g} m "
         f"(segment frame), I = ({ixx:.6g}, {iyy:.6g}, {izz:.6g}) kg m^2"
         for s, (a, mass, com, (ixx, iyy, izz)) in enumerate(segments(n)))
     return f"""<!--
-  seed_3dof_flexible.xml: WRITTEN BY models/flexible_beam.py (python -m freefloat.models.flexible_beam);
-  edit that module, not this file (tests/test_flexible.py checks they agree).
+  seed_3dof_flexible.xml: WRITTEN BY models/flexible_beam.py
+  (python -m freefloat.models.flexible_beam); edit that module, not this file
+  (tests/test_flexible.py checks they agree).
 
   The seed arm (seed_3dof.xml, Table 1 of Liu, Zhang, Tang 1996) with links 2 and 3 flexible:
   the paper's quasi-rigid premise (a flexible arm controlled as if rigid) made testable.
@@ -169,7 +173,7 @@ def model_xml(n: int = N_SPRINGS, stiffness_scale: float = 1.0) -> str:
 
   Each of links 2 and 3 is a lumped Euler-Bernoulli beam (Hencky bar chain): {n} passive hinges
   (class "elastic", about the link's y axis: bending in the arm's plane; out-of-plane bending and
-  torsion are left rigid) at x_i = (i - 1/2) l, l = L / {n} = {_f(l)} m, joining {n + 1} rigid
+  torsion are left rigid) at x_i = (i - 1/2) l, l = L / {n} = {_f(seg)} m, joining {n + 1} rigid
   segments (lengths l/2, l, ..., l, l/2). Spring stiffness k = EI / l: a beam segment of length l
   under a moment M turns by M l / EI.
   - Material (chosen): aluminium 6061-T6, E = {E_ALUMINIUM:.4g} Pa, rho = {RHO_ALUMINIUM:g} kg/m^3.
@@ -178,7 +182,7 @@ def model_xml(n: int = N_SPRINGS, stiffness_scale: float = 1.0) -> str:
     area moment I = pi (r_o^4 - r_i^4) / 4 = {area_moment:.4g} m^4, EI = {EI:.6g} N m^2.
     A slender boom: first elastic mode a few Hz (large space arms: 0.1-5 Hz), fastest lumped
     mode inside RK4's stability at 1 ms (a 0.1 m tube of the same mass: 26x stiffer).
-  - k = EI / l = {_f(EI / l)} N m/rad (x stiffness_scale; this file: {stiffness_scale:g}).
+  - k = EI / l = {_f(EI / seg)} N m/rad (x stiffness_scale; this file: {stiffness_scale:g}).
   - Damping (chosen): stiffness-proportional, c = beta k, beta = {BETA:g} s (a material loss
     property; scaled with k).
   - Spring reference: 0 (straight link); the elastic joints' ranges (+-0.5 rad) are never reached.

@@ -1,6 +1,7 @@
 <!--
-  seed_3dof_flexible.xml: WRITTEN BY models/flexible_beam.py (python -m freefloat.models.flexible_beam);
-  edit that module, not this file (tests/test_flexible.py checks they agree).
+  seed_3dof_flexible.xml: WRITTEN BY models/flexible_beam.py
+  (python -m freefloat.models.flexible_beam); edit that module, not this file
+  (tests/test_flexible.py checks they agree).
 
   The seed arm (seed_3dof.xml, Table 1 of Liu, Zhang, Tang 1996) with links 2 and 3 flexible:
   the paper's quasi-rigid premise (a flexible arm controlled as if rigid) made testable.

@@ -15,6 +15,7 @@ is where it crosses 1 mm (log-log interpolation between the ladder's points).
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
 from dataclasses import replace
 from pathlib import Path
@@ -66,7 +67,7 @@ def breakdown(scales: list[float], errors: list[float], level: float = BREAKDOWN
     """The scale where the tracking error crosses ``level`` going down in stiffness (log-log
     interpolation between neighbouring points; NaN if it never crosses)."""
     pts = sorted(zip(scales, errors, strict=True), reverse=True)
-    for (s1, e1), (s0, e0) in zip(pts[:-1], pts[1:], strict=True):
+    for (s1, e1), (s0, e0) in itertools.pairwise(pts):
         if e1 <= level < e0 and e1 > 0:
             f = (math.log(level) - math.log(e1)) / (math.log(e0) - math.log(e1))
             return math.exp(math.log(s1) + f * (math.log(s0) - math.log(s1)))
