@@ -113,9 +113,12 @@ def test_inverse_dynamics_matches_mj_inverse(all_models):
             d.qacc[6:] = qdd
             mujoco.mj_inverse(m, d)
             want = np.r_[np.zeros(6), inv.tau]
-            err = np.abs(d.qfrc_inverse - want).max() / max(1.0, np.abs(inv.tau).max())
+            # mj_inverse leaves out the passive forces (a flexible model's springs and dampers;
+            # exactly zero elsewhere), which the rigid-body inverse dynamics does not model
+            got = d.qfrc_inverse + d.qfrc_passive
+            err = np.abs(got - want).max() / max(1.0, np.abs(inv.tau).max())
             _rec(name, "vs_mj_inverse", err)
-            assert err <= CROSS_ENGINE_RTOL, (name, err, d.qfrc_inverse, want)
+            assert err <= CROSS_ENGINE_RTOL, (name, err, got, want)
 
 
 def test_base_acceleration_conventions_round_trip():
