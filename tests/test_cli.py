@@ -230,7 +230,8 @@ def test_bad_override_is_a_usage_error(tmp_path, args, pattern, freefloat):
 def test_unknown_scenario_name_suggests_close_names(freefloat):
     p = freefloat("run", "planar-1dof-swep", "--quiet")
     assert_refused(p, r"planar-1dof-swep: no such scenario\. Did you mean 'planar-1dof-sweep'\?",
-                   r"Shipped: (flexible-ring-down, )?planar-1dof-sweep, .*seed-line", r"or give a \.toml path")
+                   r"Shipped: (flexible-ring-down, )?planar-1dof-sweep, .*seed-line",
+                   r"or give a \.toml path")
 
 
 def test_missing_scenario_file(tmp_path, freefloat):

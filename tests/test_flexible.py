@@ -217,16 +217,21 @@ def test_matrix_pencil_recovers_known_poles():
 
 
 @pytest.mark.slow
-def test_stiffness_study_order_and_breakdown():
-    """Two points a decade apart (the full ladder: `freefloat stiffness`): the peak elastic
-    deflection falls as 1/k (order -1 +- 0.15: singular perturbation's quasi-static
-    deflection), and the tracking error crosses 1 mm between them."""
-    from freefloat.validation.stiffness import stiffness_table
+def test_stiffness_study_order_and_breakdown(freefloat, tmp_path):
+    """`freefloat stiffness --quick`: two points a decade apart (the full ladder, 0.1x-30x, in
+    the README). The peak elastic deflection falls as 1/k (order -1 +- 0.15: singular
+    perturbation's quasi-static deflection), and the tracking error crosses 1 mm between them,
+    above the rigid arm's own."""
+    import json
 
-    table = stiffness_table("seed-line-flexible", scales=(1.0, 10.0))
+    p = freefloat("stiffness", "--quick", "--out", str(tmp_path / "st"), timeout=900)
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert "observed order vs k" in p.stdout and "crosses 1 mm" in p.stdout
+    table = json.loads((tmp_path / "st" / "stiffness.json").read_text())
+    assert (tmp_path / "st" / "stiffness.png").stat().st_size > 0
     assert all(r["status"] == "completed" for r in table["rows"])
     assert table["elastic_deflection_order"] == pytest.approx(-1.0, abs=0.15)
     assert table["tip_deflection_order"] == pytest.approx(-1.0, abs=0.2)
     assert 1.0 < table["breakdown_scale"] < 10.0
     assert math.isfinite(table["breakdown_stiffness"])
-    assert table["rows"][1]["tracking_error"] > table["rigid_tracking_error"]
+    assert min(r["tracking_error"] for r in table["rows"]) > table["rigid_tracking_error"]

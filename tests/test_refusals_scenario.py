@@ -50,7 +50,8 @@ def _scenario_cases() -> list:
           r"'duration'\?", r"Allowed keys: name, description"]),
         ("unknown-key-physics", ts_typo, [],
          [rf"\[physics\.timstep \(line {line_of(ts_typo, 'timstep')}\)\] unknown key\. Did "
-          r"you mean 'timestep'\? Allowed keys in \[physics\]: timestep, integrator, stiffness_scale\."]),
+          r"you mean 'timestep'\? Allowed keys in \[physics\]: timestep, integrator, "
+          r"stiffness_scale\."]),
         ("unknown-key-prescribed",
          edit(sweep, "segment_duration = 4.0", "segment_duraton = 4.0"), [],
          [r"\[prescribed\.segment_duraton \(line \d+\)\] unknown key\. Did you mean "

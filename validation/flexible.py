@@ -13,13 +13,17 @@ H* = M_jj - M_jb M_bb^-1 M_bj the free-floating joint-space inertia (base free u
 conservation: with h = 0 the base twist is -M_bb^-1 M_bj qd; the base's own pose does not enter),
 K = diag(0 on the actuated joints, k on the elastic ones), D = diag(kv on the actuated joints,
 c on the elastic ones). The actuated joints are held by velocity servos at ctrl = 0, whose torque
-kv (0 - qd) is exactly a damper: they carry no stiffness, so nothing here is an approximation of
-the servos. This is why the "servos hold the joints" picture (actuated joints locked: the
-generalized eigenproblem K_ee phi = w^2 H*_ee phi) is not the plant: at the elastic frequency the
-servo's impedance kv is small against the joint's inertial impedance I_eff w, so the actuated
-joints swing with the mode, and the servos add damping to it. :func:`modes` solves the damped
-problem exactly (the generalized eigenvalue problem of the first-order form); :func:`undamped`
-gives the two limits (actuated joints free: kv -> 0; held: kv -> inf) for reference.
+kv (0 - qd) is exactly a damper: they carry no stiffness, so nothing here approximates the
+servos, and this is the plant to first order (the base enters through momentum conservation
+alone; its attitude does not change H*). The two textbook pictures are its limits
+(:func:`undamped`, the generalized eigenproblem K_ee phi = w^2 H_ee phi): actuated joints held
+(kv -> inf, H*_ee) or free (kv -> 0, the Schur complement of H* on the elastic joints). On the
+shipped arm kv (3400-5400 N m s/rad) exceeds the joints' inertial impedance at the elastic
+frequency (I_eff w ~ 500 kg m^2 x 4.6 rad/s): the servos nearly hold the joints (first mode
+4.66 rad/s against 4.62 held and 26 free, at home), and the little the joints still move
+through them gives the mode nearly all its damping (zeta 0.27, the beam's own 5e-4). A stiffer
+beam (w ~ sqrt k) moves the mode towards the free limit. :func:`modes` solves the damped
+problem (the generalized eigenvalue problem of the first-order form).
 
 Measurement (:func:`matrix_pencil`): the poles of a sampled sum of damped exponentials, from
 the elastic joints' angles, by the matrix pencil method (Hua & Sarkar 1990): model-free, exact
@@ -35,8 +39,15 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
-from freefloat.controller.conventions import FREE_NV, mj_to_pin_q
+from freefloat.controller.conventions import (
+    FREE_NQ,
+    FREE_NV,
+    mj_base_pose,
+    mj_to_pin_q,
+    state_from_mj,
+)
 from freefloat.controller.robot import FreeFloatingRobot
+from freefloat.validation.prediction import BasePrediction
 
 
 def elastic_names(lm) -> tuple[str, ...]:
@@ -178,14 +189,9 @@ def rigid_base_prediction(lm, rigid: FreeFloatingRobot, t: np.ndarray, qpos: np.
     """What the quasi-rigid model predicts for the base along MuJoCo's path: the momentum model
     (validation/prediction.py) of the rigid model fed the actuated joints' recorded (q, qd)
     alone, base pose (k, 3) [m] and attitude (k, 4) wxyz."""
-    from freefloat.controller.conventions import FREE_NQ, mj_base_pose
-    from freefloat.validation.prediction import BasePrediction
-
     act = lm.actuated
     p0, quat0 = mj_base_pose(qpos[0])
     q0 = np.r_[qpos[0, :FREE_NQ], qpos[0, FREE_NQ:][act]]
-    from freefloat.controller.conventions import state_from_mj
-
     com0 = rigid.com(state_from_mj(q0, np.zeros(FREE_NV + len(act))))
     pred = BasePrediction(rigid, p0, quat0, h0, com0)
     P, Q, _ = pred.advance(t, qpos[:, FREE_NQ:][:, act], qvel[:, FREE_NV:][:, act])

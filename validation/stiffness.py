@@ -29,7 +29,7 @@ from freefloat.validation.runner import run_scenario
 from freefloat.validation.scenario import resolve_scenario
 
 SCALES = (0.1, 0.3, 1.0, 3.0, 10.0, 30.0)  # [1] a bit over two decades
-SCALES_QUICK = (0.3, 3.0)
+SCALES_QUICK = (1.0, 10.0)  # a decade around the breakdown (CI)
 BREAKDOWN = 1e-3  # [m] the tracking error that the issue calls losing the line
 TIP_EVERY = 0.01  # [s] spacing of the samples whose hand deflection is computed
 
@@ -91,6 +91,9 @@ def stiffness_table(name: str = "seed-line-flexible", scales=SCALES,
            "rigid_tracking_error": rigid}
     for key in ("tracking_error", "tracking_excess", "elastic_deflection", "tip_deflection"):
         out[f"{key}_order"] = slope(k, [r[key] for r in ok])
+    for key in ("elastic_deflection", "tip_deflection", "tracking_excess"):
+        out[f"{key}_local_orders"] = [slope(k[i:i + 2], [r[key] for r in ok[i:i + 2]])
+                                      for i in range(len(ok) - 1)]
     s_b = breakdown([r["stiffness_scale"] for r in ok], [r["tracking_error"] for r in ok])
     out["breakdown_scale"] = s_b
     out["breakdown_stiffness"] = (s_b * k[0] / ok[0]["stiffness_scale"]
@@ -149,6 +152,8 @@ def run_stiffness(args: argparse.Namespace) -> int:
           f"the rigid arm's {table['tracking_excess_order']:.2f}), elastic "
           f"deflection {table['elastic_deflection_order']:.2f}, hand deflection "
           f"{table['tip_deflection_order']:.2f}")
+    print("local orders between neighbouring points, elastic deflection: "
+          + ", ".join(f"{x:.2f}" for x in table["elastic_deflection_local_orders"]))
     print(f"tracking error crosses {BREAKDOWN * 1e3:g} mm at stiffness_scale "
           f"{table['breakdown_scale']:.3g} (k = {table['breakdown_stiffness']:.4g} N m/rad)")
     print(f"wrote {out / 'stiffness.json'} and {fig}")

@@ -100,7 +100,10 @@ def _unrotated(d: RunData, tol: float) -> RunData:
 
 def _wired_to_base(d: RunData, tol: float) -> RunData:
     f = d.ticks["qfrc_actuator"].copy()
-    f[:, 5] += f[:, 6]  # joint1's actuator also acting on the base's yaw dof
+    # the most loaded joint's actuator also acting on the base's yaw dof (joint1 may exert
+    # nothing at all: a planar motion about the others leaves it exactly at rest)
+    j = 6 + int(np.argmax(np.abs(f[:, 6:]).max(axis=0))) if f.shape[1] > 6 else 6
+    f[:, 5] += f[:, j]
     return _ticks(d, qfrc_actuator=f)
 
 
@@ -128,7 +131,8 @@ SPECS = (
         "base_wrench_zero", "1", Bound.MAX,
         "max |actuator force on the free joint's 6 dofs| / max |actuator force on the joints| "
         "over every control tick", _base_wrench,
-        Corruption("wrong quantity", "joint1's actuator also wired to the base yaw dof",
+        Corruption("wrong quantity", "the most loaded joint's actuator also wired to the base "
+                   "yaw dof",
                    _wired_to_base),
         inputs=("ticks qfrc_actuator",), default=1e-12,
         default_reason="joint actuators have no base moment arm: an exact zero, 1e-12 for "
