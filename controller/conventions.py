@@ -46,7 +46,9 @@ class RobotState(NamedTuple):
             rotating base coordinates into world coordinates.
         v_world_base: (3,) linear velocity of the base frame origin, world axes [m/s].
         w_world_base: (3,) angular velocity of the base, world axes [rad/s].
-        q: (n,) joint positions [rad] (hinge) or [m] (slide), model joint order.
+        q: (n,) joint positions [rad] (hinge) or [m] (slide), model joint order: the joints
+            the controller drives (a flexible arm's elastic joints are not among them, see
+            :func:`state_from_mj`).
         qd: (n,) joint rates [rad/s] or [m/s].
     """
 

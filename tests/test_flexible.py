@@ -26,6 +26,7 @@ from freefloat.controller.conventions import FREE_NQ, FREE_NV, state_from_mj
 from freefloat.models import flexible_beam as fb
 from freefloat.models import model_path
 from freefloat.validation import flexible as fx
+from freefloat.validation import mj_adapter
 from freefloat.validation.checks import flexible as fchecks
 from freefloat.validation.loader import load_model
 from freefloat.validation.prepare import prepare
@@ -130,6 +131,10 @@ def test_controller_sees_the_actuated_joints_and_the_true_base(flexible):
     np.testing.assert_array_equal(st.qd, qvel[FREE_NV + lm.actuated])
     full = state_from_mj(qpos, qvel)
     for a, b in zip(st[:4], full[:4], strict=True):
+        np.testing.assert_array_equal(a, b)
+    d = setup.d
+    d.qpos[:], d.qvel[:] = qpos, qvel
+    for a, b in zip(mj_adapter.robot_state(d, lm.actuated), st, strict=True):
         np.testing.assert_array_equal(a, b)
 
 

@@ -16,9 +16,10 @@ import numpy as np
 from freefloat.controller.conventions import FREE_NV, RobotState, state_from_mj
 
 
-def robot_state(d: mujoco.MjData) -> RobotState:
-    """The controller's :class:`RobotState` of MuJoCo's current ``qpos``/``qvel``."""
-    return state_from_mj(d.qpos, d.qvel)
+def robot_state(d: mujoco.MjData, joints: np.ndarray | None = None) -> RobotState:
+    """The controller's :class:`RobotState` of MuJoCo's current ``qpos``/``qvel``; ``joints``
+    (e.g. ``LoadedModel.actuated``) selects the joints it carries (None: all)."""
+    return state_from_mj(d.qpos, d.qvel, joints)
 
 
 def momentum(m: mujoco.MjModel, d: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
