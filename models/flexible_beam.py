@@ -198,8 +198,10 @@ def model_xml(n: int = N_SPRINGS, stiffness_scale: float = 1.0) -> str:
 -->
 <mujoco model="seed_3dof_flexible">
   <compiler angle="radian" autolimits="true"/>
-  <option gravity="0 0 0" integrator="RK4" timestep="0.001"/>
-  <!-- as seed_3dof.xml: free-floating (no gravity), RK4 at 1 ms -->
+  <option gravity="0 0 0" integrator="RK4" timestep="0.00025"/>
+  <!-- free-floating (no gravity), RK4 as seed_3dof.xml. timestep 0.25 ms, not 1 ms: the servos
+       damp each chain's light root segment against its spring, a mode of 2.9/ms at home, so
+       lambda dt = 0.73 here and 2.9 at 1 ms, beyond RK4's stability (2.785) -->
 
   <default>
     <default class="visual">

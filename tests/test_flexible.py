@@ -177,6 +177,16 @@ def test_stiffness_scale_scales_springs_and_dampers():
     assert np.all(base.mj.jnt_stiffness[jid] > 0)
 
 
+def test_an_unstable_step_is_warned_before_the_run():
+    """At 1 ms the servo-root mode has lambda dt = 2.9, beyond RK4's stability (2.785): said
+    before the run, with the step to use (the file's 0.25 ms gives 0.73, no warning)."""
+    sc = load_scenario(shipped_scenarios()["seed-line-flexible"])
+    bad = prepare(sc.with_overrides(timestep=1e-3))
+    assert any("beyond RK4's stability limit" in n and "timestep <= 0.000345 s" in n
+               for n in bad.notes), bad.notes
+    assert not any("stability" in n for n in prepare(sc).notes)
+
+
 @pytest.fixture(scope="module")
 def ring_down():
     return run_scenario(load_scenario(shipped_scenarios()["flexible-ring-down"]), write=False,

@@ -31,6 +31,7 @@ from freefloat.validation.scenario import Scenario
 _INTEGRATOR = {i.value: getattr(mujoco.mjtIntegrator, f"mjINT_{i.value.upper()}")
                for i in Integrator}
 _INTEGRATOR_NAME = {int(v): k for k, v in _INTEGRATOR.items()}  # MuJoCo enum -> name
+RK4_STABLE = 2.785  # classical RK4's stability limit on the negative real axis, |lambda dt|
 
 
 @dataclass
@@ -293,6 +294,13 @@ def _servo_modes(setup: RunSetup) -> None:
     setup.servo_modes = servo.summary(servo.modes(lm.mj, lm.actuator_of_joint, lm.mj_dof_adr,
                                                   configs), setup.dt)
     lam = setup.servo_modes["lambda_min"]
+    fast = setup.servo_modes["lambda_max_dt"]
+    if setup.integrator == "RK4" and fast > RK4_STABLE:  # e.g. a flexible link's servo-root mode
+        setup.notes.append(
+            f"warning: the fastest servo mode ({setup.servo_modes['lambda_max']:.4g} 1/s) has "
+            f"lambda_max dt = {fast:.3g}, beyond RK4's stability limit ({RK4_STABLE}): the run "
+            f"will not be a valid integration. Fix: set [physics] timestep <= "
+            f"{1.0 / setup.servo_modes['lambda_max']:.3g} s (lambda_max dt <= 1).")
     c = s.controller
     from freefloat.controller.builtin import TORQUE_CONTROLLERS
 
