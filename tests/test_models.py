@@ -82,18 +82,23 @@ def test_contract_names(model):
     loader does not require it of other models, see tests/test_naming.py). A flexible model's
     elastic joints are ``link<i>_flex<s>`` in bodies ``link<i>_seg<s>`` (no actuator)."""
     path, m = model
+    sites = {m.site(s).name for s in range(m.nsite)}
+    # one arm: joints joint1..n, site ee; several arms (dual_arm.xml): each arm's names carry
+    # its prefix (left_joint1, left_ee, ...), the arms in order
+    arms = sorted(s[:-2] for s in sites if s == "ee" or s.endswith("_ee"))
+    assert arms and "base_site" in sites
     elastic = _elastic(path, m)
     actuated = [j for j in range(1, m.njnt) if j not in elastic]
-    n = len(actuated)
+    n = len(actuated) // len(arms)
     assert m.body(1).name == "base" and m.joint(0).name == "base_free"
     assert m.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE
-    assert [m.joint(j).name for j in actuated] == [f"joint{i}" for i in range(1, n + 1)]
+    joints = [f"{a}joint{i}" for a in arms for i in range(1, n + 1)]
+    assert [m.joint(j).name for j in actuated] == joints
     # a velocity servo per joint, then a motor per joint (the torque controllers drive those)
     assert [m.actuator(a).name for a in range(m.nu)] == (
-        [f"joint{i}_vel" for i in range(1, n + 1)] + [f"joint{i}_motor" for i in range(1, n + 1)])
-    assert {"ee", "base_site"} <= {m.site(s).name for s in range(m.nsite)}
-    for i, j in enumerate(actuated, start=1):
-        assert m.body(m.jnt_bodyid[j]).name == f"link{i}"
+        [f"{j}_vel" for j in joints] + [f"{j}_motor" for j in joints])
+    for k, j in enumerate(actuated):
+        assert m.body(m.jnt_bodyid[j]).name == joints[k].replace("joint", "link")
     for j in elastic:
         link, _, seg = m.joint(j).name.partition("_flex")
         assert m.body(m.jnt_bodyid[j]).name == f"{link}_seg{seg}", m.joint(j).name
