@@ -70,25 +70,38 @@ def test_every_element_is_named(model):
         assert not unnamed, f"{path.name}: unnamed {kind} ids {unnamed}"
 
 
+def _elastic(path: Path, m: mujoco.MjModel) -> list[int]:
+    """Ids of the joints of class "elastic" (a flexible model's passive springs)."""
+    spec = mujoco.MjSpec.from_file(str(path))
+    names = {j.name for j in spec.joints if j.classname.name == "elastic"}
+    return [j for j in range(1, m.njnt) if m.joint(j).name in names]
+
+
 def test_contract_names(model):
     """The shipped files' naming (models/README.md, 'Conventions of the shipped files'; the
-    loader does not require it of other models, see tests/test_naming.py)."""
-    _, m = model
+    loader does not require it of other models, see tests/test_naming.py). A flexible model's
+    elastic joints are ``link<i>_flex<s>`` in bodies ``link<i>_seg<s>`` (no actuator)."""
+    path, m = model
     sites = {m.site(s).name for s in range(m.nsite)}
     # one arm: joints joint1..n, site ee; several arms (dual_arm.xml): each arm's names carry
     # its prefix (left_joint1, left_ee, ...), the arms in order
     arms = sorted(s[:-2] for s in sites if s == "ee" or s.endswith("_ee"))
     assert arms and "base_site" in sites
-    n = (m.njnt - 1) // len(arms)
+    elastic = _elastic(path, m)
+    actuated = [j for j in range(1, m.njnt) if j not in elastic]
+    n = len(actuated) // len(arms)
     assert m.body(1).name == "base" and m.joint(0).name == "base_free"
     assert m.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE
     joints = [f"{a}joint{i}" for a in arms for i in range(1, n + 1)]
-    assert [m.joint(j).name for j in range(1, m.njnt)] == joints
+    assert [m.joint(j).name for j in actuated] == joints
     # a velocity servo per joint, then a motor per joint (the torque controllers drive those)
     assert [m.actuator(a).name for a in range(m.nu)] == (
         [f"{j}_vel" for j in joints] + [f"{j}_motor" for j in joints])
-    for j in range(1, m.njnt):
-        assert m.body(m.jnt_bodyid[j]).name == joints[j - 1].replace("joint", "link")
+    for k, j in enumerate(actuated):
+        assert m.body(m.jnt_bodyid[j]).name == joints[k].replace("joint", "link")
+    for j in elastic:
+        link, _, seg = m.joint(j).name.partition("_flex")
+        assert m.body(m.jnt_bodyid[j]).name == f"{link}_seg{seg}", m.joint(j).name
 
 
 def test_home_keyframe(model):
@@ -126,10 +139,14 @@ def test_no_geom_can_collide(model):
 
 
 def test_no_armature_damping_friction(model):
-    """README contract: they would break the momentum model (armature) or add forces."""
-    _, m = model
+    """README contract: they would break the momentum model (armature) or add forces. Damping
+    and stiffness only on a flexible model's elastic joints (internal forces of the beam)."""
+    path, m = model
+    elastic = _elastic(path, m)
+    rigid = [j for j in range(1, m.njnt) if j not in elastic]
     np.testing.assert_array_equal(m.dof_armature, 0)
-    np.testing.assert_array_equal(m.dof_damping, 0)
+    np.testing.assert_array_equal(m.dof_damping[m.jnt_dofadr[rigid]], 0)
+    np.testing.assert_array_equal(m.jnt_stiffness[rigid], 0)
     np.testing.assert_array_equal(m.dof_frictionloss, 0)
 
 

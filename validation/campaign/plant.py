@@ -123,4 +123,8 @@ def controller_model(setup: Any) -> Any:
     setup.notes.append(f"model mismatch: the controller's analytic model is {clm.path} "
                        f"(sha256 {clm.sha256[:12]}), the plant is {lm.path}; predictions and "
                        "checks use the plant's.")
+    if clm.elastic.any():  # a flexible estimate: the controller is still the quasi-rigid one
+        from freefloat.validation import flexible
+
+        return flexible.rigid_robot(clm)
     return clm.robot
