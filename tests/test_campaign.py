@@ -469,3 +469,22 @@ def test_a_failing_run_is_a_row_with_status_and_reason_not_the_end(tmp_path, fre
     assert t["status"][1] == "completed" and not t["passed"][1]  # holds: misses the line
     assert t["status"][2] in ("controller_error", "refused")  # raises at the first tick
     assert t["reason"][0] and t["reason"][2] and not t["reason"][1]
+
+
+@pytest.mark.slow
+def test_reactionless_under_mass_mismatch(tmp_path, freefloat):
+    """The third shipped campaign, CI-sized (2 draws): the controller's wrong mass model does
+    turn the base (far above the exact model's 1.2e-8 rad, so the mismatch reached the
+    controller), still far below the plain pseudo-inverse's 2.52e-2 rad and within the derived
+    1e-4 rad; the plant-side physics stays exact."""
+    c = load_campaign("seed7-reactionless-mismatch")
+    assert (c.mismatch, c.samples) == ("controller", 40)
+    out = tmp_path / "rl"
+    proc = freefloat("campaign", "seed7-reactionless-mismatch", "--samples", "2", "--out",
+                     str(out), timeout=600)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    t = table(out)
+    turn = np.array(t["check:base_attitude_change"])
+    assert np.all(turn > 10 * 1.21e-8) and np.all(turn < 1e-4), turn
+    assert max(t["check:base_attitude_momentum_model"]) < 1e-13  # the plant's momentum model
+    assert "check:joint_accel_model" not in t  # switched off by the campaign, with its reason
