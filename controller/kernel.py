@@ -1,0 +1,133 @@
+"""The compiled kernel (``freefloat.controller._kernel``, C++ on Pinocchio's headers, bound with
+nanobind; source in ``kernel/``) and the switch between it and the pure-Python path.
+
+The kernel runs, each in one crossing from Python, what the hot loop spends its time on: J*
+(:meth:`FreeFloatingRobot.generalized_jacobian` / ``task_terms``), the whole lean tick of the
+built-in RMRC (state conversion from MuJoCo's qpos, J*, drift, task error, DLS, rate limit:
+:meth:`ResolvedRateController.command`), and the momentum-model maps of the prediction over a
+batch of samples (:meth:`FreeFloatingRobot.base_frame_maps_batch`). The Python routines stay the
+reference (every formula in the C++ names the routine it mirrors) and the fallback.
+
+Its ``pinocchio::Model`` is built from the ``pin.Model`` that Python already parsed from the one
+MJCF file (joint types, axes, placements, inertias, frames): the same numbers, so the two models
+agree to rounding (tests/test_kernel.py: 1e-14 on random states of every shipped model).
+
+Which path runs: ``FREEFLOAT_KERNEL`` = ``auto`` (default: compiled where it built and covers
+the model), ``compiled`` (refused with the reason where it cannot), or ``python``; the CLI's
+``--kernel`` sets the same (:func:`set_mode`). :func:`status` says which path a run used (the
+run records it in its summary's provenance).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pinocchio as pin
+
+from freefloat.controller.errors import FreefloatError
+
+MODES = ("auto", "compiled", "python")
+ENV = "FREEFLOAT_KERNEL"
+
+try:  # built by `pip install` (setup.py); optional: the Python path covers everything
+    from freefloat.controller import _kernel  # type: ignore[attr-defined]
+    IMPORT_ERROR = ""
+except ImportError as exc:  # not built (no compiler at install time) or a broken build
+    _kernel = None
+    IMPORT_ERROR = f"{type(exc).__name__}: {exc}"
+
+_mode_override: str | None = None
+
+
+class KernelError(FreefloatError):
+    """The compiled kernel was asked for (``--kernel compiled`` / FREEFLOAT_KERNEL=compiled)
+    where it cannot run."""
+
+
+def mode() -> str:
+    """The selected mode: :func:`set_mode`'s, else ``$FREEFLOAT_KERNEL``, else ``auto``."""
+    m = _mode_override if _mode_override is not None else os.environ.get(ENV, "auto") or "auto"
+    if m not in MODES:
+        raise KernelError(f"{ENV}={m!r} is not a kernel mode; allowed: {', '.join(MODES)} "
+                          f"(unset it for auto)")
+    return m
+
+
+def set_mode(m: str | None) -> None:
+    """Select the path for this process (None: back to ``$FREEFLOAT_KERNEL``). Takes effect for
+    robots built afterwards (:meth:`FreeFloatingRobot.from_mjcf` attaches the kernel); the
+    environment variable is set too so worker processes (``check --jobs``) follow."""
+    global _mode_override
+    if m is not None and m not in MODES:
+        raise KernelError(f"kernel mode {m!r} unknown; allowed: {', '.join(MODES)}")
+    _mode_override = m
+    if m is None:
+        os.environ.pop(ENV, None)
+    else:
+        os.environ[ENV] = m
+
+
+def available() -> bool:
+    """True when the extension is importable (it built at install time)."""
+    return _kernel is not None
+
+
+def status() -> dict:
+    """What the provenance records: the selected mode, whether the extension is built, and
+    why not."""
+    out = {"mode": mode(), "built": available()}
+    if not available():
+        out["import_error"] = IMPORT_ERROR
+    return out
+
+
+def model_arrays(model: pin.Model, ee_frame: str) -> tuple:
+    """The constructor arguments of ``_kernel.Kernel`` from a parsed ``pin.Model``: per joint
+    (after the universe) its type, parent, placement (4x4), axis (unit vector of an unaligned
+    revolute/prismatic joint, else zeros), mass, CoM lever and rotational inertia at the CoM;
+    the frames with their parent joints and placements; the end-effector frame's name."""
+    nj = model.njoints - 1
+    types, parents, names = [], [], []
+    placements, axes = np.zeros((nj, 4, 4)), np.zeros((nj, 3))
+    masses, levers, inertias = np.zeros(nj), np.zeros((nj, 3)), np.zeros((nj, 3, 3))
+    for i, j in enumerate(range(1, model.njoints)):
+        jm = model.joints[j]
+        types.append(jm.shortname())
+        parents.append(int(model.parents[j]))
+        names.append(model.names[j])
+        placements[i] = model.jointPlacements[j].homogeneous
+        if jm.shortname() in ("JointModelRevoluteUnaligned", "JointModelPrismaticUnaligned"):
+            axes[i] = jm.extract().axis
+        Y = model.inertias[j]
+        masses[i], levers[i], inertias[i] = Y.mass, Y.lever, Y.inertia
+    frames = [f for f in model.frames if f.type != pin.FrameType.JOINT and f.name != "universe"]
+    fplace = np.array([f.placement.homogeneous for f in frames]).reshape(-1, 4, 4)
+    return (types, parents, placements.reshape(nj, 16), axes, masses, levers,
+            inertias.reshape(nj, 9), names, [f.name for f in frames],
+            [int(f.parentJoint) for f in frames], fplace.reshape(-1, 16), ee_frame)
+
+
+def build(model: pin.Model, ee_frame: str, source: str = "<model>"):
+    """The kernel for ``model`` per the selected mode: a ``_kernel.Kernel``, or None for the
+    Python path (mode ``python``; or ``auto`` where the extension is missing or the model has
+    a joint the kernel does not cover). Mode ``compiled`` refuses (KernelError) instead of
+    falling back."""
+    m = mode()
+    if m == "python":
+        return None
+    if _kernel is None:
+        if m == "compiled":
+            raise KernelError(f"the compiled kernel is not built ({IMPORT_ERROR}); reinstall "
+                              "with a C++17 compiler (pip install -e .) or use --kernel python")
+        return None
+    try:
+        return _kernel.Kernel(*model_arrays(model, ee_frame))
+    except ValueError as exc:  # a joint type or layout the kernel does not cover
+        if m == "compiled":
+            raise KernelError(f"{source}: the compiled kernel does not cover this model: {exc}; "
+                              "use --kernel python") from exc
+        return None
+
+
+__all__ = ["ENV", "MODES", "KernelError", "available", "build", "mode", "set_mode", "status"]
