@@ -29,6 +29,7 @@ from freefloat.controller.choices import ControllerType, Nullspace
 from freefloat.controller.conventions import RobotState
 from freefloat.controller.dynamics import FreeFloatingDynamics, saturate
 from freefloat.controller.errors import ControllerError
+from freefloat.controller.kernel import rate_tick
 from freefloat.controller.protocol import Command, RobotDescription
 from freefloat.controller.rmrc import (
     DampedInverse,
@@ -72,9 +73,27 @@ class GjmRmrc:
         self.rate = _rate_controller(robot, self.jacobian, task, gain_position,
                                      gain_orientation, sigma_threshold, damping_max, qd_max,
                                      nullspace)
+        # the whole tick in the compiled kernel where it covers it (the loop calls
+        # command_mj(t, qpos, qvel) instead of command(t, state)); None: Python path, also for
+        # a subclass that changes command or _state (its override must run)
+        cls = type(self)
+        tick = rate_tick(self.rate) if (cls.command is GjmRmrc.command and cls._state is
+                                        GjmRmrc._state) else None
+        self.command_mj = None if tick is None else self._command_mj
+        self._tick = tick
 
     def _state(self, state: RobotState) -> RobotState:
         return state
+
+    def _command_mj(self, t: float, qpos: np.ndarray, qvel: np.ndarray) -> Command:
+        """:meth:`command` from MuJoCo's qpos (nq,) through the kernel (qvel unused: the lean
+        path takes the momentum the controller was built with)."""
+        hand, orient = self.ref.hand, self.ref.orientation
+        p, v, _ = hand(t)
+        R, w = orient(t - hand.start_time)[:2] if orient is not None else (None, None)
+        qd, sigma_min, lam2, scale = self._tick(qpos, p, v, R, w)
+        return Command(qd=qd, diagnostics={"sigma_min": sigma_min, "damping_sq": lam2,
+                                           "scale": scale})
 
     def command(self, t: float, state: RobotState) -> Command:
         """Joint rates [rad/s] for the hand line at t [s]."""

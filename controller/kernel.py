@@ -130,4 +130,38 @@ def build(model: pin.Model, ee_frame: str, source: str = "<model>"):
         return None
 
 
-__all__ = ["ENV", "MODES", "KernelError", "available", "build", "mode", "set_mode", "status"]
+class RateTick:
+    """The lean tick of a :class:`~freefloat.controller.rmrc.ResolvedRateController` (J*, known
+    momentum, no null-space term) in one crossing, from MuJoCo's ``qpos`` (nq,): the kernel
+    converts the state, computes J* and the drift, the task error, the DLS solve and the rate
+    limit. Returns (qd (n,) [rad/s], sigma_min, damping_sq, scale), as ``command`` does."""
+
+    def __init__(self, rate) -> None:
+        self.kernel = rate.robot.kernel
+        self.args = (np.asarray(rate.momentum, dtype=float), int(rate.rows),
+                     float(rate.gain_position), float(rate.gain_orientation),
+                     float(rate.dls.sigma_threshold), float(rate.dls.damping_max),
+                     np.empty(0) if rate.qd_max is None else np.asarray(rate.qd_max, float))
+        self._none = np.empty(0)
+
+    def __call__(self, qpos: np.ndarray, p_des: np.ndarray, v_des: np.ndarray,
+                 R_des: np.ndarray | None = None, w_des: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, float, float, float]:
+        none = self._none
+        return self.kernel.rmrc_command(
+            qpos, p_des, v_des, none if R_des is None else np.ascontiguousarray(R_des).ravel(),
+            none if w_des is None else w_des, *self.args)
+
+
+def rate_tick(rate) -> RateTick | None:
+    """A :class:`RateTick` for ``rate`` where the kernel covers what its ``command`` does (the
+    lean path: generalized Jacobian, a known momentum, no null-space term, the robot's one
+    end-effector frame with a kernel attached), else None (the Python path runs)."""
+    covered = (getattr(rate.robot, "kernel", None) is not None
+               and rate.jacobian == "generalized" and rate.momentum is not None
+               and rate.nullspace is None and rate.rows in (2, 3, 6))
+    return RateTick(rate) if covered else None
+
+
+__all__ = ["ENV", "MODES", "KernelError", "RateTick", "available", "build", "mode", "rate_tick",
+           "set_mode", "status"]

@@ -32,6 +32,7 @@ from freefloat.controller.conventions import (
     state_to_pin,
 )
 from freefloat.controller.errors import FrameError, ModelError
+from freefloat.controller.kernel import build as build_kernel
 
 
 class FreeFloatingKinematics(NamedTuple):
@@ -113,6 +114,9 @@ class FreeFloatingRobot:
         self._Agm_view = d.Ag[:, FREE_NV:]
         self._Ig_ref = d.Ig  # the composite inertia object itself, updated by ccrba
         self._M = np.empty((6, 6))  # X I_G^-1 buffer of the fast path
+        # the compiled kernel on a copy of this model (controller/kernel.py), or None: the
+        # Python routines below (the reference) run instead
+        self.kernel = build_kernel(model, ee_frame, source)
 
     @classmethod
     def from_mjcf(cls, path: str | Path, ee_frame: str = "ee", check_inertia: bool = True
@@ -180,6 +184,12 @@ class FreeFloatingRobot:
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Lean path for the control loop: (J* (6, n), ee_drift (6,), p_world_ee, R_world_ee)
         for a known momentum h (6,); same definitions as :meth:`kinematics`."""
+        if self.kernel is not None:
+            try:
+                return self.kernel.task_terms(state.p_world_base, state.quat_world_base,
+                                              state.q, momentum)
+            except TypeError:  # not arrays (e.g. lists): the Python path converts them
+                pass
         self._centroidal(state)
         J_star, _, Me, _ = self._j_star()
         drift = Me @ momentum if momentum.any() else np.zeros(6)
@@ -192,6 +202,11 @@ class FreeFloatingRobot:
 
         J* does not depend on the base position (only on relative positions), so only the
         attitude and the joint angles are written into the configuration."""
+        if self.kernel is not None:
+            try:
+                return self.kernel.generalized_jacobian(state.quat_world_base, state.q)
+            except TypeError:  # not arrays (e.g. lists): the Python path converts them
+                pass
         pin_q_from_state_into(state, self._q, with_position=False)
         pin.ccrba(self.model, self.data, self._q, self._v)
         return self._j_star()[0]
@@ -230,6 +245,8 @@ class FreeFloatingRobot:
         """:meth:`base_frame_maps` at k joint configurations Q (k, n): (J_base_b (k, 6, n),
         D_b (k, 6, 6), com_b (k, 3)). Only ccrba runs per configuration (plus three copies);
         the 6x6 algebra is vectorised over k."""
+        if self.kernel is not None:
+            return self.kernel.base_frame_maps_batch(np.ascontiguousarray(Q, dtype=float))
         k, n = Q.shape
         Iginv, Am, com = np.empty((k, 6, 6)), np.empty((k, 6, n)), np.empty((k, 3))
         qq, m, d, v = self._q, self.model, self.data, self._v

@@ -232,13 +232,16 @@ class Kernel {
   // The lean path of ResolvedRateController.command (GjmRmrc, no null space, known momentum)
   // from MuJoCo's qpos (the state conversion of conventions.state_from_mj: only the pose is
   // used): J*, drift, task error, DLS (DampedInverse.solve), rate limit (rmrc._limit).
-  // rows: 2 (planar), 3 (position) or 6 (pose; R_des row-major 3x3, w_des (3,)).
+  // rows: 2 (planar), 3 (position) or 6 (pose; R_des row-major 3x3 (9,), w_des (3,); either
+  // empty when the reference gives none).
   // Returns (qd (n,), sigma_min, damping_sq, scale).
   nb::tuple rmrc_command(Vec qpos, Vec p_des, Vec v_des, Vec R_des, Vec w_des, Vec momentum,
                          int rows, double gain_position, double gain_orientation,
                          double sigma_threshold, double damping_max, Vec qd_max) {
     need(qpos.shape(0), model_.nq, "qpos");
     need(momentum.shape(0), 6, "momentum");
+    need(p_des.shape(0), 3, "p_des");
+    need(v_des.shape(0), 3, "v_des");
     if (rows != 2 && rows != 3 && rows != 6)
       throw std::invalid_argument("rows must be 2, 3 or 6");
     const double *x = qpos.data();
@@ -252,13 +255,17 @@ class Kernel {
     const int mp = rows < 3 ? rows : 3;
     for (int i = 0; i < mp; ++i)
       u[i] = v_des.data()[i] + gain_position * (p_des.data()[i] - p_ee[i]) - drift[i];
-    if (rows == 6) {
-      Eigen::Matrix3d Rd;
-      for (int a = 0; a < 3; ++a)
-        for (int b = 0; b < 3; ++b) Rd(a, b) = R_des.data()[3 * a + b];
-      const Eigen::Vector3d eo = pin::log3(Eigen::Matrix3d(Rd * data_.oMf[ee_].rotation().transpose()));
+    if (rows == 6) {  // orientation error log(R_des R^T) (trajectory.orientation_error)
+      Eigen::Vector3d eo = Eigen::Vector3d::Zero();  // no R_des (empty): hold the current one
+      if (R_des.shape(0) == 9) {
+        Eigen::Matrix3d Rd;
+        for (int a = 0; a < 3; ++a)
+          for (int b = 0; b < 3; ++b) Rd(a, b) = R_des.data()[3 * a + b];
+        eo = pin::log3(Eigen::Matrix3d(Rd * data_.oMf[ee_].rotation().transpose()));
+      }
       for (int i = 0; i < 3; ++i)
-        u[3 + i] = w_des.data()[i] + gain_orientation * eo[i] - drift[3 + i];
+        u[3 + i] = (w_des.shape(0) == 3 ? w_des.data()[i] : 0.0) + gain_orientation * eo[i] -
+                   drift[3 + i];
     }
     const auto J = Jstar_.topRows(rows);
     double sigma_min, lam2;

@@ -191,6 +191,9 @@ class _Tick:
     def __init__(self, setup: RunSetup, raw: RawRun) -> None:
         self.setup = setup
         self.command = setup.controller.command
+        # a built-in controller whose whole tick runs in the compiled kernel takes MuJoCo's
+        # state directly (controller/kernel.py); None: the protocol's command(t, state)
+        self.command_mj = getattr(setup.controller, "command_mj", None)
         self.n = setup.lm.n
         self.raw = raw
         self.diag = raw.diagnostics
@@ -218,9 +221,13 @@ class _Tick:
                                   "picks the actuator set for the whole run; return one kind")
 
     def __call__(self, t: float, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
-        state = state_from_mj(qpos, qvel)
-        c0 = self.clock()
-        out = self.command(t, state)
+        if self.command_mj is not None:
+            c0 = self.clock()
+            out = self.command_mj(t, qpos, qvel)
+        else:
+            state = state_from_mj(qpos, qvel)
+            c0 = self.clock()
+            out = self.command(t, state)
         self.costs.append(self.clock() - c0)
         what, unit = "joint rates", "rad/s"
         if isinstance(out, Command):
