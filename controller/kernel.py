@@ -130,6 +130,16 @@ def build(model: pin.Model, ee_frame: str, source: str = "<model>"):
         return None
 
 
+def run_report(plant, controller_robot, controller) -> dict:
+    """The provenance entry of one run: :func:`status` and which path each part took (the
+    prediction on the plant's analytic model, J* on the controller's, the controller's tick)."""
+    def path(robot) -> str:
+        return "compiled" if getattr(robot, "kernel", None) is not None else "python"
+    return {**status(), "prediction": path(plant), "controller_model": path(controller_robot),
+            "controller_tick": "compiled" if getattr(controller, "command_mj", None) is not None
+            else "python"}
+
+
 class RateTick:
     """The lean tick of a :class:`~freefloat.controller.rmrc.ResolvedRateController` (J*, known
     momentum, no null-space term) in one crossing, from MuJoCo's ``qpos`` (nq,): the kernel
@@ -164,4 +174,4 @@ def rate_tick(rate) -> RateTick | None:
 
 
 __all__ = ["ENV", "MODES", "KernelError", "RateTick", "available", "build", "mode", "rate_tick",
-           "set_mode", "status"]
+           "run_report", "set_mode", "status"]

@@ -61,6 +61,7 @@ def _run_line(summary: dict) -> str:
 def _cmd_run(args: argparse.Namespace) -> int:
     from freefloat.validation.runner import print_progress, run_scenario
 
+    _kernel_mode(args)
     sc = _scenario(args)
     res = run_scenario(sc, Path(args.out) if args.out else None, spawn=args.spawn,
                        connect=args.connect, progress=None if args.quiet else print_progress)
@@ -119,6 +120,7 @@ def _parallel(jobs: list, workers: int) -> list[dict]:
 def _cmd_check(args: argparse.Namespace) -> int:
     from freefloat.validation.scenario import shipped_scenarios
 
+    _kernel_mode(args)
     root = Path(args.out) if args.out else None
     # every scenario is parsed (and refused, exit 2) before anything runs
     names = args.scenarios or list(shipped_scenarios())
@@ -211,7 +213,19 @@ def _cmd_import_urdf(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _kernel_mode(args: argparse.Namespace) -> None:
+    from freefloat.controller import kernel
+
+    if args.kernel is not None:  # for this process and (through the environment) its workers
+        kernel.set_mode(args.kernel)
+
+
 def _overrides(p: argparse.ArgumentParser, duration: bool = True) -> None:
+    from freefloat.controller.kernel import ENV, MODES
+
+    p.add_argument("--kernel", choices=MODES, help="J*, the RMRC tick and the prediction's maps "
+                   "in the compiled kernel or in Python (default: $" + ENV + " or auto: "
+                   "compiled where it built); the summary's provenance says which ran")
     p.add_argument("--timestep", type=float, help="physics timestep override [s]")
     p.add_argument("--integrator", choices=names(Integrator),
                    help="integrator override")

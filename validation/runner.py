@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from freefloat.controller.kernel import run_report
 from freefloat.validation import intervals, mj_adapter
 from freefloat.validation.analysis import Analysis
 from freefloat.validation.checks import Check, RunData
@@ -231,7 +232,10 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
         "scenario": s.name,
         "description": s.description,
         "started_utc": started_utc,
-        "provenance": provenance(),  # per run (~10 ms of git): a notebook outlives commits
+        # per run (~10 ms of git): a notebook outlives commits; which path (kernel) ran
+        "provenance": {**provenance(), "kernel": run_report(
+            lm.robot, setup.description.robot if setup.description else None,
+            setup.controller)},
         "scenario_file": str(s.path) if s.path else None,
         "scenario_sha256": hashlib.sha256(text.encode()).hexdigest() if text else None,
         "scenario_text": text,
