@@ -1,0 +1,109 @@
+"""Both paths (compiled kernel and pure Python) on every shipped scenario: the same check
+values to what the integrator allows, and a user controller on the kernel's J*.
+
+Why the values are not bitwise equal: the two paths compute the same formulas in a different
+floating-point order (numpy's matmul through OpenBLAS and Pinocchio's wheel build on the Python
+path, Eigen's products compiled into the kernel), so J* and the commands differ by ~1 ulp
+(3e-15 measured on J*). The closed loop carries that rounding into the trajectory, and the
+checks that measure rounding-level errors (momentum conservation, the momentum model at
+1e-14 rad) move by up to 6 % of their own value, i.e. by at most 6.6e-4 of their tolerance
+(measured over all 214 check values of the 12 scenarios; the tracking and joint-path errors
+agree to 4 digits and beyond, a conservation error at 9 % of its tolerance to 2e-5 relative:
+it is accumulated rounding itself). The bound asserted is 1e-3 of each check's tolerance, the
+same pass/fail, the same status.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+import pytest
+
+import freefloat
+from freefloat.controller import kernel
+from freefloat.controller.protocol import RobotDescription
+from freefloat.validation.scenario import shipped_scenarios
+
+pytestmark = pytest.mark.skipif(not kernel.available(),
+                                reason=f"kernel not built: {kernel.IMPORT_ERROR}")
+
+REL_TO_TOLERANCE = 1e-3  # |value_compiled - value_python| / tolerance (measured <= 6.6e-4)
+
+
+def _run(name: str, mode: str) -> dict:
+    kernel.set_mode(mode)
+    try:
+        return freefloat.run(name).summary
+    finally:
+        kernel.set_mode(None)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(shipped_scenarios()))
+def test_both_paths_agree_on_every_shipped_scenario(name):
+    py, kc = _run(name, "python"), _run(name, "compiled")
+    assert py["provenance"]["kernel"]["prediction"] == "python"
+    assert kc["provenance"]["kernel"]["prediction"] == "compiled"
+    assert (py["status"], py["passed"]) == (kc["status"], kc["passed"])
+    assert py["checks"].keys() == kc["checks"].keys()
+    for check, a in py["checks"].items():
+        b = kc["checks"][check]
+        assert a["passed"] == b["passed"], check
+        va, vb, tol = a["value"], b["value"], a["tolerance"]
+        if va == vb:
+            continue
+        scale = tol if tol else max(abs(va), 1.0)
+        assert abs(va - vb) <= REL_TO_TOLERANCE * scale, (check, va, vb, tol)
+
+
+def test_the_builtin_tick_runs_in_the_kernel():
+    """seed-line's GjmRmrc takes the kernel's tick by default; the Python switch turns it
+    off; both say so in the provenance."""
+    sc = freefloat.load("seed-line").replace(duration=1.5, trajectory={"duration": 0.4,
+                                                                       "offset": [-0.01, 0, 0]})
+    kc = freefloat.run(sc).summary["provenance"]["kernel"]
+    assert kc["controller_tick"] == "compiled" and kc["mode"] == "auto"
+    kernel.set_mode("python")
+    try:
+        py = freefloat.run(sc).summary["provenance"]["kernel"]
+    finally:
+        kernel.set_mode(None)
+    assert py == {"mode": "python", "built": True, "prediction": "python",
+                  "controller_model": "python", "controller_tick": "python"}
+
+
+# seed-line at a quarter of its length in half its time: the same accelerations, so the same
+# servo lag (tracking error ~ tau a / K)
+SHORT_LINE = freefloat.load("seed-line").replace(
+    duration=6.5, trajectory={"duration": 5.0, "offset": [-0.25, 0.15, 0.125]})
+
+
+class KernelJStar:
+    """A user's RMRC through the public API: ``robot.robot.generalized_jacobian`` (the kernel's
+    J* where it built) and a plain pseudo-inverse."""
+
+    seen: ClassVar[list[bool]] = []
+
+    def __init__(self, robot: RobotDescription, gain: float = 10.0) -> None:
+        self.robot, self.gain = robot, gain
+        type(self).seen.append(robot.robot.kernel is not None)
+
+    def command(self, t: float, state) -> np.ndarray:
+        p, v, _ = self.robot.reference.hand(t)
+        J = self.robot.robot.generalized_jacobian(state)[:3]
+        p_ee, _ = self.robot.robot.ee_pose(state)
+        return np.linalg.pinv(J) @ (v + self.gain * (p - p_ee))
+
+
+def test_user_controller_on_the_kernel_jstar():
+    """A user controller gets the kernel's J* through the public API and tracks the line as the
+    built-in does (the protocol path: the user's command(t, state) is called every tick)."""
+    sc = SHORT_LINE
+    KernelJStar.seen.clear()
+    res = freefloat.run(sc, controller=KernelJStar)
+    assert KernelJStar.seen == [True]
+    k = res.summary["provenance"]["kernel"]
+    assert (k["controller_model"], k["controller_tick"]) == ("compiled", "python")
+    assert res.status == "completed"
+    assert res.checks["tracking_error"].passed, res.checks["tracking_error"]
