@@ -38,6 +38,7 @@ except ImportError as exc:  # not built (no compiler at install time) or a broke
     IMPORT_ERROR = f"{type(exc).__name__}: {exc}"
 
 _mode_override: str | None = None
+_env_before: str | None = None  # $FREEFLOAT_KERNEL before the first set_mode
 
 
 class KernelError(FreefloatError):
@@ -55,17 +56,22 @@ def mode() -> str:
 
 
 def set_mode(m: str | None) -> None:
-    """Select the path for this process (None: back to ``$FREEFLOAT_KERNEL``). Takes effect for
-    robots built afterwards (:meth:`FreeFloatingRobot.from_mjcf` attaches the kernel); the
-    environment variable is set too so worker processes (``check --jobs``) follow."""
-    global _mode_override
+    """Select the path for this process (None: back to ``$FREEFLOAT_KERNEL`` as it was). Takes
+    effect for robots built afterwards (:class:`FreeFloatingRobot` attaches the kernel when it
+    is built); the environment variable is set too so worker processes (``check --jobs``)
+    follow."""
+    global _mode_override, _env_before
     if m is not None and m not in MODES:
         raise KernelError(f"kernel mode {m!r} unknown; allowed: {', '.join(MODES)}")
+    if _mode_override is None:  # remember what the environment said, to restore it
+        _env_before = os.environ.get(ENV)
     _mode_override = m
-    if m is None:
+    if m is not None:
+        os.environ[ENV] = m
+    elif _env_before is None:
         os.environ.pop(ENV, None)
     else:
-        os.environ[ENV] = m
+        os.environ[ENV] = _env_before
 
 
 def available() -> bool:
@@ -80,6 +86,18 @@ def status() -> dict:
     if not available():
         out["import_error"] = IMPORT_ERROR
     return out
+
+
+def state_converter():
+    """MuJoCo (qpos, qvel) -> RobotState for the loop's tick: the kernel's (one crossing, the
+    same arithmetic as :func:`~freefloat.controller.conventions.state_from_mj`, so bitwise the
+    same state) per the selected mode, else the Python function."""
+    from freefloat.controller.conventions import RobotState, state_from_mj
+
+    if _kernel is None or mode() == "python":
+        return state_from_mj
+    convert, make = _kernel.state_from_mj, RobotState._make
+    return lambda qpos, qvel: make(convert(qpos, qvel))
 
 
 def model_arrays(model: pin.Model, ee_frame: str) -> tuple:
@@ -174,4 +192,4 @@ def rate_tick(rate) -> RateTick | None:
 
 
 __all__ = ["ENV", "MODES", "KernelError", "RateTick", "available", "build", "mode", "rate_tick",
-           "run_report", "set_mode", "status"]
+           "run_report", "set_mode", "state_converter", "status"]

@@ -399,6 +399,30 @@ class Kernel {
   Mat6 Me_;
 };
 
+// conventions.state_from_mj, the same arithmetic (quat_rotate: w_world = R(q) w_body):
+// (p_world_base, quat_world_base (w, x, y, z), v_world_base, w_world_base, q, qd) from MuJoCo's
+// qpos (7 + n) and qvel (6 + n), each a fresh array.
+nb::tuple state_from_mj(Vec qpos, Vec qvel) {
+  const size_t nq = qpos.shape(0), nv = qvel.shape(0);
+  if (nq < FREE_NQ || nv < FREE_NV || nq - FREE_NQ != nv - FREE_NV)
+    throw std::invalid_argument("qpos (7 + n) and qvel (6 + n) do not match a free base and n "
+                                "joints: got " + std::to_string(nq) + ", " + std::to_string(nv));
+  const size_t n = nq - FREE_NQ;
+  const double *x = qpos.data(), *v = qvel.data();
+  double *pp, *pq, *pv, *pw, *pj, *pd;
+  Out1 p = out1(3, pp), quat = out1(4, pq), vb = out1(3, pv), wb = out1(3, pw), q = out1(n, pj),
+       qd = out1(n, pd);
+  for (int i = 0; i < 3; ++i) pp[i] = x[i], pv[i] = v[i];
+  for (int i = 0; i < 4; ++i) pq[i] = x[3 + i];
+  for (size_t i = 0; i < n; ++i) pj[i] = x[FREE_NQ + i], pd[i] = v[FREE_NV + i];
+  const double w = x[3], qx = x[4], qy = x[5], qz = x[6], a = v[3], b = v[4], c = v[5];
+  const double tx = 2 * (qy * c - qz * b), ty = 2 * (qz * a - qx * c), tz = 2 * (qx * b - qy * a);
+  pw[0] = a + w * tx + qy * tz - qz * ty;
+  pw[1] = b + w * ty + qz * tx - qx * tz;
+  pw[2] = c + w * tz + qx * ty - qy * tx;
+  return nb::make_tuple(p, quat, vb, wb, q, qd);
+}
+
 NB_MODULE(_kernel, m) {
   m.doc() = "freefloat's compiled kernel (Pinocchio header-only): J*, the RMRC tick, the "
             "batch of momentum-model maps";
@@ -414,4 +438,5 @@ NB_MODULE(_kernel, m) {
       .def("rmrc_command", &Kernel::rmrc_command)
       .def("base_frame_maps_batch", &Kernel::base_frame_maps_batch)
       .def("centroidal", &Kernel::centroidal);
+  m.def("state_from_mj", &state_from_mj);
 }

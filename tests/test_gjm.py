@@ -114,6 +114,7 @@ def test_three_routes_share_one_formula(path: Path) -> None:
     d = mujoco.MjData(lm.mj)
     rng = np.random.default_rng(3)
     robot = lm.robot
+    robot.kernel = None  # the Python routines (the compiled kernel's agreement: test_kernel.py)
     for _ in range(20):
         _random_state(lm, d, rng)
         state = robot_state(d)

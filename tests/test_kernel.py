@@ -168,3 +168,25 @@ def test_lists_fall_back_to_python():
                    [0.0] * 3)
     arr = RobotState(*(np.asarray(x, dtype=float) for x in s))
     _close(r.generalized_jacobian(s), r.generalized_jacobian(arr), MAP_RTOL)
+
+
+def test_state_conversion_is_bitwise_the_python_one():
+    """The loop's state conversion in the kernel (kernel.state_converter) is the same
+    arithmetic as conventions.state_from_mj: bitwise equal states, every field an array of its
+    own (a controller may keep or modify it)."""
+    from freefloat.controller.conventions import state_from_mj
+
+    convert = kernel.state_converter()
+    assert convert is not state_from_mj
+    rng = np.random.default_rng(5)
+    for n in (1, 3, 6):
+        for _ in range(200):
+            qpos, qvel = rng.normal(size=7 + n), rng.normal(size=6 + n)
+            qpos[3:7] /= np.linalg.norm(qpos[3:7])
+            a, b = state_from_mj(qpos, qvel), convert(qpos, qvel)
+            assert type(a) is type(b)
+            for x, y in zip(a, b, strict=True):
+                assert np.array_equal(x, y) and x.dtype == y.dtype and x.shape == y.shape
+    assert len({id(x) for x in b}) == 6 and not any(np.shares_memory(x, qpos) for x in b)
+    with pytest.raises(ValueError, match="do not match a free base"):
+        convert(np.zeros(8), np.zeros(8))

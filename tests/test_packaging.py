@@ -39,7 +39,7 @@ def wheel_names(tmp_path_factory) -> list[str]:
             (src / f).write_bytes((ROOT / f).read_bytes())
     out = tmp_path_factory.mktemp("wheel")
     p = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(out),
-                        str(src)], capture_output=True, text=True, timeout=300)
+                        str(src)], capture_output=True, text=True, timeout=900)
     assert p.returncode == 0, p.stderr[-3000:]
     (whl,) = out.glob("freefloat-*.whl")
     with zipfile.ZipFile(whl) as z:
@@ -55,6 +55,10 @@ def test_wheel_has_one_top_level_package(wheel_names):
               "freefloat/validation/scenarios/seed-line.toml", "freefloat/controller/robot.py",
               "freefloat/__init__.py"):
         assert f in wheel_names, f
+    # the compiled kernel travels with the wheel (setup.py builds it; ~1 min of the 2-core
+    # machine's time: the build this test makes is the one a user's pip makes)
+    assert any(n.startswith("freefloat/controller/_kernel.") and n.endswith(".so")
+               for n in wheel_names), sorted(n for n in wheel_names if "controller" in n)
 
 
 def test_version_everywhere():

@@ -24,6 +24,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
+from freefloat.controller import kernel
 from freefloat.controller.conventions import (
     FREE_NV,
     pin_q_from_state_into,
@@ -106,9 +107,10 @@ def measure(short: bool = False) -> dict:
     timed("pin_frame_jacobian_us",
           lambda: pin.getFrameJacobian(pm, pdata, fid, pin.LOCAL_WORLD_ALIGNED))
     timed("pin_inertia_inverse_us", lambda: pdata.Ig.inverse())
-    timed("gjm_us", lambda: robot.generalized_jacobian(state))
+    timed("gjm_us", lambda: robot.generalized_jacobian(state))  # the default path (auto)
     zero = np.zeros(6)
     timed("kinematics_us", lambda: robot.kinematics(state, zero))
+    _both_paths(timed, res, robot, state, d, short)
 
     def naive() -> np.ndarray:  # same input (a RobotState) as the controller's J*
         pin_q_from_state_into(state, q)
@@ -129,17 +131,35 @@ def measure(short: bool = False) -> dict:
 
     import freefloat.validation.rerun.recorder  # noqa: F401
 
-    per_step: dict[str, list[float]] = {"on": [], "off": []}
+    paths = [p for p in PATHS if p == "python" or kernel.available()]
+    per_step: dict[str, list[float]] = {f"{x}{p}": [] for x in ("on", "off") for p in
+                                        ("", *(f"_{q}" for q in paths))}
     walls: dict[str, list[float]] = {"on": [], "off": []}
-    for rep in range(runs + 1):  # interleaved on/off (drift cancels); the first is a warm-up
-        for label, record in (("on", True), ("off", False)):
-            with tempfile.TemporaryDirectory() as tmp:
-                t0 = time.perf_counter()
-                r = run_scenario(sc, Path(tmp) / "run", record=record)
-                wall = time.perf_counter() - t0
-            if rep:
-                walls[label].append(wall)
-                per_step[label].append(wall / r.summary["steps"] * 1e6)
+    default = "compiled" if kernel.mode() != "python" and kernel.available() else "python"
+    for rep in range(runs + 1):  # interleaved on/off and both paths (drift cancels); the
+        for path in paths:       # first round is a warm-up
+            for label, record in (("on", True), ("off", False)):
+                kernel.set_mode(path)
+                try:
+                    with tempfile.TemporaryDirectory() as tmp:
+                        t0 = time.perf_counter()
+                        r = run_scenario(sc, Path(tmp) / "run", record=record)
+                        wall = time.perf_counter() - t0
+                finally:
+                    kernel.set_mode(None)
+                if rep:
+                    per_step[f"{label}_{path}"].append(wall / r.summary["steps"] * 1e6)
+                    if path == default:
+                        walls[label].append(wall)
+                        per_step[label].append(wall / r.summary["steps"] * 1e6)
+    for key, values in per_step.items():
+        if key not in ("on", "off"):
+            label, path = key.split("_")
+            res[f"loop_recording_{label}_{path}_us"] = _spread(
+                f"loop_recording_{label}_{path}_us", values)
+            res[f"loop_ratio_recording_{label}_{path}"] = \
+                res[f"loop_recording_{label}_{path}_us"] / res["mj_step_rk4_us"]
+    res["default_path"] = default
     for label in ("on", "off"):
         res[f"loop_recording_{label}_us"] = _spread(f"loop_recording_{label}_us",
                                                     per_step[label])
@@ -159,10 +179,75 @@ def measure(short: bool = False) -> dict:
     res["loop_ratio_recording_off"] = res["loop_recording_off_us"] / rk4
     res["recording_overhead"] = res["loop_recording_on_us"] / res["loop_recording_off_us"] - 1
     res["gjm_ratio"] = res["gjm_us"] / rk4
+    res["kernel"] = kernel.status()
     res["torque_rac_tick_ratio"] = res["torque_rac_tick_us"] / rk4
     res["short"] = short
     res["spread"] = {k: list(v) for k, v in SPREAD.items()}
     return res
+
+
+PATHS = ("python", "compiled")
+N_JOINTS_LARGE = 50  # the issue's large-arm J* target (<= 5 us per call)
+
+
+def _chain_mjcf(n: int) -> str:
+    """A free-floating serial chain of n hinges (axes alternating z, y; 0.3 m links, 5 kg
+    each, a 500 kg base), site ``ee`` on the last link: the J* cost at many joints."""
+    body, close = "", ""
+    for i in range(n):
+        axis = "0 0 1" if i % 2 == 0 else "0 1 0"
+        body += (f'<body name="l{i}" pos="{0.3 if i else 0.5} 0 0"><joint name="j{i}" '
+                 f'axis="{axis}"/><inertial pos="0.15 0 0" mass="5" '
+                 'diaginertia="0.01 0.04 0.04"/>')
+        close += "</body>"
+    return ('<mujoco model="chain"><option gravity="0 0 0"/><worldbody><body name="base">'
+            '<freejoint name="base_free"/><inertial pos="0 0 0" mass="500" '
+            f'diaginertia="50 50 50"/>{body}<site name="ee" pos="0.3 0 0"/>{close}</body>'
+            "</worldbody></mujoco>")
+
+
+def _both_paths(timed: Callable[[str, Callable[[], object]], None], res: dict, robot,
+                state, d: mujoco.MjData, short: bool) -> None:
+    """The path-dependent figures, compiled kernel and Python side by side (the kernel
+    detached from the same robot for the Python one): J* on the seed model and on a
+    50-joint chain, the built-in RMRC tick (from MuJoCo's state, the conversion included), the
+    prediction's batch of momentum-model maps (per sample)."""
+    from freefloat.controller.robot import FreeFloatingRobot
+    from freefloat.validation.prepare import prepare
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "chain.xml"
+        path.write_text(_chain_mjcf(N_JOINTS_LARGE))
+        large = FreeFloatingRobot.from_mjcf(path)
+    rng = np.random.default_rng(0)
+    big = state._replace(q=rng.uniform(-1, 1, large.n), qd=np.zeros(large.n))
+    setup = prepare(resolve_scenario(SCENARIO))
+    ctl = setup.controller
+    qpos, qvel = d.qpos.copy(), d.qvel.copy()
+    Q = rng.uniform(-1, 1, (200, robot.n))
+    kernels = (robot.kernel, large.kernel, setup.lm.robot.kernel)
+    for path in PATHS:
+        if path == "compiled" and kernels[0] is None:
+            continue
+        on = path == "compiled"
+        robot.kernel, large.kernel, setup.lm.robot.kernel = (
+            k if on else None for k in kernels)
+        cmd_mj = ctl.command_mj
+        if not on:
+            ctl.command_mj = None
+        timed(f"gjm_{path}_us", lambda: robot.generalized_jacobian(state))
+        timed(f"gjm_{N_JOINTS_LARGE}_joints_{path}_us", lambda: large.generalized_jacobian(big))
+        if ctl.command_mj is not None:
+            timed(f"rmrc_tick_{path}_us", lambda: ctl.command_mj(1.5, qpos, qvel))
+        else:
+            timed(f"rmrc_tick_{path}_us", lambda: ctl.command(1.5, state_from_mj(qpos, qvel)))
+        ctl.command_mj = cmd_mj
+        # per sample: the prediction calls it on every physics step and every midpoint
+        res_key = f"prediction_maps_per_sample_{path}_us"
+        timed(res_key, lambda: setup.lm.robot.base_frame_maps_batch(Q))
+        res[res_key] /= len(Q)
+        SPREAD[res_key] = tuple(v / len(Q) for v in SPREAD[res_key])
+    robot.kernel, large.kernel, setup.lm.robot.kernel = kernels
 
 
 def _torque_ticks(timed: Callable[[str, Callable[[], object]], None]) -> None:
@@ -303,6 +388,28 @@ def _recorder_refusals(m: mujoco.MjModel) -> tuple[float, float]:
     return out[0], out[1]
 
 
+def _print_paths(res: dict) -> None:
+    """Both paths side by side: median (min-max over the repeats) and the ratio to RK4."""
+    rk4 = res["mj_step_rk4_us"]
+    print(f"\nboth paths, same run (default here: {res['default_path']}; kernel "
+          f"{res['kernel']}):")
+    print(f"{'quantity':34s} {'python':>26s} {'compiled':>26s} {'speed-up':>9s}")
+    names = sorted({k[: -len(f"_{p}_us")] for k in res for p in PATHS
+                    if k.endswith(f"_{p}_us")})
+    for name in names:
+        cells, vals = [], []
+        for p in PATHS:
+            k = f"{name}_{p}_us"
+            if k not in res:
+                cells.append(f"{'-':>26s}")
+                continue
+            lo, _, hi = res["spread"][k]
+            vals.append(res[k])
+            cells.append(f"{res[k]:8.2f} ({lo:.2f}-{hi:.2f}) {res[k] / rk4:5.2f}x")
+        up = f"{vals[0] / vals[1]:8.2f}x" if len(vals) == 2 else ""
+        print(f"{name:34s} {cells[0]:>26s} {cells[1]:>26s} {up:>9s}")
+
+
 def run_bench(args: argparse.Namespace) -> int:
     """CLI entry: print the table (or one JSON object with --json)."""
     res = measure(short=args.short)
@@ -325,4 +432,5 @@ def run_bench(args: argparse.Namespace) -> int:
     print(f"{'recording_overhead':40s} {100 * res['recording_overhead']:9.1f} %")
     print(f"{'protocol_ratio (zero controller loop)':40s} {res['protocol_ratio']:10.2f} x")
     print(f"{'torque_rac_tick_ratio (per tick / RK4)':40s} {res['torque_rac_tick_ratio']:10.2f} x")
+    _print_paths(res)
     return 0

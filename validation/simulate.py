@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from freefloat.controller.conventions import state_from_mj
+from freefloat.controller.kernel import state_converter
 from freefloat.controller.protocol import Command
 from freefloat.validation.prepare import RunSetup
 
@@ -194,6 +194,7 @@ class _Tick:
         # a built-in controller whose whole tick runs in the compiled kernel takes MuJoCo's
         # state directly (controller/kernel.py); None: the protocol's command(t, state)
         self.command_mj = getattr(setup.controller, "command_mj", None)
+        self.state_from_mj = state_converter()  # the kernel's where it built (bitwise equal)
         self.n = setup.lm.n
         self.raw = raw
         self.diag = raw.diagnostics
@@ -225,7 +226,7 @@ class _Tick:
             c0 = self.clock()
             out = self.command_mj(t, qpos, qvel)
         else:
-            state = state_from_mj(qpos, qvel)
+            state = self.state_from_mj(qpos, qvel)
             c0 = self.clock()
             out = self.command(t, state)
         self.costs.append(self.clock() - c0)
@@ -249,7 +250,7 @@ class _Tick:
             raise ControllerFault(f"returned {None if x is None else x.shape} {what}; "
                                   f"the robot has {self.n} joints (an array of shape "
                                   f"({self.n},) [{unit}])")
-        if not np.all(np.isfinite(x)):
+        if not np.isfinite(x).all():  # the method: ~1 us less per tick than np.all
             raise ControllerFault(f"returned non-finite {what} {x.tolist()}")
         return x
 
