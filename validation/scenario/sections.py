@@ -66,6 +66,12 @@ class Controller:
     sigma_threshold: float = key(_DLS["sigma_threshold"], types=NUMBER, rule="nonneg")
     damping_max: float = key(_DLS["damping_max"], types=NUMBER, rule="nonneg")
     nullspace: str = key("none", types=str, rule="choice", choices=NULLSPACES)
+    nullspace_gain: float = key(_RATE["nullspace_gain"], types=NUMBER, unit="[1/s]",
+                                rule="nonneg", doc="gain of the joint_limits / manipulability "
+                                "null-space gradient")
+    attitude_gain: float = key(_RATE["attitude_gain"], types=NUMBER, unit="[1/s]",
+                               rule="nonneg", doc="nullspace = \"reactionless\": feedback on "
+                               "the base attitude error in the constraint rows (0: pure)")
     joint_gain: float = key(5.0, types=NUMBER, unit="[1/s]", rule="nonneg",
                             doc="prescribed path: feedback on the joint error")
     entry: str | None = key(None, types=str, doc="type = \"python\": \"package.module:Class\" "
@@ -89,6 +95,8 @@ class Trajectory:
     accel_fraction: float = key(0.25, types=NUMBER, rule="fraction")
     orientation_offset: tuple[float, float, float] | None = key(None, types=list, unit="[rad]",
                                                                 rule="floats", length=3)
+    site: str | None = key(None, types=str, doc="the hand's site (None: the scenario's "
+                           "ee_site); several hands: one [[trajectory]] entry per site")
 
 
 @dataclass(frozen=True)
