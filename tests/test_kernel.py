@@ -33,7 +33,7 @@ pytestmark = pytest.mark.skipif(not kernel.available(),
 ROOT = Path(__file__).resolve().parents[1]
 ETS_VII = ROOT / "tests/fixtures/ets_vii/ets_vii.xml"
 MODELS = [model_path(n) for n in ("planar_1dof", "planar_2dof", "seed_3dof",
-                                  "seed_3dof_offset")] + [ETS_VII]
+                                  "seed_3dof_offset", "seed_7dof")] + [ETS_VII]
 MAP_RTOL = 1e-14  # rounding of the same formula in another operation order (see the docstring)
 TICK_RTOL = 1e-14  # times cond(J J^T + l^2 I): the DLS solve amplifies the maps' rounding
 EIG_RTOL = 1e-13  # smallest eigenvalue of J J^T relative to its largest (closed form)
