@@ -7,7 +7,7 @@ path, Eigen's products compiled into the kernel), so J* and the commands differ 
 (3e-15 measured on J*). The closed loop carries that rounding into the trajectory, and the
 checks that measure rounding-level errors (momentum conservation, the momentum model at
 1e-14 rad) move by up to 6 % of their own value, i.e. by at most 6.6e-4 of their tolerance
-(measured over all 214 check values of the 12 scenarios; the tracking and joint-path errors
+(measured over all 304 check values of the 18 scenarios; the tracking and joint-path errors
 agree to 4 digits and beyond, a conservation error at 9 % of its tolerance to 2e-5 relative:
 it is accumulated rounding itself). The bound asserted is 1e-3 of each check's tolerance, the
 same pass/fail, the same status.
