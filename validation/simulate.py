@@ -19,6 +19,7 @@ import mujoco
 import numpy as np
 
 from freefloat.controller.conventions import state_from_mj
+from freefloat.controller.kernel import state_converter
 from freefloat.controller.protocol import Command
 from freefloat.validation.prepare import RunSetup
 
@@ -195,6 +196,16 @@ class _Tick:
         self.n = len(lm.actuated)
         # the joints the controller knows (a flexible arm's elastic joints are not among them)
         self.joints = None if self.n == lm.n else lm.actuated
+        # a built-in controller whose whole tick runs in the compiled kernel takes MuJoCo's
+        # state directly (controller/kernel.py); None: the protocol's command(t, state). Both
+        # kernel routes read MuJoCo's full qpos, so they serve only a controller that knows
+        # every joint (not the quasi-rigid controller of a flexible arm: its model is the
+        # reduced one, and the Python conversion picks its joints out of qpos).
+        self.command_mj = getattr(setup.controller, "command_mj", None) \
+            if self.joints is None else None
+        # the kernel's conversion where it built (bitwise equal to state_from_mj)
+        self.state_from_mj = state_converter() if self.joints is None else \
+            (lambda qpos, qvel, _j=self.joints: state_from_mj(qpos, qvel, _j))
         self.raw = raw
         self.diag = raw.diagnostics
         self.costs = raw.tick_costs
@@ -222,9 +233,13 @@ class _Tick:
                                   "picks the actuator set for the whole run; return one kind")
 
     def __call__(self, t: float, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
-        state = state_from_mj(qpos, qvel, self.joints)
-        c0 = self.clock()
-        out = self.command(t, state)
+        if self.command_mj is not None:
+            c0 = self.clock()
+            out = self.command_mj(t, qpos, qvel)
+        else:
+            state = self.state_from_mj(qpos, qvel)
+            c0 = self.clock()
+            out = self.command(t, state)
         self.costs.append(self.clock() - c0)
         what, unit = "joint rates", "rad/s"
         if isinstance(out, Command):
@@ -246,7 +261,7 @@ class _Tick:
             raise ControllerFault(f"returned {None if x is None else x.shape} {what}; "
                                   f"the robot has {self.n} joints (an array of shape "
                                   f"({self.n},) [{unit}])")
-        if not np.all(np.isfinite(x)):
+        if not np.isfinite(x).all():  # the method: ~1 us less per tick than np.all
             raise ControllerFault(f"returned non-finite {what} {x.tolist()}")
         return x
 
