@@ -120,14 +120,20 @@ def test_screenshot_with_another_viewer_on_the_default_port(run_dir, tmp_path, p
 
 @needs_xvfb
 def test_screenshot_not_written_in_time_exits_1_and_ends_the_viewer(run_dir, tmp_path,
+                                                                    xvfb_display,
                                                                     live_processes):
     """A screenshot that is not written (here: --timeout too short to render) is exit 1 with
-    the reason, no PNG and no temporary file, and the viewer's process group is ended."""
+    the reason, no PNG and no temporary file, and the viewer's process group is ended.
+
+    On the test's own X server, not under xvfb-run: once in a full suite xvfb-run's own clean-up
+    failed here ("problem while cleaning up temporary directory", exit 5, its Xvfb left
+    behind), which says nothing about freefloat's exit code."""
     tag = uuid.uuid4().hex
     shot = tmp_path / "shot.png"
-    p = subprocess.run(["xvfb-run", "-a", "-s", SCREEN, FREEFLOAT, "view", str(run_dir),
-                        "--screenshot", str(shot), "--timeout", "0.5"], capture_output=True,
-                       text=True, timeout=RENDER_TIMEOUT, env=dict(os.environ, **{TEST_TAG: tag}))
+    env = dict(os.environ, DISPLAY=xvfb_display, **{TEST_TAG: tag})
+    env.pop("WAYLAND_DISPLAY", None)
+    p = subprocess.run([FREEFLOAT, "view", str(run_dir), "--screenshot", str(shot), "--timeout",
+                        "0.5"], capture_output=True, text=True, timeout=RENDER_TIMEOUT, env=env)
     assert p.returncode == 1, p.stderr[-2000:]
     assert (f"freefloat: error: the viewer did not finish the screenshot within 0.5 s; {shot} "
             "not written") in p.stderr
