@@ -24,9 +24,9 @@ import numpy as np
 from freefloat.controller.choices import TASK_ROWS, Nullspace
 from freefloat.controller.conventions import RobotState
 from freefloat.controller.errors import ControllerError
-from freefloat.controller.nullspace import reactionless_solve, task_null_projector
+from freefloat.controller.nullspace import min_base_rotation, reactionless_solve
 from freefloat.controller.protocol import Command, RobotDescription
-from freefloat.controller.rmrc import DampedInverse, RateCommand, _limit
+from freefloat.controller.rmrc import DampedInverse, RateCommand, _limit, joint_rate_limits
 from freefloat.controller.robot import FreeFloatingRobot
 from freefloat.controller.trajectory import orientation_error
 
@@ -86,9 +86,7 @@ class MultiSiteRateController:
         if self.nullspace == Nullspace.MIN_BASE_ROTATION and self.robot.n <= rows:
             raise ControllerError(f"a null-space term needs a redundant robot: n = "
                                   f"{self.robot.n} joints for {rows} task rows")
-        if self.qd_max is not None:
-            self.qd_max = np.broadcast_to(np.asarray(self.qd_max, dtype=float),
-                                          (self.robot.n,)).copy()
+        self.qd_max = joint_rate_limits(self.qd_max, self.robot.n)
         if self.momentum is not None:
             self.momentum = np.asarray(self.momentum, dtype=float).reshape(6)
 
@@ -123,8 +121,7 @@ class MultiSiteRateController:
         else:
             qd, sigma_min, lam2 = self.dls.solve(J, u)
             if self.nullspace == Nullspace.MIN_BASE_ROTATION:
-                N = task_null_projector(J)
-                qd = qd - N @ np.linalg.pinv(J_bw @ N, rcond=1e-10) @ (J_bw @ qd + w_drift)
+                qd = min_base_rotation(J, qd, J_bw, w_drift)
         qd, scale = _limit(qd, self.qd_max)
         return RateCommand(qd, sigma_min, lam2, scale, err)
 

@@ -43,6 +43,15 @@ def task_null_projector(J: np.ndarray) -> np.ndarray:
     return np.eye(J.shape[1]) - np.linalg.pinv(J, rcond=RCOND) @ J
 
 
+def min_base_rotation(J: np.ndarray, qd0: np.ndarray, J_bw: np.ndarray,
+                      w_drift: np.ndarray) -> np.ndarray:
+    """qd0 plus the null-space motion of the task ``J`` that minimises |J_bw qd + w_drift|,
+    the base angular rate [rad/s] (least squares: the form that still applies when the
+    reactionless constraint does not fit, n < m + 3)."""
+    N = task_null_projector(J)
+    return qd0 - N @ np.linalg.pinv(J_bw @ N, rcond=1e-10) @ (J_bw @ qd0 + w_drift)
+
+
 def reaction_null_space(J_bw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(N_r (n, n), J_bw^+ (n, 3)) of the base-rotation rows ``J_bw`` (3, n) of the base
     reaction map (``FreeFloatingKinematics.J_base[3:]``, world-aligned [rad/s per rad/s]).

@@ -37,6 +37,7 @@ from freefloat.controller.errors import ControllerError
 from freefloat.controller.nullspace import (
     joint_limit_gradient,
     manipulability_gradient,
+    min_base_rotation,
     reactionless_solve,
     task_null_projector,
 )
@@ -146,6 +147,17 @@ class RateCommand(NamedTuple):
     task_error: np.ndarray
 
 
+def joint_rate_limits(qd_max: np.ndarray | float | None, n: int) -> np.ndarray | None:
+    """Joint-rate limits [rad/s] as an (n,) array (a scalar applies to every joint), or None
+    for no limit; ControllerError for a limit that is not > 0."""
+    if qd_max is None:
+        return None
+    out = np.broadcast_to(np.asarray(qd_max, dtype=float), (n,)).copy()
+    if np.any(out <= 0):
+        raise ControllerError(f"qd_max must be > 0 [rad/s], got {out}")
+    return out
+
+
 def _limit(qd: np.ndarray, qd_max: np.ndarray | None) -> tuple[np.ndarray, float]:
     if qd_max is None:
         return qd, 1.0
@@ -215,11 +227,7 @@ class ResolvedRateController:
         if min(self.gain_position, self.gain_orientation, self.nullspace_gain,
                self.attitude_gain) < 0:
             raise ControllerError("gains must be >= 0 [1/s]")
-        if self.qd_max is not None:
-            self.qd_max = np.broadcast_to(np.asarray(self.qd_max, dtype=float),
-                                          (self.robot.n,)).copy()
-            if np.any(self.qd_max <= 0):
-                raise ControllerError(f"qd_max must be > 0 [rad/s], got {self.qd_max}")
+        self.qd_max = joint_rate_limits(self.qd_max, self.robot.n)
         if self.momentum is not None:
             self.momentum = np.asarray(self.momentum, dtype=float).reshape(6)
 
@@ -276,7 +284,7 @@ class ResolvedRateController:
         else:
             qd, sigma_min, lam2 = self.dls.solve(J, u)
         if self.nullspace == Nullspace.MIN_BASE_ROTATION:
-            qd = _min_base_rotation(J, qd, kin.J_base[3:], kin.base_drift[3:])
+            qd = min_base_rotation(J, qd, kin.J_base[3:], kin.base_drift[3:])
         elif self.nullspace == Nullspace.JOINT_LIMITS:
             qd = qd + self.nullspace_gain * task_null_projector(J) @ joint_limit_gradient(
                 state.q, self.robot.q_lower, self.robot.q_upper)
@@ -285,13 +293,6 @@ class ResolvedRateController:
             qd = qd + self.nullspace_gain * task_null_projector(J) @ grad
         qd, scale = _limit(qd, self.qd_max)
         return RateCommand(qd, sigma_min, lam2, scale, e)
-
-
-def _min_base_rotation(J: np.ndarray, qd0: np.ndarray, J_bw: np.ndarray,
-                       w_drift: np.ndarray) -> np.ndarray:
-    """Add the null-space motion of J that minimises |J_bw qd + w_drift| (base angular rate)."""
-    N = task_null_projector(J)
-    return qd0 - N @ np.linalg.pinv(J_bw @ N, rcond=1e-10) @ (J_bw @ qd0 + w_drift)
 
 
 @dataclass

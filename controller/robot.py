@@ -121,16 +121,12 @@ class FreeFloatingRobot:
         if model.njoints < 2 or model.joints[1].shortname() != "JointModelFreeFlyer":
             raise ModelError(source, "root joint", "the root joint is not a free joint.",
                              "give the base body a <freejoint/>.")
-        if not model.existFrame(ee_frame):
-            names = sorted({f.name for f in model.frames if f.type == pin.FrameType.OP_FRAME})
-            raise FrameError(f"{source}: end-effector frame {ee_frame!r} does not exist; "
-                             f"available sites: {', '.join(names) or '(none)'}")
         self.model = model
+        self.source = source
+        (self.ee_frame_id,) = self.site_ids((ee_frame,))  # FrameError naming the sites
         self.model.gravity = pin.Motion.Zero()
         self.data = model.createData()
-        self.source = source
         self.ee_frame = ee_frame
-        self.ee_frame_id = model.getFrameId(ee_frame)
         self.n = model.nv - FREE_NV
         self.joint_names: tuple[str, ...] = tuple(model.names[2:])
         # joint ranges [rad] (hinges; Pinocchio reads the MJCF range, a huge number where none)
@@ -256,11 +252,9 @@ class FreeFloatingRobot:
         J_star, drift = np.empty((k, 6, n)), np.empty((k, 6))
         P, R = np.empty((k, 3)), np.empty((k, 3, 3))
         for i, fid in enumerate(ids):
-            J = pin.getFrameJacobian(self.model, d, fid, pin.LOCAL_WORLD_ALIGNED)[:, FREE_NV:]
+            J_star[i], _, Me, _ = self._j_star(fid)
             P[i], R[i] = d.oMf[fid].translation, d.oMf[fid].rotation  # placed by the Jacobian
-            Me = _shift_matrix(P[i] - p_com) @ Ig_inv
-            J_star[i] = J - Me @ Am
-            drift[i] = Me @ h
+            drift[i] = Me @ h  # Me: the buffer the next _j_star overwrites
         Mb = _shift_matrix(state.p_world_base - p_com) @ Ig_inv
         return MultiSiteKinematics(tuple(sites), J_star, drift, P, R, -(Mb @ Am), Mb @ h, h)
 
@@ -295,20 +289,22 @@ class FreeFloatingRobot:
         pin.ccrba(self.model, self.data, self._q, self._v)
         return self._j_star()[0]
 
-    def _j_star(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The one J* formula, at the configuration of the last ccrba (:meth:`_centroidal`):
+    def _j_star(self, frame_id: int | None = None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The one J* formula, at the configuration of the last ccrba (:meth:`_centroidal`),
+        for the end-effector frame or the frame ``frame_id`` (another hand of a tree):
 
             J* = J_m - X_eeG I_G^-1 A_m,
 
         returned with its parts (J* (6, n), J_m (6, n) the fixed-base ee Jacobian (a view into
         a fresh array), M_e = X_eeG I_G^-1 (6, 6) momentum -> rigid ee twist, I_G^-1 (6, 6)).
         M_e is a buffer that the next call overwrites: use it at once. getFrameJacobian also
-        places the ee frame (so ``_p_ee_view`` is current only after it)."""
-        J = pin.getFrameJacobian(self.model, self.data, self.ee_frame_id,
-                                 pin.LOCAL_WORLD_ALIGNED)[:, FREE_NV:]
+        places the frame (so ``_p_ee_view`` is current only after it)."""
+        fid = self.ee_frame_id if frame_id is None else frame_id
+        J = pin.getFrameJacobian(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED)[:, FREE_NV:]
         Ig_inv = self._Ig_ref.inverse()  # 6x6, [lin; ang] at the CoM, world axes
-        Me = np.matmul(_shift_matrix(self._p_ee_view - self._com_view, self._X), Ig_inv,
-                       out=self._M)
+        p = self._p_ee_view if frame_id is None else self.data.oMf[fid].translation
+        Me = np.matmul(_shift_matrix(p - self._com_view, self._X), Ig_inv, out=self._M)
         return J - Me @ self._Agm_view, J, Me, Ig_inv
 
     def base_frame_maps(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
