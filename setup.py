@@ -10,6 +10,7 @@ on purpose.
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import sys
 import sysconfig
@@ -22,6 +23,16 @@ from setuptools.command.build_ext import build_ext
 PINOCCHIO_DEFINES = [("BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS", None),
                      ("BOOST_MPL_LIMIT_LIST_SIZE", "30"), ("BOOST_MPL_LIMIT_VECTOR_SIZE", "30"),
                      ("BOOST_FUSION_INVOKE_MAX_ARITY", "12")]
+
+
+def _mujoco_include() -> Path | None:
+    """The headers of the mujoco wheel in the build environment (``mujoco/include``), for the
+    C++ loop (kernel/loop.hpp); None: the kernel is built without it (the Python loop runs)."""
+    spec = importlib.util.find_spec("mujoco")
+    if spec is None or not spec.submodule_search_locations:
+        return None
+    inc = Path(list(spec.submodule_search_locations)[0], "include")
+    return inc if (inc / "mujoco" / "mujoco.h").is_file() else None
 
 
 def _cmeel_include() -> Path:
@@ -51,18 +62,27 @@ class BuildKernel(build_ext):
         ext.include_dirs += [str(inc), str(inc / "eigen3"), nanobind.include_dir(),
                              str(Path(nanobind.include_dir()).parent / "ext" / "robin_map"
                                  / "include"), nanobind.source_dir()]
+        mj = _mujoco_include()
+        if mj is not None:  # the loop calls the libmujoco that `import mujoco` loaded (dlopen)
+            ext.include_dirs.append(str(mj))
+            ext.define_macros.append(("FREEFLOAT_WITH_MUJOCO", None))
+        else:
+            print("freefloat: mujoco headers not found in the build environment; the kernel is "
+                  "built without its C++ loop", file=sys.stderr)
         super().build_extension(ext)
 
 
 KERNEL = Extension(
     "freefloat.controller._kernel",
     sources=["kernel/freefloat_kernel.cpp", "kernel/nanobind_core.cpp"],
+    depends=["kernel/loop.hpp"],  # headers: a change rebuilds
     define_macros=[*PINOCCHIO_DEFINES, ("NDEBUG", None), ("NB_COMPACT_ASSERTIONS", None)],
     # -O3: 15 % less J* at 50 joints than -O2 (measured); no -march: the wheel runs on any
     # x86-64, Eigen keeps its default alignment, and no FMA contraction changes the rounding
     extra_compile_args=["-std=c++17", "-O3", "-fvisibility=hidden", "-fno-strict-aliasing",
                         "-g0"],
     extra_link_args=["-s"],
+    libraries=["dl"],  # dlopen of the loaded libmujoco (kernel/loop.hpp)
     language="c++",
     optional=True,  # a failed compile warns and installs the Python path
 )

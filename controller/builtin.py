@@ -91,6 +91,18 @@ class GjmRmrc:
         self.command_mj = None if tick is None else self._command_mj
         self._tick = tick
 
+    @property
+    def kernel_tick(self):
+        """The kernel's whole tick (:class:`~freefloat.controller.kernel.RateTick`) where it
+        covers this controller, else None; with :attr:`reference` it is all a loop needs to
+        run the tick without Python (validation/compiled_loop.py)."""
+        return self._tick
+
+    @property
+    def reference(self):
+        """The hand reference (:class:`~freefloat.controller.protocol.Reference`)."""
+        return self.ref
+
     def _state(self, state: RobotState) -> RobotState:
         return state
 

@@ -242,35 +242,54 @@ class Kernel {
     need(momentum.shape(0), 6, "momentum");
     need(p_des.shape(0), 3, "p_des");
     need(v_des.shape(0), 3, "v_des");
+    if (R_des.shape(0) != 0) need(R_des.shape(0), 9, "R_des");
+    if (w_des.shape(0) != 0) need(w_des.shape(0), 3, "w_des");
+    if (qd_max.shape(0) != 0) need(qd_max.shape(0), n_, "qd_max");
     if (rows != 2 && rows != 3 && rows != 6)
       throw std::invalid_argument("rows must be 2, 3 or 6");
-    const double *x = qpos.data();
+    double *pq;
+    Out1 qd = out1(n_, pq);
+    double sigma_min, lam2, scale;
+    rmrc_tick(qpos.data(), p_des.data(), v_des.data(),
+              R_des.shape(0) == 9 ? R_des.data() : nullptr,
+              w_des.shape(0) == 3 ? w_des.data() : nullptr, momentum.data(), rows,
+              gain_position, gain_orientation, sigma_threshold, damping_max,
+              std::vector<double>(qd_max.data(), qd_max.data() + qd_max.shape(0)), pq,
+              sigma_min, lam2, scale);
+    return nb::make_tuple(qd, sigma_min, lam2, scale);
+  }
+
+  // rmrc_command on raw arrays (the C++ loop calls it per tick): qpos (nq), p_des, v_des (3),
+  // R_des (9, row-major) and w_des (3) or nullptr, momentum (6), qd_max (n) or empty; writes
+  // qd_out (n). The arguments are checked by the callers.
+  void rmrc_tick(const double *qpos, const double *p_des, const double *v_des,
+                 const double *R_des, const double *w_des, const double *momentum, int rows,
+                 double gain_position, double gain_orientation, double sigma_threshold,
+                 double damping_max, const std::vector<double> &qd_max, double *pq,
+                 double &sigma_min, double &lam2, double &scale) {
+    const double *x = qpos;
     set_q(x, x + 3, x + FREE_NQ);
     j_star();
-    const Eigen::Map<const Vec6> h(momentum.data());
+    const Eigen::Map<const Vec6> h(momentum);
     Vec6 drift = Vec6::Zero();
     if (!h.isZero(0)) drift.noalias() = Me_ * h;
     const Eigen::Vector3d p_ee = data_.oMf[ee_].translation();
     Vec6 u;
     const int mp = rows < 3 ? rows : 3;
     for (int i = 0; i < mp; ++i)
-      u[i] = v_des.data()[i] + gain_position * (p_des.data()[i] - p_ee[i]) - drift[i];
+      u[i] = v_des[i] + gain_position * (p_des[i] - p_ee[i]) - drift[i];
     if (rows == 6) {  // orientation error log(R_des R^T) (trajectory.orientation_error)
       Eigen::Vector3d eo = Eigen::Vector3d::Zero();  // no R_des (empty): hold the current one
-      if (R_des.shape(0) == 9) {
+      if (R_des) {
         Eigen::Matrix3d Rd;
         for (int a = 0; a < 3; ++a)
-          for (int b = 0; b < 3; ++b) Rd(a, b) = R_des.data()[3 * a + b];
+          for (int b = 0; b < 3; ++b) Rd(a, b) = R_des[3 * a + b];
         eo = pin::log3(Eigen::Matrix3d(Rd * data_.oMf[ee_].rotation().transpose()));
       }
       for (int i = 0; i < 3; ++i)
-        u[3 + i] = (w_des.shape(0) == 3 ? w_des.data()[i] : 0.0) + gain_orientation * eo[i] -
-                   drift[3 + i];
+        u[3 + i] = (w_des ? w_des[i] : 0.0) + gain_orientation * eo[i] - drift[3 + i];
     }
     const auto J = Jstar_.topRows(rows);
-    double sigma_min, lam2;
-    double *pq;
-    Out1 qd = out1(n_, pq);
     Eigen::Map<Eigen::VectorXd> qdv(pq, n_);
     if (rows == 3) {
       // the closed-form 3x3 algebra of DampedInverse.solve, same operation order
@@ -295,16 +314,15 @@ class Kernel {
               svd.matrixU().transpose() * u.head(rows));
       qdv.noalias() = svd.matrixV() * w;
     }
-    double scale = 1.0;
-    if (qd_max.shape(0) == static_cast<size_t>(n_)) {  // rmrc._limit; empty: no limit
+    scale = 1.0;
+    if (qd_max.size() == static_cast<size_t>(n_)) {  // rmrc._limit; empty: no limit
       double ratio = 0.0;
-      for (int i = 0; i < n_; ++i) ratio = std::max(ratio, std::abs(pq[i]) / qd_max.data()[i]);
+      for (int i = 0; i < n_; ++i) ratio = std::max(ratio, std::abs(pq[i]) / qd_max[i]);
       if (ratio > 1.0) {
         qdv /= ratio;
         scale = 1.0 / ratio;
       }
     }
-    return nb::make_tuple(qd, sigma_min, lam2, scale);
   }
 
   // FreeFloatingRobot.base_frame_maps_batch at k joint configurations Q (k, n), base at the
@@ -402,13 +420,11 @@ class Kernel {
 // conventions.state_from_mj, the same arithmetic (quat_rotate: w_world = R(q) w_body):
 // (p_world_base, quat_world_base (w, x, y, z), v_world_base, w_world_base, q, qd) from MuJoCo's
 // qpos (7 + n) and qvel (6 + n), each a fresh array.
-nb::tuple state_from_mj(Vec qpos, Vec qvel) {
-  const size_t nq = qpos.shape(0), nv = qvel.shape(0);
+nb::tuple state_tuple(const double *x, const double *v, size_t nq, size_t nv) {
   if (nq < FREE_NQ || nv < FREE_NV || nq - FREE_NQ != nv - FREE_NV)
     throw std::invalid_argument("qpos (7 + n) and qvel (6 + n) do not match a free base and n "
                                 "joints: got " + std::to_string(nq) + ", " + std::to_string(nv));
   const size_t n = nq - FREE_NQ;
-  const double *x = qpos.data(), *v = qvel.data();
   double *pp, *pq, *pv, *pw, *pj, *pd;
   Out1 p = out1(3, pp), quat = out1(4, pq), vb = out1(3, pv), wb = out1(3, pw), q = out1(n, pj),
        qd = out1(n, pd);
@@ -422,6 +438,14 @@ nb::tuple state_from_mj(Vec qpos, Vec qvel) {
   pw[2] = c + w * tz + qx * ty - qy * tx;
   return nb::make_tuple(p, quat, vb, wb, q, qd);
 }
+
+nb::tuple state_from_mj(Vec qpos, Vec qvel) {
+  return state_tuple(qpos.data(), qvel.data(), qpos.shape(0), qvel.shape(0));
+}
+
+#ifdef FREEFLOAT_WITH_MUJOCO
+#include "loop.hpp"
+#endif
 
 NB_MODULE(_kernel, m) {
   m.doc() = "freefloat's compiled kernel (Pinocchio header-only): J*, the RMRC tick, the "
@@ -439,4 +463,7 @@ NB_MODULE(_kernel, m) {
       .def("base_frame_maps_batch", &Kernel::base_frame_maps_batch)
       .def("centroidal", &Kernel::centroidal);
   m.def("state_from_mj", &state_from_mj);
+#ifdef FREEFLOAT_WITH_MUJOCO
+  bind_loop(m);
+#endif
 }

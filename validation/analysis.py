@@ -71,6 +71,7 @@ class Analysis:
             self.planar = PlanarChain.from_mujoco(self.m)
         self._base_body = int(self.m.jnt_bodyid[0])
         self._rrd: dict[str, np.ndarray] | None = None
+        self._ticks: tuple[int, dict] | None = None  # (raw.steps, tick_dynamics) of run_data
 
     def _set(self, k: int) -> None:
         d = self.d
@@ -239,17 +240,17 @@ class Analysis:
         diag = self.raw.diagnostics
         if not diag:
             return {}
-        ticks = np.array([d[0] for d in diag])
+        ticks = diag.times()
         i = np.clip(np.searchsorted(ticks, t, side="right") - 1, 0, len(diag) - 1)
-        names = diag[0][1].keys()
-        return {f"ctl_{nm}": np.array([float(diag[j][1].get(nm, np.nan)) for j in i])
-                for nm in names}
+        return {f"ctl_{nm}": diag.column(nm)[i] for nm in diag.names()}
 
     def run_data(self) -> RunData:
         """Everything recorded so far, as the checks registry reads it."""
         ticks = None
         if any(n in self.tolerances for n in registry.dynamics.NEEDS_TICKS):
-            ticks = tick_dynamics(self.setup, self.raw, self.d)
+            if self._ticks is None or self._ticks[0] != self.raw.steps:  # once per length
+                self._ticks = (self.raw.steps, tick_dynamics(self.setup, self.raw, self.d))
+            ticks = self._ticks[1]
         return RunData(self.columns(), self.setup.scenario, self.setup, self.raw,
                        self._exchanged.copy(), self.com0, self.planar, recording=self._rrd,
                        ticks=ticks)
@@ -270,11 +271,18 @@ class Analysis:
 
 def tick_dynamics(setup: RunSetup, raw: RawRun, d: mujoco.MjData) -> dict[str, np.ndarray]:
     """At every control tick whose step was taken: MuJoCo's ``mj_forward`` at that state and
-    ctrl (on the scratch ``d``): ``qacc`` (nv), ``qfrc_actuator`` (nv), the base acceleration
+    ctrl (on the scratch ``d``; the compiled loop's copies from inside ``mj_step`` where it
+    ran, ``RawRun.ticks``): ``qacc`` (nv), ``qfrc_actuator`` (nv), the base acceleration
     world-aligned ``a_base`` (6), ``R_base``; the controller's ``expect`` row; ``t``."""
     m = setup.lm.mj
     ks = np.arange(0, raw.steps, setup.ctrl_every)
     nk = len(ks)
+    if raw.ticks is not None:  # the compiled loop copied them inside mj_step
+        R = raw.ticks["R_base"][:nk]
+        qacc = raw.ticks["qacc"][:nk]
+        return {"t": raw.t[ks], "qacc": qacc, "qfrc_actuator": raw.ticks["qfrc_actuator"][:nk],
+                "R_base": R, "a_base": base_accel_mj_to_world(R, qacc[:, :FREE_NV]),
+                "expect": raw.expect[: nk]}
     qacc, qfrc, R = np.empty((nk, m.nv)), np.empty((nk, m.nv)), np.empty((nk, 3, 3))
     for i, k in enumerate(ks):
         d.qpos[:], d.qvel[:], d.ctrl[:] = raw.qpos[k], raw.qvel[k], raw.ctrl[k]

@@ -17,10 +17,12 @@ def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(starts.tolist(), ends.tolist(), strict=True))
 
 
-def singular(diagnostics: list, threshold: float, cols: dict, ctrl_dt: float) -> list[dict]:
+def singular(diagnostics, threshold: float, cols: dict, ctrl_dt: float) -> list[dict]:
     """Ticks whose ``sigma_min`` diagnostic is below the DLS ``threshold``, with the smallest
-    sigma, the largest damping and the worst tracking error recorded inside each."""
-    arr = np.array([(t, d["sigma_min"], d.get("damping_sq", 0.0)) for t, d in diagnostics])
+    sigma, the largest damping and the worst tracking error recorded inside each
+    (``diagnostics``: a :class:`~freefloat.validation.simulate.TickDiagnostics`)."""
+    arr = np.column_stack([diagnostics.times(), diagnostics.column("sigma_min"),
+                           diagnostics.column("damping_sq", 0.0)])
     out = []
     for i, j in true_runs(arr[:, 1] < threshold):
         t0, t1 = float(arr[i, 0]), float(arr[j, 0])
@@ -34,10 +36,12 @@ def singular(diagnostics: list, threshold: float, cols: dict, ctrl_dt: float) ->
     return out
 
 
-def torque_saturated(diagnostics: list) -> list[dict]:
+def torque_saturated(diagnostics) -> list[dict]:
     """Ticks where the controller clipped a joint torque to the motor limit (its ``saturated``
-    diagnostic), with the peak unclipped torque inside each."""
-    arr = np.array([(t, d["saturated"], d.get("tau_peak", np.nan)) for t, d in diagnostics])
+    diagnostic), with the peak unclipped torque inside each (``diagnostics``: a
+    :class:`~freefloat.validation.simulate.TickDiagnostics`)."""
+    arr = np.column_stack([diagnostics.times(), diagnostics.column("saturated"),
+                           diagnostics.column("tau_peak")])
     return [{"t_start": float(arr[i, 0]), "t_end": float(arr[j, 0]), "ticks": j - i + 1,
              "peak_unclipped_torque": float(np.max(arr[i:j + 1, 2]))}
             for i, j in true_runs(arr[:, 1] > 0)]

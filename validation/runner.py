@@ -270,11 +270,11 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
         out["diverged"] = {"t": raw.t_stop, "cause": raw.reason}
     if analysis.reference_values:
         out["reference_values"] = analysis.reference_values
-    if raw.diagnostics and "sigma_min" in raw.diagnostics[0][1]:
+    if raw.diagnostics and "sigma_min" in raw.diagnostics.names():
         out["singular_intervals"] = intervals.singular(
             raw.diagnostics, s.controller.sigma_threshold, analysis.columns(), setup.ctrl_dt)
     out["actuation"] = _actuation(setup, raw)
-    if raw.diagnostics and "saturated" in raw.diagnostics[0][1]:
+    if raw.diagnostics and "saturated" in raw.diagnostics.names():
         out["torque_saturation_intervals"] = intervals.torque_saturated(raw.diagnostics)
     sat = mj_adapter.saturation_intervals(lm.mj, raw.t[:raw.steps + 1],
                                           raw.ctrl[:raw.steps + 1], setup.act_ids,

@@ -28,6 +28,55 @@ _FATAL_WARNINGS = (int(_WARN.mjWARN_BADQACC), int(_WARN.mjWARN_BADQPOS), int(_WA
 QVEL_LIMIT = 1e4  # [m/s, rad/s] far beyond any servo-driven motion: treat as divergence
 
 
+class TickDiagnostics:
+    """The controller's per-tick diagnostics, ``(t, {name: value})`` per control tick that
+    said something: appended one by one by the Python loop (``Command.diagnostics``), or set
+    as columns at once by the compiled loop (the built-in RMRC's sigma_min, damping_sq,
+    scale). Reads: :meth:`times`, :meth:`names`, :meth:`column`; indexing and iteration give
+    the ``(t, dict)`` pairs."""
+
+    def __init__(self) -> None:
+        self._rows: list[tuple[float, dict]] = []
+        self._t: np.ndarray | None = None
+        self._cols: dict[str, np.ndarray] = {}
+
+    def append(self, item: tuple[float, dict]) -> None:
+        """One tick's ``(t [s], {name: value})``."""
+        self._rows.append(item)
+
+    def set_columns(self, t: np.ndarray, cols: dict[str, np.ndarray]) -> None:
+        """All ticks at once: times ``t`` (k,) [s] and one (k,) array per name."""
+        self._t, self._cols, self._rows = np.asarray(t, dtype=float), dict(cols), []
+
+    def __len__(self) -> int:
+        return len(self._t) if self._t is not None else len(self._rows)
+
+    def __getitem__(self, i: int) -> tuple[float, dict]:
+        if self._t is None:
+            return self._rows[i]
+        return float(self._t[i]), {k: float(v[i]) for k, v in self._cols.items()}
+
+    def __iter__(self) -> Iterator[tuple[float, dict]]:
+        return (self[i] for i in range(len(self)))
+
+    def times(self) -> np.ndarray:
+        """(k,) tick times [s]."""
+        if self._t is not None:
+            return self._t
+        return np.array([t for t, _ in self._rows], dtype=float)
+
+    def names(self) -> list[str]:
+        """The names the first tick reported (every tick of a controller reports the same)."""
+        return list(self._cols) if self._t is not None else \
+            (list(self._rows[0][1]) if self._rows else [])
+
+    def column(self, name: str, default: float = math.nan) -> np.ndarray:
+        """(k,) values of ``name`` per tick, ``default`` where a tick did not report it."""
+        if self._t is not None:
+            return self._cols[name] if name in self._cols else np.full(len(self._t), default)
+        return np.array([float(d.get(name, default)) for _, d in self._rows], dtype=float)
+
+
 @dataclass
 class RawRun:
     """Buffers of a (possibly partial) run at the physics rate; rows 0..steps are valid.
@@ -46,8 +95,12 @@ class RawRun:
     status: str = "running"  # completed | diverged | interrupted | controller_error
     reason: str = ""
     t_stop: float = math.nan
-    diagnostics: list = field(default_factory=list)  # (t, {name: value}) per control tick
-    tick_costs: list[float] = field(default_factory=list)  # [s] wall time of each command
+    diagnostics: TickDiagnostics = field(default_factory=TickDiagnostics)
+    tick_costs: list[float] | np.ndarray = field(default_factory=list)  # [s] each command
+    #: the compiled loop's tick dynamics (MuJoCo's own, at each tick's state and ctrl:
+    #: ``qacc``, ``qfrc_actuator`` (ticks, nv), ``R_base`` (ticks, 3, 3)), else None (the
+    #: analysis recomputes them, ``analysis.tick_dynamics``)
+    ticks: dict | None = None
     controller_error: dict | None = None  # tick, t, error, location of a failed command
     warnings: list[str] = field(default_factory=list)  # MuJoCo's warning texts, in order
     expect: np.ndarray | None = None  # (ticks, 6 + n), see above
@@ -63,7 +116,12 @@ class Simulation:
     ``raw.status`` completed, diverged or interrupted (see :meth:`_stop`).
     """
 
-    def __init__(self, setup: RunSetup) -> None:
+    def __init__(self, setup: RunSetup, compiled: bool | None = None) -> None:
+        """``compiled``: run the loop in the kernel (:mod:`validation.compiled_loop`); None:
+        where it can (the selected kernel mode allows it and it covers the controller), False:
+        the Python loop, True: refuse (KernelError) where it cannot."""
+        from freefloat.validation import compiled_loop
+
         m, d = setup.lm.mj, setup.d
         N = setup.n_steps
         self.setup, self.m, self.d = setup, m, d
@@ -72,6 +130,20 @@ class Simulation:
         raw.t[0], raw.qpos[0], raw.qvel[0], raw.ctrl[0] = d.time, d.qpos, d.qvel, d.ctrl
         raw.expect = np.full((N // setup.ctrl_every + 1, m.nv), np.nan)
         self._command = _Tick(setup, self.raw)
+        self._compiled = None
+        #: why the Python loop runs (None: the compiled one does)
+        self.loop_fallback = "not asked for" if compiled is False else \
+            compiled_loop.unavailable(self._command)
+        if compiled and self.loop_fallback is not None:
+            from freefloat.controller.kernel import KernelError
+            raise KernelError(f"the compiled loop cannot run: {self.loop_fallback}")
+        if self.loop_fallback is None:
+            self._compiled = compiled_loop.CompiledLoop(setup, self.raw, self._command)
+
+    @property
+    def loop_path(self) -> str:
+        """Which loop runs: ``compiled`` (kernel/loop.hpp) or ``python``."""
+        return "python" if self._compiled is None else f"compiled ({self._compiled.mode})"
 
     def run(self, stop: Callable[[], bool] | None = None,
             on_batch: Callable[[int], None] | None = None, batch_steps: int = 1000) -> RawRun:
@@ -89,6 +161,9 @@ class Simulation:
         raw = self.raw
         if raw.status != "running":
             raise RuntimeError("a Simulation runs once; make a new one from a new RunSetup")
+        if self._compiled is not None:
+            yield from self._batches_compiled(stop, every)
+            return
         setup, m, d = self.setup, self.m, self.d
         N = setup.n_steps
         ctrl_every = setup.ctrl_every
@@ -135,6 +210,53 @@ class Simulation:
                 self._stop("interrupted", k + 1, f"interrupted at t = {d.time:.6g} s")
                 return
         self._stop("completed", N, "")
+
+    def _batches_compiled(self, stop: Callable[[], bool] | None, every: int) -> Iterator[int]:
+        """:meth:`batches` through the compiled loop: the same steps, stops and messages (the
+        loop returns at every ``every`` steps for the checks below and the yield)."""
+        from freefloat.validation.compiled_loop import DIVERGED, INTERRUPTED
+
+        raw, d, loop = self.raw, self.d, self._compiled
+        N = self.setup.n_steps
+        QV, CT = raw.qvel, raw.ctrl
+        warn = d.warning
+        try:
+            k = 0
+            while k < N:
+                k1 = min(N, (k // every + 1) * every)
+                try:
+                    code = loop.run(k, k1, stop)
+                except Exception as exc:  # the controller's fault (or a refusal of _Tick.check)
+                    self._controller_error(loop.loop.k, exc)
+                    return
+                if code == DIVERGED:
+                    kk = loop.loop.k
+                    names = ", ".join(_fired(warn)) or "state reset"
+                    self._stop("diverged", kk, f"MuJoCo warning {names} after t = "
+                               f"{raw.t[kk]:.6g} s (step {kk + 1}): the integration is unstable",
+                               ctrl=CT[kk])
+                    return
+                if code == INTERRUPTED:
+                    kk = loop.loop.k
+                    self._stop("interrupted", kk, f"interrupted at t = {raw.t[kk]:.6g} s")
+                    return
+                if k1 % every == 0:
+                    if fired := _fired(warn):
+                        self._stop("diverged", k1, "MuJoCo warning " + ", ".join(fired))
+                        return
+                    qv = QV[k1]
+                    if not np.all(np.isfinite(qv)) or np.max(np.abs(qv)) > QVEL_LIMIT:
+                        self._stop("diverged", k1, f"velocities exploded (max |qvel| = "
+                                   f"{np.max(np.abs(qv)):.3g}) at t = {d.time:.6g} s")
+                        return
+                    yield k1
+                if stop is not None and stop():
+                    self._stop("interrupted", k1, f"interrupted at t = {d.time:.6g} s")
+                    return
+                k = k1
+            self._stop("completed", N, "")
+        finally:
+            loop.finish()
 
     def _controller_error(self, k: int, exc: Exception) -> None:
         from freefloat.validation.controllers import user_code_location
@@ -241,6 +363,12 @@ class _Tick:
             c0 = self.clock()
             out = self.command(t, state)
         self.costs.append(self.clock() - c0)
+        return self.check(t, out)
+
+    def check(self, t: float, out) -> np.ndarray:
+        """What the controller returned at t [s], unpacked and checked: its diagnostics and
+        expectations recorded, the actuator set picked by the first command; the command array
+        (n,) [rad/s or N m], or ControllerFault."""
         what, unit = "joint rates", "rad/s"
         if isinstance(out, Command):
             if out.diagnostics:
