@@ -31,7 +31,7 @@ def _mujoco_include() -> Path | None:
     spec = importlib.util.find_spec("mujoco")
     if spec is None or not spec.submodule_search_locations:
         return None
-    inc = Path(list(spec.submodule_search_locations)[0], "include")
+    inc = Path(next(iter(spec.submodule_search_locations)), "include")
     return inc if (inc / "mujoco" / "mujoco.h").is_file() else None
 
 

@@ -64,13 +64,15 @@ def test_the_builtin_tick_runs_in_the_kernel():
                                                                        "offset": [-0.01, 0, 0]})
     kc = freefloat.run(sc).summary["provenance"]["kernel"]
     assert kc["controller_tick"] == "compiled" and kc["mode"] == "auto"
+    assert (kc["loop"], kc["loop_fallback"]) == ("compiled (rmrc)", None)
     kernel.set_mode("python")
     try:
         py = freefloat.run(sc).summary["provenance"]["kernel"]
     finally:
         kernel.set_mode(None)
     assert py == {"mode": "python", "built": True, "prediction": "python",
-                  "controller_model": "python", "controller_tick": "python"}
+                  "controller_model": "python", "controller_tick": "python", "loop": "python",
+                  "loop_fallback": "the Python path is selected"}
 
 
 # seed-line at a quarter of its length in half its time: the same accelerations, so the same
@@ -105,5 +107,6 @@ def test_user_controller_on_the_kernel_jstar():
     assert KernelJStar.seen == [True]
     k = res.summary["provenance"]["kernel"]
     assert (k["controller_model"], k["controller_tick"]) == ("compiled", "python")
+    assert k["loop"] == "compiled (python)"  # one Python call per tick, the rest in C++
     assert res.status == "completed"
     assert res.checks["tracking_error"].passed, res.checks["tracking_error"]

@@ -135,23 +135,30 @@ def measure(short: bool = False) -> dict:
     per_step: dict[str, list[float]] = {f"{x}{p}": [] for x in ("on", "off") for p in
                                         ("", *(f"_{q}" for q in paths))}
     walls: dict[str, list[float]] = {"on": [], "off": []}
+    marginal: dict[str, list[float]] = {p: [] for p in paths}
+    fixed: dict[str, list[float]] = {p: [] for p in paths}
     default = "compiled" if kernel.mode() != "python" and kernel.available() else "python"
+    tiny = sc.with_overrides(duration=FIXED_COST_DURATION_S)
     for rep in range(runs + 1):  # interleaved on/off and both paths (drift cancels); the
         for path in paths:       # first round is a warm-up
-            for label, record in (("on", True), ("off", False)):
-                kernel.set_mode(path)
-                try:
-                    with tempfile.TemporaryDirectory() as tmp:
-                        t0 = time.perf_counter()
-                        r = run_scenario(sc, Path(tmp) / "run", record=record)
-                        wall = time.perf_counter() - t0
-                finally:
-                    kernel.set_mode(None)
-                if rep:
-                    per_step[f"{label}_{path}"].append(wall / r.summary["steps"] * 1e6)
-                    if path == default:
-                        walls[label].append(wall)
-                        per_step[label].append(wall / r.summary["steps"] * 1e6)
+            kernel.set_mode(path)
+            try:
+                w_tiny, r_tiny = _timed_run(tiny, True)
+                for label, record in (("on", True), ("off", False)):
+                    wall, r = _timed_run(sc, record)
+                    if rep:
+                        per_step[f"{label}_{path}"].append(wall / r.summary["steps"] * 1e6)
+                        if path == default:
+                            walls[label].append(wall)
+                            per_step[label].append(wall / r.summary["steps"] * 1e6)
+                    if rep and record:  # the slope: what one more physics step costs
+                        n = r.summary["steps"] - r_tiny.summary["steps"]
+                        marginal[path].append((wall - w_tiny) / n * 1e6)
+                        fixed[path].append(w_tiny)
+                loop_path = r.summary["provenance"]["kernel"]["loop"]
+            finally:
+                kernel.set_mode(None)
+            res[f"loop_path_{path}"] = loop_path
     for key, values in per_step.items():
         if key not in ("on", "off"):
             label, path = key.split("_")
@@ -159,6 +166,11 @@ def measure(short: bool = False) -> dict:
                 f"loop_recording_{label}_{path}_us", values)
             res[f"loop_ratio_recording_{label}_{path}"] = \
                 res[f"loop_recording_{label}_{path}_us"] / res["mj_step_rk4_us"]
+    for path in paths:
+        res[f"loop_marginal_{path}_us"] = _spread(f"loop_marginal_{path}_us", marginal[path])
+        res[f"loop_marginal_ratio_{path}"] = res[f"loop_marginal_{path}_us"] / \
+            res["mj_step_rk4_us"]
+        res[f"run_fixed_cost_{path}_s"] = _spread(f"run_fixed_cost_{path}_s", fixed[path])
     res["default_path"] = default
     for label in ("on", "off"):
         res[f"loop_recording_{label}_us"] = _spread(f"loop_recording_{label}_us",
@@ -173,8 +185,17 @@ def measure(short: bool = False) -> dict:
     res["interrupt_exit_s"] = _interrupt_exit(1 if short else 3)
     res["connect_refusal_s"], res["spawn_refusal_s"] = _recorder_refusals(m)
     rk4 = res["mj_step_rk4_us"]
-    res["loop_zero_controller_us"] = _zero_controller_loop(sc, 1 if short else 5)
+    for path in paths:  # the protocol's own cost per tick, on both loops
+        kernel.set_mode(path)
+        try:
+            res[f"loop_zero_controller_{path}_us"] = _zero_controller_loop(
+                sc, 1 if short else 5, f"loop_zero_controller_{path}_us")
+        finally:
+            kernel.set_mode(None)
+    res["loop_zero_controller_us"] = res[f"loop_zero_controller_{default}_us"]
+    SPREAD["loop_zero_controller_us"] = SPREAD[f"loop_zero_controller_{default}_us"]
     res["protocol_ratio"] = res["loop_zero_controller_us"] / rk4
+    res["loop_marginal_ratio"] = res[f"loop_marginal_ratio_{default}"]
     res["loop_ratio"] = res["loop_recording_on_us"] / rk4
     res["loop_ratio_recording_off"] = res["loop_recording_off_us"] / rk4
     res["recording_overhead"] = res["loop_recording_on_us"] / res["loop_recording_off_us"] - 1
@@ -187,6 +208,9 @@ def measure(short: bool = False) -> dict:
 
 
 PATHS = ("python", "compiled")
+#: [s] the run whose wall is a run's fixed cost (prepare, recorder, writes, read-back): the
+#: marginal cost per step is (wall(seed-line) - wall(this)) / (steps difference)
+FIXED_COST_DURATION_S = 0.1
 N_JOINTS_LARGE = 50  # the issue's large-arm J* target (<= 5 us per call)
 
 
@@ -281,9 +305,18 @@ class _Zero:
         return self.zero
 
 
-def _zero_controller_loop(sc, reps: int) -> float:
+def _timed_run(sc, record: bool) -> tuple[float, object]:
+    """(wall [s], RunResult) of one whole run (prepare, loop, analysis, checks, outputs)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        r = run_scenario(sc, Path(tmp) / "run", record=record)
+        return time.perf_counter() - t0, r
+
+
+def _zero_controller_loop(sc, reps: int, key: str = "loop_zero_controller_us") -> float:
     """Per physics step [us] of the closed loop alone (state conversion, the protocol call,
-    the command checks, mj_step, the buffer copies) with a zero-returning controller."""
+    the command checks, mj_step, the buffer copies) with a zero-returning controller, on the
+    loop the selected kernel mode picks (compiled or Python)."""
     from freefloat.validation.prepare import prepare
     from freefloat.validation.simulate import Simulation
 
@@ -294,7 +327,7 @@ def _zero_controller_loop(sc, reps: int) -> float:
         t0 = time.perf_counter()
         sim.run()
         out.append((time.perf_counter() - t0) / setup.n_steps * 1e6)
-    return _spread("loop_zero_controller_us", out[1:])
+    return _spread(key, out[1:])
 
 
 def _startup(reps: int) -> float:
@@ -424,13 +457,19 @@ def run_bench(args: argparse.Namespace) -> int:
         if k.endswith("_us"):
             lo, _, hi = res["spread"].get(k, (v, v, v))
             print(f"{k:40s} {v:10.2f} us {v / rk4:8.2f}   {lo:.2f}-{hi:.2f} us")
-    for k in ("scenario_wall_recording_on_s", "scenario_wall_recording_off_s", "startup_s",
+    for k in ("scenario_wall_recording_on_s", "scenario_wall_recording_off_s",
+              *(k for k in res if k.startswith("run_fixed_cost_")), "startup_s",
               "cli_run_seed_line_s", "cli_refusal_s", "interrupt_exit_s", "connect_refusal_s",
               "spawn_refusal_s"):
         print(f"{k:40s} {res[k]:10.3f} s")
     print(f"{'real_time_factor':40s} {res['real_time_factor']:10.1f}")
     print(f"{'recording_overhead':40s} {100 * res['recording_overhead']:9.1f} %")
     print(f"{'protocol_ratio (zero controller loop)':40s} {res['protocol_ratio']:10.2f} x")
+    print(f"{'loop_ratio (whole run / steps)':40s} {res['loop_ratio']:10.2f} x")
+    print(f"{'loop_marginal_ratio (fixed cost out)':40s} {res['loop_marginal_ratio']:10.2f} x")
+    for p in PATHS:
+        if f"loop_path_{p}" in res:
+            print(f"{'loop with kernel ' + p:40s} {res[f'loop_path_{p}']}")
     print(f"{'torque_rac_tick_ratio (per tick / RK4)':40s} {res['torque_rac_tick_ratio']:10.2f} x")
     _print_paths(res)
     return 0

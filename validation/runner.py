@@ -179,6 +179,9 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
     wall = time.perf_counter() - t0
     cols = analysis.columns()
     summary = _summary(setup, raw, checks, wall, wall_sim, analysis, started_utc)
+    # which loop ran (validation/compiled_loop.py), and why not the compiled one
+    summary["provenance"]["kernel"]["loop"] = sim.loop_path
+    summary["provenance"]["kernel"]["loop_fallback"] = sim.loop_fallback
     if out is not None:
         meta = {"scenario": scenario.name, "status": raw.status}
         write_parquet(out / TIMESERIES, cols, meta)

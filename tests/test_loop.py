@@ -1,0 +1,214 @@
+"""The compiled loop (kernel/loop.hpp, validation/compiled_loop.py) against the Python loop
+(validation/simulate.py), with the same kernel routes otherwise, on real runs.
+
+Through the protocol (one Python call per tick) the two loops must be **bitwise** the same: the
+same state conversion, the same command, and mj_step run as its parts (checkPos, checkVel,
+forward, checkAcc, the integrator) is mj_step. The tick dynamics the compiled loop copies from
+inside mj_step must be bitwise what the Python path recomputes on a scratch MjData (the same
+mj_forward on the same qpos, qvel, ctrl; no constraint is active on these models, so the
+solver's warm start plays no part).
+
+The built-in RMRC without Python per tick evaluates its hand reference once per batch with the
+vectorised line (``HandLine(t_array)``), whose operation order differs from the scalar one by
+an ulp (6 x x vs 6 x**2...): the trajectories then agree to rounding, 1e-12 [rad, m] asserted
+(measured <= 1.1e-14 over the shipped RMRC scenarios; the loop is exponentially stable, so a
+1e-16 perturbation of the reference stays at the rounding scale).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from freefloat.controller import kernel
+from freefloat.controller.kernel import KernelError
+from freefloat.controller.protocol import Command
+from freefloat.validation import compiled_loop
+from freefloat.validation.analysis import tick_dynamics
+from freefloat.validation.prepare import prepare
+from freefloat.validation.scenario import resolve_scenario
+from freefloat.validation.simulate import Simulation
+
+pytestmark = pytest.mark.skipif(
+    not kernel.available() or not hasattr(kernel._kernel, "Loop"),
+    reason=f"kernel or its loop not built: {kernel.IMPORT_ERROR}")
+
+TRAJECTORY_RTOL = 1e-12  # RMRC mode vs the Python loop, see the module docstring
+
+
+def _pair(sc, controller=None, stop_after: int | None = None):
+    """(Python-loop raw, compiled-loop raw, their setups) of the same scenario."""
+    out = []
+    for compiled in (False, True):
+        setup = prepare(sc, controller)
+        sim = Simulation(setup, compiled=compiled)
+        assert sim.loop_path.startswith("compiled" if compiled else "python")
+        calls = [0]
+
+        def stop(calls=calls):
+            calls[0] += 1
+            return stop_after is not None and calls[0] >= stop_after
+
+        raw = sim.run(stop=stop)
+        out.append((raw, setup, sim))
+    return out
+
+
+def _same(a, b, exact: bool = True) -> None:
+    assert (a.status, a.steps, a.reason) == (b.status, b.steps, b.reason)
+    n = a.steps + 1
+    for name in ("t", "qpos", "qvel", "ctrl"):
+        x, y = getattr(a, name)[:n], getattr(b, name)[:n]
+        if exact:
+            assert np.array_equal(x, y), name
+        else:
+            scale = max(1.0, float(np.max(np.abs(x))))
+            assert np.max(np.abs(x - y)) <= TRAJECTORY_RTOL * scale, name
+
+
+@pytest.mark.parametrize(("name", "duration"), [
+    ("seed-momentum", 2.0),  # nonzero momentum, a user-style controller path
+    ("planar-2dof-loop-torque", 1.0),  # torques: the motors picked by the first command
+    ("dual-arm-lines", 1.5),  # two hands, the stacked Python controller
+    ("seed-line-fixed-base", 1.5),  # a subclass whose _state override must run
+])
+def test_protocol_path_is_bitwise_the_python_loop(name, duration):
+    sc = resolve_scenario(name).with_overrides(duration=duration)
+    (a, sa, _), (b, sb, simb) = _pair(sc)
+    assert simb.loop_path == "compiled (python)"
+    _same(a, b)
+    assert a.drive == b.drive
+    assert np.array_equal(np.asarray(a.expect), np.asarray(b.expect), equal_nan=True)
+    assert len(a.tick_costs) == len(b.tick_costs) == len(range(0, a.steps, sa.ctrl_every))
+    assert list(a.diagnostics) == list(b.diagnostics)
+    # the tick dynamics copied inside mj_step are what the scratch MjData recomputes
+    ta = tick_dynamics(sa, a, __import__("mujoco").MjData(sa.lm.mj))
+    tb = tick_dynamics(sb, b, None)
+    for key in ("t", "qacc", "qfrc_actuator", "R_base", "a_base"):
+        assert np.array_equal(ta[key], tb[key]), key
+
+
+@pytest.mark.parametrize("name", ["seed-line", "planar-2dof-singular", "seed7-pose-line"])
+def test_builtin_rmrc_without_python_agrees_to_rounding(name):
+    sc = resolve_scenario(name).with_overrides(duration=2.5)
+    (a, _, _), (b, _, simb) = _pair(sc)
+    assert simb.loop_path == "compiled (rmrc)"
+    _same(a, b, exact=False)
+    # its diagnostics, as columns, are the Python loop's per-tick dicts to rounding
+    assert len(a.diagnostics) == len(b.diagnostics)
+    assert a.diagnostics.names() == b.diagnostics.names()
+    assert np.array_equal(a.diagnostics.times(), b.diagnostics.times())
+    for nm in a.diagnostics.names():
+        np.testing.assert_allclose(b.diagnostics.column(nm), a.diagnostics.column(nm),
+                                   rtol=1e-9, atol=1e-12)
+    assert a.diagnostics[3][1].keys() == b.diagnostics[3][1].keys()
+
+
+def test_a_reference_table_off_the_clock_is_rebuilt():
+    """A table whose times are not MuJoCo's (shifted by 1 ns) makes the loop hand back at its
+    first tick and the table is rebuilt from d.time: the run is the normal one, bitwise."""
+    sc = resolve_scenario("seed-line").with_overrides(duration=1.2)
+    runs = []
+    for corrupt in (False, True):
+        setup = prepare(sc)
+        sim = Simulation(setup, compiled=True)
+        loop = sim._compiled
+        if corrupt:
+            real, calls = loop._table, []
+
+            def shifted(k0, k1, real=real, loop=loop, calls=calls, setup=setup):
+                real(k0, k1)
+                calls.append(k0)
+                if len(calls) == 1:  # the first table only: one rebuild expected
+                    ce = setup.ctrl_every
+                    ks = np.arange(0, k1, ce)
+                    t = np.asarray([float(x) for x in ks * setup.dt]) + 1e-9
+                    p, v, _ = loop.ref.hand(t)
+                    loop.loop.set_reference(0, t, p, v, np.zeros((0, 9)), np.zeros((0, 3)))
+            loop._table = shifted
+        runs.append(sim.run())
+        if corrupt:
+            assert calls[:2] == [0, 0]  # built, refused at tick 0, rebuilt from there
+    _same(runs[0], runs[1])
+
+
+def test_interrupt_lands_on_the_same_step():
+    sc = resolve_scenario("seed-momentum").with_overrides(duration=2.0)
+    (a, _, _), (b, _, _) = _pair(sc, stop_after=777)
+    assert a.status == "interrupted" and a.steps == 777
+    _same(a, b)
+
+
+class _FailsLater:
+    """Returns zeros, then NaN from t >= 0.3 s, the loop must refuse it the same way."""
+
+    def __init__(self, robot) -> None:
+        self.n = robot.n
+
+    def command(self, t, state):
+        return np.zeros(self.n) if t < 0.3 else np.full(self.n, np.nan)
+
+
+class _RaisesLater(_FailsLater):
+    def command(self, t, state):
+        if t >= 0.25:
+            raise ValueError("user bug at 0.25 s")
+        return Command(qd=np.zeros(self.n), diagnostics={"x": t})
+
+
+@pytest.mark.parametrize("ctl", [_FailsLater, _RaisesLater])
+def test_controller_faults_stop_at_the_same_tick_with_the_same_message(ctl):
+    sc = resolve_scenario("seed-momentum").with_overrides(duration=1.0)
+    (a, _, _), (b, _, _) = _pair(sc, controller=ctl)
+    assert a.status == "controller_error"
+    _same(a, b)
+    assert a.controller_error == b.controller_error
+    assert list(a.diagnostics) == list(b.diagnostics)
+
+
+def test_divergence_is_reported_the_same():
+    """Euler at 0.1 s blows the servo up (|1 - lambda dt| ~ 4 per step)."""
+    sc = resolve_scenario("planar-1dof-sweep").with_overrides(integrator="Euler", timestep=0.1,
+                                                              duration=60.0)
+    (a, _, _), (b, _, _) = _pair(sc)
+    assert a.status == "diverged"
+    _same(a, b)
+
+
+def test_where_the_compiled_loop_does_not_run_it_says_why():
+    flex = prepare(resolve_scenario("seed-line-flexible").with_overrides(duration=0.2))
+    sim = Simulation(flex)
+    assert sim.loop_path == "python"
+    assert "only some of the joints" in sim.loop_fallback
+    with pytest.raises(KernelError, match="only some of the joints"):
+        Simulation(prepare(resolve_scenario("seed-line-flexible").with_overrides(
+            duration=0.2)), compiled=True)
+    kernel.set_mode("python")
+    try:
+        sim = Simulation(prepare(resolve_scenario("seed-line").with_overrides(duration=0.2)))
+    finally:
+        kernel.set_mode(None)
+    assert (sim.loop_path, sim.loop_fallback) == ("python", "the Python path is selected")
+    assert compiled_loop.libmujoco().is_file()
+
+
+def test_no_reference_cycle_is_left_for_nanobind_to_report(tmp_path, process_group):
+    """The loop holds Python callables that refer back to its owner; it drops them at the end
+    of the run (Loop.release), so nothing is left alive at exit (nanobind prints "leaked" for
+    every instance still alive when the interpreter ends)."""
+    code = ("import freefloat\n"
+            "from freefloat.validation.bench import _Zero\n"
+            "sc = freefloat.load('seed-line').replace(duration=1.5, trajectory={'duration': 0.4,"
+            " 'offset': [-0.01, 0, 0]})\n"
+            "r = freefloat.run(sc)\n"
+            "assert r.summary['provenance']['kernel']['loop'] == 'compiled (rmrc)'\n"
+            "r = freefloat.run(sc, controller=_Zero)\n"
+            "assert r.summary['provenance']['kernel']['loop'] == 'compiled (python)'\n")
+    proc = process_group.start([sys.executable, "-c", code], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err[-3000:]
+    assert "leaked" not in err, err[-3000:]
