@@ -5,8 +5,10 @@ The kernel runs, each in one crossing from Python, what the hot loop spends its 
 (:meth:`FreeFloatingRobot.generalized_jacobian` / ``task_terms``), the whole lean tick of the
 built-in RMRC (state conversion from MuJoCo's qpos, J*, drift, task error, DLS, rate limit:
 :meth:`ResolvedRateController.command`), and the momentum-model maps of the prediction over a
-batch of samples (:meth:`FreeFloatingRobot.base_frame_maps_batch`). The Python routines stay the
-reference (every formula in the C++ names the routine it mirrors) and the fallback.
+batch of samples (:meth:`FreeFloatingRobot.base_frame_maps_batch`). Built with MuJoCo's headers,
+it also runs the closed loop (``_kernel.Loop``, driven by :mod:`freefloat.validation.compiled_loop`:
+this package never imports MuJoCo). The Python routines stay the reference (every formula in the
+C++ names the routine it mirrors) and the fallback.
 
 Its ``pinocchio::Model`` is built from the ``pin.Model`` that Python already parsed from the one
 MJCF file (joint types, axes, placements, inertias, frames): the same numbers, so the two models

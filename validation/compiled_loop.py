@@ -131,26 +131,21 @@ class CompiledLoop:
         ce = self.setup.ctrl_every
         first = -(-k0 // ce)  # the first tick at or after step k0
         ks = np.arange(first * ce, k1, ce)
-        t, dt, times = float(self.d.time), float(self.setup.lm.mj.opt.timestep), []
-        k = k0
-        for kk in ks:
-            while k < kk:
-                t += dt
-                k += 1
-            times.append(t)
-        times = np.asarray(times, dtype=float)
+        # MuJoCo's clock at steps k0..k1-1: time += timestep per step, from d.time on (add's
+        # accumulate is sequential, so these are those very sums, bit for bit)
+        clock = np.full(max(k1 - k0, 1), float(self.setup.lm.mj.opt.timestep))
+        clock[0] = float(self.d.time)
+        times = np.add.accumulate(clock)[ks - k0]
         hand, orient = self.ref.hand, self.ref.orientation
         if len(times):
             p, v, _ = hand(times)
         else:
             p = v = np.zeros((0, 3))
-        R = w = np.zeros((0, 9))
-        if orient is not None and len(times):
+        R, w = np.zeros((0, 9)), np.zeros((0, 3))  # no orientation reference
+        if orient is not None and len(times):  # per tick: OrientationPath is scalar-only
             Rw = [orient(float(x) - hand.start_time)[:2] for x in times]
             R = np.array([np.ascontiguousarray(r).ravel() for r, _ in Rw])
             w = np.array([x for _, x in Rw], dtype=float)
-        else:
-            w = np.zeros((0, 3))
         self.loop.set_reference(first, times, np.ascontiguousarray(p, dtype=float),
                                 np.ascontiguousarray(v, dtype=float), R, w)
         self._table_from = k0
