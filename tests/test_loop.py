@@ -196,8 +196,9 @@ def test_where_the_compiled_loop_does_not_run_it_says_why():
 
 
 def test_no_reference_cycle_is_left_for_nanobind_to_report(tmp_path, process_group):
-    """The loop holds Python callables that refer back to its owner; it drops them at the end
-    of the run (Loop.release), so nothing is left alive at exit (nanobind prints "leaked" for
+    """The loop holds Python callables; none of them refers back to its owner (a weak
+    reference), and it drops them at the end of the run (Loop.release), so nothing is left
+    alive at exit, not even for a loop built and never run (nanobind prints "leaked" for
     every instance still alive when the interpreter ends)."""
     code = ("import freefloat\n"
             "from freefloat.validation.bench import _Zero\n"
@@ -206,7 +207,10 @@ def test_no_reference_cycle_is_left_for_nanobind_to_report(tmp_path, process_gro
             "r = freefloat.run(sc)\n"
             "assert r.summary['provenance']['kernel']['loop'] == 'compiled (rmrc)'\n"
             "r = freefloat.run(sc, controller=_Zero)\n"
-            "assert r.summary['provenance']['kernel']['loop'] == 'compiled (python)'\n")
+            "assert r.summary['provenance']['kernel']['loop'] == 'compiled (python)'\n"
+            "from freefloat.validation.prepare import prepare\n"
+            "from freefloat.validation.simulate import Simulation\n"
+            "never_run = Simulation(prepare(sc))\n")  # built, never run: nothing to release
     proc = process_group.start([sys.executable, "-c", code], stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True, cwd=tmp_path)
     _, err = proc.communicate(timeout=300)

@@ -26,6 +26,7 @@ controller).
 from __future__ import annotations
 
 import glob
+import weakref
 from pathlib import Path
 
 import mujoco
@@ -87,6 +88,13 @@ class CompiledLoop:
             self.qacc, self.qfrc, self.R, self.costs)
         ctl = setup.controller
         rate = getattr(ctl, "kernel_tick", None) if tick.command_mj is not None else None
+        # the C++ loop holds this callable: through a weak reference, no cycle loop <-> self
+        # that the garbage collector could not see into (nanobind reports such leaks at exit)
+        me = weakref.ref(self)
+
+        def finish(i: int, t: float, out) -> np.ndarray:
+            return me()._finish(i, t, out)
+
         self.diag = None
         if rate is not None:
             self.mode = "rmrc"
@@ -94,12 +102,12 @@ class CompiledLoop:
             self.diag = np.zeros((n_ticks, 3))
             h, rows, gp, go, sthr, dmax, qd_max = rate.args
             self.loop.set_rmrc(rate.kernel, h, rows, gp, go, sthr, dmax, qd_max, self.diag,
-                               self._finish)
+                               finish)
             tick._pick(False)  # joint rates: the velocity servos
             self.loop.set_selection(_indices(tick.sel), True)
         else:
             self.mode = "python"
-            self.loop.set_python(ctl.command, RobotState._make, self._finish, tick.n)
+            self.loop.set_python(ctl.command, RobotState._make, finish, tick.n)
 
     def _finish(self, i: int, t: float, out) -> np.ndarray:
         """Tick i's command through the Python checks (``_Tick.check``); tells the loop the

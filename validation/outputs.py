@@ -7,6 +7,7 @@ reader mistakes for a result.
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import os
 import platform
@@ -85,7 +86,13 @@ def write_parquet(final: Path, cols: dict[str, np.ndarray], metadata_: dict | No
 
 
 def versions() -> dict[str, str]:
-    """Versions of Python and the engines, for reproducibility."""
+    """Versions of Python and the engines, for reproducibility (read once per process: the
+    modules a process imported do not change version under it; ~20 ms of metadata parsing)."""
+    return dict(_versions())
+
+
+@functools.cache
+def _versions() -> dict[str, str]:
     out = {"python": platform.python_version()}
     for dist in ("mujoco", "pin", "rerun-sdk", "numpy", "freefloat"):
         try:
