@@ -32,6 +32,8 @@
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
 
+#include "jstar.hpp"
+
 namespace nb = nanobind;
 namespace pin = pinocchio;
 
@@ -162,6 +164,7 @@ class Kernel {
     v_ = Eigen::VectorXd::Zero(model_.nv);
     J_ = pin::Data::Matrix6x::Zero(6, model_.nv);
     Jstar_.resize(6, n_);
+    rec_.init(model_, ee_);  // the lean recursion of j_star() (kernel/jstar.hpp)
   }
 
   int n() const { return n_; }
@@ -169,8 +172,20 @@ class Kernel {
   int njoints() const { return model_.njoints; }
 
   // J* at pin q (robot.FreeFloatingRobot._j_star): J* = J_m - X_eeG I_G^-1 A_m, with Me_ the
-  // momentum -> rigid ee twist map (used by the drift term). Needs q_ set.
+  // momentum -> rigid ee twist map (used by the drift term), by the lean recursion of
+  // kernel/jstar.hpp. Needs q_ set. Sets Jstar_, Me_ and data_.oMf[ee_] (the ee pose that
+  // rmrc_command and task_terms read), as j_star_ccrba() does; no other member of data_.
   void j_star() {
+    rec_.run(q_.data(), true);
+    rec_.j_star(Jstar_.data());
+    shift_rows(rec_.p_ee_rel - rec_.com_rel, rec_.Ig_inverse(), Me_);
+    data_.oMf[ee_] = pin::SE3(rec_.R_ee, rec_.origin + rec_.p_ee_rel);
+  }
+
+  // The same outputs by Pinocchio's generic algorithms (ccrba, getFrameJacobian,
+  // Inertia::inverse): the reference route of j_star(), kept for the comparison tests
+  // (j_star_routes). Also fills data_ (Ag, Ig, com, oMi, J) as ccrba does.
+  void j_star_ccrba() {
     pin::ccrba(model_, data_, q_, v_);
     J_.setZero();
     pin::getFrameJacobian(model_, data_, ee_, pin::LOCAL_WORLD_ALIGNED, J_);  // places oMf[ee_]
@@ -320,14 +335,35 @@ class Kernel {
     Mat6 D;
     for (size_t i = 0; i < k; ++i) {
       for (int j = 0; j < n_; ++j) q_[FREE_NQ + j] = Q.data()[i * n_ + j];
-      pin::ccrba(model_, data_, q_, v_);
-      const Eigen::Vector3d com = data_.com[0];
-      shift_rows(-com, data_.Ig.inverse(), D);  // shift to the base origin: r = -com_b
+      rec_.run(q_.data(), false);  // com, I_G, A_m (kernel/jstar.hpp), as ccrba gives them
+      const Eigen::Vector3d com = rec_.origin + rec_.com_rel;
+      shift_rows(-com, rec_.Ig_inverse(), D);  // shift to the base origin: r = -com_b
       Eigen::Map<Eigen::Matrix<double, 6, 6, Eigen::RowMajor>>{pD + 36 * i} = D;
-      Eigen::Map<RowMat>(pJ + i * 6 * n_, 6, n_).noalias() = -(D * data_.Ag.rightCols(n_));
+      rec_.base_twist_map(-com, pJ + i * 6 * n_);  // -(D A_m), row-major (6, n)
       Eigen::Map<Eigen::Vector3d>{pc + 3 * i} = com;
     }
     return nb::make_tuple(Jo, Do, Co);
+  }
+
+  // For the comparison of the two routes of j_star() at a Pinocchio q (nq,): (J* (6, n), Me
+  // (6, 6), ee pose (4, 4)) by the lean recursion, then the same by j_star_ccrba().
+  nb::tuple j_star_routes(Vec q) {
+    need(q.shape(0), model_.nq, "q");
+    for (int i = 0; i < model_.nq; ++i) q_[i] = q.data()[i];
+    nb::list out;
+    for (int route = 0; route < 2; ++route) {
+      if (route == 0) j_star();
+      else j_star_ccrba();
+      double *pm, *pT;
+      Out2 Me = out2(6, 6, pm), T = out2(4, 4, pT);
+      Eigen::Map<Eigen::Matrix<double, 6, 6, Eigen::RowMajor>>{pm} = Me_;
+      Eigen::Map<Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>{pT} =
+          data_.oMf[ee_].toHomogeneousMatrix();
+      out.append(copy_jstar(6));
+      out.append(Me);
+      out.append(T);
+    }
+    return nb::tuple(out);
   }
 
   // For the equivalence test: (A_G (6, nv), com (3,)) at a Pinocchio q (nq,).
@@ -397,6 +433,7 @@ class Kernel {
   pin::Data::Matrix6x J_;
   Eigen::MatrixXd Jstar_;
   Mat6 Me_;
+  freefloat::JStarRecursion rec_;  // j_star()'s and base_frame_maps_batch's recursion
 };
 
 // conventions.state_from_mj, the same arithmetic (quat_rotate: w_world = R(q) w_body):
@@ -437,6 +474,7 @@ NB_MODULE(_kernel, m) {
       .def("task_terms", &Kernel::task_terms)
       .def("rmrc_command", &Kernel::rmrc_command)
       .def("base_frame_maps_batch", &Kernel::base_frame_maps_batch)
-      .def("centroidal", &Kernel::centroidal);
+      .def("centroidal", &Kernel::centroidal)
+      .def("j_star_routes", &Kernel::j_star_routes);
   m.def("state_from_mj", &state_from_mj);
 }
