@@ -165,6 +165,8 @@ class Kernel {
     J_ = pin::Data::Matrix6x::Zero(6, model_.nv);
     Jstar_.resize(6, n_);
     rec_.init(model_, ee_);  // the lean recursion of j_star() (kernel/jstar.hpp)
+    np_empty_ = nb::module_::import_("numpy").attr("empty");  // copy_jstar's allocator
+    shape6_ = nb::make_tuple(6, n_);
   }
 
   int n() const { return n_; }
@@ -207,15 +209,21 @@ class Kernel {
     for (int i = 0; i < n_; ++i) q_[FREE_NQ + i] = q[i];
   }
 
-  Out2 copy_jstar(int rows) {
-    double *p;
-    Out2 o = out2(rows, n_, p);
-    Eigen::Map<RowMat>{p, rows, n_} = Jstar_.topRows(rows);
-    return o;
+  // J*'s first `rows` rows as a fresh numpy array (rows, n), made by numpy.empty (cached, with
+  // its shape) and filled through the buffer protocol: about half the cost of exporting an
+  // nb::ndarray (a capsule, a wrapper object and a call of numpy.asarray on it).
+  nb::object copy_jstar(int rows) {
+    nb::object a = np_empty_(rows == 6 ? shape6_ : nb::make_tuple(rows, n_));
+    Py_buffer v;
+    if (PyObject_GetBuffer(a.ptr(), &v, PyBUF_WRITABLE | PyBUF_C_CONTIGUOUS) != 0)
+      throw nb::python_error();
+    Eigen::Map<RowMat>{static_cast<double *>(v.buf), rows, n_} = Jstar_.topRows(rows);
+    PyBuffer_Release(&v);
+    return a;
   }
 
   // FreeFloatingRobot.generalized_jacobian: J* (6, n) at zero momentum (position-invariant).
-  Out2 generalized_jacobian(Vec quat_wxyz, Vec q) {
+  nb::object generalized_jacobian(Vec quat_wxyz, Vec q) {
     need(quat_wxyz.shape(0), 4, "quat_wxyz");
     need(q.shape(0), n_, "q");
     set_q(nullptr, quat_wxyz.data(), q.data());
@@ -434,6 +442,7 @@ class Kernel {
   Eigen::MatrixXd Jstar_;
   Mat6 Me_;
   freefloat::JStarRecursion rec_;  // j_star()'s and base_frame_maps_batch's recursion
+  nb::object np_empty_, shape6_;   // numpy.empty and (6, n): copy_jstar's output
 };
 
 // conventions.state_from_mj, the same arithmetic (quat_rotate: w_world = R(q) w_body):
