@@ -33,6 +33,7 @@
 #include <nanobind/stl/vector.h>
 
 #include "jstar.hpp"
+#include "pybuf.hpp"
 
 namespace nb = nanobind;
 namespace pin = pinocchio;
@@ -223,7 +224,10 @@ class Kernel {
   }
 
   // FreeFloatingRobot.generalized_jacobian: J* (6, n) at zero momentum (position-invariant).
-  nb::object generalized_jacobian(Vec quat_wxyz, Vec q) {
+  // The arguments are read through the buffer protocol (kernel/pybuf.hpp: TypeError for
+  // anything but 1-D float64 C-contiguous arrays, as an nb::ndarray argument).
+  nb::object generalized_jacobian(nb::handle quat_arg, nb::handle q_arg) {
+    const freefloat::ArgVec quat_wxyz(quat_arg), q(q_arg);
     need(quat_wxyz.shape(0), 4, "quat_wxyz");
     need(q.shape(0), n_, "q");
     set_q(nullptr, quat_wxyz.data(), q.data());

@@ -205,3 +205,22 @@ def test_outputs_are_fresh_arrays(tmp_path):
     assert np.array_equal(b, rk.generalized_jacobian(s))
     p_ee, _ = rp.ee_pose(s)
     assert _rel(rk.task_terms(s, np.zeros(6))[2], p_ee) <= MAP_RTOL
+
+
+def test_generalized_jacobian_refuses_other_arrays_with_type_error(tmp_path):
+    """The kernel reads generalized_jacobian's arguments through the buffer protocol
+    (kernel/pybuf.hpp): anything but a 1-D float64 C-contiguous array is a TypeError (the
+    robot's Python path then converts it), a wrong length a ValueError."""
+    rk, _ = _pair(_write(tmp_path, "mixed", MIXED_MJCF))
+    q = np.zeros(rk.n)
+    for quat in ([1.0, 0, 0, 0], np.array([1, 0, 0, 0]), np.eye(4)[0].astype(np.float32),
+                 np.zeros(8)[::2], np.zeros((1, 4))):
+        with pytest.raises(TypeError, match="1-D float64 C-contiguous"):
+            rk.kernel.generalized_jacobian(quat, q)
+    with pytest.raises(ValueError, match="quat_wxyz: got 5 values, expected 4"):
+        rk.kernel.generalized_jacobian(np.zeros(5), q)
+    s = RobotState(np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(3),
+                   list(np.full(rk.n, 0.1)), [0.0] * rk.n)  # lists: the Python path runs
+    assert _rel(rk.generalized_jacobian(s),
+                rk.generalized_jacobian(RobotState(*(np.asarray(x, float) for x in s)))
+                ) <= MAP_RTOL
