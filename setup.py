@@ -57,7 +57,7 @@ class BuildKernel(build_ext):
 KERNEL = Extension(
     "freefloat.controller._kernel",
     sources=["kernel/freefloat_kernel.cpp", "kernel/nanobind_core.cpp"],
-    # the headers freefloat_kernel.cpp includes: rebuilt when they change, shipped in the sdist
+    # the headers freefloat_kernel.cpp includes: rebuilt when they change (MANIFEST.in ships them)
     depends=["kernel/jstar.hpp", "kernel/pybuf.hpp"],
     define_macros=[*PINOCCHIO_DEFINES, ("NDEBUG", None), ("NB_COMPACT_ASSERTIONS", None)],
     # -O3: 15 % less J* at 50 joints than -O2 (measured); no -march: the wheel runs on any
