@@ -168,6 +168,18 @@ class Kernel {
   int nq() const { return model_.nq; }
   int njoints() const { return model_.njoints; }
 
+  // for kernel/analysis.hpp (the batch analysis works on this model, data and work vectors;
+  // v_work stays zero: no member writes it)
+  const pin::Model &model() const { return model_; }
+  pin::Data &data() { return data_; }
+  Eigen::VectorXd &q_work() { return q_; }
+  const Eigen::VectorXd &v_work() const { return v_; }
+  pin::FrameIndex ee_frame() const { return ee_; }
+  int frame_id(const std::string &name) const {
+    if (!model_.existFrame(name)) throw std::invalid_argument("no frame " + name);
+    return static_cast<int>(model_.getFrameId(name));
+  }
+
   // J* at pin q (robot.FreeFloatingRobot._j_star): J* = J_m - X_eeG I_G^-1 A_m, with Me_ the
   // momentum -> rigid ee twist map (used by the drift term). Needs q_ set.
   void j_star() {
@@ -423,6 +435,8 @@ nb::tuple state_from_mj(Vec qpos, Vec qvel) {
   return nb::make_tuple(p, quat, vb, wb, q, qd);
 }
 
+#include "analysis.hpp"
+
 NB_MODULE(_kernel, m) {
   m.doc() = "freefloat's compiled kernel (Pinocchio header-only): J*, the RMRC tick, the "
             "batch of momentum-model maps";
@@ -437,6 +451,9 @@ NB_MODULE(_kernel, m) {
       .def("task_terms", &Kernel::task_terms)
       .def("rmrc_command", &Kernel::rmrc_command)
       .def("base_frame_maps_batch", &Kernel::base_frame_maps_batch)
-      .def("centroidal", &Kernel::centroidal);
+      .def("centroidal", &Kernel::centroidal)
+      .def("frame_id", &Kernel::frame_id)
+      .def("predict_base", &analysis::predict_base)
+      .def("analysis_samples", &analysis::analysis_samples);
   m.def("state_from_mj", &state_from_mj);
 }

@@ -83,6 +83,7 @@ class Analysis:
         """Analyse physics steps up to ``upto`` (inclusive); return the new recorded samples."""
         raw, s = self.raw, self.setup
         lm = s.lm
+        every = s.rec_every
         while upto >= self._next_step:
             # in chunks: the vectorised prediction holds a few kB of temporaries per step, so
             # a long run analysed in one piece would need gigabytes (issue 17)
@@ -90,11 +91,12 @@ class Analysis:
                            + 1)
             P, Q, C = self.pred.advance(raw.t[ks], raw.qpos[ks][:, lm.mj_qpos_adr],
                                         raw.qvel[ks][:, lm.mj_dof_adr])
-            for k, p, q, c in zip(ks, P, Q, C, strict=True):
-                if k % s.rec_every == 0:
-                    self._pred_buf[int(k)] = (p, q, c)
+            sel = np.flatnonzero(ks % every == 0)  # only the recorded steps are kept
+            for j, k in zip(sel.tolist(), ks[sel].tolist(), strict=True):
+                self._pred_buf[k] = (P[j], Q[j], C[j])
             self._next_step = int(ks[-1]) + 1
-        rec = [k for k in range(self._next_rec, upto + 1) if k % s.rec_every == 0]
+        first = -(-self._next_rec // every) * every  # the first multiple of rec_every >= it
+        rec = list(range(first, upto + 1, every))
         if not rec:
             return {}
         self._next_rec = rec[-1] + 1
@@ -104,43 +106,65 @@ class Analysis:
         self._columns = None
         return out
 
-    def _samples(self, rec: list[int]) -> dict[str, np.ndarray]:
-        s, raw, m, d = self.setup, self.raw, self.m, self.d
-        lm = s.lm
+    def _mujoco_samples(self, rec: list[int]) -> dict[str, np.ndarray]:
+        """MuJoCo's read-outs at the recorded steps ``rec``, from the position and velocity
+        stages on the scratch MjData (as :meth:`_set`, plus ``mj_subtreeVel``): the arrays
+        are copied per sample and everything derived from them is computed afterwards,
+        vectorised, with the same element-wise arithmetic as :func:`mj_adapter.momentum`,
+        :func:`~mj_adapter.site_twist` and :func:`~mj_adapter.body_twist` (so the same
+        values, bit for bit). World frame, SI units; twists [v; w]."""
+        m, d, raw = self.m, self.d, self.raw
+        sid, bid = self.setup.lm.mj_ee_site_id, self._base_body
+        k = len(rec)
+        lin, ang, com = np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3))
+        res_site, res_body = np.empty((k, 6)), np.empty((k, 6))  # MuJoCo's [w; v]
+        site_pos, ee_mat = np.empty((k, m.nsite, 3)), np.empty((k, 9))
+        xpos, xquat, xipos = np.empty((k, m.nbody, 3)), np.empty((k, m.nbody, 4)), np.empty((k, 3))
+        # views into the MjData buffers (fixed for its lifetime): no attribute look-up per sample
+        qpos, qvel = d.qpos, d.qvel
+        sub_lin, sub_ang, sub_com = d.subtree_linvel, d.subtree_angmom, d.subtree_com
+        d_site, d_site_mat, d_xpos, d_xquat, d_xipos = (d.site_xpos, d.site_xmat, d.xpos,
+                                                        d.xquat, d.xipos)
+        kinematics, com_pos, com_vel, subtree_vel, object_velocity = (
+            mujoco.mj_kinematics, mujoco.mj_comPos, mujoco.mj_comVel, mujoco.mj_subtreeVel,
+            mujoco.mj_objectVelocity)
+        SITE, BODY = mujoco.mjtObj.mjOBJ_SITE, mujoco.mjtObj.mjOBJ_BODY
+        for i, r in enumerate(rec):
+            qpos[:], qvel[:] = raw.qpos[r], raw.qvel[r]
+            kinematics(m, d)
+            com_pos(m, d)
+            com_vel(m, d)
+            subtree_vel(m, d)  # subtree_linvel/angmom are not filled by mj_forward/mj_step
+            object_velocity(m, d, SITE, sid, res_site[i], 0)
+            object_velocity(m, d, BODY, bid, res_body[i], 0)
+            lin[i], ang[i], com[i] = sub_lin[0], sub_ang[0], sub_com[0]
+            site_pos[i], ee_mat[i] = d_site, d_site_mat[sid]
+            xpos[i], xquat[i], xipos[i] = d_xpos, d_xquat, d_xipos[bid]
+        w_base = res_body[:, :3]
+        # body_twist: MuJoCo reports a body's linear velocity at its CoM: moved to the origin
+        v_base = res_body[:, 3:] + np.cross(w_base, xpos[:, bid] - xipos)
+        return {"mom": np.hstack([m.body_subtreemass[0] * lin, ang]), "com": com,
+                "ee": site_pos[:, sid], "site_pos": site_pos, "ee_mat": ee_mat,
+                "ee_tw": np.hstack([res_site[:, 3:], res_site[:, :3]]),
+                "base_tw": np.hstack([v_base, w_base]), "xpos": xpos[:, 1:],
+                "xquat": xquat[:, 1:]}
+
+    def _pinocchio_samples(self, rec: list[int], mom: np.ndarray) -> dict[str, np.ndarray]:
+        """The analytic side at the recorded steps ``rec`` (MuJoCo's momentum ``mom`` (k, 6)
+        for the cross-engine difference): ee and base twists predicted by J* and the momentum
+        model (k, 6) [m/s, rad/s], sigma_min (k,), the spin closed form (k, 3) [rad/s], the
+        cross-engine momentum differences (k, 2) |dp| [kg m/s], |dL| [N m s]; updates the
+        largest momentum the joints alone inject. One kernel crossing where the robot has a
+        kernel (:meth:`_pinocchio_samples_kernel`), else per sample in Python (the reference)."""
+        if self.robot.kernel is not None:
+            return self._pinocchio_samples_kernel(rec, mom)
+        s, raw = self.setup, self.raw
         k_rec = len(rec)
-        nb = m.nbody - 1
-        t = raw.t[rec]
-        mom = np.empty((k_rec, 6))
-        com = np.empty((k_rec, 3))
-        ee = np.empty((k_rec, 3))
-        ee_tw = np.empty((k_rec, 6))
-        ee_pred = np.empty((k_rec, 6))
-        sig = np.empty(k_rec)
-        spin_pred = np.empty((k_rec, 3))
-        base_tw = np.empty((k_rec, 6))
-        base_pred = np.empty((k_rec, 6))
-        h_cross = np.empty((k_rec, 2))
-        ori_err = np.full(k_rec, np.nan)
-        xpos = np.empty((k_rec, nb, 3))
-        xquat = np.empty((k_rec, nb, 4))
+        ee_pred, base_pred = np.empty((k_rec, 6)), np.empty((k_rec, 6))
+        sig, spin_pred, h_cross = np.empty(k_rec), np.empty((k_rec, 3)), np.empty((k_rec, 2))
         rows = TASK_ROWS[s.scenario.controller.task]
         several = len(s.hands) > 1  # a multi-hand run: every hand's columns, stacked J*
-        hand_pos = np.empty((k_rec, len(s.hands), 3))
         for i, k in enumerate(rec):
-            self._set(k)
-            if several:
-                hand_pos[i] = d.site_xpos[list(s.hand_site_ids)]
-            p, L = mj_adapter.momentum(m, d)
-            mom[i] = np.r_[p, L]
-            com[i] = d.subtree_com[0]
-            ee[i] = d.site_xpos[lm.mj_ee_site_id]
-            ee_tw[i] = mj_adapter.site_twist(m, d, lm.mj_ee_site_id)
-            base_tw[i] = mj_adapter.body_twist(m, d, self._base_body)
-            xpos[i], xquat[i] = d.xpos[1:], d.xquat[1:]
-            if s.orientation is not None:
-                R_des = s.orientation(float(t[i]) - s.hand.start_time)[0]
-                R_ee = d.site_xmat[lm.mj_ee_site_id].reshape(3, 3)
-                ori_err[i] = np.linalg.norm(orientation_error(R_des, R_ee))
             st = state_from_mj(raw.qpos[k], raw.qvel[k])
             kin = self.robot.kinematics(st, s.h0)
             ee_pred[i] = kin.J_star @ st.qd + kin.ee_drift
@@ -159,6 +183,53 @@ class Analysis:
             # Pinocchio's momentum of the very state the controller received, vs MuJoCo's
             dh = self.robot.momentum(st) - mom[i]
             h_cross[i] = np.linalg.norm(dh[:3]), np.linalg.norm(dh[3:])
+        return {"ee_pred": ee_pred, "base_pred": base_pred, "sig": sig, "spin_pred": spin_pred,
+                "h_cross": h_cross}
+
+    def _pinocchio_samples_kernel(self, rec: list[int], mom: np.ndarray
+                                  ) -> dict[str, np.ndarray]:
+        """:meth:`_pinocchio_samples` in one crossing: the kernel's ``analysis_samples`` does
+        per sample what the Python loop does (state_from_mj, one ccrba, J*, the base map, the
+        SVD of the task rows, A_m qd, I_G^-1 L0, the momentum of the state); the norms are
+        taken here, vectorised. Agrees with the Python route to rounding
+        (tests/test_kernel_analysis.py)."""
+        s, raw = self.setup, self.raw
+        kern = self.robot.kernel
+        rows = TASK_ROWS[s.scenario.controller.task]
+        hands = ([kern.frame_id(nm) for nm in s.hand_sites] if len(s.hands) > 1 else [])
+        ee_pred, base_pred, sig, am, spin, hg = kern.analysis_samples(
+            np.ascontiguousarray(raw.qpos[rec]), np.ascontiguousarray(raw.qvel[rec]),
+            np.asarray(s.h0, dtype=float), rows, hands)
+        self._exchanged = np.maximum(self._exchanged,
+                                     [np.linalg.norm(am[:, :3], axis=1).max(),
+                                      np.linalg.norm(am[:, 3:], axis=1).max()])
+        dh = hg - mom
+        h_cross = np.stack([np.linalg.norm(dh[:, :3], axis=1),
+                            np.linalg.norm(dh[:, 3:], axis=1)], axis=1)
+        return {"ee_pred": ee_pred, "base_pred": base_pred, "sig": sig, "spin_pred": spin,
+                "h_cross": h_cross}
+
+    def _samples(self, rec: list[int]) -> dict[str, np.ndarray]:
+        s, raw, m = self.setup, self.raw, self.m
+        lm = s.lm
+        k_rec = len(rec)
+        t = raw.t[rec]
+        mj = self._mujoco_samples(rec)
+        mom, com, ee, ee_tw, base_tw = mj["mom"], mj["com"], mj["ee"], mj["ee_tw"], mj["base_tw"]
+        xpos, xquat = mj["xpos"], mj["xquat"]
+        ori_err = np.full(k_rec, np.nan)
+        if s.orientation is not None:
+            for i in range(k_rec):
+                R_des = s.orientation(float(t[i]) - s.hand.start_time)[0]
+                ori_err[i] = np.linalg.norm(orientation_error(R_des,
+                                                              mj["ee_mat"][i].reshape(3, 3)))
+        several = len(s.hands) > 1  # a multi-hand run: every hand's columns
+        if several:
+            hand_pos = mj["site_pos"][:, list(s.hand_site_ids)]
+        an = self._pinocchio_samples(rec, mom)
+        ee_pred, base_pred, sig, spin_pred, h_cross = (an["ee_pred"], an["base_pred"],
+                                                       an["sig"], an["spin_pred"],
+                                                       an["h_cross"])
         P = np.array([self._pred_buf[k][0] for k in rec])
         Q = np.array([self._pred_buf[k][1] for k in rec])
         C = np.array([self._pred_buf[k][2] for k in rec])

@@ -74,10 +74,37 @@ class BasePrediction:
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Feed the next physics samples (t (k,), q (k, n), qd (k, n)); the first call's first
         sample is the initial state. Returns for these samples (p_pred (k, 3), quat_pred (k, 4),
-        com_b (k, 3)) of prediction (b) and the CoM-seen-from-base used by (a)."""
+        com_b (k, 3)) of prediction (b) and the CoM-seen-from-base used by (a).
+
+        On the compiled kernel (the robot has one) the whole chunk is one crossing
+        (:meth:`_advance_kernel`); the Python routes below are the reference and the fallback."""
+        if self.robot.kernel is not None:
+            return self._advance_kernel(t, q, qd)
         if self.zero_momentum:
             return self._advance_zero_momentum(t, q, qd)
         return self._advance_general(t, q, qd)
+
+    def _advance_kernel(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`advance` in one crossing: the kernel's ``predict_base`` runs the RK4 of
+        :meth:`_advance_general` (the same node twists, Hermite midpoints and per-step
+        normalisation; the maps of ``base_frame_maps_batch``) over the nodes (the last sample
+        of the previous chunk, then these). With h = 0 it differs from
+        :meth:`_advance_zero_momentum`'s matrix form at rounding level only
+        (tests/test_kernel_analysis.py)."""
+        t = np.asarray(t, dtype=float)
+        q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
+        if self._last is None:  # very first sample: the initial state itself (node 0)
+            T, Qa, QDa, skip = t, q, qd, 0
+        else:
+            t0, q0, qd0, _ = self._last
+            T, Qa, QDa, skip = np.r_[t0, t], np.vstack([q0, q]), np.vstack([qd0, qd]), 1
+        P, Q, C = self.robot.kernel.predict_base(
+            np.array(self.y), T, np.ascontiguousarray(Qa), np.ascontiguousarray(QDa), self.h,
+            self.zero_momentum)
+        self.y = (*P[-1].tolist(), *Q[-1].tolist())
+        self._last = (float(t[-1]), q[-1], qd[-1], None)  # the kernel recomputes the maps
+        return P[skip:], Q[skip:], C[skip:]
 
     def _advance_zero_momentum(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray,
                                maps: list | None = None
