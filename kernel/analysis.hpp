@@ -62,11 +62,12 @@ inline void maps_at(Kernel &K, const double *q, Maps &mp) {
   mp.J.noalias() = -(mp.D * d.Ag.rightCols(n));
 }
 
-// One RK4 integration of the base pose y = (p [m], quat wxyz) along a sampled joint trajectory,
-// the arithmetic of BasePrediction._advance_general (its node twist _twist, right-hand side _f,
-// the cubic Hermite midpoint hermite_midpoint, the normalisation after every step; with zero
-// momentum the twist is evaluated once per node as there). BasePrediction._advance_zero_momentum
-// is the same RK4 in matrix form: its values differ from these at rounding level only.
+// One RK4 integration of the base pose y = (p [m], quat wxyz) along a sampled joint trajectory.
+// With h != 0: the arithmetic of BasePrediction._advance_general (its node twist _twist,
+// right-hand side _f, the cubic Hermite midpoint hermite_midpoint, the normalisation after every
+// step). With h = 0: that of BasePrediction._advance_zero_momentum, the same RK4 in matrix form
+// (quat_{k+1} = M_k quat_k, normalised on output only; positions as a running sum), operation
+// for operation, so the two routes differ by the order of the small products only.
 class Rk4 {
  public:
   Rk4(Kernel &K, const double *h_world, bool zero) : K_(K), zero_(zero), n_(K.n()) {
@@ -98,6 +99,145 @@ class Rk4 {
   // writes P (m, 3), Quat (m, 4) and com_b (m, 3) (row-major).
   void run(const double *y0, const double *t, const double *Q, const double *QD, size_t m,
            double *P, double *Qt, double *C) {
+    if (zero_)
+      run_zero(y0, t, Q, QD, m, P, Qt, C);
+    else
+      run_general(y0, t, Q, QD, m, P, Qt, C);
+  }
+
+ private:
+  using M4 = Eigen::Matrix<double, 4, 4, Eigen::RowMajor>;
+  using V4 = Eigen::Matrix<double, 4, 1>;
+
+  // conventions.quat_rate_matrix: A with dq/dt = A q for the body rate omega (0.5 W(omega)).
+  static M4 rate_matrix(const double *om) {
+    const double x = om[0], y = om[1], z = om[2];
+    M4 W;
+    W << 0, -x, -y, -z, x, 0, z, -y, y, -z, 0, x, z, y, -x, 0;
+    return 0.5 * W;
+  }
+
+  // A B for 4x4 (numpy's matmul: sums in index order).
+  static M4 mul(const M4 &A, const M4 &B) {
+    M4 out;
+    for (int i = 0; i < 4; ++i)
+      for (int j = 0; j < 4; ++j) {
+        double acc = A(i, 0) * B(0, j);
+        for (int l = 1; l < 4; ++l) acc += A(i, l) * B(l, j);
+        out(i, j) = acc;
+      }
+    return out;
+  }
+
+  // A v for 4x4 A, summed as numpy's matvec and einsum over 4 terms do (two SIMD lanes:
+  // (a0 v0 + a2 v2) + (a1 v1 + a3 v3), measured on this numpy): the recursion
+  // quat_{k+1} = M_k quat_k is where the order shows (its entries are O(1)).
+  static V4 mulv(const M4 &A, const V4 &v) {
+    V4 out;
+    for (int i = 0; i < 4; ++i)
+      out[i] = (A(i, 0) * v[0] + A(i, 2) * v[2]) + (A(i, 1) * v[1] + A(i, 3) * v[3]);
+    return out;
+  }
+
+  // J qd of the twists with numpy's einsum order for up to 7 terms (two SIMD lanes, the odd
+  // term into lane 0: (sum of even terms + last) + sum of odd terms); sequential beyond.
+  Vec6 twist_einsum(const Maps &mp, const double *qd) const {
+    Vec6 out;
+    for (int i = 0; i < 6; ++i) {
+      if (n_ < 2 || n_ > 7) {
+        double acc = mp.J(i, 0) * qd[0];
+        for (int j = 1; j < n_; ++j) acc += mp.J(i, j) * qd[j];
+        out[i] = acc;
+        continue;
+      }
+      double l0 = mp.J(i, 0) * qd[0], l1 = mp.J(i, 1) * qd[1];
+      int j = 2;
+      for (; j + 1 < n_; j += 2) {
+        l0 += mp.J(i, j) * qd[j];
+        l1 += mp.J(i, j + 1) * qd[j + 1];
+      }
+      if (j < n_) l0 += mp.J(i, j) * qd[j];
+      out[i] = l0 + l1;
+    }
+    return out;
+  }
+
+  // conventions.quat_rotate_batch (its operation order): v + w t + u x t, t = 2 u x v.
+  static Eigen::Vector3d rot_batch(const V4 &q, const double *v) {
+    const double w = q[0], ux = q[1], uy = q[2], uz = q[3];
+    const double t0 = 2 * (uy * v[2] - uz * v[1]), t1 = 2 * (uz * v[0] - ux * v[2]),
+                 t2 = 2 * (ux * v[1] - uy * v[0]);
+    return Eigen::Vector3d(v[0] + w * t0 + (uy * t2 - uz * t1),
+                           v[1] + w * t1 + (uz * t0 - ux * t2),
+                           v[2] + w * t2 + (ux * t1 - uy * t0));
+  }
+
+  static double norm4(const V4 &q) {
+    return std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+  }
+
+  // BasePrediction._advance_zero_momentum: the twists at the nodes and midpoints (h = 0: no
+  // attitude dependence), per step S2 = I + h/2 A0, K2 = Am S2, S3 = I + h/2 K2, K3 = Am S3,
+  // S4 = I + h K3, K4 = A1 S4, M = I + h/6 (A0 + 2 K2 + 2 K3 + K4); quat_{k+1} = M quat_k (not
+  // normalised: the map is linear, so normalising the output is exact); positions
+  // p_k = p_0 + sum h/6 (R(qs) v0 + 2 R(S2 qs) vm + 2 R(S3 qs) vm + R(S4 qs) v1) with qs the
+  // normalised attitude at the step's start.
+  void run_zero(const double *y0, const double *t, const double *Q, const double *QD, size_t m,
+                double *P, double *Qt, double *C) {
+    maps_at(K_, Q, m0_);
+    emit(y0, m0_, 0, P, Qt, C);
+    V4 qu(y0[3], y0[4], y0[5], y0[6]);  // the unnormalised recursion
+    const double p0[3] = {y0[0], y0[1], y0[2]};
+    double sum[3] = {0, 0, 0};  // np.cumsum of the position increments
+    const M4 eye = M4::Identity();
+    Vec6 tw0 = twist_einsum(m0_, QD);
+    for (size_t i = 1; i < m; ++i) {
+      const double *q0 = Q + (i - 1) * n_, *q1 = Q + i * n_;
+      const double *qd0 = QD + (i - 1) * n_, *qd1 = QD + i * n_;
+      const double h = t[i] - t[i - 1];
+      hermite(q0, q1, qd0, qd1, h);
+      maps_at(K_, qm_.data(), mm_);
+      maps_at(K_, q1, m1_);
+      const Vec6 twm = twist_einsum(mm_, qdm_.data()), tw1 = twist_einsum(m1_, qd1);
+      const M4 A0 = rate_matrix(tw0.data() + 3), Am = rate_matrix(twm.data() + 3),
+               A1 = rate_matrix(tw1.data() + 3);
+      const M4 S2 = eye + 0.5 * h * A0;
+      const M4 K2 = mul(Am, S2);
+      const M4 S3 = eye + 0.5 * h * K2;
+      const M4 K3 = mul(Am, S3);
+      const M4 S4 = eye + h * K3;
+      const M4 K4 = mul(A1, S4);
+      const M4 M = eye + h / 6 * (A0 + 2 * K2 + 2 * K3 + K4);
+      const V4 qs = qu / norm4(qu);  // the normalised attitude at the step's start
+      const Eigen::Vector3d dp = rot_batch(qs, tw0.data()) +
+                                 2 * rot_batch(mulv(S2, qs), twm.data()) +
+                                 2 * rot_batch(mulv(S3, qs), twm.data()) +
+                                 rot_batch(mulv(S4, qs), tw1.data());
+      qu = mulv(M, qu);
+      double y[7];
+      for (int a = 0; a < 3; ++a) {
+        sum[a] += h / 6 * dp[a];
+        y[a] = p0[a] + sum[a];
+      }
+      const double nq = norm4(qu);
+      for (int a = 0; a < 4; ++a) y[3 + a] = qu[a] / nq;
+      emit(y, m1_, i, P, Qt, C);
+      std::swap(m0_, m1_);
+      tw0 = tw1;
+    }
+  }
+
+  void hermite(const double *q0, const double *q1, const double *qd0, const double *qd1,
+               double h) {  // hermite_midpoint
+    for (int j = 0; j < n_; ++j) {
+      qm_[j] = 0.5 * (q0[j] + q1[j]) + h / 8 * (qd0[j] - qd1[j]);
+      qdm_[j] = 1.5 * (q1[j] - q0[j]) / h - 0.25 * (qd0[j] + qd1[j]);
+    }
+  }
+
+  // BasePrediction._advance_general, step by step (any momentum).
+  void run_general(const double *y0, const double *t, const double *Q, const double *QD,
+                   size_t m, double *P, double *Qt, double *C) {
     double y[7];
     for (int i = 0; i < 7; ++i) y[i] = y0[i];
     maps_at(K_, Q, m0_);
@@ -106,31 +246,20 @@ class Rk4 {
       const double *q0 = Q + (i - 1) * n_, *q1 = Q + i * n_;
       const double *qd0 = QD + (i - 1) * n_, *qd1 = QD + i * n_;
       const double h = t[i] - t[i - 1];
-      for (int j = 0; j < n_; ++j) {  // hermite_midpoint
-        qm_[j] = 0.5 * (q0[j] + q1[j]) + h / 8 * (qd0[j] - qd1[j]);
-        qdm_[j] = 1.5 * (q1[j] - q0[j]) / h - 0.25 * (qd0[j] + qd1[j]);
-      }
+      hermite(q0, q1, qd0, qd1, h);
       maps_at(K_, qm_.data(), mm_);
       maps_at(K_, q1, m1_);
-      const Eigen::Map<const Eigen::VectorXd> qd0v(qd0, n_), qd1v(qd1, n_);
-      Vec6 tw0, twm, tw1;
-      if (zero_) {
-        qd_ = qd0v;
-        tw0 = twist(m0_, qd_, nullptr);
-        twm = twist(mm_, qdm_, nullptr);
-        qd_ = qd1v;
-        tw1 = twist(m1_, qd_, nullptr);
-      }
+      // the twist at each stage depends on the stage's attitude (h != 0): 4 evaluations
       double k1[7], k2[7], k3[7], k4[7], ys[7];
-      qd_ = qd0v;
-      f(y, zero_ ? tw0 : twist(m0_, qd_, y + 3), k1);
+      qd_ = Eigen::Map<const Eigen::VectorXd>(qd0, n_);
+      f(y, twist(m0_, qd_, y + 3), k1);
       for (int a = 0; a < 7; ++a) ys[a] = y[a] + 0.5 * h * k1[a];
-      f(ys, zero_ ? twm : twist(mm_, qdm_, ys + 3), k2);
+      f(ys, twist(mm_, qdm_, ys + 3), k2);
       for (int a = 0; a < 7; ++a) ys[a] = y[a] + 0.5 * h * k2[a];
-      f(ys, zero_ ? twm : twist(mm_, qdm_, ys + 3), k3);
+      f(ys, twist(mm_, qdm_, ys + 3), k3);
       for (int a = 0; a < 7; ++a) ys[a] = y[a] + h * k3[a];
-      qd_ = qd1v;
-      f(ys, zero_ ? tw1 : twist(m1_, qd_, ys + 3), k4);
+      qd_ = Eigen::Map<const Eigen::VectorXd>(qd1, n_);
+      f(ys, twist(m1_, qd_, ys + 3), k4);
       for (int a = 0; a < 7; ++a) y[a] = y[a] + h / 6 * (k1[a] + 2 * k2[a] + 2 * k3[a] + k4[a]);
       const double nq = std::sqrt(y[3] * y[3] + y[4] * y[4] + y[5] * y[5] + y[6] * y[6]);
       for (int a = 3; a < 7; ++a) y[a] /= nq;
@@ -139,7 +268,6 @@ class Rk4 {
     }
   }
 
- private:
   static void emit(const double *y, const Maps &mp, size_t i, double *P, double *Qt,
                    double *C) {
     for (int a = 0; a < 3; ++a) P[3 * i + a] = y[a], C[3 * i + a] = mp.com[a];
