@@ -18,7 +18,7 @@ Tolerances, from the numerics:
 - The prediction (b) is an RK4 over every physics step: ~1 ulp of rounding per step that
   the integration carries on, a random walk of ~sqrt(N) ulp over N steps (1.2e-14 for
   seed-line's 12 000 steps). Bound 2e-14 absolute on the unit quaternion and 1e-14 of the
-  largest base or CoM displacement on positions. Measured: <= 1e-18 and 2.2e-16 of it, since
+  largest base or CoM displacement on positions. Measured: <= 4e-18 and 2.2e-16 of it, since
   the kernel follows numpy's summation order where the values are O(1) (the quaternion
   recursion; kernel/analysis.hpp); an RK4 in another order (the first version: the
   step-by-step form for h = 0 too) gave 1.2e-15, well inside the bounds as well.

@@ -53,7 +53,10 @@ class Analysis:
         self.robot = lm.robot
         self._next_step = 0  # next physics step to feed the prediction
         self._next_rec = 0  # next physics step index to record
-        self._pred_buf: dict[int, tuple] = {}  # prediction at recorded steps not yet sampled
+        # prediction (b) at recorded steps not yet sampled: steps, P (., 3), quat (., 4), com_b
+        self._pred_buf = (np.empty(0, dtype=np.int64), np.empty((0, 3)), np.empty((0, 4)),
+                          np.empty((0, 3)))
+        self._diag_ticks = np.empty(0)  # the control-tick times of raw.diagnostics so far
         self.reference_values: dict[str, float] = {}  # closed-form / quadrature figures
         self.cols: dict[str, list[np.ndarray]] = {}
         self._columns: dict[str, np.ndarray] | None = None  # cache of columns()
@@ -91,9 +94,9 @@ class Analysis:
                            + 1)
             P, Q, C = self.pred.advance(raw.t[ks], raw.qpos[ks][:, lm.mj_qpos_adr],
                                         raw.qvel[ks][:, lm.mj_dof_adr])
-            sel = np.flatnonzero(ks % every == 0)  # only the recorded steps are kept
-            for j, k in zip(sel.tolist(), ks[sel].tolist(), strict=True):
-                self._pred_buf[k] = (P[j], Q[j], C[j])
+            sel = ks % every == 0  # only the recorded steps are kept
+            self._pred_buf = tuple(np.concatenate([a, b[sel]]) for a, b in
+                                   zip(self._pred_buf, (ks, P, Q, C), strict=True))
             self._next_step = int(ks[-1]) + 1
         first = -(-self._next_rec // every) * every  # the first multiple of rec_every >= it
         rec = list(range(first, upto + 1, every))
@@ -118,28 +121,32 @@ class Analysis:
         k = len(rec)
         lin, ang, com = np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3))
         res_site, res_body = np.empty((k, 6)), np.empty((k, 6))  # MuJoCo's [w; v]
-        site_pos, ee_mat = np.empty((k, m.nsite, 3)), np.empty((k, 9))
+        orient = self.setup.orientation is not None  # the ee attitude only where it is used
+        site_pos, ee_mat = np.empty((k, m.nsite, 3)), np.empty((k if orient else 0, 9))
         xpos, xquat, xipos = np.empty((k, m.nbody, 3)), np.empty((k, m.nbody, 4)), np.empty((k, 3))
-        # views into the MjData buffers (fixed for its lifetime): no attribute look-up per sample
+        # views into the MjData buffers, rows included (fixed for its lifetime): no attribute
+        # look-up or indexing per sample
         qpos, qvel = d.qpos, d.qvel
-        sub_lin, sub_ang, sub_com = d.subtree_linvel, d.subtree_angmom, d.subtree_com
-        d_site, d_site_mat, d_xpos, d_xquat, d_xipos = (d.site_xpos, d.site_xmat, d.xpos,
-                                                        d.xquat, d.xipos)
+        lin0, ang0, com0 = d.subtree_linvel[0], d.subtree_angmom[0], d.subtree_com[0]
+        d_site, d_xpos, d_xquat, xipos_b = d.site_xpos, d.xpos, d.xquat, d.xipos[bid]
+        ee_mat_v = d.site_xmat[sid]
+        raw_qpos, raw_qvel = raw.qpos, raw.qvel
         kinematics, com_pos, com_vel, subtree_vel, object_velocity = (
             mujoco.mj_kinematics, mujoco.mj_comPos, mujoco.mj_comVel, mujoco.mj_subtreeVel,
             mujoco.mj_objectVelocity)
         SITE, BODY = mujoco.mjtObj.mjOBJ_SITE, mujoco.mjtObj.mjOBJ_BODY
         for i, r in enumerate(rec):
-            qpos[:], qvel[:] = raw.qpos[r], raw.qvel[r]
+            qpos[:], qvel[:] = raw_qpos[r], raw_qvel[r]
             kinematics(m, d)
             com_pos(m, d)
             com_vel(m, d)
             subtree_vel(m, d)  # subtree_linvel/angmom are not filled by mj_forward/mj_step
             object_velocity(m, d, SITE, sid, res_site[i], 0)
             object_velocity(m, d, BODY, bid, res_body[i], 0)
-            lin[i], ang[i], com[i] = sub_lin[0], sub_ang[0], sub_com[0]
-            site_pos[i], ee_mat[i] = d_site, d_site_mat[sid]
-            xpos[i], xquat[i], xipos[i] = d_xpos, d_xquat, d_xipos[bid]
+            lin[i], ang[i], com[i] = lin0, ang0, com0
+            site_pos[i], xpos[i], xquat[i], xipos[i] = d_site, d_xpos, d_xquat, xipos_b
+            if orient:
+                ee_mat[i] = ee_mat_v
         w_base = res_body[:, :3]
         # body_twist: MuJoCo reports a body's linear velocity at its CoM: moved to the origin
         v_base = res_body[:, 3:] + np.cross(w_base, xpos[:, bid] - xipos)
@@ -230,11 +237,12 @@ class Analysis:
         ee_pred, base_pred, sig, spin_pred, h_cross = (an["ee_pred"], an["base_pred"],
                                                        an["sig"], an["spin_pred"],
                                                        an["h_cross"])
-        P = np.array([self._pred_buf[k][0] for k in rec])
-        Q = np.array([self._pred_buf[k][1] for k in rec])
-        C = np.array([self._pred_buf[k][2] for k in rec])
-        for k in rec:
-            del self._pred_buf[k]
+        steps = self._pred_buf[0]
+        idx = np.searchsorted(steps, rec)  # every recorded step was predicted (process)
+        P, Q, C = (a[idx] for a in self._pred_buf[1:])
+        keep = np.ones(len(steps), dtype=bool)
+        keep[idx] = False
+        self._pred_buf = tuple(a[keep] for a in self._pred_buf)
         base_pos, base_quat = mj_base_pose(raw.qpos[rec])
         pred_a = self.pred.com_constraint(t - raw.t[0], Q, C)
         out: dict[str, np.ndarray] = {"t": t}
@@ -310,10 +318,18 @@ class Analysis:
         diag = self.raw.diagnostics
         if not diag:
             return {}
-        ticks = np.array([d[0] for d in diag])
+        done = len(self._diag_ticks)
+        if done > len(diag):  # the list was cut (not by this harness): convert it all again
+            done, self._diag_ticks = 0, np.empty(0)
+        if done < len(diag):  # ticks appended since the last batch: convert only those
+            self._diag_ticks = np.concatenate([self._diag_ticks,
+                                               [d[0] for d in diag[done:]]])
+        ticks = self._diag_ticks
         i = np.clip(np.searchsorted(ticks, t, side="right") - 1, 0, len(diag) - 1)
+        rows = [diag[j][1] for j in i.tolist()]
         names = diag[0][1].keys()
-        return {f"ctl_{nm}": np.array([float(diag[j][1].get(nm, np.nan)) for j in i])
+        nan = np.nan
+        return {f"ctl_{nm}": np.fromiter((r.get(nm, nan) for r in rows), float, len(rows))
                 for nm in names}
 
     def run_data(self) -> RunData:
