@@ -114,14 +114,21 @@ def test_no_temporary_files_left(runs):
 def test_momentum_model_checks_can_fail(monkeypatch):
     """The prediction checks are tight enough to catch a lower-order prediction: with a linear
     (second-order) midpoint instead of the Hermite one, the momentum-model checks of seed-line
-    must fail (errors 2e-9 m / 7e-9 rad against bounds of 1e-12)."""
+    must fail (errors 2e-9 m / 7e-9 rad against bounds of 1e-12). On the Python path: the
+    patched routine is the Python one (the kernel's prediction is compared with it in
+    tests/test_kernel_analysis.py)."""
     import freefloat.validation.prediction as pred
+    from freefloat.controller import kernel
 
     def linear_midpoint(q0, q1, qd0, qd1, h):
         return 0.5 * (q0 + q1), (q1 - q0) / h
 
     monkeypatch.setattr(pred, "hermite_midpoint", linear_midpoint)
-    res = run_scenario(resolve_scenario("seed-line"), write=False, record=False)
+    kernel.set_mode("python")
+    try:
+        res = run_scenario(resolve_scenario("seed-line"), write=False, record=False)
+    finally:
+        kernel.set_mode(None)
     chk = res.summary["checks"]
     print({k: chk[k]["value"] for k in ("base_position_momentum_model",
                                         "base_attitude_momentum_model")})
