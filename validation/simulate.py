@@ -39,6 +39,10 @@ class TickDiagnostics:
         self._rows: list[tuple[float, dict]] = []
         self._t: np.ndarray | None = None
         self._cols: dict[str, np.ndarray] = {}
+        # the rows converted so far (a live run reads them once per batch: only the rows
+        # appended since are converted): times, and per (name, default) the values
+        self._seen_t: list[float] = []
+        self._seen: dict[tuple[str, float], list[float]] = {}
 
     def append(self, item: tuple[float, dict]) -> None:
         """One tick's ``(t [s], {name: value})``."""
@@ -63,7 +67,9 @@ class TickDiagnostics:
         """(k,) tick times [s]."""
         if self._t is not None:
             return self._t
-        return np.array([t for t, _ in self._rows], dtype=float)
+        seen = self._seen_t
+        seen.extend(float(t) for t, _ in self._rows[len(seen):])
+        return np.array(seen, dtype=float)
 
     def names(self) -> list[str]:
         """The names the first tick reported (every tick of a controller reports the same)."""
@@ -74,7 +80,9 @@ class TickDiagnostics:
         """(k,) values of ``name`` per tick, ``default`` where a tick did not report it."""
         if self._t is not None:
             return self._cols[name] if name in self._cols else np.full(len(self._t), default)
-        return np.array([float(d.get(name, default)) for _, d in self._rows], dtype=float)
+        seen = self._seen.setdefault((name, default), [])
+        seen.extend(float(d.get(name, default)) for _, d in self._rows[len(seen):])
+        return np.array(seen, dtype=float)
 
 
 @dataclass
