@@ -30,6 +30,14 @@ from freefloat.models import model_path
 pytestmark = pytest.mark.skipif(not kernel.available(),
                                 reason=f"kernel not built: {kernel.IMPORT_ERROR}")
 
+
+@pytest.fixture(autouse=True)
+def _default_kernel_mode(monkeypatch):
+    """These tests are about the compiled path: they run in the default mode (auto) even when
+    the session's environment selects the Python path (``FREEFLOAT_KERNEL=python pytest``, the
+    whole suite on the Python path); a test's own set_mode(None) then restores auto."""
+    monkeypatch.setenv(kernel.ENV, "auto")
+
 ROOT = Path(__file__).resolve().parents[1]
 ETS_VII = ROOT / "tests/fixtures/ets_vii/ets_vii.xml"
 MODELS = [model_path(n) for n in ("planar_1dof", "planar_2dof", "seed_3dof",

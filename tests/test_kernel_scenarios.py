@@ -28,6 +28,14 @@ from freefloat.validation.scenario import shipped_scenarios
 pytestmark = pytest.mark.skipif(not kernel.available(),
                                 reason=f"kernel not built: {kernel.IMPORT_ERROR}")
 
+
+@pytest.fixture(autouse=True)
+def _default_kernel_mode(monkeypatch):
+    """These tests are about the compiled path: they run in the default mode (auto) even when
+    the session's environment selects the Python path (``FREEFLOAT_KERNEL=python pytest``, the
+    whole suite on the Python path); a test's own set_mode(None) then restores auto."""
+    monkeypatch.setenv(kernel.ENV, "auto")
+
 REL_TO_TOLERANCE = 1e-3  # |value_compiled - value_python| / tolerance (measured <= 6.6e-4)
 
 

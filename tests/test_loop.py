@@ -36,6 +36,14 @@ pytestmark = pytest.mark.skipif(
     not kernel.available() or not hasattr(kernel._kernel, "Loop"),
     reason=f"kernel or its loop not built: {kernel.IMPORT_ERROR}")
 
+
+@pytest.fixture(autouse=True)
+def _default_kernel_mode(monkeypatch):
+    """These tests are about the compiled path: they run in the default mode (auto) even when
+    the session's environment selects the Python path (``FREEFLOAT_KERNEL=python pytest``, the
+    whole suite on the Python path); a test's own set_mode(None) then restores auto."""
+    monkeypatch.setenv(kernel.ENV, "auto")
+
 TRAJECTORY_RTOL = 1e-12  # RMRC mode vs the Python loop, see the module docstring
 
 
