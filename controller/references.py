@@ -22,6 +22,11 @@ class HandLine:
             return self.line(float(t) - self.start_time)
         return self.line(np.asarray(t) - self.start_time)
 
+    def scalar_batch(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The scalar call at every time of ``t`` (k,) [s], bit for bit: (k, 3) p [m],
+        v [m/s], a [m/s^2] in world (a loop evaluating many ticks at once)."""
+        return self.line.scalar_batch(np.asarray(t, dtype=float) - self.start_time)
+
     @property
     def end_time(self) -> float:
         """When the hand should arrive [s]."""

@@ -91,6 +91,39 @@ class SpeedProfile:
             return 0.5 * acc * a * a + vmax * (x - a), vmax, 0.0
         return 1 - 0.5 * acc * (1 - x) ** 2, acc * (1 - x), -acc
 
+    def scalar_batch(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`scalar` at every element of ``x`` (k,), bit for bit: the same operations in
+        the same order, the basic ones (+ - * /, exact in IEEE arithmetic whatever the
+        vectorisation) by numpy, each power and sine by Python's own ``**`` / ``math`` per
+        element (numpy's vectorised ``power``/``sin`` may round differently). For a loop that
+        evaluates the reference of many ticks at once and must command what the per-tick
+        path commands."""
+        x = np.asarray(x, dtype=float)
+        if self.kind == "quintic":
+            x3 = np.array([v**3 for v in x.tolist()])
+            u2 = np.array([v**2 for v in (1 - x).tolist()])
+            s, ds, dds = (x3 * (10 - 15 * x + 6 * x * x), 30 * x * x * u2,
+                          60 * x * (1 - x) * (1 - 2 * x))
+        elif self.kind == "cycloidal":
+            w = 2 * math.pi * x
+            sin = np.array([math.sin(v) for v in w.tolist()])
+            cos = np.array([math.cos(v) for v in w.tolist()])
+            s, ds, dds = x - sin / (2 * math.pi), 1 - cos, 2 * math.pi * sin
+        else:
+            a = self.accel_fraction
+            vmax = 1.0 / (1.0 - a)
+            acc = vmax / a
+            u2 = np.array([v**2 for v in (1 - x).tolist()])
+            lo, mid = x < a, x <= 1 - a
+            s = np.where(lo, 0.5 * acc * x * x, np.where(mid, 0.5 * acc * a * a + vmax * (x - a),
+                                                          1 - 0.5 * acc * u2))
+            ds = np.where(lo, acc * x, np.where(mid, vmax, acc * (1 - x)))
+            dds = np.where(lo, acc, np.where(mid, 0.0, -acc))
+        before, after = x <= 0.0, x >= 1.0
+        s = np.where(before, 0.0, np.where(after, 1.0, s))
+        rest = before | after
+        return s, np.where(rest, 0.0, ds), np.where(rest, 0.0, dds)
+
 
 @dataclass(frozen=True)
 class StraightLine:
@@ -123,6 +156,15 @@ class StraightLine:
         s, ds, dds = self.profile(np.asarray(t, dtype=float) / T)
         s, ds, dds = (np.asarray(x)[..., None] for x in (s, ds, dds))
         return self.start + s * d, ds / T * d, dds / T**2 * d
+
+    def scalar_batch(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The scalar call at every time of ``t`` (k,) [s], bit for bit (see
+        :meth:`SpeedProfile.scalar_batch`): (k, 3) position, velocity, acceleration."""
+        d = self.end - self.start
+        T = self.duration
+        s, ds, dds = self.profile.scalar_batch(np.asarray(t, dtype=float) / T)
+        return (self.start + s[:, None] * d, (ds / T)[:, None] * d,
+                (dds / T**2)[:, None] * d)
 
     def distance_to(self, p: np.ndarray) -> np.ndarray:
         """Distance [m] of point(s) p (..., 3) to the segment."""

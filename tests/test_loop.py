@@ -8,11 +8,12 @@ inside mj_step must be bitwise what the Python path recomputes on a scratch MjDa
 mj_forward on the same qpos, qvel, ctrl; no constraint is active on these models, so the
 solver's warm start plays no part).
 
-The built-in RMRC without Python per tick evaluates its hand reference once per batch with the
-vectorised line (``HandLine(t_array)``), whose operation order differs from the scalar one by
-an ulp (6 x x vs 6 x**2...): the trajectories then agree to rounding, 1e-12 [rad, m] asserted
-(measured <= 1.1e-14 over the shipped RMRC scenarios; the loop is exponentially stable, so a
-1e-16 perturbation of the reference stays at the rounding scale).
+The built-in RMRC without Python per tick evaluates its hand reference once per batch
+(``HandLine.scalar_batch``: the scalar call's operations in its order, bit for bit) at the
+times MuJoCo's clock will show, and runs the same kernel tick: bitwise the Python loop with the
+kernel's tick too. (A first version used the vectorised ``HandLine(t_array)``, whose operation
+order differs by an ulp, 6 x x vs 6 x**2: trajectories 1.1e-14 apart, and a momentum check
+value 1.2e-3 of its tolerance away from the Python path's.)
 """
 
 from __future__ import annotations
@@ -44,7 +45,6 @@ def _default_kernel_mode(monkeypatch):
     whole suite on the Python path); a test's own set_mode(None) then restores auto."""
     monkeypatch.setenv(kernel.ENV, "auto")
 
-TRAJECTORY_RTOL = 1e-12  # RMRC mode vs the Python loop, see the module docstring
 
 
 def _pair(sc, controller=None, stop_after: int | None = None):
@@ -65,16 +65,11 @@ def _pair(sc, controller=None, stop_after: int | None = None):
     return out
 
 
-def _same(a, b, exact: bool = True) -> None:
+def _same(a, b) -> None:
     assert (a.status, a.steps, a.reason) == (b.status, b.steps, b.reason)
     n = a.steps + 1
     for name in ("t", "qpos", "qvel", "ctrl"):
-        x, y = getattr(a, name)[:n], getattr(b, name)[:n]
-        if exact:
-            assert np.array_equal(x, y), name
-        else:
-            scale = max(1.0, float(np.max(np.abs(x))))
-            assert np.max(np.abs(x - y)) <= TRAJECTORY_RTOL * scale, name
+        assert np.array_equal(getattr(a, name)[:n], getattr(b, name)[:n]), name
 
 
 @pytest.mark.parametrize(("name", "duration"), [
@@ -100,19 +95,35 @@ def test_protocol_path_is_bitwise_the_python_loop(name, duration):
 
 
 @pytest.mark.parametrize("name", ["seed-line", "planar-2dof-singular", "seed7-pose-line"])
-def test_builtin_rmrc_without_python_agrees_to_rounding(name):
+def test_builtin_rmrc_without_python_is_bitwise_the_python_loop(name):
     sc = resolve_scenario(name).with_overrides(duration=2.5)
     (a, _, _), (b, _, simb) = _pair(sc)
     assert simb.loop_path == "compiled (rmrc)"
-    _same(a, b, exact=False)
-    # its diagnostics, as columns, are the Python loop's per-tick dicts to rounding
-    assert len(a.diagnostics) == len(b.diagnostics)
-    assert a.diagnostics.names() == b.diagnostics.names()
-    assert np.array_equal(a.diagnostics.times(), b.diagnostics.times())
+    _same(a, b)
+    # its diagnostics, as columns, are the Python loop's per-tick dicts
+    assert list(a.diagnostics) == list(b.diagnostics)
+    assert a.diagnostics.names() == b.diagnostics.names() == ["sigma_min", "damping_sq", "scale"]
     for nm in a.diagnostics.names():
-        np.testing.assert_allclose(b.diagnostics.column(nm), a.diagnostics.column(nm),
-                                   rtol=1e-9, atol=1e-12)
-    assert a.diagnostics[3][1].keys() == b.diagnostics[3][1].keys()
+        assert np.array_equal(a.diagnostics.column(nm), b.diagnostics.column(nm))
+
+
+@pytest.mark.parametrize("kind", ["quintic", "cycloidal", "trapezoidal"])
+def test_batch_reference_is_bitwise_the_scalar_call(kind):
+    """The table the compiled loop commands from is what the per-tick call gives."""
+    from freefloat.controller.references import HandLine
+    from freefloat.controller.trajectory import SpeedProfile, StraightLine
+
+    rng = np.random.default_rng(7)
+    line = StraightLine(rng.normal(size=3), rng.normal(size=3), 3.7,
+                        SpeedProfile(kind, accel_fraction=0.3))
+    hand = HandLine(line, 1.25)
+    t = np.r_[rng.uniform(0.0, 6.0, 4000), 1.25, 1.25 + 3.7, 0.0, 1.25 + 0.3 * 3.7,
+              1.25 + 0.7 * 3.7, np.nextafter(1.25, 2), np.nextafter(1.25 + 3.7, 0)]
+    batch = hand.scalar_batch(t)
+    for i, ti in enumerate(t.tolist()):
+        one = hand(ti)
+        for b, o in zip(batch, one, strict=True):
+            assert np.array_equal(b[i], o), (kind, ti)
 
 
 def test_a_reference_table_off_the_clock_is_rebuilt():

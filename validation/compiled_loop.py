@@ -6,8 +6,10 @@ Two modes, picked per run:
 
 - **built-in RMRC** (a controller whose lean tick the kernel covers, ``GjmRmrc.kernel_tick``):
   no Python per tick. The hand reference is evaluated by Python once per batch at the exact
-  times MuJoCo will reach (its clock is ``time += timestep``); a tick whose ``d.time`` is not
-  bitwise its table time makes the loop hand back and the table is rebuilt from there.
+  times MuJoCo will reach (its clock is ``time += timestep``), bit for bit what the per-tick
+  call gives (``HandLine.scalar_batch``); a tick whose ``d.time`` is not bitwise its table
+  time makes the loop hand back and the table is rebuilt from there. The run is then bitwise
+  the Python loop's with the kernel's tick (tests/test_loop.py).
 - **any controller through the protocol**: one Python call per tick, ``command(t, state)``,
   with the state built by the kernel (bitwise :func:`~freefloat.controller.conventions.
   state_from_mj`); a float64 array of the right length and finite is written directly, anything
@@ -145,8 +147,8 @@ class CompiledLoop:
         clock[0] = float(self.d.time)
         times = np.add.accumulate(clock)[ks - k0]
         hand, orient = self.ref.hand, self.ref.orientation
-        if len(times):
-            p, v, _ = hand(times)
+        if len(times):  # bit for bit what hand(t) gives per tick on the Python loop
+            p, v, _ = hand.scalar_batch(times)
         else:
             p = v = np.zeros((0, 3))
         R, w = np.zeros((0, 9)), np.zeros((0, 3))  # no orientation reference
