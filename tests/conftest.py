@@ -11,16 +11,20 @@ files (``from conftest import ...``) where a parametrize table needs them at col
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import re
 import shutil
 import subprocess
 import sys
+import tempfile
+import threading
 import time
 import uuid
 from collections.abc import Callable
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -363,3 +367,171 @@ def no_rerun_process_outlives_the_session():
         pytest.fail("rerun/Xvfb processes started by this test session outlived it (now "
                     "killed):\n" + "\n".join(f"  {pid}: {cmd}" for pid, cmd in alive.items()),
                     pytrace=False)
+
+
+# =========================================================================================
+# Work shared by several test files (the suite's cost: CI's 2 cores, "well under 30 min")
+#
+# `shipped_run(name)`: every shipped scenario is run once per session, with all three outputs,
+# and the run is shared by the files that used to repeat it (test_harness, test_check_
+# falsification, test_kernel_scenarios, test_regression, ...): the same call those files made
+# (`run_scenario(scenario, out_dir)`: written and recorded), so every check they make still
+# reads a real run of the shipped file.
+#
+# `BackgroundJob`: a subprocess a few tests wait for (the wheel build, the 120 000-step memory
+# run, the Python-path check of every shipped scenario) is started as soon as collection is
+# done, if a selected test needs it, and runs on the second core while the other tests run on
+# the first; its test then only waits for the result. The jobs run one at a time, in the order
+# their test files are collected, so at most one runs beside the tests (a test that reaches a
+# job the thread has not started yet runs it at once: it would only wait otherwise).
+# =========================================================================================
+
+def _freeze(obj, seen: set[int] | None = None) -> None:
+    """Make every numpy array reachable through ``obj``'s dataclass fields, dicts, lists and
+    tuples read-only: a test that writes into a shared run fails at the write instead of
+    changing what the tests after it read."""
+    seen = set() if seen is None else seen
+    if id(obj) in seen:
+        return
+    seen.add(id(obj))
+    if isinstance(obj, np.ndarray):
+        obj.flags.writeable = False
+    elif isinstance(obj, dict):
+        for v in obj.values():
+            _freeze(v, seen)
+    elif isinstance(obj, list | tuple):
+        for v in obj:
+            _freeze(v, seen)
+    elif dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        for f in dataclasses.fields(obj):
+            if f.name != "setup":  # the prepared run (engine objects), not results
+                _freeze(getattr(obj, f.name), seen)
+
+
+class ShippedRuns:
+    """``shipped_run(name, mode=None)``: the shipped scenario ``name`` run once per session as
+    ``run_scenario(scenario, out_dir)`` runs it (summary, parquet and recording written) under
+    the kernel ``mode`` (None: the session's own, ``$FREEFLOAT_KERNEL`` or auto). Shared:
+    read it, never change it (its arrays are read-only; :func:`_freeze`); ``res.out_dir`` holds
+    exactly the three outputs."""
+
+    def __init__(self, root: Path) -> None:
+        self.root = root
+        self.runs: dict[tuple[str, str], object] = {}
+
+    def __call__(self, name: str, mode: str | None = None):
+        from freefloat.controller import kernel
+        from freefloat.validation.runner import run_scenario
+        from freefloat.validation.scenario import load_scenario
+
+        key = (name, mode or kernel.mode())
+        if key not in self.runs:
+            kernel.set_mode(mode)
+            try:
+                res = run_scenario(load_scenario(shipped_scenarios()[name]),
+                                   self.root / key[1] / name)
+            finally:
+                kernel.set_mode(None)
+            _freeze(res)
+            self.runs[key] = res
+        return self.runs[key]
+
+
+@pytest.fixture(scope="session")
+def shipped_run(tmp_path_factory) -> ShippedRuns:
+    """See :class:`ShippedRuns`."""
+    return ShippedRuns(tmp_path_factory.mktemp("shipped"))
+
+
+class BackgroundJob:
+    """A subprocess that tests wait for, run in the background (see the section's comment).
+
+    ``make_cmd(workdir)`` prepares a fresh scratch directory (the job's working directory) and
+    returns the command; the tests that need the job request the fixture named ``fixture``,
+    which returns :meth:`result`. Defined at import of the test file that owns it (collection
+    time); ``enabled=False`` (e.g. the kernel is not built, its tests skip) starts nothing in
+    the background."""
+
+    jobs: ClassVar[dict[str, BackgroundJob]] = {}
+    _lock = threading.Lock()
+
+    #: the environment when collection finished: a test that changes os.environ meanwhile
+    #: (kernel.set_mode sets $FREEFLOAT_KERNEL) must not change what a job runs
+    environ: ClassVar[dict[str, str] | None] = None
+
+    def __init__(self, fixture: str, make_cmd: Callable[[Path], list[str]], timeout: float,
+                 enabled: bool = True) -> None:
+        self.fixture, self.make_cmd, self.timeout = fixture, make_cmd, timeout
+        self.enabled = enabled
+        self.done = threading.Event()
+        self.started = False
+        self.proc: subprocess.Popen | None = None
+        self.workdir: Path | None = None
+        self.outcome: tuple[subprocess.CompletedProcess, Path] | BaseException | None = None
+        BackgroundJob.jobs[fixture] = self
+
+    def run(self) -> None:
+        """Run the job now (in whatever thread calls it); :meth:`result` returns its outcome."""
+        with BackgroundJob._lock:
+            if self.started:
+                return
+            self.started = True
+        try:
+            self.workdir = Path(tempfile.mkdtemp(prefix=f"freefloat-{self.fixture}-"))
+            cmd = self.make_cmd(self.workdir)
+            self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                         text=True, start_new_session=True, cwd=self.workdir,
+                                         env=BackgroundJob.environ or dict(os.environ))
+            try:
+                out, err = self.proc.communicate(timeout=self.timeout)
+            except subprocess.TimeoutExpired:
+                end_process_group(self.proc)
+                out, err = self.proc.communicate()
+                err += f"\n[background job killed after its timeout of {self.timeout:g} s]"
+            self.outcome = (subprocess.CompletedProcess(cmd, self.proc.returncode, out, err),
+                            self.workdir)
+        except BaseException as exc:  # handed to the test that waits
+            self.outcome = exc
+        finally:
+            self.done.set()
+
+    def result(self) -> tuple[subprocess.CompletedProcess, Path]:
+        """(the finished process, its scratch directory): waits for the background run, or
+        runs the job here if collection did not start it."""
+        if not self.started:
+            self.run()
+        self.done.wait()
+        if isinstance(self.outcome, BaseException):
+            raise self.outcome
+        return self.outcome
+
+    def end(self) -> None:
+        """Stop the process if it is still running (an interrupted session) and remove the
+        scratch directory."""
+        if self.proc is not None and self.proc.poll() is None:
+            end_process_group(self.proc)
+        self.done.wait(timeout=30)
+        if self.workdir is not None:
+            shutil.rmtree(self.workdir, ignore_errors=True)
+
+
+def _run_jobs(jobs: list[BackgroundJob]) -> None:
+    for job in jobs:
+        job.run()
+
+
+def pytest_collection_finish(session) -> None:
+    """Start, in one background thread, the jobs that a selected test needs."""
+    BackgroundJob.environ = dict(os.environ)
+    if session.config.option.collectonly:
+        return
+    needed = [job for name, job in BackgroundJob.jobs.items() if job.enabled
+              and any(name in getattr(item, "fixturenames", ()) for item in session.items)]
+    if needed:
+        threading.Thread(target=_run_jobs, args=(needed,), name="freefloat-background",
+                         daemon=True).start()
+
+
+def pytest_sessionfinish(session, exitstatus) -> None:
+    for job in BackgroundJob.jobs.values():
+        job.end()

@@ -17,7 +17,6 @@ import numpy as np
 import pytest
 
 from freefloat.validation.checks import CHECKS, Bound, Check, planned
-from freefloat.validation.runner import run_scenario
 from freefloat.validation.scenario import load_scenario, shipped_scenarios
 
 #: checks no shipped scenario can exercise, and why
@@ -38,19 +37,16 @@ _RUNS: dict = {}
 
 
 @pytest.fixture(scope="module", autouse=True)
-def _runs_dir(tmp_path_factory):
-    _RUNS.clear()
-    _RUNS["dir"] = tmp_path_factory.mktemp("falsification")
+def _runs(shipped_run):
+    _RUNS["run"] = shipped_run
     yield
     _RUNS.clear()
 
 
 def _run(name: str):
-    """A real run of the shipped scenario, with its recording (whose own check reads it)."""
-    if name not in _RUNS:
-        _RUNS[name] = run_scenario(load_scenario(shipped_scenarios()[name]),
-                                   _RUNS["dir"] / name)
-    return _RUNS[name]
+    """A real run of the shipped scenario, with its recording (whose own check reads it): the
+    session's run of it (tests/conftest.py: shipped_run), shared with test_harness."""
+    return _RUNS["run"](name)
 
 
 def test_every_check_is_exercised_by_a_shipped_scenario_or_says_why():

@@ -223,9 +223,8 @@ def test_torques_on_a_model_without_motors_are_refused_by_name(tmp_path):
     assert "seed_servos.xml" in err
 
 
-def test_velocity_runs_leave_the_motors_idle():
-    res = run_scenario(load_scenario(shipped_scenarios()["seed-line-rac"]), write=False,
-                       record=False)
+def test_velocity_runs_leave_the_motors_idle(shipped_run):
+    res = shipped_run("seed-line-rac")  # the session's run (tests/conftest.py)
     act = res.summary["actuation"]
     assert act["driven"] == "velocity servos" and act["idle"].startswith("motors")
     assert np.all(res.data.raw.ctrl[: res.data.raw.steps, 3:] == 0.0)

@@ -188,9 +188,8 @@ def test_an_unstable_step_is_warned_before_the_run():
 
 
 @pytest.fixture(scope="module")
-def ring_down():
-    return run_scenario(load_scenario(shipped_scenarios()["flexible-ring-down"]), write=False,
-                        record=False)
+def ring_down(shipped_run):
+    return shipped_run("flexible-ring-down")  # the session's run (tests/conftest.py)
 
 
 def test_ring_down_matches_the_linearised_plant(ring_down):

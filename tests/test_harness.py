@@ -20,10 +20,10 @@ CONTRAST_FACTOR = 50  # fixed-base tracking error must exceed J*'s by this facto
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory):
-    """Each shipped scenario run once, outputs written (shared by the tests below)."""
-    root = tmp_path_factory.mktemp("runs")
-    return {name: run_scenario(resolve_scenario(name), root / name) for name in SHIPPED}
+def runs(shipped_run):
+    """Each shipped scenario run once, outputs written (the session's runs: tests/conftest.py,
+    shared with the other files that read a full shipped run)."""
+    return {name: shipped_run(name) for name in SHIPPED}
 
 
 def test_required_scenarios_shipped():
@@ -109,6 +109,23 @@ def test_no_temporary_files_left(runs):
     for res in runs.values():
         assert sorted(p.name for p in res.out_dir.iterdir()) == sorted(
             [SUMMARY, TIMESERIES, RECORDING])
+
+
+def test_recording_changes_no_value(shipped_run):
+    """Writing the outputs and the recording does not touch the run: the same scenario run
+    without them gives bitwise the same samples and check values (the recording adds its own
+    bookkeeping check only). The session's recorded runs stand in for unrecorded ones in other
+    files (tests/conftest.py: shipped_run) on this ground."""
+    name = "planar-1dof-sweep"
+    plain = run_scenario(resolve_scenario(name), write=False, record=False)
+    shared = shipped_run(name)
+    assert plain.columns.keys() == shared.columns.keys()
+    for k, v in plain.columns.items():
+        np.testing.assert_array_equal(v, shared.columns[k], err_msg=k)
+    assert set(shared.summary["checks"]) - set(plain.summary["checks"]) == {
+        "recording_matches_timeseries"}
+    for k, c in plain.summary["checks"].items():
+        assert c == shared.summary["checks"][k], k
 
 
 def test_momentum_model_checks_can_fail(monkeypatch):

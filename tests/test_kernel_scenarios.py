@@ -15,36 +15,68 @@ same pass/fail, the same status.
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
 import pytest
+from conftest import FREEFLOAT, BackgroundJob
 
 import freefloat
 from freefloat.controller import kernel
 from freefloat.controller.protocol import RobotDescription
+from freefloat.validation.outputs import SUMMARY
 from freefloat.validation.scenario import shipped_scenarios
 
 pytestmark = pytest.mark.skipif(not kernel.available(),
                                 reason=f"kernel not built: {kernel.IMPORT_ERROR}")
 
 REL_TO_TOLERANCE = 1e-3  # |value_compiled - value_python| / tolerance (measured <= 6.6e-4)
+SHIPPED = sorted(shipped_scenarios())
 
 
-def _run(name: str, mode: str) -> dict:
-    kernel.set_mode(mode)
-    try:
-        return freefloat.run(name).summary
-    finally:
-        kernel.set_mode(None)
+def _python_path_command(workdir: Path) -> list[str]:
+    """Every shipped scenario on the pure-Python path, outputs written (as the session's
+    compiled runs are: the same checks, the recording's included)."""
+    return [FREEFLOAT, "check", "--kernel", "python", "--jobs", "1", "--quiet", "--out",
+            str(workdir / "out")]
+
+
+# ~2 min on the 2-core machine: in the background from the start of the session
+# (tests/conftest.py: BackgroundJob); `freefloat check` runs each scenario as `run` does
+PYTHON_PATH = BackgroundJob("python_path_summaries", _python_path_command, timeout=3600,
+                            enabled=kernel.available())
+
+
+@pytest.fixture(scope="module")
+def python_path_summaries() -> dict[str, dict]:
+    """{scenario: summary} of every shipped scenario run with ``--kernel python``."""
+    p, workdir = PYTHON_PATH.result()
+    assert p.returncode in (0, 1), p.stderr[-3000:]  # 1: a scenario failed (compared below)
+    assert "Traceback" not in p.stderr, p.stderr[-3000:]
+    return {d.name: json.loads((d / SUMMARY).read_text())
+            for d in (workdir / "out").iterdir()}
+
+
+def _compiled(shipped_run, name: str) -> dict:
+    """The session's run of ``name`` (tests/conftest.py: shared with test_harness), or, where
+    the session runs the Python path ($FREEFLOAT_KERNEL=python), one in mode compiled."""
+    return shipped_run(name, "compiled" if kernel.mode() == "python" else None).summary
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", sorted(shipped_scenarios()))
-def test_both_paths_agree_on_every_shipped_scenario(name):
-    py, kc = _run(name, "python"), _run(name, "compiled")
+@pytest.mark.parametrize("name", SHIPPED)
+def test_both_paths_agree_on_every_shipped_scenario(name, python_path_summaries, shipped_run):
+    py, kc = python_path_summaries[name], _compiled(shipped_run, name)
+    assert py["provenance"]["kernel"]["mode"] == "python"
     assert py["provenance"]["kernel"]["prediction"] == "python"
+    # The compiled side is the session's run in mode auto (or compiled). Auto differs from
+    # compiled only where the kernel cannot take a robot: compiled refuses, auto falls back to
+    # Python for it. Every shipped scenario has the plant's robot (the prediction) and the
+    # controller's, so both in the kernel is exactly what mode compiled would have run.
     assert kc["provenance"]["kernel"]["prediction"] == "compiled"
+    assert kc["provenance"]["kernel"]["controller_model"] == "compiled"
     assert (py["status"], py["passed"]) == (kc["status"], kc["passed"])
     assert py["checks"].keys() == kc["checks"].keys()
     for check, a in py["checks"].items():
@@ -55,6 +87,10 @@ def test_both_paths_agree_on_every_shipped_scenario(name):
             continue
         scale = tol if tol else max(abs(va), 1.0)
         assert abs(va - vb) <= REL_TO_TOLERANCE * scale, (check, va, vb, tol)
+
+
+def test_every_shipped_scenario_ran_on_the_python_path(python_path_summaries):
+    assert sorted(python_path_summaries) == SHIPPED
 
 
 def test_the_builtin_tick_runs_in_the_kernel():

@@ -155,9 +155,9 @@ def test_every_start_attitude_passes_the_shipped_bound(sweep):
 
 
 @pytest.mark.slow
-def test_bound_still_fails_the_fixed_base_contrast():
+def test_bound_still_fails_the_fixed_base_contrast(shipped_run):
     bound = resolve_scenario("seed-line").checks["tracking_error"]
-    res = run_scenario(resolve_scenario("seed-line-fixed-base"), write=False, record=False)
+    res = shipped_run("seed-line-fixed-base")  # the session's run (tests/conftest.py)
     err = res.summary["checks"]["tracking_error_min"]["value"]
     print(f"fixed-base tracking {err * 1e3:.1f} mm = {err / bound:.0f}x the J* bound")
     assert err > CONTRAST_FACTOR * bound

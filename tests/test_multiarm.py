@@ -139,11 +139,10 @@ def _angles(res) -> tuple[float, np.ndarray]:
 
 
 @pytest.mark.slow
-def test_dual_arm_scenarios():
+def test_dual_arm_scenarios(shipped_run):
     """dual-arm-lines: both hands tracked (per-hand columns); dual-arm-cancel: roll and yaw
     cancel to round-off and the base turns >= 10x less than with one arm on the same line."""
-    lines = run_scenario(load_scenario(shipped_scenarios()["dual-arm-lines"]), write=False,
-                         record=False)
+    lines = shipped_run("dual-arm-lines")  # the session's runs (tests/conftest.py)
     assert lines.summary["passed"]
     per_hand = {s: float(np.max(lines.data.cols[f"hand_{s}_tracking_error"]))
                 for s in ("left_ee", "right_ee")}
@@ -152,7 +151,7 @@ def test_dual_arm_scenarios():
     assert min(per_hand.values()) > 1e-4  # both hands really moved under servo lag
 
     sc = load_scenario(shipped_scenarios()["dual-arm-cancel"])
-    both = run_scenario(sc, write=False, record=False)
+    both = shipped_run("dual-arm-cancel")
     assert both.summary["passed"]
     left = sc.trajectories[0]
     one_sc = sc.replace(trajectory=[{"site": "left_ee", "start_time": left.start_time,
@@ -170,7 +169,7 @@ def test_dual_arm_scenarios():
 
 
 @pytest.mark.slow
-def test_user_controller_with_stacked_jstar_and_reaction_null_space():
+def test_user_controller_with_stacked_jstar_and_reaction_null_space(shipped_run):
     """examples/stacked_reactionless.py (public API only) reproduces the built-in controllers:
     the same stacked-J* run on dual-arm-lines and the same reactionless run on seed7."""
     import sys
@@ -189,7 +188,7 @@ def test_user_controller_with_stacked_jstar_and_reaction_null_space():
     sc = shipped_scenarios()
     for name, cls in (("dual-arm-lines", TwoHands), ("seed7-line-reactionless",
                                                       StackedReactionless)):
-        builtin = run_scenario(load_scenario(sc[name]), write=False, record=False)
+        builtin = shipped_run(name)  # the session's run (tests/conftest.py)
         user = run_scenario(load_scenario(sc[name]), write=False, record=False,
                             controller=cls)
         assert user.summary["passed"], name

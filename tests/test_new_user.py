@@ -13,7 +13,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
-from conftest import assert_refused, copy_shipped_model, shipped_scenario_text
+from conftest import BackgroundJob, assert_refused, copy_shipped_model, shipped_scenario_text
 
 from freefloat.validation.budget import MAX_RUN_BYTES
 from freefloat.validation.outputs import SUMMARY
@@ -218,25 +218,36 @@ def test_a_run_whose_memory_would_explode_is_refused_with_the_estimate(freefloat
                    r"Fix: .*seconds")
 
 
-def test_peak_memory_stays_within_the_estimate(tmp_path):
+PEAK_MEMORY_CODE = textwrap.dedent("""
+    import json, resource, sys
+    from freefloat.validation.runner import run_scenario
+    from freefloat.validation.scenario import resolve_scenario
+    from freefloat.validation.prepare import prepare
+    sc = resolve_scenario("planar-2dof-loop").with_overrides(duration=120.0,
+                                                             record_rate="physics")
+    est = prepare(sc).memory_estimate["total"]
+    r0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    res = run_scenario(sc, write=False, record=False)
+    r1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    print(json.dumps({"est": est, "grew": r1 - r0, "steps": res.summary["steps"]}))
+""")
+# 120 000 steps: more than two prediction batches (PREDICTION_CHUNK = 50 000), so an analysis
+# that held the whole run's temporaries at once would exceed the estimate; ~1 min, so it runs
+# in the background from the start of the session (tests/conftest.py: BackgroundJob)
+PEAK_MEMORY_RUN = BackgroundJob(
+    "peak_memory_run", lambda workdir: [sys.executable, "-c", PEAK_MEMORY_CODE], timeout=600)
+
+
+@pytest.fixture(scope="module")
+def peak_memory_run() -> subprocess.CompletedProcess:
+    return PEAK_MEMORY_RUN.result()[0]
+
+
+def test_peak_memory_stays_within_the_estimate(peak_memory_run):
     """A real run long enough that an unbounded analysis would show (120 000 steps at the
     physics rate of the vectorised zero-momentum path): its peak resident memory growth is
     measured with ru_maxrss in a fresh process and must stay below the up-front estimate."""
-    code = textwrap.dedent("""
-        import json, resource, sys
-        from freefloat.validation.runner import run_scenario
-        from freefloat.validation.scenario import resolve_scenario
-        from freefloat.validation.prepare import prepare
-        sc = resolve_scenario("planar-2dof-loop").with_overrides(duration=120.0,
-                                                                 record_rate="physics")
-        est = prepare(sc).memory_estimate["total"]
-        r0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-        res = run_scenario(sc, write=False, record=False)
-        r1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-        print(json.dumps({"est": est, "grew": r1 - r0, "steps": res.summary["steps"]}))
-    """)
-    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                       timeout=600)
+    p = peak_memory_run
     assert p.returncode == 0, p.stderr[-2000:]
     out = json.loads(p.stdout.strip().splitlines()[-1])
     assert out["steps"] == 120_000

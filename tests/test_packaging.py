@@ -17,6 +17,7 @@ from importlib import metadata
 from pathlib import Path
 
 import pytest
+from conftest import BackgroundJob
 
 import freefloat
 
@@ -28,20 +29,31 @@ NOT_IN_RECORD = {"pinocchio": "pin"}
 GENERIC = ("controller", "validation", "models", "tests", "benchmarks")
 
 
-@pytest.fixture(scope="module")
-def wheel_names(tmp_path_factory) -> list[str]:
-    src = tmp_path_factory.mktemp("src")
+def _wheel_command(workdir: Path) -> list[str]:
+    """Copy the tracked (and untracked, not ignored) files to ``workdir/src``; the command that
+    builds their wheel into ``workdir/wheel`` as a user's pip does (isolated build environment,
+    the kernel compiled by setup.py)."""
+    src = workdir / "src"
     files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=ROOT,
                            capture_output=True, text=True, check=True).stdout.split()
     for f in files:
         if (ROOT / f).is_file():
             (src / f).parent.mkdir(parents=True, exist_ok=True)
             (src / f).write_bytes((ROOT / f).read_bytes())
-    out = tmp_path_factory.mktemp("wheel")
-    p = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(out),
-                        str(src)], capture_output=True, text=True, timeout=900)
+    return [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w",
+            str(workdir / "wheel"), str(src)]
+
+
+# the build (~1 min of the 2-core machine's time, mostly the kernel's compile) runs in the
+# background from the start of the session (tests/conftest.py: BackgroundJob)
+WHEEL_BUILD = BackgroundJob("wheel_names", _wheel_command, timeout=900)
+
+
+@pytest.fixture(scope="module")
+def wheel_names() -> list[str]:
+    p, workdir = WHEEL_BUILD.result()
     assert p.returncode == 0, p.stderr[-3000:]
-    (whl,) = out.glob("freefloat-*.whl")
+    (whl,) = (workdir / "wheel").glob("freefloat-*.whl")
     with zipfile.ZipFile(whl) as z:
         return z.namelist()
 

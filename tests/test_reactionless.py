@@ -154,10 +154,9 @@ def test_reactionless_refusals():
 
 
 @pytest.fixture(scope="module")
-def seed7_runs():
-    sc = shipped_scenarios()
-    return {name: run_scenario(load_scenario(sc[name]), write=False, record=False)
-            for name in ("seed7-line", "seed7-line-reactionless")}
+def seed7_runs(shipped_run):
+    """The session's runs of the two shipped scenarios (tests/conftest.py)."""
+    return {name: shipped_run(name) for name in ("seed7-line", "seed7-line-reactionless")}
 
 
 def _attitude(res) -> float:

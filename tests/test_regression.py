@@ -136,6 +136,13 @@ def _quadrature(res) -> tuple[np.ndarray, np.ndarray]:
     return _yaw(c) - _yaw(c)[0], chain.base_angle_quadrature(c["t"], q, qd)
 
 
+@pytest.fixture(scope="module")
+def quadratures(loops) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """:func:`_quadrature` of each loop run, computed once (a Python loop over every recorded
+    sample: the three tests below read the same four)."""
+    return {key: _quadrature(res) for key, res in loops.items()}
+
+
 def _planned(waypoints: list, chain: PlanarChain) -> float:
     """Net base rotation along the planned joint path (quadrature, 1 ms samples)."""
     from freefloat.controller.references import JointPath
@@ -147,38 +154,38 @@ def _planned(waypoints: list, chain: PlanarChain) -> float:
     return float(chain.base_angle_quadrature(t, q, qd)[-1])
 
 
-def test_planar_2dof_loop_matches_quadrature(loops):
+def test_planar_2dof_loop_matches_quadrature(loops, quadratures):
     """Nonholonomic: the base yaw is the integral of the momentum 1-form
     d theta0 = -(a_q . dq) / a_theta along the joint path (own planar kinematics), evaluated along
     MuJoCo's recorded path (Simpson with Hermite midpoints, O(h^4)). A closed loop returns the
     joints but leaves a net rotation."""
     for key in ("fwd", "rev", "a", "b"):
-        yaw, ref = _quadrature(loops[key])
+        yaw, ref = quadratures[key]
         err = np.max(np.abs(yaw - ref))
         print(f"{key}: base rotation MuJoCo {yaw[-1]:.10f} rad, quadrature {ref[-1]:.10f} rad, "
               f"max error {err:.2e} rad")
         assert err <= LOOP_TOL
     c = loops["fwd"].columns
     assert abs(c["q_joint1"][-1] - c["q_joint1"][0]) < 1e-4  # the joints closed the loop
-    assert abs(_quadrature(loops["fwd"])[0][-1]) > 0.01  # and the base did not
+    assert abs(quadratures["fwd"][0][-1]) > 0.01  # and the base did not
 
 
-def test_reversed_loop_gives_opposite_rotation(loops):
+def test_reversed_loop_gives_opposite_rotation(loops, quadratures):
     chain = PlanarChain.from_mujoco(res_model(loops["fwd"]))
     fwd, rev = _planned(SQUARE, chain), _planned(REVERSED, chain)
     assert rev == pytest.approx(-fwd, abs=1e-10)  # exact on the same geometric path
-    y_f, y_r = _quadrature(loops["fwd"])[0][-1], _quadrature(loops["rev"])[0][-1]
+    y_f, y_r = quadratures["fwd"][0][-1], quadratures["rev"][0][-1]
     print(f"planned loop {fwd:.8f} rad; MuJoCo forward {y_f:.8f}, reversed {y_r:.8f} rad")
     assert y_f == pytest.approx(fwd, abs=PLANNED_PATH_TOL)
     assert y_r == pytest.approx(-fwd, abs=PLANNED_PATH_TOL)
 
 
-def test_two_paths_differ_by_the_loop(loops):
+def test_two_paths_differ_by_the_loop(quadratures):
     """Going to the far corner (1.3, 1.5) along two different sides of the square gives two
     base attitudes; their difference is the loop's net rotation (path a, then path b reversed,
     is the loop)."""
-    y_loop = _quadrature(loops["fwd"])[0][-1]
-    y_a, y_b = _quadrature(loops["a"])[0][-1], _quadrature(loops["b"])[0][-1]
+    y_loop = quadratures["fwd"][0][-1]
+    y_a, y_b = quadratures["a"][0][-1], quadratures["b"][0][-1]
     print(f"path a {y_a:.8f}, path b {y_b:.8f}, a - b {y_a - y_b:.8f}, loop {y_loop:.8f} rad")
     assert abs(y_a - y_b) > 0.01  # different attitudes at the same joint angles
     assert y_a - y_b == pytest.approx(y_loop, abs=2 * PLANNED_PATH_TOL)
@@ -186,9 +193,9 @@ def test_two_paths_differ_by_the_loop(loops):
 
 # ------------------------------------------------------------------ seed: CoM, thesis
 @pytest.fixture(scope="module")
-def seed_runs():
-    return (run_scenario(resolve_scenario("seed-line"), write=False, record=False),
-            run_scenario(resolve_scenario("seed-line-fixed-base"), write=False, record=False))
+def seed_runs(shipped_run):
+    """The session's runs of the two shipped scenarios (tests/conftest.py)."""
+    return shipped_run("seed-line"), shipped_run("seed-line-fixed-base")
 
 
 def test_seed_com_fixed_and_base_follows_com_constraint(seed_runs):
@@ -216,13 +223,14 @@ def test_seed_thesis(seed_runs):
 
 
 # ------------------------------------------------------------------ nonzero momentum
-def test_spin_rate_with_joints_held():
+def test_spin_rate_with_joints_held(shipped_run):
     """Joints held, initial angular momentum L about the CoM: the system is a rigid body, so the
     base angular velocity is w = I_G^-1 L (I_G the system inertia about the CoM), checked against
     MuJoCo at t = 0 (exact: the joints have not moved yet) and against the controller's momentum
     term (kinematics(state, h).base_drift, which includes the arm's small servo-compliance
-    motion through J_base qd) every 0.5 s."""
-    res = run_scenario(resolve_scenario("seed-momentum"), write=False, record=False)
+    motion through J_base qd) every 0.5 s (MuJoCo's states: the physics-rate buffers of the
+    session's run of seed-momentum)."""
+    res = shipped_run("seed-momentum")
     from freefloat.validation.prepare import prepare
 
     setup = prepare(resolve_scenario("seed-momentum"))
@@ -233,9 +241,8 @@ def test_spin_rate_with_joints_held():
     w_closed = np.linalg.solve(Ig, setup.h0[3:])
     assert np.linalg.norm(st.w_world_base - w_closed) <= 1e-12 * np.linalg.norm(w_closed)
     worst = 0.0
-    from freefloat.validation.simulate import simulate
-
-    raw = simulate(prepare(resolve_scenario("seed-momentum")))
+    raw = res.data.raw
+    assert raw.steps == setup.n_steps  # the whole run
     for k in range(0, raw.steps + 1, 500):
         s = state_from_mj(raw.qpos[k], raw.qvel[k])
         kin = robot.kinematics(s, setup.h0)
