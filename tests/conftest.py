@@ -508,9 +508,11 @@ class BackgroundJob:
     def end(self) -> None:
         """Stop the process if it is still running (an interrupted session) and remove the
         scratch directory."""
+        if not self.started:
+            return
         if self.proc is not None and self.proc.poll() is None:
             end_process_group(self.proc)
-        self.done.wait(timeout=30)
+        self.done.wait(timeout=30)  # the thread collects the ended process
         if self.workdir is not None:
             shutil.rmtree(self.workdir, ignore_errors=True)
 
