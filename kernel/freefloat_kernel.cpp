@@ -32,6 +32,9 @@
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
 
+#include "jstar.hpp"
+#include "pybuf.hpp"
+
 namespace nb = nanobind;
 namespace pin = pinocchio;
 
@@ -162,15 +165,42 @@ class Kernel {
     v_ = Eigen::VectorXd::Zero(model_.nv);
     J_ = pin::Data::Matrix6x::Zero(6, model_.nv);
     Jstar_.resize(6, n_);
+    rec_.init(model_, ee_);  // the lean recursion of j_star() (kernel/jstar.hpp)
+    np_empty_ = nb::module_::import_("numpy").attr("empty");  // copy_jstar's allocator
+    shape6_ = nb::make_tuple(6, n_);
   }
 
   int n() const { return n_; }
   int nq() const { return model_.nq; }
   int njoints() const { return model_.njoints; }
 
+  // for kernel/analysis.hpp (the batch analysis works on this model, data and work vectors;
+  // v_work stays zero: no member writes it)
+  const pin::Model &model() const { return model_; }
+  pin::Data &data() { return data_; }
+  Eigen::VectorXd &q_work() { return q_; }
+  const Eigen::VectorXd &v_work() const { return v_; }
+  pin::FrameIndex ee_frame() const { return ee_; }
+  int frame_id(const std::string &name) const {
+    if (!model_.existFrame(name)) throw std::invalid_argument("no frame " + name);
+    return static_cast<int>(model_.getFrameId(name));
+  }
+
   // J* at pin q (robot.FreeFloatingRobot._j_star): J* = J_m - X_eeG I_G^-1 A_m, with Me_ the
-  // momentum -> rigid ee twist map (used by the drift term). Needs q_ set.
+  // momentum -> rigid ee twist map (used by the drift term), by the lean recursion of
+  // kernel/jstar.hpp. Needs q_ set. Sets Jstar_, Me_ and data_.oMf[ee_] (the ee pose that
+  // rmrc_command and task_terms read), as j_star_ccrba() does; no other member of data_.
   void j_star() {
+    rec_.run(q_.data(), true);
+    rec_.j_star(Jstar_.data());
+    shift_rows(rec_.p_ee_rel - rec_.com_rel, rec_.Ig_inverse(), Me_);
+    data_.oMf[ee_] = pin::SE3(rec_.R_ee, rec_.origin + rec_.p_ee_rel);
+  }
+
+  // The same outputs by Pinocchio's generic algorithms (ccrba, getFrameJacobian,
+  // Inertia::inverse): the reference route of j_star(), kept for the comparison tests
+  // (j_star_routes). Also fills data_ (Ag, Ig, com, oMi, J) as ccrba does.
+  void j_star_ccrba() {
     pin::ccrba(model_, data_, q_, v_);
     J_.setZero();
     pin::getFrameJacobian(model_, data_, ee_, pin::LOCAL_WORLD_ALIGNED, J_);  // places oMf[ee_]
@@ -192,15 +222,24 @@ class Kernel {
     for (int i = 0; i < n_; ++i) q_[FREE_NQ + i] = q[i];
   }
 
-  Out2 copy_jstar(int rows) {
-    double *p;
-    Out2 o = out2(rows, n_, p);
-    Eigen::Map<RowMat>{p, rows, n_} = Jstar_.topRows(rows);
-    return o;
+  // J*'s first `rows` rows as a fresh numpy array (rows, n), made by numpy.empty (cached, with
+  // its shape) and filled through the buffer protocol: about half the cost of exporting an
+  // nb::ndarray (a capsule, a wrapper object and a call of numpy.asarray on it).
+  nb::object copy_jstar(int rows) {
+    nb::object a = np_empty_(rows == 6 ? shape6_ : nb::make_tuple(rows, n_));
+    Py_buffer v;
+    if (PyObject_GetBuffer(a.ptr(), &v, PyBUF_WRITABLE | PyBUF_C_CONTIGUOUS) != 0)
+      throw nb::python_error();
+    Eigen::Map<RowMat>{static_cast<double *>(v.buf), rows, n_} = Jstar_.topRows(rows);
+    PyBuffer_Release(&v);
+    return a;
   }
 
   // FreeFloatingRobot.generalized_jacobian: J* (6, n) at zero momentum (position-invariant).
-  Out2 generalized_jacobian(Vec quat_wxyz, Vec q) {
+  // The arguments are read through the buffer protocol (kernel/pybuf.hpp: TypeError for
+  // anything but 1-D float64 C-contiguous arrays, as an nb::ndarray argument).
+  nb::object generalized_jacobian(nb::handle quat_arg, nb::handle q_arg) {
+    const freefloat::ArgVec quat_wxyz(quat_arg), q(q_arg);
     need(quat_wxyz.shape(0), 4, "quat_wxyz");
     need(q.shape(0), n_, "q");
     set_q(nullptr, quat_wxyz.data(), q.data());
@@ -242,35 +281,54 @@ class Kernel {
     need(momentum.shape(0), 6, "momentum");
     need(p_des.shape(0), 3, "p_des");
     need(v_des.shape(0), 3, "v_des");
+    if (R_des.shape(0) != 0) need(R_des.shape(0), 9, "R_des");
+    if (w_des.shape(0) != 0) need(w_des.shape(0), 3, "w_des");
+    if (qd_max.shape(0) != 0) need(qd_max.shape(0), n_, "qd_max");
     if (rows != 2 && rows != 3 && rows != 6)
       throw std::invalid_argument("rows must be 2, 3 or 6");
-    const double *x = qpos.data();
+    double *pq;
+    Out1 qd = out1(n_, pq);
+    double sigma_min, lam2, scale;
+    rmrc_tick(qpos.data(), p_des.data(), v_des.data(),
+              R_des.shape(0) == 9 ? R_des.data() : nullptr,
+              w_des.shape(0) == 3 ? w_des.data() : nullptr, momentum.data(), rows,
+              gain_position, gain_orientation, sigma_threshold, damping_max,
+              std::vector<double>(qd_max.data(), qd_max.data() + qd_max.shape(0)), pq,
+              sigma_min, lam2, scale);
+    return nb::make_tuple(qd, sigma_min, lam2, scale);
+  }
+
+  // rmrc_command on raw arrays (the C++ loop calls it per tick): qpos (nq), p_des, v_des (3),
+  // R_des (9, row-major) and w_des (3) or nullptr, momentum (6), qd_max (n) or empty; writes
+  // qd_out (n). The arguments are checked by the callers.
+  void rmrc_tick(const double *qpos, const double *p_des, const double *v_des,
+                 const double *R_des, const double *w_des, const double *momentum, int rows,
+                 double gain_position, double gain_orientation, double sigma_threshold,
+                 double damping_max, const std::vector<double> &qd_max, double *pq,
+                 double &sigma_min, double &lam2, double &scale) {
+    const double *x = qpos;
     set_q(x, x + 3, x + FREE_NQ);
     j_star();
-    const Eigen::Map<const Vec6> h(momentum.data());
+    const Eigen::Map<const Vec6> h(momentum);
     Vec6 drift = Vec6::Zero();
     if (!h.isZero(0)) drift.noalias() = Me_ * h;
     const Eigen::Vector3d p_ee = data_.oMf[ee_].translation();
     Vec6 u;
     const int mp = rows < 3 ? rows : 3;
     for (int i = 0; i < mp; ++i)
-      u[i] = v_des.data()[i] + gain_position * (p_des.data()[i] - p_ee[i]) - drift[i];
+      u[i] = v_des[i] + gain_position * (p_des[i] - p_ee[i]) - drift[i];
     if (rows == 6) {  // orientation error log(R_des R^T) (trajectory.orientation_error)
       Eigen::Vector3d eo = Eigen::Vector3d::Zero();  // no R_des (empty): hold the current one
-      if (R_des.shape(0) == 9) {
+      if (R_des) {
         Eigen::Matrix3d Rd;
         for (int a = 0; a < 3; ++a)
-          for (int b = 0; b < 3; ++b) Rd(a, b) = R_des.data()[3 * a + b];
+          for (int b = 0; b < 3; ++b) Rd(a, b) = R_des[3 * a + b];
         eo = pin::log3(Eigen::Matrix3d(Rd * data_.oMf[ee_].rotation().transpose()));
       }
       for (int i = 0; i < 3; ++i)
-        u[3 + i] = (w_des.shape(0) == 3 ? w_des.data()[i] : 0.0) + gain_orientation * eo[i] -
-                   drift[3 + i];
+        u[3 + i] = (w_des ? w_des[i] : 0.0) + gain_orientation * eo[i] - drift[3 + i];
     }
     const auto J = Jstar_.topRows(rows);
-    double sigma_min, lam2;
-    double *pq;
-    Out1 qd = out1(n_, pq);
     Eigen::Map<Eigen::VectorXd> qdv(pq, n_);
     if (rows == 3) {
       // the closed-form 3x3 algebra of DampedInverse.solve, same operation order
@@ -295,16 +353,15 @@ class Kernel {
               svd.matrixU().transpose() * u.head(rows));
       qdv.noalias() = svd.matrixV() * w;
     }
-    double scale = 1.0;
-    if (qd_max.shape(0) == static_cast<size_t>(n_)) {  // rmrc._limit; empty: no limit
+    scale = 1.0;
+    if (qd_max.size() == static_cast<size_t>(n_)) {  // rmrc._limit; empty: no limit
       double ratio = 0.0;
-      for (int i = 0; i < n_; ++i) ratio = std::max(ratio, std::abs(pq[i]) / qd_max.data()[i]);
+      for (int i = 0; i < n_; ++i) ratio = std::max(ratio, std::abs(pq[i]) / qd_max[i]);
       if (ratio > 1.0) {
         qdv /= ratio;
         scale = 1.0 / ratio;
       }
     }
-    return nb::make_tuple(qd, sigma_min, lam2, scale);
   }
 
   // FreeFloatingRobot.base_frame_maps_batch at k joint configurations Q (k, n), base at the
@@ -320,14 +377,35 @@ class Kernel {
     Mat6 D;
     for (size_t i = 0; i < k; ++i) {
       for (int j = 0; j < n_; ++j) q_[FREE_NQ + j] = Q.data()[i * n_ + j];
-      pin::ccrba(model_, data_, q_, v_);
-      const Eigen::Vector3d com = data_.com[0];
-      shift_rows(-com, data_.Ig.inverse(), D);  // shift to the base origin: r = -com_b
+      rec_.run(q_.data(), false);  // com, I_G, A_m (kernel/jstar.hpp), as ccrba gives them
+      const Eigen::Vector3d com = rec_.origin + rec_.com_rel;
+      shift_rows(-com, rec_.Ig_inverse(), D);  // shift to the base origin: r = -com_b
       Eigen::Map<Eigen::Matrix<double, 6, 6, Eigen::RowMajor>>{pD + 36 * i} = D;
-      Eigen::Map<RowMat>(pJ + i * 6 * n_, 6, n_).noalias() = -(D * data_.Ag.rightCols(n_));
+      rec_.base_twist_map(-com, pJ + i * 6 * n_);  // -(D A_m), row-major (6, n)
       Eigen::Map<Eigen::Vector3d>{pc + 3 * i} = com;
     }
     return nb::make_tuple(Jo, Do, Co);
+  }
+
+  // For the comparison of the two routes of j_star() at a Pinocchio q (nq,): (J* (6, n), Me
+  // (6, 6), ee pose (4, 4)) by the lean recursion, then the same by j_star_ccrba().
+  nb::tuple j_star_routes(Vec q) {
+    need(q.shape(0), model_.nq, "q");
+    for (int i = 0; i < model_.nq; ++i) q_[i] = q.data()[i];
+    nb::list out;
+    for (int route = 0; route < 2; ++route) {
+      if (route == 0) j_star();
+      else j_star_ccrba();
+      double *pm, *pT;
+      Out2 Me = out2(6, 6, pm), T = out2(4, 4, pT);
+      Eigen::Map<Eigen::Matrix<double, 6, 6, Eigen::RowMajor>>{pm} = Me_;
+      Eigen::Map<Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>{pT} =
+          data_.oMf[ee_].toHomogeneousMatrix();
+      out.append(copy_jstar(6));
+      out.append(Me);
+      out.append(T);
+    }
+    return nb::tuple(out);
   }
 
   // For the equivalence test: (A_G (6, nv), com (3,)) at a Pinocchio q (nq,).
@@ -397,18 +475,18 @@ class Kernel {
   pin::Data::Matrix6x J_;
   Eigen::MatrixXd Jstar_;
   Mat6 Me_;
+  freefloat::JStarRecursion rec_;  // j_star()'s and base_frame_maps_batch's recursion
+  nb::object np_empty_, shape6_;   // numpy.empty and (6, n): copy_jstar's output
 };
 
 // conventions.state_from_mj, the same arithmetic (quat_rotate: w_world = R(q) w_body):
 // (p_world_base, quat_world_base (w, x, y, z), v_world_base, w_world_base, q, qd) from MuJoCo's
 // qpos (7 + n) and qvel (6 + n), each a fresh array.
-nb::tuple state_from_mj(Vec qpos, Vec qvel) {
-  const size_t nq = qpos.shape(0), nv = qvel.shape(0);
+nb::tuple state_tuple(const double *x, const double *v, size_t nq, size_t nv) {
   if (nq < FREE_NQ || nv < FREE_NV || nq - FREE_NQ != nv - FREE_NV)
     throw std::invalid_argument("qpos (7 + n) and qvel (6 + n) do not match a free base and n "
                                 "joints: got " + std::to_string(nq) + ", " + std::to_string(nv));
   const size_t n = nq - FREE_NQ;
-  const double *x = qpos.data(), *v = qvel.data();
   double *pp, *pq, *pv, *pw, *pj, *pd;
   Out1 p = out1(3, pp), quat = out1(4, pq), vb = out1(3, pv), wb = out1(3, pw), q = out1(n, pj),
        qd = out1(n, pd);
@@ -422,6 +500,16 @@ nb::tuple state_from_mj(Vec qpos, Vec qvel) {
   pw[2] = c + w * tz + qx * ty - qy * tx;
   return nb::make_tuple(p, quat, vb, wb, q, qd);
 }
+
+nb::tuple state_from_mj(Vec qpos, Vec qvel) {
+  return state_tuple(qpos.data(), qvel.data(), qpos.shape(0), qvel.shape(0));
+}
+
+#include "analysis.hpp"
+
+#ifdef FREEFLOAT_WITH_MUJOCO
+#include "loop.hpp"
+#endif
 
 NB_MODULE(_kernel, m) {
   m.doc() = "freefloat's compiled kernel (Pinocchio header-only): J*, the RMRC tick, the "
@@ -437,6 +525,13 @@ NB_MODULE(_kernel, m) {
       .def("task_terms", &Kernel::task_terms)
       .def("rmrc_command", &Kernel::rmrc_command)
       .def("base_frame_maps_batch", &Kernel::base_frame_maps_batch)
-      .def("centroidal", &Kernel::centroidal);
+      .def("centroidal", &Kernel::centroidal)
+      .def("j_star_routes", &Kernel::j_star_routes)
+      .def("frame_id", &Kernel::frame_id)
+      .def("predict_base", &analysis::predict_base)
+      .def("analysis_samples", &analysis::analysis_samples);
   m.def("state_from_mj", &state_from_mj);
+#ifdef FREEFLOAT_WITH_MUJOCO
+  bind_loop(m);
+#endif
 }

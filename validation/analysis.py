@@ -53,7 +53,9 @@ class Analysis:
         self.robot = lm.robot
         self._next_step = 0  # next physics step to feed the prediction
         self._next_rec = 0  # next physics step index to record
-        self._pred_buf: dict[int, tuple] = {}  # prediction at recorded steps not yet sampled
+        # prediction (b) at recorded steps not yet sampled: steps, P (., 3), quat (., 4), com_b
+        self._pred_buf = (np.empty(0, dtype=np.int64), np.empty((0, 3)), np.empty((0, 4)),
+                          np.empty((0, 3)))
         self.reference_values: dict[str, float] = {}  # closed-form / quadrature figures
         self.cols: dict[str, list[np.ndarray]] = {}
         self._columns: dict[str, np.ndarray] | None = None  # cache of columns()
@@ -71,6 +73,7 @@ class Analysis:
             self.planar = PlanarChain.from_mujoco(self.m)
         self._base_body = int(self.m.jnt_bodyid[0])
         self._rrd: dict[str, np.ndarray] | None = None
+        self._ticks: tuple[int, dict] | None = None  # (raw.steps, tick_dynamics) of run_data
 
     def _set(self, k: int) -> None:
         d = self.d
@@ -83,6 +86,7 @@ class Analysis:
         """Analyse physics steps up to ``upto`` (inclusive); return the new recorded samples."""
         raw, s = self.raw, self.setup
         lm = s.lm
+        every = s.rec_every
         while upto >= self._next_step:
             # in chunks: the vectorised prediction holds a few kB of temporaries per step, so
             # a long run analysed in one piece would need gigabytes (issue 17)
@@ -90,11 +94,12 @@ class Analysis:
                            + 1)
             P, Q, C = self.pred.advance(raw.t[ks], raw.qpos[ks][:, lm.mj_qpos_adr],
                                         raw.qvel[ks][:, lm.mj_dof_adr])
-            for k, p, q, c in zip(ks, P, Q, C, strict=True):
-                if k % s.rec_every == 0:
-                    self._pred_buf[int(k)] = (p, q, c)
+            sel = ks % every == 0  # only the recorded steps are kept
+            self._pred_buf = tuple(np.concatenate([a, b[sel]]) for a, b in
+                                   zip(self._pred_buf, (ks, P, Q, C), strict=True))
             self._next_step = int(ks[-1]) + 1
-        rec = [k for k in range(self._next_rec, upto + 1) if k % s.rec_every == 0]
+        first = -(-self._next_rec // every) * every  # the first multiple of rec_every >= it
+        rec = list(range(first, upto + 1, every))
         if not rec:
             return {}
         self._next_rec = rec[-1] + 1
@@ -104,43 +109,69 @@ class Analysis:
         self._columns = None
         return out
 
-    def _samples(self, rec: list[int]) -> dict[str, np.ndarray]:
-        s, raw, m, d = self.setup, self.raw, self.m, self.d
-        lm = s.lm
+    def _mujoco_samples(self, rec: list[int]) -> dict[str, np.ndarray]:
+        """MuJoCo's read-outs at the recorded steps ``rec``, from the position and velocity
+        stages on the scratch MjData (as :meth:`_set`, plus ``mj_subtreeVel``): the arrays
+        are copied per sample and everything derived from them is computed afterwards,
+        vectorised, with the same element-wise arithmetic as :func:`mj_adapter.momentum`,
+        :func:`~mj_adapter.site_twist` and :func:`~mj_adapter.body_twist` (so the same
+        values, bit for bit). World frame, SI units; twists [v; w]."""
+        m, d, raw = self.m, self.d, self.raw
+        sid, bid = self.setup.lm.mj_ee_site_id, self._base_body
+        k = len(rec)
+        lin, ang, com = np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3))
+        res_site, res_body = np.empty((k, 6)), np.empty((k, 6))  # MuJoCo's [w; v]
+        orient = self.setup.orientation is not None  # the ee attitude only where it is used
+        site_pos, ee_mat = np.empty((k, m.nsite, 3)), np.empty((k if orient else 0, 9))
+        xpos, xquat, xipos = np.empty((k, m.nbody, 3)), np.empty((k, m.nbody, 4)), np.empty((k, 3))
+        # views into the MjData buffers, rows included (fixed for its lifetime): no attribute
+        # look-up or indexing per sample
+        qpos, qvel = d.qpos, d.qvel
+        lin0, ang0, com0 = d.subtree_linvel[0], d.subtree_angmom[0], d.subtree_com[0]
+        d_site, d_xpos, d_xquat, xipos_b = d.site_xpos, d.xpos, d.xquat, d.xipos[bid]
+        ee_mat_v = d.site_xmat[sid]
+        raw_qpos, raw_qvel = raw.qpos, raw.qvel
+        kinematics, com_pos, com_vel, subtree_vel, object_velocity = (
+            mujoco.mj_kinematics, mujoco.mj_comPos, mujoco.mj_comVel, mujoco.mj_subtreeVel,
+            mujoco.mj_objectVelocity)
+        SITE, BODY = mujoco.mjtObj.mjOBJ_SITE, mujoco.mjtObj.mjOBJ_BODY
+        for i, r in enumerate(rec):
+            qpos[:], qvel[:] = raw_qpos[r], raw_qvel[r]
+            kinematics(m, d)
+            com_pos(m, d)
+            com_vel(m, d)
+            subtree_vel(m, d)  # subtree_linvel/angmom are not filled by mj_forward/mj_step
+            object_velocity(m, d, SITE, sid, res_site[i], 0)
+            object_velocity(m, d, BODY, bid, res_body[i], 0)
+            lin[i], ang[i], com[i] = lin0, ang0, com0
+            site_pos[i], xpos[i], xquat[i], xipos[i] = d_site, d_xpos, d_xquat, xipos_b
+            if orient:
+                ee_mat[i] = ee_mat_v
+        w_base = res_body[:, :3]
+        # body_twist: MuJoCo reports a body's linear velocity at its CoM: moved to the origin
+        v_base = res_body[:, 3:] + np.cross(w_base, xpos[:, bid] - xipos)
+        return {"mom": np.hstack([m.body_subtreemass[0] * lin, ang]), "com": com,
+                "ee": site_pos[:, sid], "site_pos": site_pos, "ee_mat": ee_mat,
+                "ee_tw": np.hstack([res_site[:, 3:], res_site[:, :3]]),
+                "base_tw": np.hstack([v_base, w_base]), "xpos": xpos[:, 1:],
+                "xquat": xquat[:, 1:]}
+
+    def _pinocchio_samples(self, rec: list[int], mom: np.ndarray) -> dict[str, np.ndarray]:
+        """The analytic side at the recorded steps ``rec`` (MuJoCo's momentum ``mom`` (k, 6)
+        for the cross-engine difference): ee and base twists predicted by J* and the momentum
+        model (k, 6) [m/s, rad/s], sigma_min (k,), the spin closed form (k, 3) [rad/s], the
+        cross-engine momentum differences (k, 2) |dp| [kg m/s], |dL| [N m s]; updates the
+        largest momentum the joints alone inject. One kernel crossing where the robot has a
+        kernel (:meth:`_pinocchio_samples_kernel`), else per sample in Python (the reference)."""
+        if self.robot.kernel is not None:
+            return self._pinocchio_samples_kernel(rec, mom)
+        s, raw = self.setup, self.raw
         k_rec = len(rec)
-        nb = m.nbody - 1
-        t = raw.t[rec]
-        mom = np.empty((k_rec, 6))
-        com = np.empty((k_rec, 3))
-        ee = np.empty((k_rec, 3))
-        ee_tw = np.empty((k_rec, 6))
-        ee_pred = np.empty((k_rec, 6))
-        sig = np.empty(k_rec)
-        spin_pred = np.empty((k_rec, 3))
-        base_tw = np.empty((k_rec, 6))
-        base_pred = np.empty((k_rec, 6))
-        h_cross = np.empty((k_rec, 2))
-        ori_err = np.full(k_rec, np.nan)
-        xpos = np.empty((k_rec, nb, 3))
-        xquat = np.empty((k_rec, nb, 4))
+        ee_pred, base_pred = np.empty((k_rec, 6)), np.empty((k_rec, 6))
+        sig, spin_pred, h_cross = np.empty(k_rec), np.empty((k_rec, 3)), np.empty((k_rec, 2))
         rows = TASK_ROWS[s.scenario.controller.task]
         several = len(s.hands) > 1  # a multi-hand run: every hand's columns, stacked J*
-        hand_pos = np.empty((k_rec, len(s.hands), 3))
         for i, k in enumerate(rec):
-            self._set(k)
-            if several:
-                hand_pos[i] = d.site_xpos[list(s.hand_site_ids)]
-            p, L = mj_adapter.momentum(m, d)
-            mom[i] = np.r_[p, L]
-            com[i] = d.subtree_com[0]
-            ee[i] = d.site_xpos[lm.mj_ee_site_id]
-            ee_tw[i] = mj_adapter.site_twist(m, d, lm.mj_ee_site_id)
-            base_tw[i] = mj_adapter.body_twist(m, d, self._base_body)
-            xpos[i], xquat[i] = d.xpos[1:], d.xquat[1:]
-            if s.orientation is not None:
-                R_des = s.orientation(float(t[i]) - s.hand.start_time)[0]
-                R_ee = d.site_xmat[lm.mj_ee_site_id].reshape(3, 3)
-                ori_err[i] = np.linalg.norm(orientation_error(R_des, R_ee))
             st = state_from_mj(raw.qpos[k], raw.qvel[k])
             kin = self.robot.kinematics(st, s.h0)
             ee_pred[i] = kin.J_star @ st.qd + kin.ee_drift
@@ -159,11 +190,59 @@ class Analysis:
             # Pinocchio's momentum of the very state the controller received, vs MuJoCo's
             dh = self.robot.momentum(st) - mom[i]
             h_cross[i] = np.linalg.norm(dh[:3]), np.linalg.norm(dh[3:])
-        P = np.array([self._pred_buf[k][0] for k in rec])
-        Q = np.array([self._pred_buf[k][1] for k in rec])
-        C = np.array([self._pred_buf[k][2] for k in rec])
-        for k in rec:
-            del self._pred_buf[k]
+        return {"ee_pred": ee_pred, "base_pred": base_pred, "sig": sig, "spin_pred": spin_pred,
+                "h_cross": h_cross}
+
+    def _pinocchio_samples_kernel(self, rec: list[int], mom: np.ndarray
+                                  ) -> dict[str, np.ndarray]:
+        """:meth:`_pinocchio_samples` in one crossing: the kernel's ``analysis_samples`` does
+        per sample what the Python loop does (state_from_mj, one ccrba, J*, the base map, the
+        SVD of the task rows, A_m qd, I_G^-1 L0, the momentum of the state); the norms are
+        taken here, vectorised. Agrees with the Python route to rounding
+        (tests/test_kernel_analysis.py)."""
+        s, raw = self.setup, self.raw
+        kern = self.robot.kernel
+        rows = TASK_ROWS[s.scenario.controller.task]
+        hands = ([kern.frame_id(nm) for nm in s.hand_sites] if len(s.hands) > 1 else [])
+        ee_pred, base_pred, sig, am, spin, hg = kern.analysis_samples(
+            np.ascontiguousarray(raw.qpos[rec]), np.ascontiguousarray(raw.qvel[rec]),
+            np.asarray(s.h0, dtype=float), rows, hands)
+        self._exchanged = np.maximum(self._exchanged,
+                                     [np.linalg.norm(am[:, :3], axis=1).max(),
+                                      np.linalg.norm(am[:, 3:], axis=1).max()])
+        dh = hg - mom
+        h_cross = np.stack([np.linalg.norm(dh[:, :3], axis=1),
+                            np.linalg.norm(dh[:, 3:], axis=1)], axis=1)
+        return {"ee_pred": ee_pred, "base_pred": base_pred, "sig": sig, "spin_pred": spin,
+                "h_cross": h_cross}
+
+    def _samples(self, rec: list[int]) -> dict[str, np.ndarray]:
+        s, raw, m = self.setup, self.raw, self.m
+        lm = s.lm
+        k_rec = len(rec)
+        t = raw.t[rec]
+        mj = self._mujoco_samples(rec)
+        mom, com, ee, ee_tw, base_tw = mj["mom"], mj["com"], mj["ee"], mj["ee_tw"], mj["base_tw"]
+        xpos, xquat = mj["xpos"], mj["xquat"]
+        ori_err = np.full(k_rec, np.nan)
+        if s.orientation is not None:
+            for i in range(k_rec):
+                R_des = s.orientation(float(t[i]) - s.hand.start_time)[0]
+                ori_err[i] = np.linalg.norm(orientation_error(R_des,
+                                                              mj["ee_mat"][i].reshape(3, 3)))
+        several = len(s.hands) > 1  # a multi-hand run: every hand's columns
+        if several:
+            hand_pos = mj["site_pos"][:, list(s.hand_site_ids)]
+        an = self._pinocchio_samples(rec, mom)
+        ee_pred, base_pred, sig, spin_pred, h_cross = (an["ee_pred"], an["base_pred"],
+                                                       an["sig"], an["spin_pred"],
+                                                       an["h_cross"])
+        steps = self._pred_buf[0]
+        idx = np.searchsorted(steps, rec)  # every recorded step was predicted (process)
+        P, Q, C = (a[idx] for a in self._pred_buf[1:])
+        keep = np.ones(len(steps), dtype=bool)
+        keep[idx] = False
+        self._pred_buf = tuple(a[keep] for a in self._pred_buf)
         base_pos, base_quat = mj_base_pose(raw.qpos[rec])
         pred_a = self.pred.com_constraint(t - raw.t[0], Q, C)
         out: dict[str, np.ndarray] = {"t": t}
@@ -239,17 +318,17 @@ class Analysis:
         diag = self.raw.diagnostics
         if not diag:
             return {}
-        ticks = np.array([d[0] for d in diag])
+        ticks = diag.times()
         i = np.clip(np.searchsorted(ticks, t, side="right") - 1, 0, len(diag) - 1)
-        names = diag[0][1].keys()
-        return {f"ctl_{nm}": np.array([float(diag[j][1].get(nm, np.nan)) for j in i])
-                for nm in names}
+        return {f"ctl_{nm}": diag.column(nm)[i] for nm in diag.names()}
 
     def run_data(self) -> RunData:
         """Everything recorded so far, as the checks registry reads it."""
         ticks = None
         if any(n in self.tolerances for n in registry.dynamics.NEEDS_TICKS):
-            ticks = tick_dynamics(self.setup, self.raw, self.d)
+            if self._ticks is None or self._ticks[0] != self.raw.steps:  # once per length
+                self._ticks = (self.raw.steps, tick_dynamics(self.setup, self.raw, self.d))
+            ticks = self._ticks[1]
         return RunData(self.columns(), self.setup.scenario, self.setup, self.raw,
                        self._exchanged.copy(), self.com0, self.planar, recording=self._rrd,
                        ticks=ticks)
@@ -270,11 +349,18 @@ class Analysis:
 
 def tick_dynamics(setup: RunSetup, raw: RawRun, d: mujoco.MjData) -> dict[str, np.ndarray]:
     """At every control tick whose step was taken: MuJoCo's ``mj_forward`` at that state and
-    ctrl (on the scratch ``d``): ``qacc`` (nv), ``qfrc_actuator`` (nv), the base acceleration
+    ctrl (on the scratch ``d``; the compiled loop's copies from inside ``mj_step`` where it
+    ran, ``RawRun.ticks``): ``qacc`` (nv), ``qfrc_actuator`` (nv), the base acceleration
     world-aligned ``a_base`` (6), ``R_base``; the controller's ``expect`` row; ``t``."""
     m = setup.lm.mj
     ks = np.arange(0, raw.steps, setup.ctrl_every)
     nk = len(ks)
+    if raw.ticks is not None:  # the compiled loop copied them inside mj_step
+        R = raw.ticks["R_base"][:nk]
+        qacc = raw.ticks["qacc"][:nk]
+        return {"t": raw.t[ks], "qacc": qacc, "qfrc_actuator": raw.ticks["qfrc_actuator"][:nk],
+                "R_base": R, "a_base": base_accel_mj_to_world(R, qacc[:, :FREE_NV]),
+                "expect": raw.expect[: nk]}
     qacc, qfrc, R = np.empty((nk, m.nv)), np.empty((nk, m.nv)), np.empty((nk, 3, 3))
     for i, k in enumerate(ks):
         d.qpos[:], d.qvel[:], d.ctrl[:] = raw.qpos[k], raw.qvel[k], raw.ctrl[k]

@@ -179,6 +179,9 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
     wall = time.perf_counter() - t0
     cols = analysis.columns()
     summary = _summary(setup, raw, checks, wall, wall_sim, analysis, started_utc)
+    # which loop ran (validation/compiled_loop.py), and why not the compiled one
+    summary["provenance"]["kernel"]["loop"] = sim.loop_path
+    summary["provenance"]["kernel"]["loop_fallback"] = sim.loop_fallback
     if out is not None:
         meta = {"scenario": scenario.name, "status": raw.status}
         write_parquet(out / TIMESERIES, cols, meta)
@@ -270,11 +273,11 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
         out["diverged"] = {"t": raw.t_stop, "cause": raw.reason}
     if analysis.reference_values:
         out["reference_values"] = analysis.reference_values
-    if raw.diagnostics and "sigma_min" in raw.diagnostics[0][1]:
+    if raw.diagnostics and "sigma_min" in raw.diagnostics.names():
         out["singular_intervals"] = intervals.singular(
             raw.diagnostics, s.controller.sigma_threshold, analysis.columns(), setup.ctrl_dt)
     out["actuation"] = _actuation(setup, raw)
-    if raw.diagnostics and "saturated" in raw.diagnostics[0][1]:
+    if raw.diagnostics and "saturated" in raw.diagnostics.names():
         out["torque_saturation_intervals"] = intervals.torque_saturated(raw.diagnostics)
     sat = mj_adapter.saturation_intervals(lm.mj, raw.t[:raw.steps + 1],
                                           raw.ctrl[:raw.steps + 1], setup.act_ids,
