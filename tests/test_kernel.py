@@ -38,6 +38,7 @@ def _default_kernel_mode(monkeypatch):
     whole suite on the Python path); a test's own set_mode(None) then restores auto."""
     monkeypatch.setenv(kernel.ENV, "auto")
 
+
 ROOT = Path(__file__).resolve().parents[1]
 ETS_VII = ROOT / "tests/fixtures/ets_vii/ets_vii.xml"
 MODELS = [model_path(n) for n in ("planar_1dof", "planar_2dof", "seed_3dof",

@@ -6,11 +6,13 @@ floating-point order (numpy's matmul through OpenBLAS and Pinocchio's wheel buil
 path, Eigen's products compiled into the kernel), so J* and the commands differ by ~1 ulp
 (3e-15 measured on J*). The closed loop carries that rounding into the trajectory, and the
 checks that measure rounding-level errors (momentum conservation, the momentum model at
-1e-14 rad) move by up to 6 % of their own value, i.e. by at most 6.6e-4 of their tolerance
-(measured over all 304 check values of the 18 scenarios; the tracking and joint-path errors
-agree to 4 digits and beyond, a conservation error at 9 % of its tolerance to 2e-5 relative:
-it is accumulated rounding itself). The bound asserted is 1e-3 of each check's tolerance, the
-same pass/fail, the same status.
+1e-14 rad) move by up to 8 % of their own value, i.e. by at most 8.9e-4 of their tolerance
+(measured over all 335 check values of the 20 scenarios with the kernel's J* recursion, batch
+analysis and compiled loop: seed-line-offset linear_momentum 5.416e-12 vs 5.860e-12 kg m/s,
+tolerance 5e-10; 6.6e-4 with the earlier ccrba route; the tracking and joint-path errors agree
+to 4 digits and beyond, a conservation error at 9 % of its tolerance to 2e-5 relative: it is
+accumulated rounding itself). The bound asserted is 1e-3 of each check's tolerance, the same
+pass/fail, the same status.
 """
 
 from __future__ import annotations
@@ -40,7 +42,8 @@ def _default_kernel_mode(monkeypatch):
     whole suite on the Python path); a test's own set_mode(None) then restores auto."""
     monkeypatch.setenv(kernel.ENV, "auto")
 
-REL_TO_TOLERANCE = 1e-3  # |value_compiled - value_python| / tolerance (measured <= 6.6e-4)
+
+REL_TO_TOLERANCE = 1e-3  # |value_compiled - value_python| / tolerance (measured <= 8.9e-4)
 SHIPPED = sorted(shipped_scenarios())
 
 
