@@ -286,7 +286,15 @@ def test_an_interrupted_parallel_check_ends_its_workers(tmp_path, process_group,
     from freefloat.validation.rerun.viewer import group_members
 
     out = tmp_path / "o"
-    proc = process_group.start([FREEFLOAT, "check", "--out", str(out), "--jobs", "2"],
+    # Started with SIGINT at its default, as from a terminal where Ctrl-C works: a session run
+    # as a background job of a non-interactive shell (`.ci/run &`) or under nohup has SIGINT
+    # ignored, every child inherits that, and Python then leaves it ignored (POSIX), so the
+    # group's SIGINT would reach nobody. Measured: 2 of 2 such CI runs failed here (exit 0 or
+    # 1 with nothing said) while every run under a terminal-like parent passed.
+    terminal = ("import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); "
+                "os.execv(sys.argv[1], sys.argv[1:])")
+    proc = process_group.start([sys.executable, "-c", terminal, FREEFLOAT, "check", "--out",
+                                str(out), "--jobs", "2"],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while not list(out.glob("*/summary.json")) and time.monotonic() < deadline:
