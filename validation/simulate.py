@@ -205,13 +205,7 @@ class Simulation:
                 return
             t_prev = d.time
             if (k + 1) % every == 0:
-                if fired := _fired(warn):
-                    self._stop("diverged", k + 1, "MuJoCo warning " + ", ".join(fired))
-                    return
-                qv = QV[k + 1]
-                if not np.all(np.isfinite(qv)) or np.max(np.abs(qv)) > QVEL_LIMIT:
-                    self._stop("diverged", k + 1, f"velocities exploded (max |qvel| = "
-                               f"{np.max(np.abs(qv)):.3g}) at t = {d.time:.6g} s")
+                if self._diverged_at_batch(k + 1):
                     return
                 yield k + 1
             if stop is not None and stop():
@@ -226,7 +220,7 @@ class Simulation:
 
         raw, d, loop = self.raw, self.d, self._compiled
         N = self.setup.n_steps
-        QV, CT = raw.qvel, raw.ctrl
+        CT = raw.ctrl
         warn = d.warning
         try:
             k = 0
@@ -249,13 +243,7 @@ class Simulation:
                     self._stop("interrupted", kk, f"interrupted at t = {raw.t[kk]:.6g} s")
                     return
                 if k1 % every == 0:
-                    if fired := _fired(warn):
-                        self._stop("diverged", k1, "MuJoCo warning " + ", ".join(fired))
-                        return
-                    qv = QV[k1]
-                    if not np.all(np.isfinite(qv)) or np.max(np.abs(qv)) > QVEL_LIMIT:
-                        self._stop("diverged", k1, f"velocities exploded (max |qvel| = "
-                                   f"{np.max(np.abs(qv)):.3g}) at t = {d.time:.6g} s")
+                    if self._diverged_at_batch(k1):
                         return
                     yield k1
                 if stop is not None and stop():
@@ -265,6 +253,19 @@ class Simulation:
             self._stop("completed", N, "")
         finally:
             loop.finish()
+
+    def _diverged_at_batch(self, k: int) -> bool:
+        """The checks at a batch boundary (both loops): a fatal MuJoCo warning that fired, or
+        velocities non-finite / beyond QVEL_LIMIT at row k; True after stopping the run."""
+        if fired := _fired(self.d.warning):
+            self._stop("diverged", k, "MuJoCo warning " + ", ".join(fired))
+            return True
+        qv = self.raw.qvel[k]
+        if not np.all(np.isfinite(qv)) or np.max(np.abs(qv)) > QVEL_LIMIT:
+            self._stop("diverged", k, f"velocities exploded (max |qvel| = "
+                       f"{np.max(np.abs(qv)):.3g}) at t = {self.d.time:.6g} s")
+            return True
+        return False
 
     def _controller_error(self, k: int, exc: Exception) -> None:
         from freefloat.validation.controllers import user_code_location
