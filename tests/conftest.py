@@ -537,3 +537,26 @@ def pytest_collection_finish(session) -> None:
 def pytest_sessionfinish(session, exitstatus) -> None:
     for job in BackgroundJob.jobs.values():
         job.end()
+
+
+@pytest.fixture
+def default_kernel_mode(monkeypatch):
+    """For the tests about the compiled path: the default kernel mode (auto) even when the
+    session's environment selects the Python path (``FREEFLOAT_KERNEL=python pytest``, the
+    whole suite on the Python path); a test's own set_mode(None) then restores auto."""
+    from freefloat.controller import kernel
+
+    monkeypatch.setenv(kernel.ENV, "auto")
+
+
+def kernel_and_python_robots(path: Path):
+    """(the robot of the MJCF at ``path`` with its kernel, the same model on the Python
+    path): the pair the kernel's equivalence tests compare."""
+    from freefloat.controller import kernel
+    from freefloat.controller.robot import FreeFloatingRobot
+
+    k = FreeFloatingRobot.from_mjcf(path, check_inertia=False)
+    py = FreeFloatingRobot.from_mjcf(path, check_inertia=False)
+    py.kernel = None
+    assert k.kernel is not None, kernel.status()
+    return k, py

@@ -20,6 +20,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from chains import load_chain, random_chain
+from conftest import kernel_and_python_robots
 
 from freefloat.controller import kernel
 from freefloat.controller.conventions import RobotState
@@ -27,16 +28,11 @@ from freefloat.controller.rmrc import DampedInverse, ResolvedRateController
 from freefloat.controller.robot import FreeFloatingRobot
 from freefloat.models import model_path
 
-pytestmark = pytest.mark.skipif(not kernel.available(),
-                                reason=f"kernel not built: {kernel.IMPORT_ERROR}")
-
-
-@pytest.fixture(autouse=True)
-def _default_kernel_mode(monkeypatch):
-    """These tests are about the compiled path: they run in the default mode (auto) even when
-    the session's environment selects the Python path (``FREEFLOAT_KERNEL=python pytest``, the
-    whole suite on the Python path); a test's own set_mode(None) then restores auto."""
-    monkeypatch.setenv(kernel.ENV, "auto")
+pytestmark = [
+    pytest.mark.skipif(not kernel.available(), reason=f"kernel not built: {kernel.IMPORT_ERROR}"),
+    # about the compiled path: in auto mode even when the session selects Python
+    pytest.mark.usefixtures("default_kernel_mode"),
+]
 
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -49,13 +45,7 @@ EIG_RTOL = 1e-13  # smallest eigenvalue of J J^T relative to its largest (closed
 STATES = 30
 
 
-def _pair(path: Path) -> tuple[FreeFloatingRobot, FreeFloatingRobot]:
-    """(the robot with its kernel, the same model on the Python path)."""
-    k = FreeFloatingRobot.from_mjcf(path, check_inertia=False)
-    py = FreeFloatingRobot.from_mjcf(path, check_inertia=False)
-    py.kernel = None
-    assert k.kernel is not None, kernel.status()
-    return k, py
+_pair = kernel_and_python_robots
 
 
 def _random_state(rng: np.random.Generator, n: int) -> RobotState:

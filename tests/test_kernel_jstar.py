@@ -24,10 +24,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import kernel_and_python_robots
 
 from freefloat.controller import kernel
 from freefloat.controller.conventions import RobotState
-from freefloat.controller.robot import FreeFloatingRobot
 from freefloat.validation.bench import _chain_mjcf
 
 pytestmark = pytest.mark.skipif(not kernel.available(),
@@ -113,13 +113,7 @@ def model(request, tmp_path) -> tuple[str, Path]:
     return name, _write(tmp_path, name, text)
 
 
-def _pair(path: Path) -> tuple[FreeFloatingRobot, FreeFloatingRobot]:
-    """(the robot with its kernel, the same model on the Python path)."""
-    k = FreeFloatingRobot.from_mjcf(path, check_inertia=False)
-    py = FreeFloatingRobot.from_mjcf(path, check_inertia=False)
-    py.kernel = None
-    assert k.kernel is not None, kernel.status()
-    return k, py
+_pair = kernel_and_python_robots
 
 
 def _far_state(rng: np.random.Generator, name: str, n: int, p_scale: float) -> RobotState:

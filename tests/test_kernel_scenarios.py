@@ -31,16 +31,11 @@ from freefloat.controller.protocol import RobotDescription
 from freefloat.validation.outputs import SUMMARY
 from freefloat.validation.scenario import shipped_scenarios
 
-pytestmark = pytest.mark.skipif(not kernel.available(),
-                                reason=f"kernel not built: {kernel.IMPORT_ERROR}")
-
-
-@pytest.fixture(autouse=True)
-def _default_kernel_mode(monkeypatch):
-    """These tests are about the compiled path: they run in the default mode (auto) even when
-    the session's environment selects the Python path (``FREEFLOAT_KERNEL=python pytest``, the
-    whole suite on the Python path); a test's own set_mode(None) then restores auto."""
-    monkeypatch.setenv(kernel.ENV, "auto")
+pytestmark = [
+    pytest.mark.skipif(not kernel.available(), reason=f"kernel not built: {kernel.IMPORT_ERROR}"),
+    # about the compiled path: in auto mode even when the session selects Python
+    pytest.mark.usefixtures("default_kernel_mode"),
+]
 
 
 REL_TO_TOLERANCE = 1e-3  # |value_compiled - value_python| / tolerance (measured <= 8.9e-4)

@@ -33,17 +33,12 @@ from freefloat.validation.prepare import prepare
 from freefloat.validation.scenario import resolve_scenario
 from freefloat.validation.simulate import Simulation
 
-pytestmark = pytest.mark.skipif(
-    not kernel.available() or not hasattr(kernel._kernel, "Loop"),
-    reason=f"kernel or its loop not built: {kernel.IMPORT_ERROR}")
-
-
-@pytest.fixture(autouse=True)
-def _default_kernel_mode(monkeypatch):
-    """These tests are about the compiled path: they run in the default mode (auto) even when
-    the session's environment selects the Python path (``FREEFLOAT_KERNEL=python pytest``, the
-    whole suite on the Python path); a test's own set_mode(None) then restores auto."""
-    monkeypatch.setenv(kernel.ENV, "auto")
+pytestmark = [
+    pytest.mark.skipif(not kernel.available() or not hasattr(kernel._kernel, "Loop"),
+                       reason=f"kernel or its loop not built: {kernel.IMPORT_ERROR}"),
+    # about the compiled path: in auto mode even when the session selects Python
+    pytest.mark.usefixtures("default_kernel_mode"),
+]
 
 
 
