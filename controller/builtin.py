@@ -95,7 +95,7 @@ class GjmRmrc:
     def kernel_tick(self):
         """The kernel's whole tick (:class:`~freefloat.controller.kernel.RateTick`) where it
         covers this controller, else None; with :attr:`reference` it is all a loop needs to
-        run the tick without Python (validation/compiled_loop.py)."""
+        run the tick without Python (validation/run/compiled_loop.py)."""
         return self._tick
 
     @property

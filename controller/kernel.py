@@ -6,7 +6,8 @@ The kernel runs, each in one crossing from Python, what the hot loop spends its 
 built-in RMRC (state conversion from MuJoCo's qpos, J*, drift, task error, DLS, rate limit:
 :meth:`ResolvedRateController.command`), and the momentum-model maps of the prediction over a
 batch of samples (:meth:`FreeFloatingRobot.base_frame_maps_batch`). Built with MuJoCo's headers,
-it also runs the closed loop (``_kernel.Loop``, driven by :mod:`freefloat.validation.compiled_loop`:
+it also runs the closed loop (``_kernel.Loop``, driven by
+:mod:`freefloat.validation.run.compiled_loop`:
 this package never imports MuJoCo). The Python routines stay the reference (every formula in the
 C++ names the routine it mirrors) and the fallback.
 

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from freefloat.validation.checks import Check
-from freefloat.validation.runner import RunResult, run_scenario
+from freefloat.validation.run.runner import RunResult, run_scenario
 from freefloat.validation.scenario import Scenario, parse_scenario, resolve_scenario
 
 
@@ -63,7 +63,7 @@ class Result:
     def timeseries(self) -> Any:
         """The recorded samples as a ``pyarrow.Table``, each field's unit, frame and
         description in its metadata (``.to_pandas()`` where pandas is installed)."""
-        from freefloat.validation.outputs import columns_table
+        from freefloat.validation.results.outputs import columns_table
 
         return columns_table(self._run.columns)
 
@@ -94,12 +94,12 @@ def campaign(file: str | Path, out: str | Path | None = None, *, workers: int | 
     (``validation/campaigns``), into ``out`` (default ``runs/<name>``), on ``workers`` local
     processes (default all cores) or the Ray cluster at ``ray`` (an address or ``"auto"``).
     ``samples`` overrides the file's (a smaller run of a shipped campaign). Returns a
-    :class:`~freefloat.validation.campaign.run.CampaignResult` (``status``, ``rows``,
+    :class:`~freefloat.validation.studies.campaign.run.CampaignResult` (``status``, ``rows``,
     ``counts``, ``out_dir``, ``passed``); ``campaign.parquet`` holds the table."""
     import dataclasses
 
-    from freefloat.validation.campaign.run import run_campaign
-    from freefloat.validation.campaign.spec import load_campaign
+    from freefloat.validation.studies.campaign.run import run_campaign
+    from freefloat.validation.studies.campaign.spec import load_campaign
 
     c = load_campaign(file)
     if samples is not None:

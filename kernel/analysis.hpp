@@ -1,6 +1,6 @@
 // The after-loop analysis of a run in batch, each in one crossing from Python: the base-pose
-// prediction (b) over a chunk of physics steps (validation/prediction.py, BasePrediction) and the
-// Pinocchio side of the recorded samples (validation/analysis.py, Analysis._samples).
+// prediction (b) over a chunk of physics steps (validation/analysis/prediction.py, BasePrediction) and the
+// Pinocchio side of the recorded samples (validation/analysis/samples.py, Analysis._samples).
 //
 // Included by freefloat_kernel.cpp after class Kernel (it works on a Kernel's model and data
 // through its public accessors; shift_rows, FREE_NQ/FREE_NV and the Out* helpers come from

@@ -1,4 +1,4 @@
-// The closed loop in C++ (validation/simulate.py, Simulation.batches, is the reference and the
+// The closed loop in C++ (validation/run/simulate.py, Simulation.batches, is the reference and the
 // fallback): per physics step the control tick, the command written into ctrl, mj_step and the
 // copies into the run's buffers, with no Python in between for the built-in RMRC and one Python
 // call per tick (the user's command) for every other controller.
@@ -73,7 +73,7 @@ inline MjApi load_api(const std::string &path) {
   return a;
 }
 
-// What run() returns (validation/simulate.py reads the same numbers).
+// What run() returns (validation/run/simulate.py reads the same numbers).
 enum Code : int { DONE = 0, DIVERGED = 1, INTERRUPTED = 2, RETABLE = 3 };
 
 }  // namespace ffloop

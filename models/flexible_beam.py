@@ -47,7 +47,7 @@ N_SPRINGS = 2
 # stiffness-proportional (Rayleigh) structural damping: c = BETA k per spring, a material
 # property (chosen): a mode whose strain energy is all in the springs gets zeta = BETA omega / 2,
 # 5e-4 at the first mode (4.6 rad/s), 0.015 at the fastest (150 rad/s); the servos add far more
-# (the first mode's zeta is 0.27 with them, validation/flexible.py), and c keeps the lumped
+# (the first mode's zeta is 0.27 with them, validation/model/flexible.py), and c keeps the lumped
 # modes' real parts small against RK4's stability (BETA omega^2 dt << 1 at 0.25 ms)
 BETA = 2.0e-4  # [s]
 

@@ -9,7 +9,7 @@ end-effector site ``ee`` sits on the last link. Gravity is zero and no geom can 
 chains are free (torque-free) unless a test applies forces itself.
 
 ``load_chain`` writes the text to a file and loads it through the project's loader
-(:func:`validation.loader.load_model`), which validates it and builds both engines from it.
+(:func:`validation.model.loader.load_model`), which validates it and builds both engines from it.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from freefloat.validation.loader import LoadedModel, load_model
+from freefloat.validation.model.loader import LoadedModel, load_model
 
 MASS_RANGE = (0.5, 50.0)  # [kg] body masses, sampled log-uniformly
 GYRATION_RANGE = (0.05, 0.6)  # [m] radius of gyration: principal inertia ~ mass * r^2

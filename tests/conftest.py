@@ -32,12 +32,12 @@ import pytest
 
 from freefloat import models
 from freefloat.controller.errors import FreefloatError
-from freefloat.validation.cli import main as cli_main
 from freefloat.validation.errors import ModelError
-from freefloat.validation.loader import load_model
-from freefloat.validation.outputs import RECORDING, SUMMARY, TIMESERIES
-from freefloat.validation.rerun.viewer import end_process_group, group_members
+from freefloat.validation.model.loader import load_model
+from freefloat.validation.results.outputs import RECORDING, SUMMARY, TIMESERIES
 from freefloat.validation.scenario import shipped_scenarios
+from freefloat.validation.tools.cli import main as cli_main
+from freefloat.validation.view.rerun.viewer import end_process_group, group_members
 
 # ---- CLI
 FREEFLOAT = str(Path(sys.executable).with_name("freefloat"))  # this venv's console script
@@ -421,7 +421,7 @@ class ShippedRuns:
 
     def __call__(self, name: str, mode: str | None = None):
         from freefloat.controller import kernel
-        from freefloat.validation.runner import run_scenario
+        from freefloat.validation.run.runner import run_scenario
         from freefloat.validation.scenario import load_scenario
 
         key = (name, mode or kernel.mode())

@@ -20,16 +20,20 @@ import pyarrow.parquet as pq
 import pytest
 from conftest import FREEFLOAT, assert_refused, shipped_scenario_text
 
-from freefloat.validation.campaign.inertia import dispersed_tensor, physical_problem, principal
-from freefloat.validation.campaign.plant import body_inertia, write_dispersed_model
-from freefloat.validation.campaign.run import TIMING_COLUMNS, run_campaign
-from freefloat.validation.campaign.samples import base_scenario, materialize, samples
-from freefloat.validation.campaign.spec import load_campaign, parse_campaign
-from freefloat.validation.campaign.tomlw import dumps
-from freefloat.validation.campaign.worker import Job, run_sample
-from freefloat.validation.loader import load_model
+from freefloat.validation.model.loader import load_model
 from freefloat.validation.scenario import load_scenario, resolve_scenario, shipped_scenarios
 from freefloat.validation.scenario.schema import parse_table
+from freefloat.validation.studies.campaign.inertia import (
+    dispersed_tensor,
+    physical_problem,
+    principal,
+)
+from freefloat.validation.studies.campaign.plant import body_inertia, write_dispersed_model
+from freefloat.validation.studies.campaign.run import TIMING_COLUMNS, run_campaign
+from freefloat.validation.studies.campaign.samples import base_scenario, materialize, samples
+from freefloat.validation.studies.campaign.spec import load_campaign, parse_campaign
+from freefloat.validation.studies.campaign.tomlw import dumps
+from freefloat.validation.studies.campaign.worker import Job, run_sample
 
 SEED_MODEL = Path(resolve_scenario("seed-line").model_path())
 IDENTITY_RTOL = 1e-12  # a value written to MJCF by to_xml reads back to ~1e-16 relative
@@ -216,7 +220,7 @@ def test_model_mismatch_controller_dispersed_plant_nominal(tmp_path):
     materialize(c, base, s, rdir)
     sc = load_scenario(rdir / "scenario.toml")
     assert sc.controller_model == "controller_model.xml"
-    from freefloat.validation.prepare import prepare
+    from freefloat.validation.run.prepare import prepare
 
     setup = prepare(sc)
     assert setup.lm.path == SEED_MODEL.resolve()  # the plant is nominal
@@ -254,8 +258,8 @@ def test_a_run_repeats_from_its_own_files(tmp_path, freefloat):
 
 
 def test_model_cache_gives_the_same_run_and_a_fresh_mjmodel_each_time():
-    from freefloat.validation import loader
-    from freefloat.validation.runner import run_scenario
+    from freefloat.validation.model import loader
+    from freefloat.validation.run.runner import run_scenario
 
     sc = resolve_scenario("seed-line-torque").with_overrides(duration=1.5)  # edits its MjModel
     plain = run_scenario(sc, write=False, record=False).summary["checks"]
@@ -374,7 +378,7 @@ def test_ray_local_cluster_gives_the_same_parquet(tmp_path, process_group):
     ray = pytest.importorskip("ray", reason="ray is not installed (pip install "
                               "'freefloat[ray]'); the Ray executor is not exercised")
     del ray
-    from freefloat.validation.rerun.viewer import end_process_group, group_members
+    from freefloat.validation.view.rerun.viewer import end_process_group, group_members
 
     env = {**os.environ, "RAY_AUTH_MODE": "disabled",  # a local test cluster, no token
            "RAY_USAGE_STATS_ENABLED": "0"}

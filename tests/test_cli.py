@@ -34,9 +34,9 @@ from conftest import (
 
 from freefloat import models
 from freefloat.validation.errors import ScenarioError
-from freefloat.validation.outputs import RECORDING, SUMMARY, TIMESERIES
-from freefloat.validation.rerun.readback import read_transform
+from freefloat.validation.results.outputs import RECORDING, SUMMARY, TIMESERIES
 from freefloat.validation.scenario import load_scenario, parse_scenario, shipped_scenarios
+from freefloat.validation.view.rerun.readback import read_transform
 
 SUBCOMMANDS = ("list", "run", "check", "view", "converge", "bench")
 REFUSAL_TIMEOUT = 20  # [s] wall: hang guard; a refusal (before the first step) takes < 1 s

@@ -1,4 +1,4 @@
-"""Time-series columns are declared once (validation/columns.py): unit, frame, description.
+"""Time-series columns are declared once (validation/results/columns.py): unit, frame, description.
 
 Real runs of every shipped scenario (shortened) write only declared columns, and the parquet
 file carries each declaration as field metadata."""
@@ -11,10 +11,10 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from freefloat.validation import columns
-from freefloat.validation.columns import Column, UndeclaredColumn, column
-from freefloat.validation.outputs import TIMESERIES, write_parquet
-from freefloat.validation.runner import run_scenario
+from freefloat.validation.results import columns
+from freefloat.validation.results.columns import Column, UndeclaredColumn, column
+from freefloat.validation.results.outputs import TIMESERIES, write_parquet
+from freefloat.validation.run.runner import run_scenario
 from freefloat.validation.scenario import resolve_scenario, shipped_scenarios
 
 SHIPPED = sorted(shipped_scenarios())

@@ -28,8 +28,8 @@ from conftest import (
     scenario,
 )
 
-from freefloat.validation.loader import load_model
-from freefloat.validation.outputs import SUMMARY
+from freefloat.validation.model.loader import load_model
+from freefloat.validation.results.outputs import SUMMARY
 from freefloat.validation.scenario import CHECKS, MOMENTUM_CHECKS
 
 # One hinge link on the base, contacts off by default: the base of the MuJoCo-filter models.

@@ -4,7 +4,7 @@ angular momentum stacked, and each on its own).
 Theory: RK4 is 4th order, Euler / implicit / implicitfast 1st order, for a smooth ODE. The
 servo command is a zero-order hold; refreshing it every physics step would make every scheme
 first order (the hold itself is O(dt)), so the study holds the command rate at 100 Hz, which
-every ladder timestep divides (see validation/converge.py). The seed servos' fastest mode is
+every ladder timestep divides (see validation/studies/converge.py). The seed servos' fastest mode is
 ~21 1/s at home, so at the coarsest dt = 10 ms, lambda dt = 0.2: inside the asymptotic range.
 """
 
@@ -16,8 +16,8 @@ import xml.etree.ElementTree as ET
 import pytest
 from matplotlib.image import imread
 
-from freefloat.validation.cli import main
-from freefloat.validation.converge import QUANTITIES, convergence_plot, convergence_table
+from freefloat.validation.studies.converge import QUANTITIES, convergence_plot, convergence_table
+from freefloat.validation.tools.cli import main
 
 RK4_BAND = (3.6, 4.4)  # about 4 where servo dynamics allow (measured 4.06-4.12)
 FIRST_ORDER_BAND = (0.9, 1.15)  # Euler, implicit, implicitfast (measured 0.99-1.05)

@@ -22,7 +22,7 @@ import pytest
 from freefloat import models
 from freefloat.controller.conventions import T_mj_to_pin, mj_to_pin_q, mj_to_pin_v, state_from_mj
 from freefloat.controller.robot import FreeFloatingRobot
-from freefloat.validation import mj_adapter
+from freefloat.validation.model import mj_adapter
 
 SEED = 7  # fixed: the random states are reproducible
 N_STATES = 120  # random states per model (>= 100 asked)

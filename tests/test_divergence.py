@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 from conftest import NS, TIME_ATOL, run_outputs
 
-from freefloat.validation.outputs import RECORDING
-from freefloat.validation.rerun.readback import read_transform
+from freefloat.validation.results.outputs import RECORDING
+from freefloat.validation.view.rerun.readback import read_transform
 
 
 @pytest.mark.parametrize(("args", "cause"), [

@@ -32,9 +32,9 @@ from freefloat.controller.dynamics import FreeFloatingDynamics
 from freefloat.controller.protocol import Command
 from freefloat.controller.robot import FreeFloatingRobot
 from freefloat.validation.errors import ScenarioError
-from freefloat.validation.loader import load_model
-from freefloat.validation.prepare import prepare
-from freefloat.validation.runner import run_scenario
+from freefloat.validation.model.loader import load_model
+from freefloat.validation.run.prepare import prepare
+from freefloat.validation.run.runner import run_scenario
 from freefloat.validation.scenario import load_scenario, shipped_scenarios
 
 MODELS = models.shipped_models()

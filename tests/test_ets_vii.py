@@ -15,7 +15,7 @@ from pathlib import Path
 import test_cross_engine
 from conftest import run_outputs
 
-from freefloat.validation.loader import load_model
+from freefloat.validation.model.loader import load_model
 
 FIX = Path(__file__).parent / "fixtures" / "ets_vii"
 IMPORT = ("--ee-link", "link_6", "--ee-offset", "0.3", "0", "0")

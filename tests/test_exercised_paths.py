@@ -37,13 +37,13 @@ from freefloat.controller.conventions import (
     quat_wxyz_to_matrix,
     state_from_mj,
 )
-from freefloat.validation import mj_adapter
-from freefloat.validation.analysis import Analysis
-from freefloat.validation.loader import load_model
-from freefloat.validation.prediction import BasePrediction
-from freefloat.validation.prepare import prepare
+from freefloat.validation.analysis.prediction import BasePrediction
+from freefloat.validation.analysis.samples import Analysis
+from freefloat.validation.model import mj_adapter
+from freefloat.validation.model.loader import load_model
+from freefloat.validation.run.prepare import prepare
+from freefloat.validation.run.simulate import simulate
 from freefloat.validation.scenario import resolve_scenario
-from freefloat.validation.simulate import simulate
 
 MOMENTUM, OFFSET = "seed-line-momentum", "seed-line-offset"
 PHYSICS_CHECKS = ("linear_momentum", "angular_momentum", "linear_momentum_rel",

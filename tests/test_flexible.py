@@ -25,12 +25,12 @@ from conftest import JOINT2, VALID_MJCF, edit
 from freefloat.controller.conventions import FREE_NQ, FREE_NV, state_from_mj
 from freefloat.models import flexible_beam as fb
 from freefloat.models import model_path
-from freefloat.validation import flexible as fx
-from freefloat.validation import mj_adapter
 from freefloat.validation.checks import flexible as fchecks
-from freefloat.validation.loader import load_model
-from freefloat.validation.prepare import prepare
-from freefloat.validation.runner import run_scenario
+from freefloat.validation.model import flexible as fx
+from freefloat.validation.model import mj_adapter
+from freefloat.validation.model.loader import load_model
+from freefloat.validation.run.prepare import prepare
+from freefloat.validation.run.runner import run_scenario
 from freefloat.validation.scenario import load_scenario, shipped_scenarios
 
 IDENTITY_RTOL = 1e-12  # composed mass properties / J*: round-off of a few sums and products

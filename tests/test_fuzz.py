@@ -37,8 +37,8 @@ from hypothesis import strategies as st
 
 from freefloat.controller.errors import FreefloatError
 from freefloat.validation.errors import ModelError, ScenarioError
-from freefloat.validation.loader import load_model
-from freefloat.validation.prepare import prepare
+from freefloat.validation.model.loader import load_model
+from freefloat.validation.run.prepare import prepare
 from freefloat.validation.scenario import _SCHEMA, parse_scenario
 
 PROFILE = settings(derandomize=True, deadline=None, max_examples=60, database=None,

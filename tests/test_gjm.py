@@ -19,8 +19,8 @@ from hypothesis import strategies as st
 
 from freefloat.controller.robot import singularity_measures
 from freefloat.models import hand_sites, model_path, shipped_models
-from freefloat.validation.loader import LoadedModel, load_model
-from freefloat.validation.mj_adapter import (
+from freefloat.validation.model.loader import LoadedModel, load_model
+from freefloat.validation.model.mj_adapter import (
     generalized_jacobian_mj,
     momentum,
     momentum_matrix,

@@ -9,10 +9,10 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from freefloat.validation.outputs import RECORDING, SUMMARY, TIMESERIES
-from freefloat.validation.rerun.readback import read_scalar_column, read_transform
-from freefloat.validation.runner import run_scenario
+from freefloat.validation.results.outputs import RECORDING, SUMMARY, TIMESERIES
+from freefloat.validation.run.runner import run_scenario
 from freefloat.validation.scenario import resolve_scenario, shipped_scenarios
+from freefloat.validation.view.rerun.readback import read_scalar_column, read_transform
 
 SHIPPED = sorted(shipped_scenarios())
 FLOAT32_ATOL = 1e-6  # Rerun stores Transform3D as float32: ~6e-8 relative of a few-metre pose
@@ -134,7 +134,7 @@ def test_momentum_model_checks_can_fail(monkeypatch):
     must fail (errors 2e-9 m / 7e-9 rad against bounds of 1e-12). On the Python path: the
     patched routine is the Python one (the kernel's prediction is compared with it in
     tests/test_kernel_analysis.py)."""
-    import freefloat.validation.prediction as pred
+    import freefloat.validation.analysis.prediction as pred
     from freefloat.controller import kernel
 
     def linear_midpoint(q0, q1, qd0, qd1, h):

@@ -1,4 +1,4 @@
-"""validation/identity.py: the two engines read the same robot (per body, per joint).
+"""validation/model/identity.py: the two engines read the same robot (per body, per joint).
 
 The refusals themselves (balanceinertia, settotalmass, inertiafromgeom, a body without
 <inertial>) are cases of the one table in test_refusals_model.py (loader and CLI). Here: the
@@ -17,8 +17,8 @@ from conftest import COMPILER, VALID_MJCF, edit
 from freefloat.controller.errors import ModelError
 from freefloat.controller.robot import FreeFloatingRobot
 from freefloat.models import MODELS_DIR
-from freefloat.validation import identity
-from freefloat.validation.loader import load_model
+from freefloat.validation.model import identity
+from freefloat.validation.model.loader import load_model
 
 SHIPPED = sorted(MODELS_DIR.glob("*.xml"))
 

@@ -11,7 +11,7 @@ import numpy as np
 import test_cross_engine
 from conftest import run_outputs
 
-from freefloat.validation.loader import load_model
+from freefloat.validation.model.loader import load_model
 
 # (name, parent, origin xyz, origin rpy, axis, mass, com, (ixx, iyy, izz, ixy, ixz, iyz), vmax)
 LINKS = [

@@ -24,8 +24,8 @@ import numpy as np
 import pytest
 from conftest import FREEFLOAT, NS, TIME_ATOL, run_outputs, temporaries
 
-from freefloat.validation.outputs import RECORDING
-from freefloat.validation.rerun.readback import read_transform
+from freefloat.validation.results.outputs import RECORDING
+from freefloat.validation.view.rerun.readback import read_transform
 
 STARTUP_TIMEOUT = 60  # [s] wall: until a long run has created its recording (enters the loop)
 RUNNING_S = 1.0  # [s] wall after the loop starts: seed-line runs ~20 sim-s per wall-s here

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from freefloat.validation.intervals import true_runs
+from freefloat.validation.analysis.intervals import true_runs
 
 
 @pytest.mark.parametrize(("mask", "runs"), [

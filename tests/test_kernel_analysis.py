@@ -35,11 +35,11 @@ import pytest
 
 import freefloat
 from freefloat.controller import kernel
-from freefloat.validation import analysis as analysis_mod
-from freefloat.validation import mj_adapter
-from freefloat.validation.analysis import Analysis
-from freefloat.validation.prepare import prepare
-from freefloat.validation.simulate import simulate
+from freefloat.validation.analysis import samples as analysis_mod
+from freefloat.validation.analysis.samples import Analysis
+from freefloat.validation.model import mj_adapter
+from freefloat.validation.run.prepare import prepare
+from freefloat.validation.run.simulate import simulate
 
 pytestmark = pytest.mark.skipif(not kernel.available(),
                                 reason=f"kernel not built: {kernel.IMPORT_ERROR}")

@@ -28,7 +28,7 @@ from conftest import FREEFLOAT, BackgroundJob
 import freefloat
 from freefloat.controller import kernel
 from freefloat.controller.protocol import RobotDescription
-from freefloat.validation.outputs import SUMMARY
+from freefloat.validation.results.outputs import SUMMARY
 from freefloat.validation.scenario import shipped_scenarios
 
 pytestmark = [

@@ -1,4 +1,5 @@
-"""validation.loader.load_model: what a valid load returns (``freefloat.validation.loader``).
+"""validation.model.loader.load_model: what a valid load returns
+(``freefloat.validation.model.loader``).
 
 A valid load gives one model in two engines and the index arrays between them: the tests check
 that the arrays mean the same joint in MuJoCo and Pinocchio (same end-effector position at
@@ -21,7 +22,7 @@ from freefloat import models
 from freefloat.controller.conventions import mj_to_pin_q
 from freefloat.controller.errors import FreefloatError
 from freefloat.validation.errors import ModelError
-from freefloat.validation.loader import LoadedModel, load_model
+from freefloat.validation.model.loader import LoadedModel, load_model
 
 SEED = 3  # fixed: random states of the valid-load checks
 N_STATES = 20  # random states per valid model for the index-mapping check

@@ -1,5 +1,5 @@
-"""The compiled loop (kernel/loop.hpp, validation/compiled_loop.py) against the Python loop
-(validation/simulate.py), with the same kernel routes otherwise, on real runs.
+"""The compiled loop (kernel/loop.hpp, validation/run/compiled_loop.py) against the Python loop
+(validation/run/simulate.py), with the same kernel routes otherwise, on real runs.
 
 Through the protocol (one Python call per tick) the two loops must be **bitwise** the same: the
 same state conversion, the same command, and mj_step run as its parts (checkPos, checkVel,
@@ -27,11 +27,11 @@ import pytest
 from freefloat.controller import kernel
 from freefloat.controller.kernel import KernelError
 from freefloat.controller.protocol import Command
-from freefloat.validation import compiled_loop
-from freefloat.validation.analysis import tick_dynamics
-from freefloat.validation.prepare import prepare
+from freefloat.validation.analysis.samples import tick_dynamics
+from freefloat.validation.run import compiled_loop
+from freefloat.validation.run.prepare import prepare
+from freefloat.validation.run.simulate import Simulation
 from freefloat.validation.scenario import resolve_scenario
-from freefloat.validation.simulate import Simulation
 
 pytestmark = [
     pytest.mark.skipif(not kernel.available() or not hasattr(kernel._kernel, "Loop"),
@@ -215,15 +215,15 @@ def test_no_reference_cycle_is_left_for_nanobind_to_report(tmp_path, process_gro
     alive at exit, not even for a loop built and never run (nanobind prints "leaked" for
     every instance still alive when the interpreter ends)."""
     code = ("import freefloat\n"
-            "from freefloat.validation.bench import _Zero\n"
+            "from freefloat.validation.tools.bench import _Zero\n"
             "sc = freefloat.load('seed-line').replace(duration=1.5, trajectory={'duration': 0.4,"
             " 'offset': [-0.01, 0, 0]})\n"
             "r = freefloat.run(sc)\n"
             "assert r.summary['provenance']['kernel']['loop'] == 'compiled (rmrc)'\n"
             "r = freefloat.run(sc, controller=_Zero)\n"
             "assert r.summary['provenance']['kernel']['loop'] == 'compiled (python)'\n"
-            "from freefloat.validation.prepare import prepare\n"
-            "from freefloat.validation.simulate import Simulation\n"
+            "from freefloat.validation.run.prepare import prepare\n"
+            "from freefloat.validation.run.simulate import Simulation\n"
             "never_run = Simulation(prepare(sc))\n")  # built, never run: nothing to release
     proc = process_group.start([sys.executable, "-c", code], stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True, cwd=tmp_path)

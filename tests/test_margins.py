@@ -23,8 +23,8 @@ import pytest
 
 from freefloat import models
 from freefloat.controller.conventions import matrix_to_quat_wxyz, state_from_mj
-from freefloat.validation.prepare import prepare
-from freefloat.validation.runner import run_scenario
+from freefloat.validation.run.prepare import prepare
+from freefloat.validation.run.runner import run_scenario
 from freefloat.validation.scenario import parse_scenario, resolve_scenario
 
 SEED = 11  # fixed: the random attitudes are reproducible

@@ -1,4 +1,4 @@
-"""MuJoCo read-outs used as the independent reference (validation/mj_adapter.py).
+"""MuJoCo read-outs used as the independent reference (validation/model/mj_adapter.py).
 
 ``mj_objectVelocity`` on a body reports the linear velocity at the body's CoM (``xipos``), not
 at its frame origin; every shipped model but seed_3dof_offset has the base CoM at the base
@@ -13,7 +13,7 @@ import pytest
 
 from freefloat.controller.conventions import quat_wxyz_to_matrix
 from freefloat.models import shipped_models
-from freefloat.validation import mj_adapter
+from freefloat.validation.model import mj_adapter
 
 
 @pytest.mark.parametrize("path", shipped_models(), ids=lambda p: p.stem)

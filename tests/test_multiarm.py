@@ -15,9 +15,9 @@ from freefloat.controller.multisite import HandTarget, MultiSiteRateController
 from freefloat.controller.rmrc import DampedInverse
 from freefloat.controller.robot import FreeFloatingRobot
 from freefloat.models import model_path
-from freefloat.validation import mj_adapter
 from freefloat.validation.errors import ScenarioError
-from freefloat.validation.runner import run_scenario
+from freefloat.validation.model import mj_adapter
+from freefloat.validation.run.runner import run_scenario
 from freefloat.validation.scenario import load_scenario, parse_scenario, shipped_scenarios
 
 N_STATES = 60  # random states per model
@@ -38,7 +38,7 @@ def _random(m: mujoco.MjModel, rng: np.random.Generator) -> tuple[np.ndarray, np
 @pytest.mark.parametrize("name", list(SITES))
 def test_stacked_jstar_matches_the_mujoco_route(name):
     """Every block of the stacked J* vs J_m - J_b A_b^-1 A_m from mj_jacSite, mj_jacSubtreeCom
-    and mj_angmomMat (validation/mj_adapter.py), and J* qd + drift vs MuJoCo's site twist at a
+    and mj_angmomMat (validation/model/mj_adapter.py), and J* qd + drift vs MuJoCo's site twist at a
     moving state (nonzero momentum), on random states; block 0 equals the single-site J*."""
     path = model_path(name)
     m = mujoco.MjModel.from_xml_path(str(path))

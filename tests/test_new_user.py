@@ -15,10 +15,10 @@ from pathlib import Path
 import pytest
 from conftest import BackgroundJob, assert_refused, copy_shipped_model, shipped_scenario_text
 
-from freefloat.validation.budget import MAX_RUN_BYTES
-from freefloat.validation.outputs import SUMMARY
-from freefloat.validation.prepare import prepare
-from freefloat.validation.runner import run_scenario
+from freefloat.validation.results.outputs import SUMMARY
+from freefloat.validation.run.budget import MAX_RUN_BYTES
+from freefloat.validation.run.prepare import prepare
+from freefloat.validation.run.runner import run_scenario
 from freefloat.validation.scenario import parse_scenario, resolve_scenario
 
 
@@ -220,9 +220,9 @@ def test_a_run_whose_memory_would_explode_is_refused_with_the_estimate(freefloat
 
 PEAK_MEMORY_CODE = textwrap.dedent("""
     import json, resource, sys
-    from freefloat.validation.runner import run_scenario
+    from freefloat.validation.run.runner import run_scenario
     from freefloat.validation.scenario import resolve_scenario
-    from freefloat.validation.prepare import prepare
+    from freefloat.validation.run.prepare import prepare
     sc = resolve_scenario("planar-2dof-loop").with_overrides(duration=120.0,
                                                              record_rate="physics")
     est = prepare(sc).memory_estimate["total"]
@@ -283,7 +283,7 @@ def test_an_interrupted_parallel_check_ends_its_workers(tmp_path, process_group,
 
     from conftest import FREEFLOAT
 
-    from freefloat.validation.rerun.viewer import group_members
+    from freefloat.validation.view.rerun.viewer import group_members
 
     out = tmp_path / "o"
     # Started with SIGINT at its default, as from a terminal where Ctrl-C works: a session run

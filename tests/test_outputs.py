@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 from conftest import assert_refused, run_outputs
 
-from freefloat.validation.outputs import default_run_dir
+from freefloat.validation.results.outputs import default_run_dir
 
 
 def _snapshot(d: Path) -> dict[str, tuple[int, bytes]]:

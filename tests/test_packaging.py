@@ -84,7 +84,8 @@ def test_user_modules_named_like_ours_do_not_shadow(tmp_path):
     """A user's own models.py / controller.py / validation.py beside a script is theirs."""
     for name in ("models", "controller", "validation"):
         (tmp_path / f"{name}.py").write_text("raise ImportError('the user module was imported')\n")
-    script = ("import freefloat.models as m, freefloat.validation.cli, freefloat.controller.rmrc\n"
+    script = ("import freefloat.models as m, freefloat.validation.tools.cli, "
+              "freefloat.controller.rmrc\n"
               "print(m.MODELS_DIR)\n")
     p = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True,
                        text=True, timeout=60)

@@ -1,4 +1,5 @@
-"""Figures (validation/plotting.py), with real matplotlib: the PNG is valid and of the requested
+"""Figures (validation/view/plotting.py), with real matplotlib: the PNG is valid and of the
+requested
 size, the SVG holds every series (by gid) and every unit, legends stay off the data, series that
 coincide exactly stay visible, degenerate data still give a figure, writes are atomic."""
 
@@ -18,7 +19,7 @@ import pytest
 from matplotlib.colors import to_rgb
 from matplotlib.image import imread
 
-from freefloat.validation.plotting import (
+from freefloat.validation.view.plotting import (
     STYLES,
     Curve,
     Panel,
@@ -208,7 +209,7 @@ def test_failed_write_leaves_old_file_and_no_temporary(tmp_path: Path, monkeypat
     def boom(src, dst):
         raise OSError("disk full")
 
-    monkeypatch.setattr("freefloat.validation.outputs.os.replace", boom)
+    monkeypatch.setattr("freefloat.validation.results.outputs.os.replace", boom)
     with pytest.raises(OSError, match="disk full"):
         save_figure(convergence_figure("t", study_panels()), out)
     assert out.read_bytes() == b"old"
@@ -218,7 +219,7 @@ def test_failed_write_leaves_old_file_and_no_temporary(tmp_path: Path, monkeypat
 def test_headless_without_pyplot(tmp_path: Path) -> None:
     """No display and no MPLBACKEND: still draws, and never imports pyplot (no global state)."""
     code = ("import sys; from pathlib import Path; import numpy as np\n"
-            "from freefloat.validation.plotting import Curve, Panel, convergence_figure, "
+            "from freefloat.validation.view.plotting import Curve, Panel, convergence_figure, "
             "save_figure\n"
             "x = np.array([1e-2, 1e-3])\n"
             f"save_figure(convergence_figure('t', [Panel('p', 'e', 'rad', [Curve('a', x, x)])]),"

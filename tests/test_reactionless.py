@@ -29,7 +29,7 @@ from freefloat.controller.rmrc import DampedInverse, ResolvedRateController
 from freefloat.controller.robot import FreeFloatingRobot
 from freefloat.models import model_path
 from freefloat.validation.checks import CHECKS
-from freefloat.validation.runner import run_scenario
+from freefloat.validation.run.runner import run_scenario
 from freefloat.validation.scenario import load_scenario, shipped_scenarios
 
 N_STATES = 50  # random states per identity

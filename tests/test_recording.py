@@ -13,16 +13,16 @@ import pytest
 from rerun.chunk import RrdReader
 
 from freefloat.controller.conventions import quat_wxyz_to_matrix, quat_wxyz_to_rerun
-from freefloat.validation import columns
 from freefloat.validation.errors import UsageError
-from freefloat.validation.rerun import layout
-from freefloat.validation.rerun.readback import (
+from freefloat.validation.results import columns
+from freefloat.validation.view.rerun import layout
+from freefloat.validation.view.rerun.readback import (
     read_scalar_column,
     read_static,
     read_transform,
     read_views,
 )
-from freefloat.validation.rerun.recorder import RunRecorder
+from freefloat.validation.view.rerun.recorder import RunRecorder
 
 MJCF = """
 <mujoco model="two_link">

@@ -1,7 +1,8 @@
 """Bad models: one table of refusals, each case through both routes.
 
 Every case is one edit of the tiny two-link robot (``conftest.VALID_MJCF``) and runs through
-``load_model`` (``validation/loader.py``: a ModelError whose message starts with the file path,
+``load_model`` (``validation/model/loader.py``: a ModelError whose message starts with the file
+path,
 then the element, its line, the problem and the fix) and through the ``freefloat run`` console
 script as a subprocess (exit 2, no traceback, one ``freefloat: error:`` line, nothing written),
 unless the table says why a route does not apply. The messages are asserted as text, because
@@ -38,7 +39,7 @@ from conftest import (
     scenario,
 )
 
-from freefloat.validation.outputs import SUMMARY
+from freefloat.validation.results.outputs import SUMMARY
 
 DIR = "DIR"  # the model path is a directory
 

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from freefloat.controller.conventions import state_from_mj
-from freefloat.validation.closed_forms import PlanarChain
-from freefloat.validation.runner import run_scenario
+from freefloat.validation.analysis.closed_forms import PlanarChain
+from freefloat.validation.run.runner import run_scenario
 from freefloat.validation.scenario import parse_scenario, resolve_scenario
 
 CLOSED_FORM_TOL = 1e-9  # [rad] issue bound; RK4 at 1e-3 gives ~3e-11
@@ -67,7 +67,8 @@ def test_planar_1dof_closed_form(one_dof_runs, profile):
 
     L = a_theta(q) theta0' + a_q(q) q' = 0  =>  d theta0 / dq = -a_q / a_theta, which for one link
     is (c1 + c2 cos u) / (d1 + d2 cos u) with u = q + beta - alpha and integrates in closed form
-    (derivation in validation/closed_forms.py). At every sample of MuJoCo's run, whatever the
+    (derivation in validation/analysis/closed_forms.py). At every sample of MuJoCo's run, whatever
+    the
     speed profile, the base yaw equals theta0(q(t)) - theta0(q(0))."""
     res = one_dof_runs[profile]
     c = res.columns
@@ -83,7 +84,7 @@ def test_planar_1dof_closed_form(one_dof_runs, profile):
 
 
 def res_model(res):
-    from freefloat.validation.loader import load_model
+    from freefloat.validation.model.loader import load_model
 
     return load_model(res.summary["model_file"]).mj
 
@@ -231,7 +232,7 @@ def test_spin_rate_with_joints_held(shipped_run):
     motion through J_base qd) every 0.5 s (MuJoCo's states: the physics-rate buffers of the
     session's run of seed-momentum)."""
     res = shipped_run("seed-momentum")
-    from freefloat.validation.prepare import prepare
+    from freefloat.validation.run.prepare import prepare
 
     setup = prepare(resolve_scenario("seed-momentum"))
     robot, d = setup.lm.robot, setup.d

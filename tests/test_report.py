@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 from test_campaign import small
 
-from freefloat.validation.campaign.run import run_campaign
-from freefloat.validation.campaign.spec import load_campaign
-from freefloat.validation.plotting import new_figure, unit_panel
-from freefloat.validation.rerun.viewer import end_process_group, group_members
+from freefloat.validation.studies.campaign.run import run_campaign
+from freefloat.validation.studies.campaign.spec import load_campaign
+from freefloat.validation.view.plotting import new_figure, unit_panel
+from freefloat.validation.view.rerun.viewer import end_process_group, group_members
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 RUN_FIGURES = {"hand_path_plane", "hand_path_3d", "hand_speed", "joint_angles", "joint_rates",

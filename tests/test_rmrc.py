@@ -33,8 +33,8 @@ from freefloat.controller.trajectory import (
     orientation_error,
 )
 from freefloat.models import model_path
-from freefloat.validation.loader import LoadedModel, load_model
-from freefloat.validation.mj_adapter import (
+from freefloat.validation.model.loader import LoadedModel, load_model
+from freefloat.validation.model.mj_adapter import (
     full_mass_matrix,
     momentum,
     momentum_matrix,

@@ -5,7 +5,7 @@
   and says so in a note, and the joint-path check of a prescribed run fails where the joints
   missed their path (before: every check passed while a joint missed its path).
 - A controller gain the servos cannot follow is warned before the run, from the servo modes
-  (validation/servo.py), with the fix.
+  (validation/model/servo.py), with the fix.
 """
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ import mujoco
 import numpy as np
 from conftest import VALID_MJCF, edit, run_outputs, scenario
 
-from freefloat.validation import servo
-from freefloat.validation.loader import load_model
+from freefloat.validation.model import servo
+from freefloat.validation.model.loader import load_model
 
 SLOW = scenario().replace("segment_duration = 0.1", "segment_duration = 1.0").replace(
     "duration = 0.2", "duration = 1.2")

@@ -16,8 +16,8 @@ import pytest
 from conftest import assert_refused, shipped_scenario_text
 
 import freefloat
-from freefloat.validation.outputs import RECORDING, SUMMARY, TIMESERIES
-from freefloat.validation.rerun.readback import read_transform
+from freefloat.validation.results.outputs import RECORDING, SUMMARY, TIMESERIES
+from freefloat.validation.view.rerun.readback import read_transform
 
 CONTROLLERS = textwrap.dedent('''
     import time
@@ -233,7 +233,7 @@ def test_replace_is_validated_like_the_toml():
 def test_builtins_go_through_the_protocol():
     from freefloat.controller.builtin import BUILTIN
     from freefloat.controller.protocol import Controller
-    from freefloat.validation.prepare import prepare
+    from freefloat.validation.run.prepare import prepare
 
     for name in ("seed-line", "seed-line-fixed-base", "seed-line-rac", "planar-1dof-sweep"):
         setup = prepare(freefloat.load(name))

@@ -20,10 +20,10 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from freefloat.validation.rerun.readback import read_transform
-from freefloat.validation.rerun.viewer import SPAWN_PORT, free_port, viewer_executable
-from freefloat.validation.runner import run_scenario
+from freefloat.validation.run.runner import run_scenario
 from freefloat.validation.scenario import resolve_scenario
+from freefloat.validation.view.rerun.readback import read_transform
+from freefloat.validation.view.rerun.viewer import SPAWN_PORT, free_port, viewer_executable
 
 FREEFLOAT = str(Path(sys.executable).with_name("freefloat"))
 RERUN = viewer_executable()

@@ -3,8 +3,8 @@
 Adding a check: declare it in the family module that fits (or a new one listed in ``_FAMILIES``),
 with its corruption; ``tests/test_check_falsification.py`` then runs its falsification on a real
 run, the scenario schema accepts its name, and ``analysis`` evaluates it. If it reads a new
-per-sample quantity, declare the column in ``validation/columns.py`` and produce it in
-``validation/analysis.py``.
+per-sample quantity, declare the column in ``validation/results/columns.py`` and produce it in
+``validation/analysis/samples.py``.
 """
 
 from __future__ import annotations

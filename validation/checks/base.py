@@ -44,18 +44,20 @@ class RunData:
     """Everything a check is evaluated on, after (or during) a run.
 
     Attributes:
-        cols: recorded samples, one array per column (see ``validation/columns.py``), SI, world.
+        cols: recorded samples, one array per column (see ``validation/results/columns.py``),
+            SI, world.
         t: recorded times [s] from the start of the run (``cols["t"]``).
         scenario: the scenario as run; ``setup`` the prepared run (model, dt, integrator, h0).
-        raw: the physics-rate buffers (``validation.simulate.RawRun``); rows 0..steps valid.
+        raw: the physics-rate buffers (``validation.run.simulate.RawRun``); rows 0..steps valid.
         exchanged: max |momentum the joints alone inject| over the samples, (linear [kg m/s],
             angular [N m s]): the scale against which conservation errors are judged.
         com0: system CoM at t = 0 [m], world.
-        planar: the planar-chain reference (``validation.closed_forms.PlanarChain``) or None.
+        planar: the planar-chain reference (``validation.analysis.closed_forms.PlanarChain``)
+            or None.
         recording: series read back from the written recording (``base_t_ns``, ``base_pos``,
             ``lz_t_ns``, ``ang_mom_err_z``), or None when no recording was written.
         references: figures a check computes on the way (closed-form finals), for the summary.
-        ticks: per control tick (``validation.analysis.tick_dynamics``): ``t``, MuJoCo's
+        ticks: per control tick (``validation.analysis.samples.tick_dynamics``): ``t``, MuJoCo's
             ``qacc`` and ``qfrc_actuator`` at the tick's state and ctrl, the base acceleration
             ``a_base`` (world-aligned), ``R_base``, and the controller's ``expect``ation.
     """
@@ -159,7 +161,7 @@ class IntegratorBound:
     RK4, 1 for the first-order schemes, as ``freefloat converge`` measures), and never below
     ``floor`` (round-off accumulated over many steps). ``r = max(dt / 1 ms, lambda_max dt /
     0.05)``: the step relative to the shipped runs, measured in the model's fastest servo mode
-    ``lambda_max`` (validation/servo.py) where that is the stiffer figure; for the shipped
+    ``lambda_max`` (validation/model/servo.py) where that is the stiffer figure; for the shipped
     models (lambda_max dt <= 0.05 at 1 ms) r = dt / 1 ms as before.
 
     Attributes:

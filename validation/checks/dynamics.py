@@ -2,7 +2,7 @@
 under the torques the controller sent vs what the controller's own free-floating dynamics
 (Pinocchio, zero base wrench) said they would be, and nothing pushing the base.
 
-Read on ``RunData.ticks`` (see ``validation.analysis.tick_dynamics``): at each control tick,
+Read on ``RunData.ticks`` (see ``validation.analysis.samples.tick_dynamics``): at each control tick,
 MuJoCo's ``mj_forward`` at the state and ctrl of that tick (qacc, qfrc_actuator), next to the
 controller's expectation (``Command.qdd``, ``Command.base_accel``). Why not MuJoCo's qacc after
 ``mj_step``: with RK4 it is a later stage's (7.9e-5 rad/s^2 off the start state's on the seed

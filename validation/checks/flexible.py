@@ -1,4 +1,4 @@
-"""Flexible arms (models with elastic joints, validation/flexible.py): the elastic ring-down
+"""Flexible arms (models with elastic joints, validation/model/flexible.py): the elastic ring-down
 against the linearised plant's first mode, and what the quasi-rigid controller's rigid model
 misses of the base's motion. Evaluated on the physics-rate buffers."""
 
@@ -9,7 +9,6 @@ from dataclasses import replace
 import numpy as np
 
 from freefloat.controller.conventions import FREE_NQ, FREE_NV, mj_base_pose, quat_angle
-from freefloat.validation import flexible as fx
 from freefloat.validation.checks.base import (
     JOINT_PATH,
     NO_EXTERNAL_FORCE,
@@ -19,6 +18,7 @@ from freefloat.validation.checks.base import (
     Corruption,
     RunData,
 )
+from freefloat.validation.model import flexible as fx
 
 ELASTIC = "elastic joints (a flexible model)"
 SETTLE = 0.5  # [s] after the joint path ends: the fast modes (>= 40 rad/s, zeta >= 0.05) decay
@@ -113,7 +113,8 @@ def rigid_attitude(d: RunData) -> tuple[float, float, float]:
     bound [rad], max distance between the base positions [m]) over the run.
 
     The rigid model's prediction: the momentum model of the rigid arm (the controller's) fed
-    the actuated joints' recorded (q, qd) (validation/flexible.py). The bound, for two attitudes
+    the actuated joints' recorded (q, qd) (validation/model/flexible.py). The bound, for two
+    attitudes
     R1' = R1 [w1], R2' = R2 [w2] (body rates) from the same start: the error rotation
     E = R2^T R1 has E' = E [w1 - E^T w2], so its angle obeys th' <= |w1 - w2| + th |w2|, and
     by Gronwall th(t) <= exp(int |w2|) int |w1 - w2| dt: w1 MuJoCo's base rate, w2 the rigid

@@ -1,6 +1,6 @@
 """Planar references, independent of Pinocchio: the 1-DOF closed form theta0(q) (holonomic at
 zero momentum) and the quadrature of a closed joint loop's net base rotation (non-holonomic).
-See ``validation/closed_forms.py`` for the derivations. Evaluated on every physics step."""
+See ``validation/analysis/closed_forms.py`` for the derivations. Evaluated on every physics step."""
 
 from __future__ import annotations
 

@@ -1,7 +1,8 @@
 """The analytic model of the base drift and of the task-space velocity, against MuJoCo.
 
 (a) CoM constraint and (b) momentum model are integrated along MuJoCo's joint path (see
-``validation/prediction.py``); their errors are bounded by the physics' own integration error.
+``validation/analysis/prediction.py``); their errors are bounded by the physics' own integration
+error.
 The base reaction map ``J_base qd + base drift`` and ``J* qd + ee drift`` are static identities
 at each sample (machine precision times the conditioning).
 """

@@ -130,7 +130,8 @@ SPECS = (
         # a controller property like tracking_error: a servo that saturates or lags leaves
         # its path (ETS-VII-like run: joint 5 missed its path by 0.16 rad while every other
         # check passed). A rate servo of time constant tau lags a rate qd by at most tau qd
-        # in angle (validation/servo.py): twice the slowest servo's lag at the path's peak rate
+        # in angle (validation/model/servo.py): twice the slowest servo's lag at the path's peak
+        # rate
         default=lambda setup: 2.0 * setup.servo_modes["tau_max"] * _peak_rate(setup),
         default_reason="2 x the servo lag tau_max max|qd_ref| (slowest servo time constant "
         "over the path's configurations, peak planned joint rate): the joints follow their "

@@ -1,0 +1,152 @@
+"""Run outputs, written atomically: a temporary name in the same directory, then ``os.replace``.
+
+A crash or Ctrl-C therefore leaves either the complete file or only a ``.*.tmp`` file that no
+reader mistakes for a result.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import json
+import os
+import platform
+from collections.abc import Iterator
+from datetime import datetime
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+
+SUMMARY = "summary.json"
+TIMESERIES = "timeseries.parquet"
+RECORDING = "recording.rrd"
+
+
+def tmp_name(final: Path) -> Path:
+    """The temporary sibling a file is written to before being renamed to ``final``."""
+    return final.with_name(f".{final.name}.{os.getpid()}.tmp")
+
+
+@contextlib.contextmanager
+def atomic_path(final: Path) -> Iterator[Path]:
+    """Yield a temporary path; on success rename it to ``final``, on error delete it."""
+    tmp = tmp_name(final)
+    try:
+        yield tmp
+        os.replace(tmp, final)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+        raise
+
+
+def write_json(final: Path, obj: dict) -> None:
+    """Write ``obj`` as indented JSON atomically (fsync'd before the rename)."""
+    with atomic_path(final) as tmp:
+        with open(tmp, "w", encoding="utf-8") as f:
+            json.dump(_jsonable(obj), f, indent=2, allow_nan=True)
+            f.write("\n")
+            f.flush()
+            os.fsync(f.fileno())
+
+
+def columns_table(cols: dict[str, np.ndarray]):
+    """A ``pyarrow.Table`` of the columns, each field carrying its declaration
+    (:func:`validation.results.columns.column`) as metadata ``unit``, ``frame``, ``description``."""
+    import pyarrow as pa
+
+    from freefloat.validation.results.columns import column
+
+    fields, arrays = [], []
+    for name, values in cols.items():
+        c = column(name)
+        arr = pa.array(np.asarray(values))
+        fields.append(pa.field(name, arr.type, metadata={
+            "unit": c.unit, "frame": c.frame, "description": c.description}))
+        arrays.append(arr)
+    return pa.Table.from_arrays(arrays, schema=pa.schema(fields))
+
+
+def write_parquet(final: Path, cols: dict[str, np.ndarray], metadata_: dict | None = None) -> None:
+    """Write columns (equal-length 1-D arrays) to Parquet atomically.
+
+    Each field carries its declaration (:func:`validation.results.columns.column`) as field metadata
+    ``unit``, ``frame`` and ``description``; ``metadata_`` goes to the schema metadata
+    (key ``freefloat``, JSON). An undeclared column raises
+    :class:`~validation.results.columns.UndeclaredColumn` before anything is written.
+    """
+    import pyarrow.parquet as pq
+
+    table = columns_table(cols)
+    if metadata_:
+        table = table.replace_schema_metadata({"freefloat": json.dumps(_jsonable(metadata_))})
+    with atomic_path(final) as tmp:
+        pq.write_table(table, tmp)
+
+
+def versions() -> dict[str, str]:
+    """Versions of Python and the engines, for reproducibility (read once per process: the
+    modules a process imported do not change version under it; ~20 ms of metadata parsing)."""
+    return dict(_versions())
+
+
+@functools.cache
+def _versions() -> dict[str, str]:
+    out = {"python": platform.python_version()}
+    for dist in ("mujoco", "pin", "rerun-sdk", "numpy", "freefloat"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = "not installed"
+    return out
+
+
+def provenance() -> dict:
+    """freefloat's version and, where the package runs from a git checkout, its commit (with
+    ``dirty`` when the tracked files differ from it); None outside a checkout."""
+    import subprocess
+
+    import freefloat
+
+    root = Path(freefloat.__file__).resolve().parents[1]
+    commit, dirty = None, None
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
+                              text=True, timeout=5)
+        if head.returncode == 0:
+            commit = head.stdout.strip()
+            st = subprocess.run(["git", "-C", str(root), "status", "--porcelain",
+                                 "--untracked-files=no"], capture_output=True, text=True,
+                                timeout=5)
+            dirty = bool(st.stdout.strip()) if st.returncode == 0 else None
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return {"freefloat": freefloat.__version__, "git_commit": commit, "git_dirty": dirty}
+
+
+def default_run_dir(scenario_name: str, root: Path = Path("runs")) -> Path:
+    """``runs/<scenario>-<local timestamp>``; a numeric suffix if it exists already."""
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    base = root / f"{scenario_name}-{stamp}"
+    cand, i = base, 1
+    while cand.exists():
+        cand = base.with_name(f"{base.name}-{i}")
+        i += 1
+    return cand
+
+
+def _jsonable(o):
+    if isinstance(o, dict):
+        return {str(k): _jsonable(v) for k, v in o.items()}
+    if isinstance(o, list | tuple):
+        return [_jsonable(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return _jsonable(o.tolist())
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, Path):
+        return str(o)
+    if isinstance(o, float) and not np.isfinite(o):
+        return None if np.isnan(o) else ("inf" if o > 0 else "-inf")
+    return o

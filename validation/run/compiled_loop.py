@@ -1,0 +1,178 @@
+"""The closed loop through the compiled kernel (``kernel/loop.hpp``): the same steps as
+:meth:`Simulation.batches <freefloat.validation.run.simulate.Simulation.batches>`, with MuJoCo
+called from C++ on the bindings' own ``mjModel``/``mjData``.
+
+Two modes, picked per run:
+
+- **built-in RMRC** (a controller whose lean tick the kernel covers, ``GjmRmrc.kernel_tick``):
+  no Python per tick. The hand reference is evaluated by Python once per batch at the exact
+  times MuJoCo will reach (its clock is ``time += timestep``), bit for bit what the per-tick
+  call gives (``HandLine.scalar_batch``); a tick whose ``d.time`` is not bitwise its table
+  time makes the loop hand back and the table is rebuilt from there. The run is then bitwise
+  the Python loop's with the kernel's tick (tests/test_loop.py).
+- **any controller through the protocol**: one Python call per tick, ``command(t, state)``,
+  with the state built by the kernel (bitwise :func:`~freefloat.controller.conventions.
+  state_from_mj`); a float64 array of the right length and finite is written directly, anything
+  else goes through ``_Tick.check`` (Command objects, diagnostics, torques, every refusal).
+
+At each tick the loop also copies MuJoCo's ``qacc``, ``qfrc_actuator`` and the base attitude
+computed inside ``mj_step`` at the tick's own state and ctrl (``RawRun.ticks``), which the
+Python path recomputes afterwards on a scratch MjData (``analysis.tick_dynamics``).
+
+Not covered (the Python loop runs, :func:`unavailable` says why): the Python path selected
+(``FREEFLOAT_KERNEL=python``), the kernel built without MuJoCo's headers or against another
+MuJoCo version, a controller that does not know every joint (a flexible arm's quasi-rigid
+controller).
+"""
+
+from __future__ import annotations
+
+import glob
+import weakref
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from freefloat.controller import kernel
+from freefloat.controller.conventions import RobotState
+
+DONE, DIVERGED, INTERRUPTED, RETABLE = 0, 1, 2, 3
+
+
+def libmujoco() -> Path | None:
+    """The shared library the ``mujoco`` package loaded (``libmujoco.so.<version>``)."""
+    root = Path(mujoco.__file__).parent
+    hits = sorted(glob.glob(str(root / f"libmujoco.so.{mujoco.__version__}"))) or \
+        sorted(glob.glob(str(root / "libmujoco.so*"))) or \
+        sorted(glob.glob(str(root / "libmujoco*.dylib")))
+    return Path(hits[0]) if hits else None
+
+
+def unavailable(tick) -> str | None:
+    """Why the compiled loop cannot run this tick's controller (None: it can)."""
+    if kernel.mode() == "python":
+        return "the Python path is selected"
+    if not kernel.available():
+        return f"the kernel is not built ({kernel.IMPORT_ERROR})"
+    if not hasattr(kernel._kernel, "Loop"):
+        return "the kernel was built without MuJoCo's headers"
+    if kernel._kernel.LOOP_MUJOCO_VERSION != mujoco.mj_version():
+        return (f"the kernel was built against MuJoCo {kernel._kernel.LOOP_MUJOCO_VERSION}, this "
+                f"is {mujoco.mj_version()}: reinstall freefloat to rebuild it")
+    if tick.joints is not None:
+        return "the controller knows only some of the joints (a flexible arm's quasi-rigid one)"
+    if libmujoco() is None:
+        return "libmujoco not found next to the mujoco package"
+    return None
+
+
+def _indices(sel: slice | np.ndarray) -> np.ndarray:
+    if isinstance(sel, slice):
+        return np.arange(sel.start, sel.stop, dtype=np.int64)
+    return np.asarray(sel, dtype=np.int64)
+
+
+class CompiledLoop:
+    """One run's compiled loop on the simulation's buffers (``raw``) and its ``_Tick``."""
+
+    def __init__(self, setup, raw, tick) -> None:
+        m, d = setup.lm.mj, setup.d
+        self.setup, self.raw, self.tick, self.d = setup, raw, tick, d
+        n_ticks = len(raw.expect)
+        self.qacc = np.zeros((n_ticks, m.nv))
+        self.qfrc = np.zeros((n_ticks, m.nv))
+        self.R = np.zeros((n_ticks, 9))
+        self.costs = np.zeros(n_ticks)
+        self.loop = kernel._kernel.Loop(
+            m._address, d._address, str(libmujoco()), raw.t, raw.qpos, raw.qvel, raw.ctrl,
+            setup.ctrl_every, float(d.time), float(m.opt.timestep), int(m.jnt_bodyid[0]),
+            self.qacc, self.qfrc, self.R, self.costs)
+        ctl = setup.controller
+        rate = getattr(ctl, "kernel_tick", None) if tick.command_mj is not None else None
+        # the C++ loop holds this callable: through a weak reference, no cycle loop <-> self
+        # that the garbage collector could not see into (nanobind reports such leaks at exit)
+        me = weakref.ref(self)
+
+        def finish(i: int, t: float, out) -> np.ndarray:
+            return me()._finish(i, t, out)
+
+        self.diag = None
+        if rate is not None:
+            self.mode = "rmrc"
+            self.ref = ctl.reference
+            self.diag = np.zeros((n_ticks, 3))
+            h, rows, gp, go, sthr, dmax, qd_max = rate.args
+            self.loop.set_rmrc(rate.kernel, h, rows, gp, go, sthr, dmax, qd_max, self.diag,
+                               finish)
+            tick._pick(False)  # joint rates: the velocity servos
+            self.loop.set_selection(_indices(tick.sel), True)
+        else:
+            self.mode = "python"
+            self.loop.set_python(ctl.command, RobotState._make, finish, tick.n)
+
+    def _finish(self, i: int, t: float, out) -> np.ndarray:
+        """Tick i's command through the Python checks (``_Tick.check``); tells the loop the
+        actuator set once the first command picked it."""
+        tick = self.tick
+        picked = tick.torque is not None
+        tick.tick = i
+        x = tick.check(t, out)
+        if not picked:
+            self.loop.set_selection(_indices(tick.sel), not tick.torque)
+        return x
+
+    def run(self, k0: int, k1: int, stop) -> int:
+        """Steps k0..k1-1 (the reference tables rebuilt as the loop asks); a code above."""
+        while True:
+            if self.mode == "rmrc" and self._table_from != k0:
+                self._table(k0, k1)
+            code = self.loop.run(k0, k1, stop)
+            if code != RETABLE:
+                return code
+            k0 = self.loop.k
+            self._table(k0, k1)
+
+    _table_from = -1
+
+    def _table(self, k0: int, k1: int) -> None:
+        """The hand reference at the ticks of steps k0..k1-1, at the times MuJoCo's clock
+        (time += timestep, from the current d.time) will show."""
+        ce = self.setup.ctrl_every
+        first = -(-k0 // ce)  # the first tick at or after step k0
+        ks = np.arange(first * ce, k1, ce)
+        # MuJoCo's clock at steps k0..k1-1: time += timestep per step, from d.time on (add's
+        # accumulate is sequential, so these are those very sums, bit for bit)
+        clock = np.full(max(k1 - k0, 1), float(self.setup.lm.mj.opt.timestep))
+        clock[0] = float(self.d.time)
+        times = np.add.accumulate(clock)[ks - k0]
+        hand, orient = self.ref.hand, self.ref.orientation
+        if len(times):  # bit for bit what hand(t) gives per tick on the Python loop
+            p, v, _ = hand.scalar_batch(times)
+        else:
+            p = v = np.zeros((0, 3))
+        R, w = np.zeros((0, 9)), np.zeros((0, 3))  # no orientation reference
+        if orient is not None and len(times):  # per tick: OrientationPath is scalar-only
+            Rw = [orient(float(x) - hand.start_time)[:2] for x in times]
+            R = np.array([np.ascontiguousarray(r).ravel() for r, _ in Rw])
+            w = np.array([x for _, x in Rw], dtype=float)
+        self.loop.set_reference(first, times, np.ascontiguousarray(p, dtype=float),
+                                np.ascontiguousarray(v, dtype=float), R, w)
+        self._table_from = k0
+
+    def finish(self) -> None:
+        """Into ``raw``: the tick costs, the built-in's diagnostics as columns, the tick
+        dynamics of the ticks whose step was taken; the _Tick's count."""
+        raw, done = self.raw, self.loop.ticks_done
+        self.loop.release()
+        self.tick.tick = done
+        raw.tick_costs = self.costs[:done].copy()
+        ce = self.setup.ctrl_every
+        if self.diag is not None:
+            raw.diagnostics.set_columns(raw.t[: done * ce: ce][:done], {
+                "sigma_min": self.diag[:done, 0], "damping_sq": self.diag[:done, 1],
+                "scale": self.diag[:done, 2]})
+        taken = len(range(0, raw.steps, ce))
+        raw.ticks = {"qacc": self.qacc[:taken], "qfrc_actuator": self.qfrc[:taken],
+                     "R_base": self.R[:taken].reshape(-1, 3, 3)}
+

@@ -1,0 +1,330 @@
+"""Run one scenario end to end: set up, simulate, analyse, check, write the outputs.
+
+Output contract (``DIR``): ``summary.json``, ``timeseries.parquet``, ``recording.rrd``, each
+written atomically. ``summary["status"]`` is ``completed``, ``diverged`` or ``interrupted``;
+``summary["passed"]`` is true only for a completed run whose every check passed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import signal
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from freefloat.controller.kernel import run_report
+from freefloat.validation.analysis import intervals
+from freefloat.validation.analysis.samples import Analysis
+from freefloat.validation.checks import Check, RunData
+from freefloat.validation.errors import UsageError
+from freefloat.validation.model import mj_adapter
+from freefloat.validation.results.outputs import (
+    RECORDING,
+    SUMMARY,
+    TIMESERIES,
+    atomic_path,
+    default_run_dir,
+    provenance,
+    tmp_name,
+    versions,
+    write_json,
+    write_parquet,
+)
+from freefloat.validation.run.prepare import RunSetup, prepare
+from freefloat.validation.run.simulate import Simulation
+from freefloat.validation.scenario import Scenario
+
+BATCH_STEPS = 2000  # physics steps between analysis/recording batches (live viewer refresh)
+PROGRESS_AFTER_S = 2.0  # [s] wall: shorter runs show no progress bar
+
+
+@dataclass
+class RunResult:
+    """What a run produced: the summary dict, its checks, the output directory."""
+
+    summary: dict
+    checks: list[Check]
+    out_dir: Path | None
+    columns: dict
+    data: RunData | None = None  # what the checks were evaluated on (samples, buffers, setup)
+
+    @property
+    def passed(self) -> bool:
+        """True if the run completed and every check passed."""
+        return bool(self.summary["passed"])
+
+
+class _StopFlag:
+    """Set by SIGINT/SIGTERM while a run is in progress; the loop polls it."""
+
+    def __init__(self) -> None:
+        self.stop = False
+        self.signal = ""
+
+    def __call__(self) -> bool:
+        return self.stop
+
+    def __enter__(self) -> _StopFlag:
+        def handler(signum, frame):
+            self.stop, self.signal = True, signal.Signals(signum).name
+
+        self._old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            for s in self._old:
+                signal.signal(s, handler)
+        except ValueError:  # not in the main thread: no signal handling
+            self._old = {}
+        return self
+
+    def __exit__(self, *exc) -> None:
+        # After an interrupt the caller only reports and exits: further signals are ignored so
+        # that a repeated Ctrl-C cannot cut that short (the process is about to end anyway).
+        for s, h in self._old.items():
+            signal.signal(s, signal.SIG_IGN if self.stop else h)
+
+
+def prepare_out_dir(out: Path | None, scenario_name: str, inputs: tuple[str, ...] = ()
+                    ) -> Path:
+    """The output directory: new, or existing and empty (but for the run's own ``inputs``,
+    e.g. a campaign's scenario and model files). Never overwrite an earlier run."""
+    if out is None:
+        out = default_run_dir(scenario_name)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"{out}: --out names an existing file, not a directory; refusing to "
+                         "touch it. Give a new --out DIR.")
+    if out.exists() and any(p.name not in inputs for p in out.iterdir()):
+        raise UsageError(f"{out}: output directory exists and is not empty; refusing to "
+                         "overwrite an earlier run. Give a new --out DIR or omit --out (a new "
+                         "runs/<scenario>-<timestamp> directory is made).")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"{out}: cannot create the output directory ({exc.strerror}). Give "
+                         "--out a writable directory path.") from exc
+    return out
+
+
+def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool = True,
+                 record: bool = True, spawn: bool = False, connect: str | None = None,
+                 progress: Callable[[str], None] | None = None, controller: Any = None,
+                 inputs: tuple[str, ...] = ()) -> RunResult:
+    """Run ``scenario``; write outputs into ``out_dir`` (a new default directory if None) unless
+    ``write`` is False. ``record`` writes the Rerun file; ``spawn``/``connect`` stream live.
+    ``controller`` replaces the scenario's (a class or an object with ``command(t, state)``).
+    ``inputs``: file names already in ``out_dir`` that belong to this run (its scenario and
+    model files, written by a campaign) and do not make it an earlier run's directory."""
+    setup = prepare(scenario, controller)
+    for note in setup.notes:  # warnings are said before the run (and kept in the summary)
+        if note.startswith("warning: "):
+            sys.stderr.write(f"freefloat: {note}\n")
+    out = prepare_out_dir(out_dir, scenario.name, inputs) if write else None
+    rrd_tmp = tmp_name(out / RECORDING) if (record and out is not None) else None
+    # The handler stays installed until the last file is written: a second Ctrl-C during the
+    # writes must not abort them (the loop has stopped already; the writes take ~0.1 s).
+    with _StopFlag() as stop:
+        try:
+            return _run(setup, out, rrd_tmp, stop, spawn, connect, progress)
+        except BaseException:
+            if rrd_tmp is not None:
+                rrd_tmp.unlink(missing_ok=True)
+            raise
+
+
+def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFlag, spawn: bool,
+         connect: str | None, progress: Callable[[str], None] | None) -> RunResult:
+    scenario = setup.scenario
+    recorder = None
+    if rrd_tmp is not None or spawn or connect:
+        from freefloat.validation.view.rerun.recorder import RunRecorder
+
+        plan = (setup.hand.line.start, setup.hand.line.end) if setup.hand else (None, None)
+        recorder = RunRecorder(f"freefloat-{scenario.name}", setup.lm.mj, rrd_path=rrd_tmp,
+                               spawn=spawn, connect_url=connect, plan_start=plan[0],
+                               plan_end=plan[1])
+    live = recorder is not None and bool(spawn or connect)
+    started_utc = datetime.now(UTC).isoformat(timespec="seconds")
+    t0 = time.perf_counter()
+    sim = Simulation(setup)
+    analysis = Analysis(setup, sim.raw)  # on the simulation's buffers, filled as the loop runs
+    last_batch = 0
+    # MuJoCo's own warning text goes into the summary, not raw onto the terminal
+    with mj_adapter.captured_warnings(sim.raw.warnings):
+        for k in sim.batches(stop, every=max(1, min(BATCH_STEPS, setup.n_steps // 50 or 1))):
+            elapsed = time.perf_counter() - t0
+            if progress is not None and elapsed > PROGRESS_AFTER_S:
+                progress(_bar(k, setup, elapsed))
+            if live and k - last_batch >= BATCH_STEPS:
+                recorder.log_samples(analysis.process(k))
+                last_batch = k
+    raw = sim.raw
+    wall_sim = time.perf_counter() - t0
+    _trim_to_finite(raw)
+    new = analysis.process(raw.steps)
+    if stop.stop and raw.status == "completed":
+        raw.status, raw.reason = "interrupted", f"{stop.signal} after the last step"
+    elif raw.status == "interrupted" and stop.signal:
+        raw.reason = f"{raw.reason} by {stop.signal}"
+    if recorder is not None:
+        recorder.log_samples(new if live else analysis.columns())
+        recorder.close()
+    # the recording read back (the file as a viewer will see it), for its bookkeeping check
+    readback = _read_back(rrd_tmp, setup.lm.mj) if rrd_tmp is not None else None
+    checks = analysis.checks(recording=readback)
+    wall = time.perf_counter() - t0
+    cols = analysis.columns()
+    summary = _summary(setup, raw, checks, wall, wall_sim, analysis, started_utc)
+    # which loop ran (validation/run/compiled_loop.py), and why not the compiled one
+    summary["provenance"]["kernel"]["loop"] = sim.loop_path
+    summary["provenance"]["kernel"]["loop_fallback"] = sim.loop_fallback
+    if out is not None:
+        meta = {"scenario": scenario.name, "status": raw.status}
+        write_parquet(out / TIMESERIES, cols, meta)
+        if rrd_tmp is not None:
+            with atomic_path(out / RECORDING) as tmp:
+                rrd_tmp.replace(tmp)
+        summary["outputs"] = {"dir": str(out), "summary": SUMMARY, "timeseries": TIMESERIES,
+                              "recording": RECORDING if rrd_tmp is not None else None}
+        write_json(out / SUMMARY, summary)  # last: its presence marks a finished write
+    return RunResult(summary, checks, out, cols, analysis.run_data())
+
+
+def _read_back(rrd: Path, m) -> dict[str, np.ndarray]:
+    """What the recording holds of two series a reader compares with the parquet: the base
+    transform (float32 in Rerun; entity ``world/<root body name>``) and the angular momentum
+    error's z (float64)."""
+    from freefloat.validation.view.rerun.geometry import body_name, free_base_body, part
+    from freefloat.validation.view.rerun.readback import read_scalar_column, read_transform
+
+    t_ns, trans, _ = read_transform(rrd, f"world/{part(body_name(m, free_base_body(m)))}")
+    t2_ns, lz = read_scalar_column(rrd, "plots/momentum/angular/Lz")
+    return {"base_t_ns": t_ns, "base_pos": trans, "lz_t_ns": t2_ns, "ang_mom_err_z": lz}
+
+
+def _trim_to_finite(raw) -> None:
+    """Keep only the samples before the first non-finite state (a diverged run's tail)."""
+    n = raw.steps + 1
+    ok = np.isfinite(raw.qpos[:n]).all(axis=1) & np.isfinite(raw.qvel[:n]).all(axis=1)
+    if not ok.all():
+        first = int(np.argmin(ok))
+        raw.steps = max(first - 1, 0)
+        if raw.status != "diverged":
+            raw.status = "diverged"
+            raw.t_stop = float(raw.t[raw.steps])
+            raw.reason = f"non-finite state at t = {raw.t[first]:.6g} s"
+
+
+def _bar(k: int, setup: RunSetup, elapsed: float) -> str:
+    frac = k / setup.n_steps
+    n = int(30 * frac)
+    return (f"\r  [{'#' * n}{'.' * (30 - n)}] {100 * frac:5.1f}%  t = {k * setup.dt:7.3f} / "
+            f"{setup.scenario.duration:g} s  ({elapsed:5.1f} s wall)")
+
+
+def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: float,
+             analysis: Analysis, started_utc: str) -> dict:
+    s = setup.scenario
+    lm = setup.lm
+    passed = raw.status == "completed" and all(c.passed for c in checks)
+    text = s.path.read_text(encoding="utf-8") if s.path is not None and s.path.is_file() else None
+    complete = raw.status == "completed"
+    evaluated_on = ("the whole run" if complete else
+                    f"the valid part only (t <= {raw.t_stop:.6g} s): not a pass")
+    out = {
+        "scenario": s.name,
+        "description": s.description,
+        "started_utc": started_utc,
+        # per run (~10 ms of git): a notebook outlives commits; which path (kernel) ran
+        "provenance": {**provenance(), "kernel": run_report(
+            lm.robot, setup.description.robot if setup.description else None,
+            setup.controller)},
+        "scenario_file": str(s.path) if s.path else None,
+        "scenario_sha256": hashlib.sha256(text.encode()).hexdigest() if text else None,
+        "scenario_text": text,
+        "overrides": sorted(s.overrides),
+        "model_file": str(lm.path),
+        "model_sha256": lm.sha256,
+        "controller_model_file": (str(setup.controller_robot.source)
+                                  if s.controller_model is not None else None),
+        "versions": versions(),
+        "parameters": setup.parameters(),
+        "status": raw.status,
+        "reason": raw.reason,
+        "t_end": raw.t_stop,
+        "checks": {c.name: {**c.to_json(), "evaluated_on": evaluated_on} for c in checks},
+        "notes": list(setup.notes),
+        "mujoco_warnings": list(raw.warnings),
+        "memory_estimate_bytes": setup.memory_estimate,
+        "servo_modes": setup.servo_modes,
+        "passed": passed,
+        "steps": int(raw.steps),
+        "samples": len(analysis.columns().get("t", [])),
+        "wall_time_s": wall,
+        "simulation_wall_time_s": wall_sim,
+        "steps_per_second": raw.steps / wall_sim if wall_sim > 0 else None,
+        "real_time_factor": raw.steps * setup.dt / wall_sim if wall_sim > 0 else None,
+    }
+    if raw.status == "diverged":
+        out["diverged"] = {"t": raw.t_stop, "cause": raw.reason}
+    if analysis.reference_values:
+        out["reference_values"] = analysis.reference_values
+    if raw.diagnostics and "sigma_min" in raw.diagnostics.names():
+        out["singular_intervals"] = intervals.singular(
+            raw.diagnostics, s.controller.sigma_threshold, analysis.columns(), setup.ctrl_dt)
+    out["actuation"] = _actuation(setup, raw)
+    if raw.diagnostics and "saturated" in raw.diagnostics.names():
+        out["torque_saturation_intervals"] = intervals.torque_saturated(raw.diagnostics)
+    sat = mj_adapter.saturation_intervals(lm.mj, raw.t[:raw.steps + 1],
+                                          raw.ctrl[:raw.steps + 1], setup.act_ids,
+                                          lm.actuated_names)
+    out["servo_saturation_intervals"] = sat
+    if sat:
+        joints = sorted({x["joint"] for x in sat})
+        worst = max(sat, key=lambda x: abs(x["worst_command"] - x["limit"]))
+        out["notes"].append(
+            f"servo saturation: MuJoCo clamped the command of {', '.join(joints)} to its "
+            f"ctrlrange in {len(sat)} interval(s) (worst: {worst['joint']} commanded "
+            f"{worst['worst_command']:.4g} rad/s against a limit of {worst['limit']:g} at "
+            f"t = {worst['t_start']:.4g}-{worst['t_end']:.4g} s); the joints did not get the "
+            "controller's rates (summary servo_saturation_intervals). Fix: a slower motion, or a "
+            "wider ctrlrange if the hardware allows it.")
+    if raw.controller_error is not None:
+        out["controller_error"] = raw.controller_error
+    costs = np.asarray(raw.tick_costs)
+    out["controller"] = {
+        "type": s.controller.type, "entry": s.controller.entry,
+        "class": type(setup.controller).__qualname__, "ticks": len(costs),
+        "mean_tick_s": float(costs.mean()) if len(costs) else None,
+        "max_tick_s": float(costs.max()) if len(costs) else None,
+        # > 1: slower than real time (reported, not a failure)
+        "mean_tick_per_control_period": float(costs.mean() / setup.ctrl_dt) if len(costs)
+        else None}
+    return out
+
+
+def _actuation(setup: RunSetup, raw) -> dict:
+    """Which actuator set the controller drove, and what the other set did."""
+    from freefloat.validation.model.actuation import TORQUE, VELOCITY
+
+    act = setup.actuation
+    has_motors = bool(np.all(act.motor >= 0))
+    if raw.drive == TORQUE:
+        idle = ("velocity servos: gain and bias zeroed (zero force)"
+                if np.any(act.servo >= 0) else "none")
+    else:
+        idle = "motors: ctrl = 0 (zero force)" if has_motors else "none"
+    return {"driven": raw.drive or VELOCITY, "idle": idle,
+            "torque_limits": [float(x) if np.isfinite(x) else None for x in act.tau_max]}
+
+
+def print_progress(msg: str) -> None:
+    """Progress-bar sink for the CLI: stderr, only when it is a terminal."""
+    if sys.stderr.isatty():
+        sys.stderr.write(msg)
+        sys.stderr.flush()

@@ -1,0 +1,154 @@
+"""Executors: a local process pool (default, all cores) or a Ray cluster (``--ray ADDRESS``).
+
+Both run :func:`worker.run_sample` on :class:`worker.Job` objects and yield ``(job, row)`` as
+runs finish; ``stop()`` (polled) ends them early: pending work is cancelled and the workers are
+ended, so no process outlives the campaign.
+
+The pool survives a killed worker: the runs that were in flight are submitted again in a new
+pool; a run that was in flight when workers died twice is a row ``status = "worker_died"``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing as mp
+import os
+import signal
+from collections.abc import Callable, Iterator
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any
+
+from freefloat.validation.errors import UsageError
+from freefloat.validation.studies.campaign.worker import (
+    Job,
+    failed_row,
+    pool_init,
+    run_dir,
+    run_sample,
+)
+
+POLL_S = 0.2  # [s] how often the stop flag is looked at while runs are in flight
+MAX_WORKER_DEATHS = 2  # a run in flight when workers died this often is recorded as failed
+END_GRACE_S = 10.0  # [s] a worker asked to stop (SIGTERM) gets this long before SIGKILL
+
+
+def default_workers() -> int:
+    """All cores this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def _end_processes(pool: ProcessPoolExecutor) -> None:
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    for p in procs:
+        with contextlib.suppress(Exception):
+            if p.is_alive():
+                os.kill(p.pid, signal.SIGTERM)
+    for p in procs:
+        p.join(END_GRACE_S)
+        if p.is_alive():
+            p.kill()
+            p.join(2.0)
+
+
+def pool_map(jobs: list[Job], workers: int, stop: Callable[[], bool]
+             ) -> Iterator[tuple[Job, dict[str, Any]]]:
+    """Run ``jobs`` on ``workers`` local processes (spawned: no state inherited from the
+    parent but the job)."""
+    ctx = mp.get_context("spawn")
+    pending = list(jobs)
+    deaths: dict[str, int] = {}
+    while pending:
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=pool_init)
+        futs: dict[Future, Job] = {}
+        broken = False
+        try:
+            for j in pending:
+                futs[pool.submit(run_sample, j)] = j
+            pending = []
+            while futs:
+                if stop():
+                    return
+                done, _ = wait(list(futs), timeout=POLL_S, return_when=FIRST_COMPLETED)
+                for f in done:
+                    j = futs.pop(f)
+                    try:
+                        yield j, f.result()
+                    except BrokenProcessPool:
+                        broken = True
+                        pending.append(j)
+                if broken:
+                    break
+            if broken:  # every run still in flight goes to a new pool
+                pending += list(futs.values())
+                for j in pending:
+                    deaths[j.sample.id] = deaths.get(j.sample.id, 0) + 1
+                again = []
+                for j in pending:
+                    if deaths[j.sample.id] >= MAX_WORKER_DEATHS:
+                        yield j, failed_row(j.sample, run_dir(j.campaign_dir, j.sample),
+                                            "worker_died", "the worker process running it "
+                                            f"died {deaths[j.sample.id]} times (killed, or out "
+                                            "of memory)")
+                    else:
+                        again.append(j)
+                pending = sorted(again, key=lambda j: j.sample.id)
+        finally:
+            for f in futs:
+                f.cancel()
+            _end_processes(pool)
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _ray_task(job: Job) -> dict[str, Any]:
+    from freefloat.validation.studies.campaign.worker import enable_model_cache
+
+    enable_model_cache()  # Ray reuses its worker processes: the cache lives across tasks
+    return run_sample(job)
+
+
+def ray_connect(address: str):
+    """Connect to the Ray cluster at ``address`` (idempotent); the ``ray`` module. Bad
+    addresses and a missing extra are :class:`UsageError` (exit 2), said before anything is
+    written."""
+    try:
+        import ray
+    except ImportError:
+        raise UsageError("--ray needs Ray: pip install 'freefloat[ray]'.") from None
+    try:
+        ray.init(address=address, include_dashboard=False, log_to_driver=False,
+                 ignore_reinit_error=True)
+    except (ConnectionError, RuntimeError, ValueError) as exc:
+        raise UsageError(f"--ray {address}: cannot connect to a Ray cluster ({exc}). Start "
+                         "one (ray start --head) or give its address.") from exc
+    return ray
+
+
+def ray_map(jobs: list[Job], address: str, stop: Callable[[], bool]
+            ) -> Iterator[tuple[Job, dict[str, Any]]]:
+    """Run ``jobs`` as Ray tasks (one CPU each) on the cluster at ``address`` (``auto``: the
+    one this machine belongs to). The campaign directory must be on a file system every node
+    sees (the workers write their run directories there)."""
+    ray = ray_connect(address)
+    try:
+        task = ray.remote(num_cpus=1, max_retries=MAX_WORKER_DEATHS - 1)(_ray_task)
+        refs = {task.remote(j): j for j in jobs}
+        while refs:
+            if stop():
+                for r in refs:
+                    ray.cancel(r, force=True)
+                return
+            done, _ = ray.wait(list(refs), num_returns=1, timeout=POLL_S)
+            for r in done:
+                j = refs.pop(r)
+                try:
+                    yield j, ray.get(r)
+                except (ray.exceptions.WorkerCrashedError,
+                        ray.exceptions.TaskCancelledError) as exc:
+                    yield j, failed_row(j.sample, run_dir(j.campaign_dir, j.sample),
+                                        "worker_died", f"Ray: {type(exc).__name__}")
+    finally:
+        ray.shutdown()

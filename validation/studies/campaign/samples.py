@@ -1,0 +1,237 @@
+"""From a campaign to its samples, and from a sample to the files of its run.
+
+A :class:`Sample` is data (picklable, cheap): its id, the varied parameters (the
+``campaign.parquet`` columns ``param:*``), the scenario keys it sets and, with ``[[mass]]``, the
+dispersed mass properties. :func:`materialize` turns it into the run's own files: the dispersed
+MJCF (``plant.xml`` or ``controller_model.xml``, written with MjSpec) and ``scenario.toml``,
+which names it, so ``freefloat run runs/<id>/scenario.toml`` repeats the run from its files.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from freefloat.validation.errors import ScenarioError
+from freefloat.validation.scenario import Scenario, resolve_scenario
+from freefloat.validation.scenario.schema import parse_table
+from freefloat.validation.studies.campaign.inertia import (
+    dispersed_tensor,
+    physical_problem,
+    principal,
+)
+from freefloat.validation.studies.campaign.plant import body_inertia, write_dispersed_model
+from freefloat.validation.studies.campaign.spec import Campaign
+from freefloat.validation.studies.campaign.tomlw import dumps
+
+SCENARIO_FILE = "scenario.toml"
+PLANT_FILE = "plant.xml"
+CONTROLLER_FILE = "controller_model.xml"
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One run of a campaign.
+
+    Attributes:
+        id: ``0000``-style, its index in the campaign (point-major, then draw).
+        point, draw: sweep point index, dispersion draw index.
+        params: name -> value of everything varied (scalars; vectors as ``key[i]``).
+        changes: scenario key (dotted) -> value, applied over the base scenario.
+        bodies: body -> {mass [kg], com (3,) [m], inertia (3, 3) [kg m^2]} (body frame) or {}.
+        redraws: non-physical mass samples redrawn before this one.
+        refused: why the sample is not run (a non-physical draw with on_nonphysical =
+            "refuse"), or None.
+    """
+
+    id: str
+    point: int
+    draw: int
+    params: dict[str, float]
+    changes: dict[str, Any]
+    bodies: dict[str, dict[str, Any]] = field(default_factory=dict)
+    redraws: int = 0
+    refused: str | None = None
+
+
+def _get(raw: dict, dotted: str) -> Any:
+    sec, _, name = dotted.rpartition(".")
+    t = raw.get(sec, {}) if sec else raw
+    return t.get(name)
+
+
+def apply_changes(base: Scenario, changes: dict[str, Any], src: str = "campaign") -> Scenario:
+    """``base`` with dotted keys set (``"trajectory.duration"``, ``"duration"``), validated by
+    the scenario schema (its messages name the key)."""
+    raw = base.to_dict()
+    for dotted, v in changes.items():
+        sec, _, name = dotted.rpartition(".")
+        if sec:
+            if sec not in raw or not isinstance(raw[sec], dict):
+                raw[sec] = {}
+            if sec == "trajectory" and name in ("end", "offset"):
+                raw[sec].pop("offset" if name == "end" else "end", None)
+            raw[sec][name] = v
+        else:
+            raw[name] = v
+    try:
+        return parse_table(raw, base.path if base.path is not None else "<string>", "")
+    except ScenarioError as exc:
+        raise ScenarioError(src, "", f"the scenario keys {sorted(changes)} give no valid "
+                            f"scenario: {exc}") from exc
+
+
+def _flat(name: str, v: Any) -> dict[str, float]:
+    if isinstance(v, list | tuple | np.ndarray):
+        return {f"{name}[{i}]": float(x) for i, x in enumerate(v)}
+    return {name: float(v) if isinstance(v, int | float) else v}
+
+
+def base_scenario(c: Campaign) -> Scenario:
+    """The campaign's scenario with its ``[overrides]`` applied."""
+    sc = resolve_scenario(c.scenario_path())
+    return apply_changes(sc, c.overrides, str(c.path or c.name)) if c.overrides else sc
+
+
+def samples(c: Campaign, base: Scenario) -> list[Sample]:
+    """Every sample of the campaign, in id order (deterministic from the seed)."""
+    nominal_bodies: dict[str, tuple[float, np.ndarray, np.ndarray]] = {}
+    if c.masses:
+        spec = mujoco.MjSpec.from_file(str(base.model_path()))
+        for i, md in enumerate(c.masses):
+            for b in md.bodies:
+                try:
+                    nominal_bodies[b] = body_inertia(spec, b)
+                except KeyError as exc:
+                    raise ScenarioError(str(c.path or c.name), f"mass[{i}].bodies",
+                                        f"{base.model_path()}: {exc.args[0]}.",
+                                        "name bodies of the scenario's model.") from None
+    raw = base.to_dict()
+    out = []
+    for p, point in enumerate(c.points()):
+        for j in range(c.samples):
+            rng = np.random.default_rng([c.seed, j])
+            changes = dict(point)
+            params: dict[str, float] = {}
+            for k, v in point.items():
+                params.update(_flat(k, v))
+            for d in c.dispersions:
+                nominal = changes.get(d.key, _get(raw, d.key))
+                if nominal is None and d.mode != "set":
+                    raise ScenarioError(str(c.path or c.name), f"dispersion key {d.key}",
+                                        "the scenario has no value to add to or scale.",
+                                        "use mode = \"set\" or give the key in the scenario.")
+                shape = np.shape(nominal) if nominal is not None else np.shape(d.draw.low
+                                                                                or d.draw.mean)
+                x = d.draw.sample(rng, shape)
+                v = {"add": lambda n, x: np.asarray(n) + x,
+                     "scale": lambda n, x: np.asarray(n) * (1 + x),
+                     "set": lambda n, x: x}[d.mode](nominal, x)
+                v = v.tolist()
+                changes[d.key] = v
+                params.update(_flat(d.key, v))
+            bodies, redraws, refused = _mass_sample(c, nominal_bodies, rng)
+            for b, mp in bodies.items():
+                m0 = nominal_bodies[b][0]
+                params[f"{b}.mass"] = mp["mass"]
+                params[f"{b}.mass_rel"] = mp["mass"] / m0 - 1
+                if not np.array_equal(mp["com"], nominal_bodies[b][1]):  # CoM dispersed
+                    for ax, x in zip("xyz", mp["com"], strict=True):
+                        params[f"{b}.com_{ax}"] = float(x)
+                lam0 = principal(nominal_bodies[b][2])[0]
+                lam = principal(mp["inertia"])[0]
+                for k in range(3):
+                    params[f"{b}.I{k + 1}_rel"] = float(lam[k] / lam0[k] - 1)
+            out.append(Sample(f"{len(out):04d}", p, j, params, changes, bodies, redraws,
+                              refused))
+    return out
+
+
+def _mass_sample(c: Campaign, nominal: dict, rng: np.random.Generator
+                 ) -> tuple[dict, int, str | None]:
+    bodies: dict[str, dict[str, Any]] = {}
+    redraws = 0
+    for md in c.masses:
+        for b in md.bodies:
+            m0, com0, I0 = nominal[b]
+            for attempt in range(c.max_redraws + 1):
+                mass = m0 * (1 + float(md.mass.sample(rng, ()))) if md.mass else m0
+                f = 1 + md.inertia.sample(rng, (3,)) if md.inertia else np.ones(3)
+                turn = md.rotation * rng.standard_normal(3) if md.rotation else np.zeros(3)
+                com = com0 + md.com.sample(rng, (3,)) if md.com else com0.copy()
+                why = None
+                if md.inertia_mode == "second_moments" and np.any(f < 0):
+                    why = (f"second moments of mass scaled by {np.round(f, 6).tolist()}: a "
+                           "negative one is no body")
+                I_new = dispersed_tensor(I0, f, turn, md.inertia_mode)
+                why = why or physical_problem(mass, principal(I_new)[0])
+                if why is None:
+                    bodies[b] = {"mass": mass, "com": com, "inertia": I_new}
+                    break
+                reason = f"body {b!r}: {why} (draw {attempt + 1})"
+                if c.on_nonphysical == "refuse":
+                    return bodies, redraws, f"non-physical mass sample refused: {reason}"
+                redraws += 1
+            else:
+                return bodies, redraws, (f"no physical mass sample of body {b!r} in "
+                                         f"{c.max_redraws + 1} draws (last: {why}); narrow "
+                                         "the dispersion or use inertia mode second_moments")
+    return bodies, redraws, None
+
+
+def _absolute_entry(sc: Scenario, raw: dict) -> None:
+    entry = raw.get("controller", {}).get("entry")
+    if entry and sc.path is not None:
+        mod, _sep, cls = entry.rpartition(":")
+        if mod.endswith(".py") and not Path(mod).is_absolute():
+            raw["controller"]["entry"] = f"{(sc.path.parent / mod).resolve()}:{cls}"
+
+
+def materialize(c: Campaign, base: Scenario, s: Sample, run_dir: Path | None
+                ) -> tuple[str, dict[str, str]]:
+    """(scenario.toml text, {file name: text} of the dispersed model) of sample ``s``; written
+    into ``run_dir`` unless it is None. The scenario names its model files relative to itself;
+    a header records the sample and each model file's sha256 (so the scenario's own sha256,
+    which the run's summary keeps, covers the models too)."""
+    sc = apply_changes(base, s.changes, str(c.path or c.name))
+    raw = sc.to_dict()
+    raw["name"] = f"{c.name}-{s.id}"
+    raw["model"] = str(base.model_path().resolve())
+    _absolute_entry(base, raw)
+    files: dict[str, str] = {}
+    if s.bodies:
+        target = CONTROLLER_FILE if c.mismatch == "controller" else PLANT_FILE
+        who = "controller model" if target == CONTROLLER_FILE else "plant"
+        header = (f"campaign {c.name}, sample {s.id}: mass properties of "
+                  f"{', '.join(s.bodies)} dispersed ({who}, "
+                  f"mismatch = {c.mismatch}), from {base.model_path().resolve()}; written by "
+                  "mujoco.MjSpec.to_xml")
+        tmp = Path(run_dir) if run_dir is not None else None
+        if tmp is None:
+            import tempfile
+
+            with tempfile.TemporaryDirectory() as d:
+                p = write_dispersed_model(base.model_path(), Path(d) / target, s.bodies, header)
+                files[target] = p.read_text(encoding="utf-8")
+        else:
+            tmp.mkdir(parents=True, exist_ok=True)
+            p = write_dispersed_model(base.model_path(), tmp / target, s.bodies, header)
+            files[target] = p.read_text(encoding="utf-8")
+        if target == CONTROLLER_FILE:
+            raw["controller_model"] = CONTROLLER_FILE
+        else:
+            raw["model"] = PLANT_FILE
+    head = [f"# campaign {c.name} (sha256 {c.sha256[:16]}), sample {s.id}: point {s.point}, "
+            f"draw {s.draw}, seed {c.seed}"]
+    head += [f"# {k} sha256 {hashlib.sha256(v.encode()).hexdigest()}" for k, v in files.items()]
+    head += [f"# varied: {k} = {v!r}" for k, v in s.params.items()]
+    text = "\n".join(head) + "\n" + dumps(raw)
+    if run_dir is not None:
+        Path(run_dir).mkdir(parents=True, exist_ok=True)
+        (Path(run_dir) / SCENARIO_FILE).write_text(text, encoding="utf-8")
+    return text, files

@@ -1,0 +1,1 @@
+"""The command line (:mod:`.cli`: ``freefloat ...``) and the benchmark (:mod:`.bench`)."""

@@ -1,0 +1,376 @@
+"""``freefloat``: list, run, check, view, converge, bench.
+
+Exit codes: 0 = every check passed, 1 = a check failed (or a run diverged / was interrupted),
+2 = bad input or usage (a :class:`FreefloatError`, or argparse's own usage errors).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from freefloat.controller.choices import Integrator, names
+from freefloat.controller.errors import FreefloatError
+
+EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    from freefloat.validation.scenario import load_scenario, shipped_scenarios
+
+    for name, path in shipped_scenarios().items():
+        print(f"{name:24s} {load_scenario(path).description}")
+    return EXIT_OK
+
+
+def _scenario(args: argparse.Namespace, name_or_file: str | None = None):
+    from freefloat.validation.scenario import resolve_scenario
+
+    return resolve_scenario(name_or_file or args.scenario).with_overrides(
+        timestep=args.timestep, integrator=args.integrator,
+        duration=getattr(args, "duration", None), control_rate=args.control_rate,
+        record_rate=args.record_rate, controller=getattr(args, "controller", None))
+
+
+def _print_checks(summary: dict) -> None:
+    """The check table of one run. A run that did not complete evaluated its checks on the
+    valid part only: those rows say so (``PART``), never ``PASS``."""
+    print(f"{summary['scenario']}: {summary['status']}"
+          + (f" ({summary['reason']})" if summary["reason"] else ""))
+    for note in summary.get("notes", []):
+        print(f"  note: {note}")
+    complete = summary["status"] == "completed"
+    for name, c in summary["checks"].items():
+        mark = ("PASS" if c["passed"] else "FAIL") if complete else "PART"
+        print(f"  {mark}  {name:30s} {c['value']:11.3e} {c['kind']} {c['tolerance']:.1e} "
+              f"{c['unit']}")
+    if not complete and summary["checks"]:
+        print(f"  (PART: evaluated on the valid part only, t <= {summary['t_end']:.6g} s of "
+              f"{summary['parameters']['duration']:g} s; not a pass)")
+
+
+def _run_line(summary: dict) -> str:
+    sim = summary["simulation_wall_time_s"]
+    return (f"  outputs: {summary.get('outputs', {}).get('dir')}  ({summary['steps']} steps: "
+            f"simulation {sim:.2f} s wall, {summary['steps_per_second']:.0f} steps/s; "
+            f"whole run {summary['wall_time_s']:.2f} s wall)")
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from freefloat.validation.run.runner import print_progress, run_scenario
+
+    _kernel_mode(args)
+    sc = _scenario(args)
+    res = run_scenario(sc, Path(args.out) if args.out else None, spawn=args.spawn,
+                       connect=args.connect, progress=None if args.quiet else print_progress)
+    if args.quiet:
+        print(res.out_dir)
+    else:
+        if sys.stderr.isatty() and res.summary["wall_time_s"] > 2.0:
+            sys.stderr.write("\n")
+        _print_checks(res.summary)
+        print(_run_line(res.summary))
+    return EXIT_OK if res.passed else EXIT_FAIL
+
+
+def _check_one(job: tuple) -> dict:
+    """Run one scenario of ``freefloat check`` (in a worker process); return its summary."""
+    from freefloat.validation.run.runner import run_scenario
+
+    sc, out = job
+    return run_scenario(sc, out, write=out is not None, record=out is not None).summary
+
+
+class _CheckInterrupted(KeyboardInterrupt):
+    """Ctrl-C or SIGTERM during a parallel check: the workers were ended."""
+
+
+def _parallel(jobs: list, workers: int) -> list[dict]:
+    """Run the jobs on ``workers`` spawned processes (a clean interpreter each: no engine state
+    inherited through fork); the summaries in job order. On Ctrl-C or SIGTERM every worker is
+    ended (not left running its scenario) before the interrupt goes on."""
+    import multiprocessing
+    import signal
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    def on_term(signum, frame):
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, on_term)
+    ex = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+    done: dict[int, dict] = {}
+    try:
+        futures = {ex.submit(_check_one, job): i for i, job in enumerate(jobs)}
+        for f in as_completed(futures):
+            done[futures[f]] = f.result()
+    except KeyboardInterrupt:
+        # the executor has no public way to stop a running task: end its processes
+        for proc in list(getattr(ex, "_processes", {}).values()):
+            proc.kill()
+        ex.shutdown(wait=True, cancel_futures=True)
+        raise _CheckInterrupted(f"{len(done)} of {len(jobs)} scenarios had finished") from None
+    finally:
+        signal.signal(signal.SIGTERM, old)
+    ex.shutdown()
+    return [done[i] for i in range(len(jobs))]
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    from freefloat.validation.scenario import shipped_scenarios
+
+    _kernel_mode(args)
+    root = Path(args.out) if args.out else None
+    # every scenario is parsed (and refused, exit 2) before anything runs
+    names = args.scenarios or list(shipped_scenarios())
+    scenarios = [_scenario(args, n) for n in names]
+    labels = [sc.name if n in shipped_scenarios() else n for sc, n in
+              zip(scenarios, names, strict=True)]
+    if len(set(labels)) != len(labels):
+        labels = [f"{i + 1}-{lb}" for i, lb in enumerate(labels)]
+    jobs = [(sc, (root / Path(lb).stem) if root else None)
+            for sc, lb in zip(scenarios, labels, strict=True)]
+    if args.jobs is not None and args.jobs < 1:
+        from freefloat.validation.errors import UsageError
+
+        raise UsageError(f"--jobs {args.jobs}: must be >= 1 (worker processes).")
+    workers = min(len(jobs), args.jobs or os.cpu_count() or 1)
+    if workers > 1:
+        summaries = _parallel(jobs, workers)
+    else:
+        summaries = []
+        for job in jobs:
+            summaries.append(_check_one(job))
+            if summaries[-1]["status"] == "interrupted":  # Ctrl-C: stop, report what ran
+                break
+    rows, ok = [], len(summaries) == len(jobs)
+    for label, summary in zip(labels, summaries, strict=False):
+        ok &= bool(summary["passed"])
+        if not args.quiet:
+            _print_checks(summary)
+        checks = summary["checks"].values()
+        rows.append((label, summary["status"], summary["passed"],
+                     sum(c["passed"] for c in checks), len(checks), summary["wall_time_s"]))
+    if not args.quiet:
+        print()
+    print(f"{'scenario':24s} {'status':11s} {'checks':>7s} {'wall [s]':>9s}  result")
+    for name, status, passed, npass, n, wall in rows:
+        print(f"{name:24s} {status:11s} {npass:>3d}/{n:<3d} {wall:9.2f}  "
+              f"{'PASS' if passed else 'FAIL'}")
+    print(f"\n{'ALL PASS' if ok else 'FAILED'}: {sum(r[2] for r in rows)}/{len(rows)} scenarios"
+          f" ({workers} worker{'s' if workers > 1 else ''})")
+    return EXIT_OK if ok else EXIT_FAIL
+
+
+def _cmd_view(args: argparse.Namespace) -> int:
+    from freefloat.validation.errors import UsageError
+    from freefloat.validation.results.outputs import RECORDING
+    from freefloat.validation.view.rerun.viewer import view_recording
+
+    p = Path(args.target)
+    rrd = p / RECORDING if p.is_dir() else p
+    if not rrd.is_file():
+        raise UsageError(f"{rrd}: no recording there; give a run directory (with "
+                         f"{RECORDING}) or an .rrd file.")
+    return view_recording(rrd, screenshot=Path(args.screenshot) if args.screenshot else None,
+                          window_size=args.window_size, timeout=args.timeout)
+
+
+def _cmd_stiffness(args: argparse.Namespace) -> int:
+    from freefloat.validation.studies.stiffness import run_stiffness
+
+    return run_stiffness(args)
+
+
+def _cmd_converge(args: argparse.Namespace) -> int:
+    from freefloat.validation.studies.converge import run_convergence
+
+    return run_convergence(args)
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from freefloat.validation.tools.bench import run_bench
+
+    return run_bench(args)
+
+
+def _cmd_import_urdf(args: argparse.Namespace) -> int:
+    from freefloat.validation.errors import UsageError
+    from freefloat.validation.model.loader import load_model
+    from freefloat.validation.model.urdf import import_urdf
+
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        raise UsageError(f"{out}: exists; refusing to overwrite it. Give a new -o FILE or "
+                         "--force.")
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
+    try:
+        import_urdf(args.urdf, tmp, args.ee_link, tuple(args.ee_offset))
+        lm = load_model(tmp)  # the written file, through every refusal and the identities
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    tmp.replace(out)
+    worst = max(max(q.values()) for q in lm.identity.values())
+    print(f"{out}: {lm.n} joints ({', '.join(lm.joint_names)}), total mass "
+          f"{lm.robot.total_mass:.6g} kg; MuJoCo and Pinocchio agree on every body and joint "
+          f"to {worst:.1e} relative")
+    return EXIT_OK
+
+
+def _cmd_campaign(args: argparse.Namespace) -> int:
+    from freefloat.validation.studies.campaign.cli import run_campaign_command
+
+    return run_campaign_command(args)
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from freefloat.validation.view.report import write_report
+
+    print(write_report(Path(args.dir)))
+    return EXIT_OK
+
+
+def _kernel_mode(args: argparse.Namespace) -> None:
+    from freefloat.controller import kernel
+
+    if args.kernel is not None:  # for this process and (through the environment) its workers
+        kernel.set_mode(args.kernel)
+
+
+def _overrides(p: argparse.ArgumentParser, duration: bool = True) -> None:
+    from freefloat.controller.kernel import ENV, MODES
+
+    p.add_argument("--kernel", choices=MODES, help="J*, the RMRC tick and the prediction's maps "
+                   "in the compiled kernel or in Python (default: $" + ENV + " or auto: "
+                   "compiled where it built); the summary's provenance says which ran")
+    p.add_argument("--timestep", type=float, help="physics timestep override [s]")
+    p.add_argument("--integrator", choices=names(Integrator),
+                   help="integrator override")
+    if duration:
+        p.add_argument("--duration", type=float, help="duration override [s]")
+    p.add_argument("--control-rate", metavar="HZ|physics",
+                   help="control rate override [Hz], or 'physics' (every physics step)")
+    p.add_argument("--record-rate", metavar="HZ|physics",
+                   help="recording rate override [Hz], or 'physics' (every physics step)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The CLI's argument parser."""
+    ap = argparse.ArgumentParser(prog="freefloat", description="Physics validation harness for "
+                                 "free-floating space robots (MuJoCo vs the generalized-Jacobian "
+                                 "model). Exit codes: 0 pass, 1 a check failed, 2 bad input.")
+    from freefloat import __version__
+
+    ap.add_argument("--version", action="version", version=f"freefloat {__version__}")
+    sub = ap.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("list", help="list shipped scenarios")
+    p.set_defaults(func=_cmd_list)
+    p = sub.add_parser("run", help="run one scenario and write summary/timeseries/recording")
+    p.add_argument("scenario", help="shipped scenario name (see `freefloat list`) or .toml file")
+    p.add_argument("--out", help="output directory (default runs/<scenario>-<timestamp>)")
+    p.add_argument("--spawn", action="store_true", help="stream live to a spawned viewer")
+    p.add_argument("--connect", metavar="URL", help="stream live to a running viewer (gRPC URL)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or check table")
+    p.add_argument("--controller", metavar="FILE.py:CLASS|MODULE:CLASS",
+                   help="run your own controller (the protocol of freefloat.controller."
+                   "protocol) instead of the scenario's")
+    _overrides(p)
+    p.set_defaults(func=_cmd_run)
+    p = sub.add_parser("check", help="run every shipped scenario (or the given ones): the "
+                       "validation suite, in parallel on all cores")
+    p.add_argument("scenarios", nargs="*", metavar="SCENARIO",
+                   help="shipped scenario names or .toml files (default: every shipped one)")
+    p.add_argument("--jobs", type=int, help="worker processes (default: one per core)")
+    p.add_argument("--out", help="write each run's outputs under this directory")
+    p.add_argument("--quiet", action="store_true", help="only the final table")
+    _overrides(p, duration=False)
+    p.set_defaults(func=_cmd_check)
+    p = sub.add_parser("view", help="open a saved recording in the Rerun viewer")
+    p.add_argument("target", help="run directory or .rrd file")
+    p.add_argument("--screenshot", metavar="PNG", help="render to a PNG and exit (under xvfb)")
+    p.add_argument("--window-size", default="1600x1000", help="screenshot size (default "
+                   "%(default)s)")
+    p.add_argument("--timeout", type=float, default=180.0, metavar="S",
+                   help="with --screenshot: give up (exit 1) after S seconds (default "
+                   "%(default)g)")
+    p.set_defaults(func=_cmd_view)
+    p = sub.add_parser("converge", help="timestep/integrator convergence study of a scenario")
+    p.add_argument("scenario")
+    p.add_argument("--out", help="output directory for convergence.json and the figure "
+                   "convergence.<format> (default runs/converge-<scenario>)")
+    p.add_argument("--format", choices=["png", "svg", "pdf"], default="png",
+                   help="figure format (default %(default)s; svg/pdf are vector)")
+    p.add_argument("--quick", action="store_true", help="shorter ladder (CI)")
+    p.add_argument("--duration", type=float, help="duration override [s]")
+    p.set_defaults(func=_cmd_converge)
+    p = sub.add_parser("stiffness", help="flexible arm: tracking error and elastic deflection "
+                       "of the quasi-rigid controller against the springs' stiffness")
+    p.add_argument("scenario", nargs="?", default="seed-line-flexible")
+    p.add_argument("--out", help="output directory for stiffness.json and the figure "
+                   "(default runs/stiffness-<scenario>)")
+    p.add_argument("--format", choices=["png", "svg", "pdf"], default="png",
+                   help="figure format (default %(default)s)")
+    p.add_argument("--quick", action="store_true", help="two points only (CI)")
+    p.add_argument("--duration", type=float, help="duration override [s]")
+    p.set_defaults(func=_cmd_stiffness)
+    p = sub.add_parser("import-urdf", help="URDF -> an MJCF file the harness accepts (free "
+                       "base, no gravity, no contacts, velocity servos sized from the inertia)")
+    p.add_argument("urdf", help="the URDF file")
+    p.add_argument("-o", "--out", required=True, help="the MJCF file to write")
+    p.add_argument("--ee-link", required=True, help="link that carries the end-effector site ee")
+    p.add_argument("--ee-offset", type=float, nargs=3, default=[0.0, 0.0, 0.0],
+                   metavar=("X", "Y", "Z"), help="site position in that link's frame [m]")
+    p.add_argument("--force", action="store_true", help="overwrite -o if it exists")
+    p.set_defaults(func=_cmd_import_urdf)
+    p = sub.add_parser("bench", help="benchmark the harness against the raw engines")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--short", action="store_true", help="few repetitions (CI smoke run)")
+    p.set_defaults(func=_cmd_bench)
+    p = sub.add_parser("campaign", help="run a campaign (sweeps, dispersions, model mismatch) "
+                       "on all cores or a Ray cluster; resumes when run again")
+    p.add_argument("file", help="campaign .toml file or a shipped campaign name")
+    p.add_argument("--out", help="campaign directory (default runs/<campaign name>; the same "
+                   "command resumes it)")
+    p.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
+    p.add_argument("--ray", metavar="ADDRESS|auto", help="run on a Ray cluster instead "
+                   "(pip install 'freefloat[ray]')")
+    p.add_argument("--samples", type=int, help="override the file's samples (e.g. a small "
+                   "CI-sized run of a shipped campaign)")
+    p.add_argument("--report", action="store_true", help="write the campaign report after")
+    p.add_argument("--bench", action="store_true", help="benchmark instead: parallel "
+                   "efficiency (--workers or all cores vs 1) and the campaign's overhead")
+    p.set_defaults(func=_cmd_campaign)
+    p = sub.add_parser("report", help="report.html + PNGs of a run or campaign directory")
+    p.add_argument("dir", help="a run directory (summary.json) or a campaign directory "
+                   "(campaign.parquet)")
+    p.set_defaults(func=_cmd_report)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the console script; returns the exit code."""
+    ap = build_parser()
+    try:
+        args = ap.parse_args(argv)
+    except SystemExit as exc:  # argparse: --help (0) or usage error (2)
+        return int(exc.code or 0)
+    try:
+        return args.func(args)
+    except FreefloatError as exc:
+        print(f"freefloat: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except BrokenPipeError:  # the reader went away (e.g. `| head`): the output is incomplete
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_FAIL
+    except _CheckInterrupted as exc:
+        print(f"freefloat check: interrupted ({exc}); the workers were ended", file=sys.stderr)
+        return EXIT_FAIL
+    except KeyboardInterrupt:  # before a run installed its handler: nothing was written
+        print("freefloat: interrupted before the run started; nothing written", file=sys.stderr)
+        return EXIT_FAIL
+
+
+if __name__ == "__main__":
+    sys.exit(main())

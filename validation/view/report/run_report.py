@@ -1,0 +1,235 @@
+"""``freefloat report RUN_DIR``: the seed paper's figures for one run, the prediction and
+conservation errors against their tolerances, and the check table.
+
+Reads ``summary.json`` and ``timeseries.parquet`` (SI units, world frame; units from the
+parquet's field metadata); writes ``report.html`` (images embedded) and one PNG per figure.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from freefloat.validation.errors import UsageError
+from freefloat.validation.results.outputs import SUMMARY, TIMESERIES
+from freefloat.validation.view.plotting import new_figure, readable_ticks, unit_panel
+from freefloat.validation.view.report.html import Page
+
+RAD2DEG = 180.0 / np.pi
+EULER_ORDER = ("intrinsic z-y-x (yaw about z, then pitch about the new y, then roll about the "
+               "newest x), world from base")
+# error series drawn on log axes, each with the check (and so the tolerance) that bounds it
+ERRORS = (  # (check name, quantity, unit, how the series is made from the columns)
+    ("tracking_error", "hand distance to the planned point", "m", "tracking_error"),
+    ("base_position_momentum_model", "base position vs momentum model", "m",
+     "base_position_momentum_model"),
+    ("base_position_com_model", "base position vs CoM constraint", "m",
+     "base_position_com_model"),
+    ("base_attitude_momentum_model", "base attitude vs momentum model", "rad",
+     "base_attitude_momentum_model"),
+    ("linear_momentum", "|p(t) - p(0)|", "kg m/s", "lin_mom_err"),
+    ("angular_momentum", "|L(t) - L(0)|", "N m s", "ang_mom_err"),
+)
+
+
+def _read(run_dir: Path) -> tuple[dict, dict[str, np.ndarray], dict[str, str]]:
+    import pyarrow.parquet as pq
+
+    s, ts = run_dir / SUMMARY, run_dir / TIMESERIES
+    if not s.is_file():
+        raise UsageError(f"{run_dir}: no {SUMMARY}; give a run directory (freefloat run "
+                         "--out DIR) or a campaign directory (campaign.parquet).")
+    summary = json.loads(s.read_text(encoding="utf-8"))
+    if not ts.is_file():
+        raise UsageError(f"{run_dir}: has {SUMMARY} but no {TIMESERIES}: the run wrote no "
+                         "samples to plot.")
+    table = pq.read_table(ts)
+    cols = {n: table.column(n).to_numpy(zero_copy_only=False).astype(float)
+            for n in table.column_names}
+    units = {f.name: (f.metadata or {}).get(b"unit", b"").decode() for f in table.schema}
+    return summary, cols, units
+
+
+def _vec(cols: dict, prefix: str) -> np.ndarray | None:
+    names = [f"{prefix}_{a}" for a in "xyz"]
+    return np.column_stack([cols[n] for n in names]) if all(n in cols for n in names) else None
+
+
+def _series(ax, t, ys, labels, style_every=1) -> None:
+    for y, lb in zip(ys, labels, strict=True):
+        ax.plot(t, y, label=lb, linewidth=1.4)
+    ax.legend(fontsize="small", loc="best")
+
+
+def _time_figure(title: str, t, ys, labels, quantity: str, unit: str, key: str):
+    fig = new_figure(1100, 420)
+    fig.suptitle(title)
+    ax = fig.add_subplot()
+    unit_panel(ax, quantity, unit, "time t [s]", key)
+    _series(ax, t, ys, labels)
+    return fig
+
+
+def _plane_axes(start: np.ndarray, end: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(u along the line, w in the plane of the motion across it): w is the direction of the
+    path's largest deviation from the line (any perpendicular if it has none)."""
+    u = (end - start) / max(np.linalg.norm(end - start), 1e-300)
+    d = (p - start) - np.outer((p - start) @ u, u)
+    if np.linalg.norm(d) > 0:
+        _, _, vt = np.linalg.svd(d, full_matrices=False)
+        w = vt[0] - (vt[0] @ u) * u
+    else:
+        w = np.cross(u, [0, 0, 1.0]) if abs(u[2]) < 0.9 else np.cross(u, [1.0, 0, 0])
+    return u, w / np.linalg.norm(w)
+
+
+def path_figures(page: Page, summary: dict, cols: dict) -> None:
+    """Hand path against the planned line: in the plane of the motion, and in 3-D."""
+    p, ref = _vec(cols, "ee_pos"), _vec(cols, "ee_ref")
+    par = summary.get("parameters", {})
+    if p is None or ref is None or "line_start" not in par:
+        return
+    a, b = np.array(par["line_start"]), np.array(par["line_end"])
+    u, w = _plane_axes(a, b, p)
+    s_act, s_ref = (p - a) @ u, (ref - a) @ u
+    fig = new_figure(1300, 480)
+    fig.suptitle("Hand path in inertial space against the planned straight line (plane of the "
+                 "motion)")
+    ax1, ax2 = fig.subplots(1, 2)
+    unit_panel(ax1, "across the line, in the plane", "m", "along the line s [m]", "plane")
+    ax1.plot([0, np.linalg.norm(b - a)], [0, 0], color="0.3", linestyle="--", linewidth=2.5,
+             label="planned line")
+    ax1.plot(s_act, (p - a) @ w, color="C0", linewidth=1.4, label="hand (MuJoCo)")
+    ax1.set_aspect("equal", adjustable="datalim")
+    ax1.legend(fontsize="small")
+    ax1.set_title("to scale", fontsize="medium")
+    dev = np.linalg.norm((p - a) - np.outer(s_act, u), axis=1)
+    unit_panel(ax2, "distance of the hand from the line", "mm", "along the line s [m]",
+               "deviation")
+    ax2.plot(s_act, 1e3 * dev, color="C0", linewidth=1.4, label="hand (MuJoCo)")
+    ax2.plot(s_ref, np.zeros_like(s_ref), color="0.3", linestyle="--", label="planned line")
+    ax2.set_title("deviation, magnified", fontsize="medium")
+    ax2.legend(fontsize="small")
+    page.figure(fig, "hand_path_plane", "Hand path against the planned line, in the plane of "
+                "the motion (left, to scale) and its distance from the line (right)")
+    fig = new_figure(900, 700)
+    fig.suptitle("Hand path in inertial space (3-D), world frame")
+    ax = fig.add_subplot(projection="3d")
+    ax.plot(*np.c_[a, b], color="0.3", linestyle="--", linewidth=2.5, label="planned line")
+    ax.plot(p[:, 0], p[:, 1], p[:, 2], color="C0", linewidth=1.4, label="hand (MuJoCo)")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        axis.get_major_formatter().set_useOffset(False)
+    ax.legend(fontsize="small")
+    page.figure(fig, "hand_path_3d", "Hand path and planned line in 3-D (world frame; the "
+                "base's drift is in base_position)")
+
+
+def error_figure(page: Page, summary: dict, cols: dict) -> None:
+    """Prediction and conservation errors on log axes, each with its check's tolerance."""
+    t = cols["t"]
+    panels = []
+    for check, quantity, unit, col in ERRORS:
+        if col in cols:
+            y = cols[col]
+        elif (v := _vec(cols, col)) is not None:
+            y = np.linalg.norm(v, axis=1)
+        else:
+            continue
+        panels.append((check, quantity, unit, y))
+    if not panels:
+        return
+    n = len(panels)
+    ncols = 2
+    nrows = (n + 1) // 2
+    fig = new_figure(1300, 330 * nrows)
+    fig.suptitle("Prediction and conservation errors (log scale) against the checks' "
+                 "tolerances")
+    axes = np.atleast_1d(fig.subplots(nrows, ncols)).ravel()
+    for ax, (check, quantity, unit, y) in zip(axes, panels, strict=False):
+        ax.set_yscale("log")
+        unit_panel(ax, quantity, unit, "time t [s]", check)
+        readable_ticks(ax)
+        yy = np.where(np.isfinite(y) & (y > 0), y, np.nan)
+        if np.all(np.isnan(yy)):
+            ax.text(0.5, 0.5, "identically zero (nothing on a log axis)",
+                    transform=ax.transAxes, ha="center", va="center", color="0.4")
+        else:
+            ax.plot(t, yy, color="C0", linewidth=1.2, label="error")
+        c = summary.get("checks", {}).get(check)
+        if c is not None and isinstance(c.get("tolerance"), int | float) and c["tolerance"] > 0:
+            ax.axhline(c["tolerance"], color="C3", linestyle="--", linewidth=1.4,
+                       label=f"tolerance of {check} ({c['tolerance']:.2g} {unit})")
+        ax.set_title(check, fontsize="medium")
+        ax.legend(fontsize="small", loc="lower right")
+    for ax in axes[n:]:
+        ax.set_visible(False)
+    page.figure(fig, "errors", "Prediction and conservation errors over time on log axes; "
+                "dashed: the check's tolerance")
+
+
+def _fmt(v) -> str:
+    return f"{v:.3e}" if isinstance(v, int | float) else str(v)
+
+
+def run_report(run_dir: Path, title_prefix: str = "") -> Path:
+    """Write ``report.html`` and the PNGs into ``run_dir``; return the HTML's path."""
+    run_dir = Path(run_dir)
+    summary, cols, _units = _read(run_dir)
+    page = Page(f"{title_prefix}{summary['scenario']}: run report", run_dir)
+    status = summary["status"] + (f" ({summary['reason']})" if summary.get("reason") else "")
+    page.p(f"{summary.get('description', '')}. Status: {status}; "
+           f"{'PASSED' if summary['passed'] else 'FAILED'}. Model {summary.get('model_file')}"
+           + (f"; controller model {summary['controller_model_file']} (model mismatch)"
+              if summary.get("controller_model_file") else "") + ".")
+    for note in summary.get("notes", []):
+        page.p(f"Note: {note}")
+    page.h2("Checks")
+    rows, classes = [], []
+    complete = summary["status"] == "completed"
+    for name, c in summary["checks"].items():
+        mark = ("PASS" if c["passed"] else "FAIL") if complete else "PART"
+        rows.append([name, _fmt(c["value"]), c.get("kind", ""), _fmt(c.get("tolerance")),
+                     c.get("unit", ""), mark, c.get("description", "")])
+        classes.append("pass" if c["passed"] and complete else "fail")
+    page.table(["check", "value", "bound", "tolerance", "unit", "result", "what"], rows,
+               classes)
+    t = cols["t"]
+    page.h2("Motion")
+    path_figures(page, summary, cols)
+    if "ee_speed" in cols:
+        ys, lbs = [cols["ee_speed"]], ["hand speed (MuJoCo)"]
+        if "ee_ref_speed" in cols:
+            ys.append(cols["ee_ref_speed"])
+            lbs.append("planned speed")
+        page.figure(_time_figure("Hand speed in inertial space", t, ys, lbs, "hand speed",
+                                 "m/s", "speed"), "hand_speed", "Hand speed |v_ee| and the "
+                    "planned speed along the line")
+    joints = [n[2:] for n in cols if n.startswith("q_")]
+    if joints:
+        page.figure(_time_figure("Joint angles", t, [RAD2DEG * cols[f"q_{j}"] for j in joints],
+                                 joints, "joint angle", "deg", "q"), "joint_angles",
+                    "Joint angles (MuJoCo)")
+        page.figure(_time_figure("Joint rates", t, [RAD2DEG * cols[f"qd_{j}"] for j in joints],
+                                 joints, "joint rate", "deg/s", "qd"), "joint_rates",
+                    "Joint rates (MuJoCo)")
+    eul = [f"base_euler_{a}" for a in ("roll", "pitch", "yaw")]
+    if all(e in cols for e in eul):
+        page.figure(_time_figure("Base attitude as Euler angles (intrinsic z-y-x, world from "
+                                 "base)", t,
+                                 [RAD2DEG * cols[e] for e in eul], ["roll (x)", "pitch (y)",
+                                                                    "yaw (z)"],
+                                 "base attitude", "deg", "euler"), "base_attitude",
+                    f"Base attitude, Euler angles {EULER_ORDER}")
+    base = _vec(cols, "base_pos")
+    if base is not None:
+        page.figure(_time_figure("Base position (origin of the base frame), world frame", t,
+                                 list(base.T), ["x", "y", "z"], "base position", "m", "base"),
+                    "base_position", "Base frame origin in the world frame")
+    page.h2("Errors against the analytic model")
+    error_figure(page, summary, cols)
+    return page.write()
