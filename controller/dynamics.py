@@ -12,8 +12,8 @@ qdd, the base row gives ``a_b = -H_b^-1 (H_bm qdd + c_b)`` and the joint rows
 ``tau = H_bm^T a_b + H_m qdd + c_m``. Forward dynamics: Pinocchio's ABA with
 ``tau_full = [0_6; tau]`` gives ``[a_b; qdd]`` in O(n).
 
-Route (measured, seed model, 2-core machine; ``tests/test_dynamics.py`` prints it): crba +
-nonLinearEffects (1.3 us together in Pinocchio) and ``H_b^-1`` from the composite inertia
+Route (measured, seed model, 2-core machine; ``tests/controller/test_dynamics.py`` prints it):
+crba + nonLinearEffects (1.3 us together in Pinocchio) and ``H_b^-1`` from the composite inertia
 ``data.Ycrb[1]`` (C++); the whole call with the state conversion costs ~20 us, forward
 dynamics (ABA) ~12 us. The alternative crba + rnea(a = [a_b, qdd]) still needs crba for H_b
 and H_bm and measured 9.4 us for the two Pinocchio calls; ccrba gives only the centroidal rows,

@@ -13,7 +13,7 @@ C++ names the routine it mirrors) and the fallback.
 
 Its ``pinocchio::Model`` is built from the ``pin.Model`` that Python already parsed from the one
 MJCF file (joint types, axes, placements, inertias, frames): the same numbers, so the two models
-agree to rounding (tests/test_kernel.py: 1e-14 on random states of every shipped model).
+agree to rounding (tests/kernel/test_kernel.py: 1e-14 on random states of every shipped model).
 
 Which path runs: ``FREEFLOAT_KERNEL`` = ``auto`` (default: compiled where it built and covers
 the model), ``compiled`` (refused with the reason where it cannot), or ``python``; the CLI's

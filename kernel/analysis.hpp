@@ -5,7 +5,7 @@
 // Included by freefloat_kernel.cpp after class Kernel (it works on a Kernel's model and data
 // through its public accessors; shift_rows, FREE_NQ/FREE_NV and the Out* helpers come from
 // there). Every formula names the Python routine it mirrors: the Python stays the reference
-// and the fallback (tests/test_kernel_analysis.py compares the two column by column).
+// and the fallback (tests/kernel/test_kernel_analysis.py compares the two column by column).
 
 namespace analysis {
 

@@ -5,7 +5,7 @@
 // file (joint types, axes, placements, inertias, frames of the pin.Model): no
 // pinocchio/parsers/* include (the pin wheel ships no urdfdom headers and mjcf.hpp includes
 // urdf.hpp). Pinocchio is used header-only (no PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION), so the
-// extension links no libpinocchio and needs no rpath. tests/test_kernel.py proves the model
+// extension links no libpinocchio and needs no rpath. tests/kernel/test_kernel.py proves the model
 // agrees with the Python one (J*, centroidal map, CoM) to 1e-14 on random states.
 //
 // Every formula mirrors one Python routine, named at each function (controller/robot.py,

@@ -29,7 +29,7 @@
 // The formulas are the textbook ones (Featherstone, Rigid Body Dynamics Algorithms, ch. 6 and
 // the centroidal map of Orin & Goswami), in the same frame conventions as Pinocchio's (A_G
 // rows [linear; angular about the CoM], twists [linear; angular]); the two routes agree to
-// rounding (tests/test_kernel_jstar.py: 1e-13 relative).
+// rounding (tests/kernel/test_kernel_jstar.py: 1e-13 relative).
 
 #pragma once
 

@@ -14,7 +14,7 @@
 // optional forward/inverse comparison, the integrator), so that at a control tick the
 // accelerations and actuator forces MuJoCo computes at the tick's own state and ctrl are
 // copied out (analysis.tick_dynamics recomputes exactly these on a scratch MjData in the Python
-// path); tests/test_loop.py shows the trajectories are bitwise those of mj_step.
+// path); tests/run/test_loop.py shows the trajectories are bitwise those of mj_step.
 #pragma once
 
 #include <dlfcn.h>

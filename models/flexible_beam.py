@@ -1,7 +1,7 @@
 """Writer of ``seed_3dof_flexible.xml``: the seed arm with links 2 and 3 as lumped beams.
 
 The shipped XML is this module's output (``python -m freefloat.models.flexible_beam`` rewrites
-it; ``tests/test_flexible.py`` checks that the file equals what this writes, and that every
+it; ``tests/model/test_flexible.py`` checks that the file equals what this writes, and that every
 link's composite mass, CoM and inertia at rest equal Table 1 to 1e-12). The numbers and their
 sources are written into the file's comments.
 
@@ -41,7 +41,7 @@ RHO_ALUMINIUM = 2700.0  # [kg/m^3]
 TUBE_RADIUS = 0.025  # [m] outer radius
 
 # springs per flexible link: chosen by the convergence study on the first natural frequency
-# (tests/test_flexible.py::test_spring_count_converges, table in models/README.md)
+# (tests/model/test_flexible.py::test_spring_count_converges, table in models/README.md)
 N_SPRINGS = 2
 
 # stiffness-proportional (Rayleigh) structural damping: c = BETA k per spring, a material
@@ -165,7 +165,7 @@ def model_xml(n: int = N_SPRINGS, stiffness_scale: float = 1.0) -> str:
     return f"""<!--
   seed_3dof_flexible.xml: WRITTEN BY models/flexible_beam.py
   (python -m freefloat.models.flexible_beam); edit that module, not this file
-  (tests/test_flexible.py checks they agree).
+  (tests/model/test_flexible.py checks they agree).
 
   The seed arm (seed_3dof.xml, Table 1 of Liu, Zhang, Tang 1996) with links 2 and 3 flexible:
   the paper's quasi-rigid premise (a flexible arm controlled as if rigid) made testable.
@@ -193,7 +193,7 @@ def model_xml(n: int = N_SPRINGS, stiffness_scale: float = 1.0) -> str:
   it is the one starting there or containing it). m_t solves m_t L^2/12 + Ixx_t/2 + Ixx_c = 14.4
   (tube segments: Iyy = Ixx/2 + m l^2/12; compact mass: isotropic, its axial share), axial
   inertia 0.35 kg m^2 shared in proportion to mass. At rest each link's composite mass, CoM and
-  inertia equal Table 1's (checked to 1e-12 by tests/test_flexible.py). Per link:
+  inertia equal Table 1's (checked to 1e-12 by tests/model/test_flexible.py). Per link:
 {seg_table}
 -->
 <mujoco model="seed_3dof_flexible">

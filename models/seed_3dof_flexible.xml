@@ -1,7 +1,7 @@
 <!--
   seed_3dof_flexible.xml: WRITTEN BY models/flexible_beam.py
   (python -m freefloat.models.flexible_beam); edit that module, not this file
-  (tests/test_flexible.py checks they agree).
+  (tests/model/test_flexible.py checks they agree).
 
   The seed arm (seed_3dof.xml, Table 1 of Liu, Zhang, Tang 1996) with links 2 and 3 flexible:
   the paper's quasi-rigid premise (a flexible arm controlled as if rigid) made testable.
@@ -29,7 +29,7 @@
   it is the one starting there or containing it). m_t solves m_t L^2/12 + Ixx_t/2 + Ixx_c = 14.4
   (tube segments: Iyy = Ixx/2 + m l^2/12; compact mass: isotropic, its axial share), axial
   inertia 0.35 kg m^2 shared in proportion to mass. At rest each link's composite mass, CoM and
-  inertia equal Table 1's (checked to 1e-12 by tests/test_flexible.py). Per link:
+  inertia equal Table 1's (checked to 1e-12 by tests/model/test_flexible.py). Per link:
       segment 0: starts at x = 0 m, mass 3.45068 kg, CoM x = 0.4375 m (segment frame), I = (0.0201289, 0.230225, 0.230225) kg m^2
       segment 1: starts at x = 0.875 m, mass 53.0986 kg, CoM x = 0.875 m (segment frame), I = (0.309742, 2.0509, 2.0509) kg m^2
       segment 2: starts at x = 2.625 m, mass 3.45068 kg, CoM x = 0.4375 m (segment frame), I = (0.0201289, 0.230225, 0.230225) kg m^2

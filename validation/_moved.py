@@ -13,6 +13,7 @@ from __future__ import annotations
 import importlib
 import importlib.abc
 import importlib.machinery
+import importlib.util
 import sys
 from types import ModuleType
 
@@ -55,6 +56,11 @@ class _Alias(importlib.abc.Loader):
 
     def exec_module(self, module: ModuleType) -> None:
         """Nothing to run: the module at its new place is already executed."""
+
+    def get_code(self, fullname: str):
+        """The new module's code, for ``python -m <old name>`` (runpy runs it as __main__)."""
+        spec = importlib.util.find_spec(self.target)
+        return spec.loader.get_code(self.target)
 
 
 class _MovedFinder(importlib.abc.MetaPathFinder):

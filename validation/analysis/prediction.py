@@ -91,7 +91,7 @@ class BasePrediction:
         normalisation; the maps of ``base_frame_maps_batch``) over the nodes (the last sample
         of the previous chunk, then these). With h = 0 it differs from
         :meth:`_advance_zero_momentum`'s matrix form at rounding level only
-        (tests/test_kernel_analysis.py)."""
+        (tests/kernel/test_kernel_analysis.py)."""
         t = np.asarray(t, dtype=float)
         q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
         if self._last is None:  # very first sample: the initial state itself (node 0)

@@ -199,7 +199,7 @@ class Analysis:
         per sample what the Python loop does (state_from_mj, one ccrba, J*, the base map, the
         SVD of the task rows, A_m qd, I_G^-1 L0, the momentum of the state); the norms are
         taken here, vectorised. Agrees with the Python route to rounding
-        (tests/test_kernel_analysis.py)."""
+        (tests/kernel/test_kernel_analysis.py)."""
         s, raw = self.setup, self.raw
         kern = self.robot.kernel
         rows = TASK_ROWS[s.scenario.controller.task]

@@ -1,8 +1,8 @@
 """The checks registry: every check is one declaration (:class:`CheckSpec`) in one family module.
 
 Adding a check: declare it in the family module that fits (or a new one listed in ``_FAMILIES``),
-with its corruption; ``tests/test_check_falsification.py`` then runs its falsification on a real
-run, the scenario schema accepts its name, and ``analysis`` evaluates it. If it reads a new
+with its corruption; ``tests/checks/test_check_falsification.py`` then runs its falsification on
+a real run, the scenario schema accepts its name, and ``analysis`` evaluates it. If it reads a new
 per-sample quantity, declare the column in ``validation/results/columns.py`` and produce it in
 ``validation/analysis/samples.py``.
 """

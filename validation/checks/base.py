@@ -3,7 +3,7 @@
 A declaration says what is measured (name, unit, description), which way it must lie of its
 tolerance (:class:`Bound`), what it assumes about the run, when it cannot apply to a scenario, how
 it is evaluated on a run's samples (:class:`RunData`), and the corruption of those samples that
-must make it fail (its falsification: ``tests/test_check_falsification.py`` applies every one
+must make it fail (its falsification: ``tests/checks/test_check_falsification.py`` applies every one
 to a real run).
 """
 

@@ -12,7 +12,7 @@ Tolerances: the inverse dynamics is exact up to round-off, so the two sides agre
 the largest acceleration on the shipped runs (both engines factor the same 9x9 mass matrix,
 condition ~1e4); 1e-9 relative leaves 1e5 of margin, while a 1 % mass error on one link of
 the controller's model gives 7.5e-5 (link1) to 8e-3 (link3) on seed-computed-torque
-(``tests/test_dynamics.py``). The base wrench is an exact zero for joint
+(``tests/controller/test_dynamics.py``). The base wrench is an exact zero for joint
 actuators (MuJoCo's moment arm of a joint transmission has no base entries); 1e-12 relative
 allows round-off of a tendon or site transmission.
 """

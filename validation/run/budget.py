@@ -25,8 +25,8 @@ TICK_BYTES = 512
 def memory_estimate(m: mujoco.MjModel, n_steps: int, rec_every: int, ctrl_every: int = 1
                     ) -> dict[str, int]:
     """Peak memory [bytes] of a run, estimated up front (an upper bound, checked against
-    ``ru_maxrss`` in tests/test_new_user.py): the physics-rate buffers (t, qpos, qvel, ctrl per
-    step), what each control tick keeps (its cost, its diagnostics), the recorded columns (held
+    ``ru_maxrss`` in tests/tools/test_new_user.py): the physics-rate buffers (t, qpos, qvel, ctrl
+    per step), what each control tick keeps (its cost, its diagnostics), the recorded columns (held
     per batch and once concatenated, so twice), and one analysis batch of the prediction's
     temporaries."""
     from freefloat.validation.analysis.samples import PREDICTION_CHUNK

@@ -9,7 +9,7 @@ Two modes, picked per run:
   times MuJoCo will reach (its clock is ``time += timestep``), bit for bit what the per-tick
   call gives (``HandLine.scalar_batch``); a tick whose ``d.time`` is not bitwise its table
   time makes the loop hand back and the table is rebuilt from there. The run is then bitwise
-  the Python loop's with the kernel's tick (tests/test_loop.py).
+  the Python loop's with the kernel's tick (tests/run/test_loop.py).
 - **any controller through the protocol**: one Python call per tick, ``command(t, state)``,
   with the state built by the kernel (bitwise :func:`~freefloat.controller.conventions.
   state_from_mj`); a float64 array of the right length and finite is written directly, anything

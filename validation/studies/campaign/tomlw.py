@@ -1,6 +1,6 @@
 """A TOML writer for scenario tables (what :meth:`Scenario.to_dict` returns): top-level keys,
 one level of tables, inline tables inside them (``controller.params``), arrays of numbers or of
-arrays. ``tomllib.loads(dumps(t)) == t`` for such tables (tests/test_campaign.py)."""
+arrays. ``tomllib.loads(dumps(t)) == t`` for such tables (tests/studies/test_campaign.py)."""
 
 from __future__ import annotations
 

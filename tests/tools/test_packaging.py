@@ -21,7 +21,7 @@ from conftest import BackgroundJob
 
 import freefloat
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 FREEFLOAT = str(Path(sys.executable).with_name("freefloat"))
 # the `pin` wheel installs `pinocchio` under its cmeel prefix (reached through a .pth file), so
 # its RECORD does not list a top-level `pinocchio` and packages_distributions() cannot see it

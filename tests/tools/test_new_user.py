@@ -142,7 +142,7 @@ def test_bad_rate_overrides_are_refused(freefloat, bad):
 
 
 def test_readme_writing_a_scenario_names_every_required_key():
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
     section = readme.split("## Writing a scenario")[1].split("\n## ")[0]
     from freefloat.validation.scenario import SECTIONS
     from freefloat.validation.scenario.keys import section_schema
@@ -257,7 +257,7 @@ def test_peak_memory_stays_within_the_estimate(peak_memory_run):
 
 
 def test_readme_says_how_to_reach_the_command():
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
     section = readme.split("## What you can do")[1].split("\n## ")[0]
     assert ". .venv/bin/activate" in section and ".venv/bin/freefloat" in section
 

@@ -12,10 +12,11 @@ step at eps = 1.1e-16 of the magnitudes involved, an n-joint map sums O(n) such 
 I_G^-1 amplifies them by its conditioning (< 10 on these models): n * cond * eps ~ 5e-14 at 50
 joints, hence ROUTE_RTOL = 1e-13 relative to the map's own magnitude (measured at most 3.1e-15
 on J* of the 50-joint chain). The Python path is ccrba from Pinocchio's wheel (against the
-kernel's Eigen products), compared with tests/test_kernel.py's MAP_RTOL (1e-14) where the base is
-near the origin. A base far from the origin costs Pinocchio's route (world positions, angular
-momentum about the world origin) digits in proportion to the distance, the recursion none (J*
-does not depend on the base position): there the tolerance grows with |p_base|.
+kernel's Eigen products), compared with tests/kernel/test_kernel.py's MAP_RTOL (1e-14) where
+the base is near the origin. A base far from the origin costs Pinocchio's route (world
+positions, angular momentum about the world origin) digits in proportion to the distance, the
+recursion none (J* does not depend on the base position): there the tolerance grows with
+|p_base|.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ pytestmark = pytest.mark.skipif(not kernel.available(),
                                 reason=f"kernel not built: {kernel.IMPORT_ERROR}")
 
 ROUTE_RTOL = 1e-13  # lean recursion vs ccrba route (see the docstring)
-MAP_RTOL = 1e-14  # kernel vs Python path, base near the origin (as tests/test_kernel.py)
+MAP_RTOL = 1e-14  # kernel vs Python path, base near the origin (as tests/kernel/test_kernel.py)
 STATES = 25
 
 # Every joint type of the kernel in one tree. Joint order (Pinocchio's): px, ru, pu, rx, py,

@@ -17,7 +17,7 @@ from conftest import run_outputs
 
 from freefloat.validation.model.loader import load_model
 
-FIX = Path(__file__).parent / "fixtures" / "ets_vii"
+FIX = Path(__file__).resolve().parents[1] / "fixtures" / "ets_vii"
 IMPORT = ("--ee-link", "link_6", "--ee-offset", "0.3", "0", "0")
 
 

@@ -9,7 +9,7 @@ times the conditioning of J J^T + l^2 I (a closed-form 3x3 DLS that is the same 
 SVD for other task sizes).
 
 The closed loops of every shipped scenario on both paths are compared in
-tests/test_kernel_scenarios.py.
+tests/kernel/test_kernel_scenarios.py.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ pytestmark = [
 ]
 
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 ETS_VII = ROOT / "tests/fixtures/ets_vii/ets_vii.xml"
 MODELS = [model_path(n) for n in ("planar_1dof", "planar_2dof", "seed_3dof",
                                   "seed_3dof_offset", "seed_7dof")] + [ETS_VII]

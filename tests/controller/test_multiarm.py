@@ -175,7 +175,7 @@ def test_user_controller_with_stacked_jstar_and_reaction_null_space(shipped_run)
     import sys
     from pathlib import Path
 
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "examples"))
     try:
         from stacked_reactionless import StackedReactionless
     finally:

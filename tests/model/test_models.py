@@ -79,7 +79,7 @@ def _elastic(path: Path, m: mujoco.MjModel) -> list[int]:
 
 def test_contract_names(model):
     """The shipped files' naming (models/README.md, 'Conventions of the shipped files'; the
-    loader does not require it of other models, see tests/test_naming.py). A flexible model's
+    loader does not require it of other models, see tests/tools/test_naming.py). A flexible model's
     elastic joints are ``link<i>_flex<s>`` in bodies ``link<i>_seg<s>`` (no actuator)."""
     path, m = model
     sites = {m.site(s).name for s in range(m.nsite)}

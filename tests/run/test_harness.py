@@ -133,7 +133,7 @@ def test_momentum_model_checks_can_fail(monkeypatch):
     (second-order) midpoint instead of the Hermite one, the momentum-model checks of seed-line
     must fail (errors 2e-9 m / 7e-9 rad against bounds of 1e-12). On the Python path: the
     patched routine is the Python one (the kernel's prediction is compared with it in
-    tests/test_kernel_analysis.py)."""
+    tests/kernel/test_kernel_analysis.py)."""
     import freefloat.validation.analysis.prediction as pred
     from freefloat.controller import kernel
 
