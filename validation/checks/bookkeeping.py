@@ -1,5 +1,6 @@
 """The run's own bookkeeping, checked in every run: MuJoCo really used the timestep and
-integrator the scenario asked for, and the time axis spans [0, duration].
+integrator the scenario asked for, the time axis spans [0, duration], and the run did what the
+user typed (``run_as_requested``: the overrides as parsed, recorded before they were applied).
 
 Why: a dropped ``--timestep`` override once ran silently at 1 ms / RK4 and every physics check
 still passed (they compare MuJoCo with a prediction along MuJoCo's own path). Tolerances: MuJoCo
@@ -9,6 +10,7 @@ advances ``time += dt`` in double precision, so spacing and end time carry round
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import mujoco
@@ -37,6 +39,69 @@ def _time_axis(d: RunData) -> float:
         return float("nan")
     t_end = float(d.raw.t[d.raw.steps])
     return max(abs(float(d.t[0])), abs(t_end - d.setup.n_steps * d.setup.requested_dt))
+
+
+def requested(d: RunData) -> dict[str, float | str | None]:
+    """What the user asked of the run's timing: the values typed (``--timestep``,
+    ``Scenario.replace(physics={"timestep": ...})``: ``scenario.requested``, recorded before
+    they were applied), else the scenario file's (the model file's timestep and integrator
+    where the scenario names none). Rates in [Hz], None: every physics step."""
+    s, setup = d.scenario, d.setup
+    typed = dict(getattr(s, "requested", ()))
+    out: dict[str, float | str | None] = {
+        "timestep": setup.requested_dt, "integrator": setup.requested_integrator,
+        "duration": s.duration, "control_rate": s.controller.rate,
+        "record_rate": s.record_rate}
+    for k, v in typed.items():
+        out[k] = None if v == "physics" else v
+    return out
+
+
+def as_requested(d: RunData) -> dict[str, float]:
+    """Per requested quantity, how far the run was from it [1] (relative; the integrator 0 or
+    1), each measured on what ran, never read from the prepared setup:
+
+    - timestep: max |t[k+1] - t[k] - dt| / dt over the physics steps MuJoCo took;
+    - integrator: MuJoCo's ``opt.integrator`` against the requested name;
+    - duration: |t_end - D| beyond half a step (``n_steps = round(D / dt)``), over D;
+    - control_rate: |ticks - ceil(steps / P)| / ceil(steps / P), the controller's calls
+      counted (``tick_costs``: one per call), P = round(1 / (rate dt)) steps per tick;
+    - record_rate: max |t_rec[i+1] - t_rec[i] - R dt| / (R dt) over the recorded samples,
+      R = round(1 / (rate dt)).
+
+    A run cut short (diverged, interrupted) is off on the duration: it did not run what was
+    asked."""
+    want, raw = requested(d), d.raw
+    t = raw.t[: raw.steps + 1]
+    dt = float(want["timestep"])
+    out: dict[str, float] = {}
+    out["timestep"] = (float(np.max(np.abs(np.diff(t) - dt))) / dt if len(t) > 1
+                       else float("nan"))
+    used = mujoco.mjtIntegrator(d.setup.lm.mj.opt.integrator).name.removeprefix("mjINT_")
+    out["integrator"] = 0.0 if used.lower() == str(want["integrator"]).lower() else 1.0
+    dur = float(want["duration"])
+    out["duration"] = max(abs(float(t[-1]) - dur) - 0.5 * dt * (1 + 1e-9), 0.0) / dur
+    per = lambda rate: 1 if rate is None else max(round(1.0 / (float(rate) * dt)), 1)  # noqa: E731
+    expected = -(-raw.steps // per(want["control_rate"]))
+    ticks = len(raw.tick_costs)
+    out["control_rate"] = abs(ticks - expected) / expected if expected else float("nan")
+    spacing = per(want["record_rate"]) * dt
+    out["record_rate"] = (float(np.max(np.abs(np.diff(d.t) - spacing))) / spacing
+                          if len(d.t) > 1 else float("nan"))
+    return out
+
+
+def _as_requested(d: RunData) -> float:
+    off = as_requested(d)
+    return float("nan") if any(math.isnan(v) for v in off.values()) else max(off.values())
+
+
+def _control_rate_dropped(d: RunData, tol: float) -> RunData:
+    # --control-rate 100 dropped: the controller was called at the physics rate (or, where it
+    # already runs at the physics rate, at half of it)
+    n = len(d.raw.tick_costs)
+    costs = np.zeros(d.raw.steps if n < d.raw.steps else max(n // 2, 1))
+    return replace(d, raw=replace(d.raw, tick_costs=costs), references={})
 
 
 def _recording(d: RunData) -> float:
@@ -101,6 +166,18 @@ SPECS = (
         Corruption("lagged series", "time axis shifted by one physics step", _shifted),
         inputs=("t", "raw t"), default=1e-9,
         default_reason="round-off of the summed time over up to 1e7 steps"),
+    CheckSpec(
+        "run_as_requested", "1", Bound.MAX,
+        "max relative difference between what ran (physics step, integrator, duration, "
+        "control ticks, recording spacing) and what was typed (overrides as parsed) or the "
+        "scenario's own values", _as_requested,
+        Corruption("wrong quantity", "the control-rate override dropped (the controller "
+                   "ticked at another rate than typed)", _control_rate_dropped),
+        inputs=("t", "raw t"),
+        default=lambda setup: 8 * np.finfo(float).eps * max(setup.n_steps, 1000),
+        default_reason="round-off of MuJoCo's time += dt relative to dt: a spacing carries "
+                       "one ulp of t_end, ~eps t_end / dt = eps x steps (8x that, at least "
+                       "1000 steps); tick counts and the integrator compare exactly"),
     CheckSpec(
         "recording_matches_timeseries", "samples", Bound.MAX,
         "samples where recording.rrd differs from timeseries.parquet (base pose, L_z error)",

@@ -248,6 +248,8 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
         "scenario_sha256": hashlib.sha256(text.encode()).hexdigest() if text else None,
         "scenario_text": text,
         "overrides": sorted(s.overrides),
+        # as typed, recorded before they were applied (run_as_requested checks the run by them)
+        "requested": dict(s.requested),
         "model_file": str(lm.path),
         "model_sha256": lm.sha256,
         "controller_model_file": (str(setup.controller_robot.source)

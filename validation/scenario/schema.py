@@ -39,6 +39,13 @@ from freefloat.validation.scenario.sections import (
     Trajectory,
 )
 
+#: the timing quantities whose typed values are recorded (:attr:`Scenario.requested`): name ->
+#: where the value lives in ``Scenario.replace`` (table, key); rates may be ``"physics"``
+REQUESTED_KEYS: dict[str, tuple[str, str]] = {
+    "timestep": ("physics", "timestep"), "integrator": ("physics", "integrator"),
+    "duration": ("", "duration"), "control_rate": ("controller", "rate"),
+    "record_rate": ("record", "rate")}
+
 
 @dataclass(frozen=True)
 class Scenario:
@@ -69,6 +76,11 @@ class Scenario:
     # a single ``[trajectory]`` table gives one entry
     trajectories: tuple[Trajectory, ...] = ()
     overrides: frozenset[str] = frozenset()  # keys set from the command line (for messages)
+    #: what the user typed for the run's timing, parsed to values, recorded before it is applied
+    #: (``with_overrides``, ``replace``): ``(("timestep", 5e-4), ("control_rate", 100.0),
+    #: ...)``, keys of :data:`REQUESTED_KEYS`; the check ``run_as_requested`` compares the run
+    #: with these, not with the scenario they produced (a dropped override would agree with it)
+    requested: tuple[tuple[str, float | str], ...] = ()
 
     def __post_init__(self) -> None:
         # dataclass defaults of the table fields (a field() default cannot carry the metadata

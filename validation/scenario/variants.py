@@ -11,7 +11,7 @@ from typing import Any
 from freefloat.controller.choices import ControllerType
 from freefloat.validation.errors import ScenarioError
 from freefloat.validation.scenario.keys import convert, section_schema
-from freefloat.validation.scenario.schema import TOP, Scenario, parse_table
+from freefloat.validation.scenario.schema import REQUESTED_KEYS, TOP, Scenario, parse_table
 from freefloat.validation.scenario.sections import SECTIONS, Physics, Record
 
 
@@ -67,7 +67,27 @@ def replace_scenario(self: Scenario, **changes: Any) -> Scenario:
             raw[name] = value
     src = self.path if self.path is not None else "<string>"
     out = parse_table(raw, src, "")
-    return replace(out, overrides=self.overrides)
+    return replace(out, overrides=self.overrides,
+                   requested=_requested(self, _typed_in_changes(changes)))
+
+
+def _typed_in_changes(changes: dict[str, Any]) -> dict[str, Any]:
+    """The timing values a ``replace`` call sets (:data:`REQUESTED_KEYS`), as given; a rate of
+    None (every physics step) is recorded as ``"physics"``."""
+    out = {}
+    for name, (table, key) in REQUESTED_KEYS.items():
+        where = changes if not table else changes.get(table)
+        if isinstance(where, dict) and key in where:
+            v = where[key]
+            out[name] = "physics" if v is None and name.endswith("_rate") else v
+    return {k: v for k, v in out.items() if v is not None}
+
+
+def _requested(self: Scenario, typed: dict[str, Any]) -> tuple[tuple[str, Any], ...]:
+    """``self.requested`` updated with ``typed`` (a later request of a key replaces an
+    earlier one), in :data:`REQUESTED_KEYS` order."""
+    merged = {**dict(self.requested), **typed}
+    return tuple((k, merged[k]) for k in REQUESTED_KEYS if k in merged)
 
 
 def with_overrides(self: Scenario, timestep: float | None = None, integrator: str | None = None,
@@ -76,7 +96,23 @@ def with_overrides(self: Scenario, timestep: float | None = None, integrator: st
                    ) -> Scenario:
     """A copy with command-line overrides, validated like the file's values. A rate may be
     ``"physics"``: every physics step. ``controller`` is a user controller's entry
-    (``module:Class`` or ``file.py:Class``, a file relative to the working directory)."""
+    (``module:Class`` or ``file.py:Class``, a file relative to the working directory).
+
+    The timing values are recorded as typed (:attr:`Scenario.requested`) before any of them is
+    applied, so that the run is checked against what the user asked (``run_as_requested``),
+    not against the scenario this function produced."""
+    typed = {k: v for k, v in (("timestep", timestep), ("integrator", integrator),
+                               ("duration", duration), ("control_rate", control_rate),
+                               ("record_rate", record_rate)) if v is not None}
+    out = _apply_overrides(self, timestep, integrator, duration, control_rate, record_rate,
+                           controller)
+    return replace(out, requested=_requested(self, typed))
+
+
+def _apply_overrides(self: Scenario, timestep: float | None, integrator: str | None,
+                     duration: float | None, control_rate: float | str | None,
+                     record_rate: float | str | None, controller: str | None) -> Scenario:
+    """:func:`with_overrides` without the record of what was typed."""
     src = "command line"
     done = set(self.overrides)
     ph = self.physics

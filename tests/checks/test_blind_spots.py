@@ -1,0 +1,58 @@
+"""The harness's blind spots on itself (issue 24), each kept as a mutation that must stay caught.
+
+An audit injected realistic one- or two-line bugs into the harness; some passed every check
+because no check looked at what they broke. Each test here re-injects one (a monkeypatch of the
+one routine the bug was in, on real engines and real runs) and asserts the check that now
+catches it fails, and that the valid variation passes.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+import freefloat
+from freefloat.validation.scenario import resolve_scenario, variants
+
+SHORT_S = 1.0  # [s] of seed-line: enough control ticks and samples, ~0.1 s of CPU per run
+
+
+def _run(sc):
+    return freefloat.run(sc)
+
+
+def _drop(key: str):
+    """``with_overrides`` whose application step loses one typed value (the audit's bug)."""
+    original = variants._apply_overrides
+
+    def mutated(self, timestep, integrator, duration, control_rate, record_rate, controller):
+        args = dict(timestep=timestep, integrator=integrator, duration=duration,
+                    control_rate=control_rate, record_rate=record_rate, controller=controller)
+        args[key] = None
+        return original(self, **args)
+
+    return mutated
+
+
+@pytest.mark.parametrize(("override", "value"), [("timestep", 5e-4), ("control_rate", 100.0),
+                                                 ("record_rate", 50.0),
+                                                 ("integrator", "Euler")])
+def test_a_dropped_override_fails_run_as_requested(monkeypatch, override, value):
+    base = resolve_scenario("seed-line")
+    good = _run(base.with_overrides(duration=SHORT_S, **{override: value}))
+    assert good.checks["run_as_requested"].passed, good.checks["run_as_requested"]
+    assert dict(good.summary["requested"])[override] == value
+    monkeypatch.setattr(variants, "_apply_overrides", _drop(override))
+    sc = base.with_overrides(duration=SHORT_S, **{override: value})
+    assert dict(sc.requested)[override] == value  # recorded as typed, before it was dropped
+    bad = _run(sc)
+    c = bad.checks["run_as_requested"]
+    # the scenario-relative bookkeeping agrees with the (wrong) scenario the override made
+    assert bad.checks["run_timestep"].passed and bad.checks["run_integrator"].passed
+    assert not c.passed and c.value >= 0.5, c  # 1 ms for 0.5 ms, 10x the ticks, 20x samples
+
+
+def test_replace_records_what_it_was_given():
+    sc = freefloat.load("seed-line").replace(physics={"timestep": 5e-4}, record={"rate": 50})
+    assert dict(sc.requested) == {"timestep": 5e-4, "record_rate": 50}
+    sc = sc.replace(physics={"timestep": 2e-3})
+    assert dict(sc.requested)["timestep"] == 2e-3  # the later request replaces the earlier
