@@ -56,3 +56,15 @@ def test_replace_records_what_it_was_given():
     assert dict(sc.requested) == {"timestep": 5e-4, "record_rate": 50}
     sc = sc.replace(physics={"timestep": 2e-3})
     assert dict(sc.requested)["timestep"] == 2e-3  # the later request replaces the earlier
+
+
+def test_a_valid_torque_run_with_momentum_is_not_failed_by_a_pinned_figure():
+    """seed-line-torque pinned its measured base attitude disturbance (6.06 deg) as a 6.5 deg
+    bound; a valid run of the same line with momentum turns the base 6.58 deg while every
+    physics check passes. The figure is now reported (summary "figures"), not judged."""
+    sc = freefloat.load("seed-line-torque").replace(initial={"momentum": [0.5, 0, 0, 0, 3.0, 0]})
+    res = _run(sc)
+    assert res.passed, {n: c for n, c in res.checks.items() if not c.passed}
+    assert "base_attitude_disturbance" not in res.checks
+    fig = res.summary["figures"]["base_attitude_disturbance"]
+    assert fig["unit"] == "deg" and 6.5 < fig["value"] < 7.0  # measured 6.58

@@ -227,6 +227,25 @@ def _bar(k: int, setup: RunSetup, elapsed: float) -> str:
             f"{setup.scenario.duration:g} s  ({elapsed:5.1f} s wall)")
 
 
+def _figures(cols: dict[str, np.ndarray]) -> dict[str, dict]:
+    """Reported, not judged: the seed paper's Fig. 6 figure, the base attitude disturbance
+    (max rotation of the base from its initial attitude [deg]). It depends on where the base
+    starts, on the momentum and on the joint path, so a number pinned from one run is no bound
+    (a valid run from a rotated base turns it 7.2 deg where seed-line-torque's 6.1 were
+    pinned); a scenario that has a requirement states it as ``base_attitude_disturbance`` in
+    ``[checks]``, the mission's bound, not a measured one."""
+    if not len(cols.get("t", ())):
+        return {}
+    from freefloat.controller.conventions import quat_angle
+
+    q = np.stack([cols[f"base_quat_{a}"] for a in "wxyz"], axis=1)
+    deg = float(np.degrees(np.max(quat_angle(q, q[:1])))) if np.all(np.isfinite(q)) else None
+    return {"base_attitude_disturbance": {
+        "value": deg, "unit": "deg",
+        "description": "max rotation of the base from its initial attitude (the seed paper's "
+                       "Fig. 6; reported, not a check)"}}
+
+
 def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: float,
              analysis: Analysis, started_utc: str) -> dict:
     s = setup.scenario
@@ -260,6 +279,8 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
         "reason": raw.reason,
         "t_end": raw.t_stop,
         "checks": {c.name: {**c.to_json(), "evaluated_on": evaluated_on} for c in checks},
+        # figures the run reports without judging them (a pinned measurement is not a bound)
+        "figures": _figures(analysis.columns()),
         "notes": list(setup.notes),
         "mujoco_warnings": list(raw.warnings),
         "memory_estimate_bytes": setup.memory_estimate,
