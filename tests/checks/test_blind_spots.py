@@ -68,3 +68,17 @@ def test_a_valid_torque_run_with_momentum_is_not_failed_by_a_pinned_figure():
     assert "base_attitude_disturbance" not in res.checks
     fig = res.summary["figures"]["base_attitude_disturbance"]
     assert fig["unit"] == "deg" and 6.5 < fig["value"] < 7.0  # measured 6.58
+
+
+def test_a_lost_stiffness_scale_fails_model_as_run(monkeypatch):
+    """``[physics] stiffness_scale`` lost on the way to MuJoCo: the run and its summary still
+    said 2.0, and elastic_frequency reads the same (unscaled) model, so it passed."""
+    from freefloat.validation.model import flexible
+
+    sc = resolve_scenario("seed-line-flexible").replace(physics={"stiffness_scale": 2.0})
+    sc = sc.with_overrides(duration=0.5)
+    good = _run(sc).checks["model_as_run"]
+    assert good.passed and good.value == 0.0  # exact: the same compile, the same product
+    monkeypatch.setattr(flexible, "apply_stiffness_scale", lambda lm, scale: None)
+    bad = _run(sc).checks["model_as_run"]
+    assert not bad.passed and bad.value == pytest.approx(0.5)  # |k - 2k| / 2k

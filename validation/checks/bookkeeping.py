@@ -104,6 +104,61 @@ def _control_rate_dropped(d: RunData, tol: float) -> RunData:
     return replace(d, raw=replace(d.raw, tick_costs=costs), references={})
 
 
+#: the plant's physical parameters compared by ``model_as_run`` (MjModel fields). Left out:
+#: the timestep and integrator (run_timestep, run_integrator, run_as_requested) and the idle
+#: actuator set's gains, which the harness zeroes on purpose (validation/model/actuation.py).
+PLANT_FIELDS = ("body_mass", "body_inertia", "body_ipos", "body_iquat", "body_pos",
+                "body_quat", "jnt_axis", "jnt_pos", "jnt_range", "jnt_stiffness", "qpos_spring",
+                "dof_damping", "dof_frictionloss", "dof_armature", "actuator_gear",
+                "actuator_ctrlrange", "actuator_forcerange")
+
+
+def expected_plant(d: RunData) -> mujoco.MjModel:
+    """The model file compiled afresh by MuJoCo, with the scenario's declared edits applied here
+    independently of the run's own code: ``[physics] stiffness_scale`` times the elastic
+    joints' stiffness and damping (validation/model/flexible.py says why both)."""
+    lm = d.setup.lm
+    m = mujoco.MjModel.from_xml_path(str(lm.path))
+    scale = float(d.scenario.physics.stiffness_scale)
+    if lm.elastic.any() and scale != 1.0:
+        jid = 1 + np.flatnonzero(lm.elastic)
+        m.jnt_stiffness[jid] = m.jnt_stiffness[jid] * scale
+        m.dof_damping[m.jnt_dofadr[jid]] = m.dof_damping[m.jnt_dofadr[jid]] * scale
+    return m
+
+
+def model_differences(d: RunData) -> dict[str, float]:
+    """Per plant field (and gravity), max |as run - expected| / max(|expected|, 1e-300)."""
+    ran, want = d.setup.lm.mj, expected_plant(d)
+    out = {}
+    for f in (*PLANT_FIELDS, "opt.gravity"):
+        a = np.asarray(ran.opt.gravity if f == "opt.gravity" else getattr(ran, f))
+        b = np.asarray(want.opt.gravity if f == "opt.gravity" else getattr(want, f))
+        if a.shape != b.shape:
+            out[f] = float("inf")
+            continue
+        fin = np.isfinite(b) & np.isfinite(a)
+        err = np.abs(a - b)[fin] / np.maximum(np.abs(b[fin]), 1e-300)
+        bad = np.sum(np.isfinite(a) != np.isfinite(b))
+        out[f] = float("inf") if bad else float(np.max(err, initial=0.0))
+    return out
+
+
+def _model_as_run(d: RunData) -> float:
+    return max(model_differences(d).values())
+
+
+def _plant_edited(d: RunData, tol: float) -> RunData:
+    # an input applied silently to the plant: one body's mass 1 % off what the file says (the
+    # mirror image of a stiffness_scale lost: the run's model is not the file's as declared)
+    import copy
+
+    m = copy.copy(d.setup.lm.mj)
+    m.body_mass[-1] *= 1.01
+    lm = replace(d.setup.lm, mj=m)
+    return replace(d, setup=replace(d.setup, lm=lm), references={})
+
+
 def _recording(d: RunData) -> float:
     """Samples where the written recording disagrees with the parquet's columns: a time stamp
     off by more than Rerun's integer-nanosecond rounding, a float64 scalar not bit-equal, a
@@ -178,6 +233,16 @@ SPECS = (
         default_reason="round-off of MuJoCo's time += dt relative to dt: a spacing carries "
                        "one ulp of t_end, ~eps t_end / dt = eps x steps (8x that, at least "
                        "1000 steps); tick counts and the integrator compare exactly"),
+    CheckSpec(
+        "model_as_run", "1", Bound.MAX,
+        "max relative difference between the plant MuJoCo ran (masses, inertias, frames, "
+        "joint springs, damping, friction, armature, actuator gears and ranges, gravity) and "
+        "the model file compiled afresh with the scenario's declared edits (stiffness_scale)",
+        _model_as_run,
+        Corruption("perturbed model", "one body's mass 1 % off the file in the model that ran",
+                   _plant_edited),
+        default=0.0, default_reason="exact: the same file compiled by the same MuJoCo, the "
+                                    "same products"),
     CheckSpec(
         "recording_matches_timeseries", "samples", Bound.MAX,
         "samples where recording.rrd differs from timeseries.parquet (base pose, L_z error)",
