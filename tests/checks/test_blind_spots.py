@@ -82,3 +82,21 @@ def test_a_lost_stiffness_scale_fails_model_as_run(monkeypatch):
     monkeypatch.setattr(flexible, "apply_stiffness_scale", lambda lm, scale: None)
     bad = _run(sc).checks["model_as_run"]
     assert not bad.passed and bad.value == pytest.approx(0.5)  # |k - 2k| / 2k
+
+
+def test_a_torque_controller_ignoring_the_motor_limit_fails_on_the_saturating_scenario(
+        monkeypatch):
+    """No shipped torque scenario saturated, so a controller that ignored the motor limit
+    passed: seed-line-torque-saturated asks for 438 N m of 200. The controller's expectation of
+    its unclipped torques then disagrees with what MuJoCo's clamped motors do."""
+    from freefloat.controller import builtin
+
+    sc = freefloat.load("seed-line-torque-saturated")
+    good = _run(sc)
+    assert good.passed, {n: c for n, c in good.checks.items() if not c.passed}
+    assert good.checks["motor_limit_reached"].value > 0.1  # measured 0.136 of the ticks
+    monkeypatch.setattr(builtin, "saturate", lambda tau, tau_max: (tau, False))
+    bad = _run(sc)
+    c = bad.checks["joint_accel_model"]
+    assert not c.passed and c.value > 1e-3, c
+    assert bad.checks["linear_momentum_rel"].passed  # momentum cannot see it

@@ -107,6 +107,30 @@ def _wired_to_base(d: RunData, tol: float) -> RunData:
     return _ticks(d, qfrc_actuator=f)
 
 
+def _at_limit(d: RunData) -> float:
+    """Fraction of control ticks at which some motor's force, as MuJoCo applied it
+    (``qfrc_actuator`` of the joint's dof: gear x ctrl clamped to ctrlrange and forcerange), lies
+    at the motor limit tau_max (to 1e-9 relative: the clamp returns the bound itself)."""
+    tk = d.ticks
+    if tk is None or not len(tk["qfrc_actuator"]):
+        return float("nan")
+    m, act = d.setup.lm.mj, d.setup.actuation
+    lim = np.asarray(act.tau_max, dtype=float)
+    finite = np.isfinite(lim) & (act.motor >= 0)
+    dof = m.jnt_dofadr[m.actuator_trnid[np.where(act.motor >= 0, act.motor, 0), 0]]
+    f = np.abs(tk["qfrc_actuator"][:, dof])
+    if not finite.any() or not np.all(np.isfinite(f)):
+        return float("nan")
+    at = f[:, finite] >= lim[finite] * (1 - 1e-9)
+    return float(np.mean(np.any(at, axis=1)))
+
+
+def _never_saturates(d: RunData, tol: float) -> RunData:
+    # the run's torques stayed at half of what was applied: the motor limit never reached (a
+    # scenario that stopped exercising the saturation path)
+    return _ticks(d, qfrc_actuator=0.5 * d.ticks["qfrc_actuator"])
+
+
 SPECS = (
     CheckSpec(
         "joint_accel_model", "1", Bound.MAX,
@@ -138,6 +162,15 @@ SPECS = (
         default_reason="joint actuators have no base moment arm: an exact zero, 1e-12 for "
                        "round-off"),
 )
+
+SPECS = (*SPECS, CheckSpec(
+    "motor_limit_reached", "1", Bound.MIN,
+    "fraction of control ticks at which some motor's applied force (MuJoCo's qfrc_actuator) "
+    "is at its limit must be AT LEAST this (a scenario that exercises torque saturation)",
+    _at_limit,
+    Corruption("wrong quantity", "the applied torques halved: the limit never reached",
+               _never_saturates),
+    inputs=("ticks qfrc_actuator",), assumes=(TORQUE_CONTROLLER,), why_not=_needs_torque))
 
 #: the checks that read ``RunData.ticks`` (computed only when one of them is planned)
 NEEDS_TICKS = tuple(s.name for s in SPECS)
