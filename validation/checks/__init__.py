@@ -12,6 +12,7 @@ from __future__ import annotations
 from freefloat.validation.checks import (
     bookkeeping,
     conservation,
+    controller,
     dynamics,
     flexible,
     motion,
@@ -29,7 +30,7 @@ from freefloat.validation.checks.base import (
 )
 
 _FAMILIES = (conservation, prediction, tracking, planar, motion, dynamics, bookkeeping,
-             flexible)
+             flexible, controller)
 
 #: name -> declaration, in family order
 CHECKS: dict[str, CheckSpec] = {s.name: s for f in _FAMILIES for s in f.SPECS}
