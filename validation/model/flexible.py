@@ -1,7 +1,7 @@
 """Flexible arms: the rigid model the quasi-rigid controller uses, the elastic modes of the
 linearised plant, and their measurement from a MuJoCo time series.
 
-Elastic joints are the passive spring hinges of class ``"elastic"`` (validation/model/loader.py).
+Elastic joints are the passive spring hinges of class ``"elastic"`` (validation/model/refusals.py).
 
 Linearisation (:func:`linear_plant`). About any arm pose at rest with the springs at their
 reference angle (an equilibrium: no gravity, no external force), to first order in the
