@@ -29,7 +29,7 @@ from freefloat.validation.analysis.prediction import BasePrediction
 from freefloat.validation.checks import Check, RunData
 from freefloat.validation.model import mj_adapter
 from freefloat.validation.model.actuation import TORQUE
-from freefloat.validation.run.prepare import RunSetup
+from freefloat.validation.run.prepared import RunSetup
 from freefloat.validation.run.simulate import RawRun
 
 XYZ = ("x", "y", "z")

@@ -1,7 +1,9 @@
 """Stage 2, the run: from a scenario to a finished simulation.
 
 - :mod:`.prepare`: everything a run needs before its first step (model, timing, initial state,
-  references, the controller built); :mod:`.budget`: rates and memory, known beforehand;
+  references, the controller built), :mod:`.prepared`: what it returns (:class:`RunSetup`),
+  :mod:`.references`: the hand lines and joint paths checked against the model;
+  :mod:`.budget`: rates and memory, known beforehand;
 - :mod:`.controllers`: a built-in or the user's controller from ``[controller]``;
 - :mod:`.simulate`: the closed loop in Python (the reference), :mod:`.compiled_loop`: the same
   loop through the compiled kernel;

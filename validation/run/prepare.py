@@ -2,122 +2,37 @@
 
 All validation that needs the model happens here, before the first step: rates that do not
 divide the physics rate, joint vectors of the wrong length, unknown keyframes, a hand line that
-leaves the arm's reach.
+leaves the arm's reach. The steps: :func:`prepare` (model, timing [s], initial state, checks
+that need the model, controller), the servos' modes and the motors a torque controller needs;
+the references and their checks are in :mod:`.references`, the result (:class:`RunSetup`) and
+the integrator tables in :mod:`.prepared`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from typing import Any
 
 import mujoco
 import numpy as np
 
-from freefloat.controller.choices import Integrator
 from freefloat.controller.conventions import FREE_NV, state_from_mj, state_to_mj
-from freefloat.controller.protocol import RobotDescription
-from freefloat.controller.references import HandLine, JointPath
-from freefloat.controller.trajectory import OrientationPath, SpeedProfile, StraightLine
+from freefloat.controller.references import JointPath
+from freefloat.controller.trajectory import SpeedProfile
 from freefloat.validation import checks as checks_registry
 from freefloat.validation.errors import MissingSiteError, ScenarioError
 from freefloat.validation.model import flexible, mj_adapter, servo
 from freefloat.validation.model.actuation import Actuation
-from freefloat.validation.model.loader import LoadedModel, load_model
+from freefloat.validation.model.loader import load_model
 from freefloat.validation.run.budget import MAX_RUN_BYTES, memory_estimate, steps_per_period
 from freefloat.validation.run.controllers import build_controller
+from freefloat.validation.run.prepared import _INTEGRATOR, _INTEGRATOR_NAME, RK4_STABLE, RunSetup
+from freefloat.validation.run.references import (
+    _check_joint_range,
+    _hand_line,
+    _reference_fits,
+    _vector,
+)
 from freefloat.validation.scenario import Scenario
-
-# the MuJoCo enum of each integrator name (mjINT_ + the name in upper case)
-_INTEGRATOR = {i.value: getattr(mujoco.mjtIntegrator, f"mjINT_{i.value.upper()}")
-               for i in Integrator}
-_INTEGRATOR_NAME = {int(v): k for k, v in _INTEGRATOR.items()}  # MuJoCo enum -> name
-RK4_STABLE = 2.785  # classical RK4's stability limit on the negative real axis, |lambda dt|
-
-
-@dataclass
-class RunSetup:
-    """A prepared run (mutable MjData ``d`` is at the initial state)."""
-
-    scenario: Scenario
-    lm: LoadedModel
-    d: mujoco.MjData
-    dt: float  # [s]
-    integrator: str
-    n_steps: int
-    ctrl_every: int  # physics steps per control update
-    rec_every: int  # physics steps per recorded sample
-    h0: np.ndarray  # initial momentum [p; L_G] (6,), world, from MuJoCo
-    hand: HandLine | None = None
-    orientation: OrientationPath | None = None
-    joint_path: JointPath | None = None
-    controller: Any = None  # the controller object (protocol of controller/protocol.py)
-    description: RobotDescription | None = None  # what the controller was built with
-    act_ids: np.ndarray | None = None
-    requested_dt: float = float("nan")  # [s] the scenario's timestep, else the model file's
-    requested_integrator: str = ""  # the scenario's integrator, else the model file's
-    notes: list[str] = field(default_factory=list)  # what the run did differently from asked
-    memory_estimate: dict[str, int] = field(default_factory=dict)  # [bytes], memory_estimate()
-    actuation: Actuation | None = None  # the servo and motor sets (validation.model.actuation)
-    servo_modes: dict[str, float] = field(default_factory=dict)  # validation/model/servo.py summary
-    # The controller's analytic model, when it is not the plant's own (``lm.robot``, which the
-    # predictions and checks always use): e.g. a rigid reduced model of a flexible arm, or the
-    # nominal model of a campaign whose plant is dispersed. None: the controller gets lm.robot.
-    controller_robot: Any = None
-    # every hand line, in the scenario's order (the first is ``hand``/``orientation``, the
-    # ee_site's); one entry per ``[[trajectory]]`` table, MuJoCo site ids and names with them
-    hands: tuple[HandLine, ...] = ()
-    orientations: tuple[OrientationPath | None, ...] = ()
-    hand_sites: tuple[str, ...] = ()
-    hand_site_ids: tuple[int, ...] = ()
-
-    @property
-    def ctrl_dt(self) -> float:
-        """Control period [s]."""
-        return self.ctrl_every * self.dt
-
-    def parameters(self) -> dict:
-        """Parameters as run (for summary.json)."""
-        s = self.scenario
-        out = {"timestep": self.dt, "integrator": self.integrator, "duration": s.duration,
-               "steps": self.n_steps, "control_rate": 1.0 / self.ctrl_dt,
-               "record_rate": 1.0 / (self.rec_every * self.dt), "controller": vars(s.controller),
-               "initial": vars(s.initial), "initial_momentum": self.h0.tolist(),
-               "ee_site": s.ee_site}
-        if s.trajectory is not None:
-            out["trajectory"] = vars(s.trajectory)
-            out["line_start"] = self.hand.line.start.tolist()
-            out["line_end"] = self.hand.line.end.tolist()
-        if s.prescribed is not None:
-            out["prescribed"] = vars(s.prescribed)
-        if self.lm.elastic.any():
-            out["stiffness_scale"] = s.physics.stiffness_scale
-        return out
-
-
-def _vector(sc: Scenario, key: str, value: tuple[float, ...] | None, n: int
-            ) -> np.ndarray | None:
-    if value is None:
-        return None
-    if len(value) != n:
-        raise ScenarioError(str(sc.path or sc.name), sc.where(key), f"has {len(value)} values "
-                            f"but the model has {n} joints.", f"give {n} values, one per joint.")
-    return np.array(value)
-
-
-def _reach(lm: LoadedModel, d: mujoco.MjData, sid: int) -> tuple[np.ndarray, float]:
-    """(first joint anchor [m], max distance from it to site ``sid`` [m]): an upper bound of the
-    workspace from the sum of link lengths along the path from the base to the site (in a
-    tree, that hand's own branch)."""
-    m = lm.mj
-    b = int(m.site_bodyid[sid])
-    total = float(np.linalg.norm(m.site_pos[sid]))
-    base = int(m.jnt_bodyid[0])
-    first = b
-    while m.body_parentid[b] != base and b != base:
-        total += float(np.linalg.norm(m.body_pos[b]))
-        b = int(m.body_parentid[b])
-        first = b
-    return d.xanchor[m.body_jntadr[first]].copy(), total
 
 
 def prepare(scenario: Scenario, controller: Any = None) -> RunSetup:
@@ -329,83 +244,3 @@ def _servo_modes(setup: RunSetup) -> None:
                 f"its joint-space inertia): the loop would ring (damping ratio {zeta:.2f} < "
                 f"{servo.MIN_DAMPING:g}). Fix: set {g} <= {servo.SLOW_RATIO * lam:.3g} 1/s, "
                 "or stiffen the servos (larger kv, within lambda_max dt <= 0.05).")
-
-
-def _hand_line(setup: RunSetup) -> None:
-    """The hand lines (and orientation paths) of ``[trajectory]`` / ``[[trajectory]]``, each
-    from where its hand is."""
-    s, lm, d = setup.scenario, setup.lm, setup.d
-    sp, c = str(s.path or s.name), s.controller
-    hands, orients, names, ids = [], [], [], []
-    for i, tr in enumerate(s.trajectories or (s.trajectory,)):
-        site = tr.site or s.ee_site
-        sid = mujoco.mj_name2id(lm.mj, mujoco.mjtObj.mjOBJ_SITE, site)
-        if sid < 0:
-            sites = [mujoco.mj_id2name(lm.mj, mujoco.mjtObj.mjOBJ_SITE, k)
-                     for k in range(lm.mj.nsite)]
-            raise ScenarioError(sp, s.where("trajectory.site"), f"hand line {i + 1} names site "
-                                f"{site!r}, which {lm.path} does not have; it has: "
-                                f"{', '.join(map(str, sites))}.", "name an existing site.")
-        key = "trajectory.end" if tr.end else "trajectory.offset"
-        p_ee = d.site_xpos[sid].copy()
-        end = np.array(tr.end) if tr.end is not None else p_ee + np.array(tr.offset)
-        anchor, reach = _reach(lm, d, sid)
-        if np.linalg.norm(end - anchor) > reach:
-            raise ScenarioError(sp, s.where(key),
-                                f"the line {'of ' + site + ' ' if i else ''}ends at "
-                                f"{end.round(3).tolist()} m, "
-                                f"{np.linalg.norm(end - anchor):.3f} m from the arm's first joint, "
-                                f"beyond its reach of {reach:.3f} m.",
-                                "choose an end point inside the workspace.")
-        profile = SpeedProfile(tr.profile, tr.accel_fraction)
-        hand = HandLine(StraightLine(p_ee, end, tr.duration, profile), tr.start_time)
-        _reference_fits(setup, hand.end_time, "hand line", "trajectory.duration")
-        orient = None
-        if c.task == "pose":
-            R0 = d.site_xmat[sid].reshape(3, 3).copy()
-            R1 = None
-            if tr.orientation_offset is not None:
-                import pinocchio as pin
-
-                R1 = pin.exp3(np.array(tr.orientation_offset)) @ R0
-            orient = OrientationPath(R0, R1, tr.duration, profile)
-        hands.append(hand)
-        orients.append(orient)
-        names.append(site)
-        ids.append(int(sid))
-    setup.hand, setup.orientation = hands[0], orients[0]
-    setup.hands, setup.orientations = tuple(hands), tuple(orients)
-    setup.hand_sites, setup.hand_site_ids = tuple(names), tuple(ids)
-
-
-def _check_joint_range(path: str, lm: LoadedModel, wps: np.ndarray, key: str = "prescribed",
-                       what: str = "is asked to reach",
-                       fix: str = "keep waypoints inside the range.") -> None:
-    """Refuse joint angles [rad] (rows of ``wps``) outside a limited joint's range."""
-    m = lm.mj
-    for j, (nm, jid) in enumerate(zip(lm.actuated_names, 1 + lm.actuated, strict=True)):
-        if m.jnt_limited[jid]:
-            lo, hi = m.jnt_range[jid]
-            bad = (wps[:, j] < lo) | (wps[:, j] > hi)
-            if bad.any():
-                raise ScenarioError(path, key, f"joint {nm!r} {what} "
-                                    f"{wps[bad, j].tolist()} rad, outside its range "
-                                    f"[{lo:g}, {hi:g}] rad.", fix)
-
-
-def _reference_fits(setup: RunSetup, end_time: float, what: str, key: str) -> None:
-    """A reference that ends after the run: refused for a scenario file (both times named);
-    for a command-line ``--duration`` it is cut, and the run says so in its notes."""
-    s = setup.scenario
-    dur = s.duration
-    if end_time <= dur + 0.5 * setup.dt:
-        return
-    msg = (f"the {what} ends at t = {end_time:g} s ([{s.where(key)}]), after the run's "
-           f"duration of {dur:g} s")
-    if "duration" in s.overrides:
-        setup.notes.append(f"{msg} (--duration): its last {end_time - dur:g} s are cut; the "
-                           "checks cover the part that ran.")
-        return
-    raise ScenarioError(str(s.path or s.name), s.where("duration"), msg + ".",
-                        f"set duration >= {end_time:g} s (the motion and a settle), or make "
-                        f"the {what} shorter.")

@@ -37,7 +37,8 @@ from freefloat.validation.results.outputs import (
     write_json,
     write_parquet,
 )
-from freefloat.validation.run.prepare import RunSetup, prepare
+from freefloat.validation.run.prepare import prepare
+from freefloat.validation.run.prepared import RunSetup
 from freefloat.validation.run.simulate import Simulation
 from freefloat.validation.scenario import Scenario
 

@@ -21,7 +21,7 @@ import numpy as np
 from freefloat.controller.conventions import state_from_mj
 from freefloat.controller.kernel import state_converter
 from freefloat.controller.protocol import Command
-from freefloat.validation.run.prepare import RunSetup
+from freefloat.validation.run.prepared import RunSetup
 
 _WARN = mujoco.mjtWarning
 _FATAL_WARNINGS = (int(_WARN.mjWARN_BADQACC), int(_WARN.mjWARN_BADQPOS), int(_WARN.mjWARN_BADQVEL))
