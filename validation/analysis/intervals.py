@@ -20,7 +20,7 @@ def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
 def singular(diagnostics, threshold: float, cols: dict, ctrl_dt: float) -> list[dict]:
     """Ticks whose ``sigma_min`` diagnostic is below the DLS ``threshold``, with the smallest
     sigma, the largest damping and the worst tracking error recorded inside each
-    (``diagnostics``: a :class:`~freefloat.validation.run.simulate.TickDiagnostics`)."""
+    (``diagnostics``: a :class:`~freefloat.validation.run.buffers.TickDiagnostics`)."""
     arr = np.column_stack([diagnostics.times(), diagnostics.column("sigma_min"),
                            diagnostics.column("damping_sq", 0.0)])
     out = []
@@ -39,7 +39,7 @@ def singular(diagnostics, threshold: float, cols: dict, ctrl_dt: float) -> list[
 def torque_saturated(diagnostics) -> list[dict]:
     """Ticks where the controller clipped a joint torque to the motor limit (its ``saturated``
     diagnostic), with the peak unclipped torque inside each (``diagnostics``: a
-    :class:`~freefloat.validation.run.simulate.TickDiagnostics`)."""
+    :class:`~freefloat.validation.run.buffers.TickDiagnostics`)."""
     arr = np.column_stack([diagnostics.times(), diagnostics.column("saturated"),
                            diagnostics.column("tau_peak")])
     return [{"t_start": float(arr[i, 0]), "t_end": float(arr[j, 0]), "ticks": j - i + 1,

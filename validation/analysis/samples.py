@@ -29,8 +29,8 @@ from freefloat.validation.analysis.prediction import BasePrediction
 from freefloat.validation.checks import Check, RunData
 from freefloat.validation.model import mj_adapter
 from freefloat.validation.model.actuation import TORQUE
+from freefloat.validation.run.buffers import RawRun
 from freefloat.validation.run.prepared import RunSetup
-from freefloat.validation.run.simulate import RawRun
 
 XYZ = ("x", "y", "z")
 WXYZ = ("w", "x", "y", "z")

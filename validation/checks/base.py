@@ -48,7 +48,7 @@ class RunData:
             SI, world.
         t: recorded times [s] from the start of the run (``cols["t"]``).
         scenario: the scenario as run; ``setup`` the prepared run (model, dt, integrator, h0).
-        raw: the physics-rate buffers (``validation.run.simulate.RawRun``); rows 0..steps valid.
+        raw: the physics-rate buffers (``validation.run.buffers.RawRun``); rows 0..steps valid.
         exchanged: max |momentum the joints alone inject| over the samples, (linear [kg m/s],
             angular [N m s]): the scale against which conservation errors are judged.
         com0: system CoM at t = 0 [m], world.

@@ -7,5 +7,6 @@
 - :mod:`.controllers`: a built-in or the user's controller from ``[controller]``;
 - :mod:`.simulate`: the closed loop in Python (the reference), :mod:`.compiled_loop`: the same
   loop through the compiled kernel;
+  :mod:`.buffers`: the run's buffers, :mod:`.tick`: one control tick and its checks;
 - :mod:`.runner`: one scenario end to end (prepare, simulate, analyse, check, write).
 """

@@ -5,114 +5,24 @@ picks the set (:mod:`validation.model.actuation`).
 Per physics step only: (at control ticks) read the state through the convention layer, compute
 the command, write ``ctrl``; ``mj_step``; copy qpos/qvel/ctrl into preallocated buffers; detect
 divergence. Everything else (MuJoCo read-outs, predictions, checks, Rerun) runs on the buffers
-in :mod:`validation.analysis.samples`, in batches.
+in :mod:`validation.analysis.samples`, in batches. The buffers are in :mod:`.buffers`, the
+controller's tick and its checks in :mod:`.tick`.
 """
 
 from __future__ import annotations
 
-import math
-import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 
-from freefloat.controller.conventions import state_from_mj
-from freefloat.controller.kernel import state_converter
-from freefloat.controller.protocol import Command
+from freefloat.validation.run.buffers import RawRun
 from freefloat.validation.run.prepared import RunSetup
+from freefloat.validation.run.tick import ControllerFault, _Tick
 
 _WARN = mujoco.mjtWarning
 _FATAL_WARNINGS = (int(_WARN.mjWARN_BADQACC), int(_WARN.mjWARN_BADQPOS), int(_WARN.mjWARN_BADQVEL))
 QVEL_LIMIT = 1e4  # [m/s, rad/s] far beyond any servo-driven motion: treat as divergence
-
-
-class TickDiagnostics:
-    """The controller's per-tick diagnostics, ``(t, {name: value})`` per control tick that
-    said something: appended one by one by the Python loop (``Command.diagnostics``), or set
-    as columns at once by the compiled loop (the built-in RMRC's sigma_min, damping_sq,
-    scale). Reads: :meth:`times`, :meth:`names`, :meth:`column`; indexing and iteration give
-    the ``(t, dict)`` pairs."""
-
-    def __init__(self) -> None:
-        self._rows: list[tuple[float, dict]] = []
-        self._t: np.ndarray | None = None
-        self._cols: dict[str, np.ndarray] = {}
-        # the rows converted so far (a live run reads them once per batch: only the rows
-        # appended since are converted): times, and per (name, default) the values
-        self._seen_t: list[float] = []
-        self._seen: dict[tuple[str, float], list[float]] = {}
-
-    def append(self, item: tuple[float, dict]) -> None:
-        """One tick's ``(t [s], {name: value})``."""
-        self._rows.append(item)
-
-    def set_columns(self, t: np.ndarray, cols: dict[str, np.ndarray]) -> None:
-        """All ticks at once: times ``t`` (k,) [s] and one (k,) array per name."""
-        self._t, self._cols, self._rows = np.asarray(t, dtype=float), dict(cols), []
-
-    def __len__(self) -> int:
-        return len(self._t) if self._t is not None else len(self._rows)
-
-    def __getitem__(self, i: int) -> tuple[float, dict]:
-        if self._t is None:
-            return self._rows[i]
-        return float(self._t[i]), {k: float(v[i]) for k, v in self._cols.items()}
-
-    def __iter__(self) -> Iterator[tuple[float, dict]]:
-        return (self[i] for i in range(len(self)))
-
-    def times(self) -> np.ndarray:
-        """(k,) tick times [s]."""
-        if self._t is not None:
-            return self._t
-        seen = self._seen_t
-        seen.extend(float(t) for t, _ in self._rows[len(seen):])
-        return np.array(seen, dtype=float)
-
-    def names(self) -> list[str]:
-        """The names the first tick reported (every tick of a controller reports the same)."""
-        return list(self._cols) if self._t is not None else \
-            (list(self._rows[0][1]) if self._rows else [])
-
-    def column(self, name: str, default: float = math.nan) -> np.ndarray:
-        """(k,) values of ``name`` per tick, ``default`` where a tick did not report it."""
-        if self._t is not None:
-            return self._cols[name] if name in self._cols else np.full(len(self._t), default)
-        seen = self._seen.setdefault((name, default), [])
-        seen.extend(float(d.get(name, default)) for _, d in self._rows[len(seen):])
-        return np.array(seen, dtype=float)
-
-
-@dataclass
-class RawRun:
-    """Buffers of a (possibly partial) run at the physics rate; rows 0..steps are valid.
-
-    ``ctrl[k]`` is the command applied during step k (from t[k] to t[k+1]).
-    ``expect[i]`` (control tick i, at step i * ctrl_every): what a torque controller expects
-    its torques to do, [base acceleration world-aligned (6); qdd (n)], NaN where it said
-    nothing; ``drive`` is the actuator set driven (``actuation.VELOCITY`` / ``TORQUE``).
-    """
-
-    t: np.ndarray
-    qpos: np.ndarray
-    qvel: np.ndarray
-    ctrl: np.ndarray
-    steps: int = 0
-    status: str = "running"  # completed | diverged | interrupted | controller_error
-    reason: str = ""
-    t_stop: float = math.nan
-    diagnostics: TickDiagnostics = field(default_factory=TickDiagnostics)
-    tick_costs: list[float] | np.ndarray = field(default_factory=list)  # [s] each command
-    #: the compiled loop's tick dynamics (MuJoCo's own, at each tick's state and ctrl:
-    #: ``qacc``, ``qfrc_actuator`` (ticks, nv), ``R_base`` (ticks, 3, 3)), else None (the
-    #: analysis recomputes them, ``analysis.tick_dynamics``)
-    ticks: dict | None = None
-    controller_error: dict | None = None  # tick, t, error, location of a failed command
-    warnings: list[str] = field(default_factory=list)  # MuJoCo's warning texts, in order
-    expect: np.ndarray | None = None  # (ticks, 6 + n), see above
-    drive: str = ""  # the actuator set the controller drove
 
 
 class Simulation:
@@ -301,113 +211,3 @@ def _fired(warn) -> list[str]:
     """Names of the fatal MuJoCo warnings (bad qpos / qvel / qacc) that have fired."""
     return [mujoco.mjtWarning(w).name for w in _FATAL_WARNINGS if warn[w].number]
 
-
-def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
-    """A contiguous ascending index array as a slice (cheaper to assign through), else itself."""
-    if len(idx) and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))):
-        return slice(int(idx[0]), int(idx[0]) + len(idx))
-    return idx
-
-
-class ControllerFault(Exception):
-    """A controller's command that cannot be applied (wrong length, non-finite, torques)."""
-
-
-class _Tick:
-    """One control tick through the protocol: the measured state in, the command out (joint
-    rates for the servos or joint torques for the motors), checked (length, finite), its
-    diagnostics, expectations and cost [s] recorded. The same for every controller, built-in or
-    the user's: the loop has no special case. ``sel`` is the actuator set the first command
-    picked (the loop writes the command there)."""
-
-    def __init__(self, setup: RunSetup, raw: RawRun) -> None:
-        self.setup = setup
-        self.command = setup.controller.command
-        lm = setup.lm
-        self.n = len(lm.actuated)
-        # the joints the controller knows (a flexible arm's elastic joints are not among them)
-        self.joints = None if self.n == lm.n else lm.actuated
-        # a built-in controller whose whole tick runs in the compiled kernel takes MuJoCo's
-        # state directly (controller/kernel.py); None: the protocol's command(t, state). Both
-        # kernel routes read MuJoCo's full qpos, so they serve only a controller that knows
-        # every joint (not the quasi-rigid controller of a flexible arm: its model is the
-        # reduced one, and the Python conversion picks its joints out of qpos).
-        self.command_mj = getattr(setup.controller, "command_mj", None) \
-            if self.joints is None else None
-        # the kernel's conversion where it built (bitwise equal to state_from_mj)
-        self.state_from_mj = state_converter() if self.joints is None else \
-            (lambda qpos, qvel, _j=self.joints: state_from_mj(qpos, qvel, _j))
-        self.raw = raw
-        self.diag = raw.diagnostics
-        self.costs = raw.tick_costs
-        self.clock = time.perf_counter
-        self.sel: slice | np.ndarray = _as_slice(setup.act_ids)
-        self.torque: bool | None = None  # decided by the first command
-        self.tick = 0
-
-    def _pick(self, torque: bool) -> None:
-        from freefloat.validation.model import actuation
-
-        if self.torque is None:
-            self.torque = torque
-            self.raw.drive = actuation.TORQUE if torque else actuation.VELOCITY
-            if torque:
-                s = self.setup
-                try:
-                    self.sel = _as_slice(s.actuation.drive_torques(s.lm.mj,
-                                                                   s.lm.actuated_names))
-                except ValueError as exc:
-                    raise ControllerFault(f"{exc} (model {s.lm.path})") from None
-        elif torque != self.torque:
-            raise ControllerFault(f"returned joint {'torques' if torque else 'rates'} after "
-                                  f"joint {'rates' if torque else 'torques'}: the first command "
-                                  "picks the actuator set for the whole run; return one kind")
-
-    def __call__(self, t: float, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
-        if self.command_mj is not None:
-            c0 = self.clock()
-            out = self.command_mj(t, qpos, qvel)
-        else:
-            state = self.state_from_mj(qpos, qvel)
-            c0 = self.clock()
-            out = self.command(t, state)
-        self.costs.append(self.clock() - c0)
-        return self.check(t, out)
-
-    def check(self, t: float, out) -> np.ndarray:
-        """What the controller returned at t [s], unpacked and checked: its diagnostics and
-        expectations recorded, the actuator set picked by the first command; the command array
-        (n,) [rad/s or N m], or ControllerFault."""
-        what, unit = "joint rates", "rad/s"
-        if isinstance(out, Command):
-            if out.diagnostics:
-                self.diag.append((t, out.diagnostics))
-            if out.tau is not None:
-                if out.qd is not None:
-                    raise ControllerFault("returned both joint rates and joint torques; return "
-                                          "one (Command.qd [rad/s] or Command.tau [N m])")
-                what, unit = "joint torques", "N m"
-                self._expect(out)
-                out = out.tau
-            else:
-                out = out.qd
-        self._pick(what == "joint torques")
-        self.tick += 1
-        x = np.asarray(out, dtype=float) if out is not None else None
-        if x is None or x.shape != (self.n,):
-            raise ControllerFault(f"returned {None if x is None else x.shape} {what}; "
-                                  f"the robot has {self.n} joints (an array of shape "
-                                  f"({self.n},) [{unit}])")
-        if not np.isfinite(x).all():  # the method: ~1 us less per tick than np.all
-            raise ControllerFault(f"returned non-finite {what} {x.tolist()}")
-        return x
-
-    def _expect(self, out: Command) -> None:
-        row = self.raw.expect[self.tick]
-        if out.base_accel is not None:
-            row[:6] = out.base_accel
-        if out.qdd is not None:
-            if self.joints is None:
-                row[6:] = out.qdd
-            else:
-                row[6 + self.joints] = out.qdd
