@@ -28,7 +28,7 @@ from conftest import kernel_and_python_robots
 
 from freefloat.controller import kernel
 from freefloat.controller.conventions import RobotState
-from freefloat.validation.tools.bench import _chain_mjcf
+from freefloat.validation.tools.bench.micro import _chain_mjcf
 
 pytestmark = pytest.mark.skipif(not kernel.available(),
                                 reason=f"kernel not built: {kernel.IMPORT_ERROR}")

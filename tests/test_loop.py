@@ -215,7 +215,7 @@ def test_no_reference_cycle_is_left_for_nanobind_to_report(tmp_path, process_gro
     alive at exit, not even for a loop built and never run (nanobind prints "leaked" for
     every instance still alive when the interpreter ends)."""
     code = ("import freefloat\n"
-            "from freefloat.validation.tools.bench import _Zero\n"
+            "from freefloat.validation.tools.bench.loops import _Zero\n"
             "sc = freefloat.load('seed-line').replace(duration=1.5, trajectory={'duration': 0.4,"
             " 'offset': [-0.01, 0, 0]})\n"
             "r = freefloat.run(sc)\n"
