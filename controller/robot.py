@@ -18,6 +18,7 @@ so J* needs one 6x6 inverse that Pinocchio computes in C++ (no numpy solve).
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 from typing import NamedTuple
 
@@ -115,14 +116,21 @@ class FreeFloatingRobot:
             only kinematics and inertias are used; it is set to zero anyway).
         ee_frame: name of the end-effector frame (an MJCF site becomes an OP_FRAME).
         source: where the model came from, for error messages.
+        source_sha256: sha256 of the file's bytes the model was built from (set by
+            :meth:`from_mjcf`, carried by :meth:`locked`), None when the model came from
+            elsewhere. The run's summary reads it back from the built controller
+            (``validation/run/model_provenance.py``): which file the controller's model was
+            really made from, not which one the scenario asked for.
     """
 
-    def __init__(self, model: pin.Model, ee_frame: str = "ee", source: str = "<model>") -> None:
+    def __init__(self, model: pin.Model, ee_frame: str = "ee", source: str = "<model>",
+                 source_sha256: str | None = None) -> None:
         if model.njoints < 2 or model.joints[1].shortname() != "JointModelFreeFlyer":
             raise ModelError(source, "root joint", "the root joint is not a free joint.",
                              "give the base body a <freejoint/>.")
         self.model = model
         self.source = source
+        self.source_sha256 = source_sha256
         (self.ee_frame_id,) = self.site_ids((ee_frame,))  # FrameError naming the sites
         self.model.gravity = pin.Motion.Zero()
         self.data = model.createData()
@@ -158,7 +166,10 @@ class FreeFloatingRobot:
         the loader compares Pinocchio's inertias with MuJoCo's checked ones instead, which
         names the compiler option behind a difference."""
         try:
+            sha = hashlib.sha256(Path(path).read_bytes()).hexdigest()  # the file parsed next
             model = pin.buildModelFromMJCF(str(path))
+        except OSError as exc:
+            raise ModelError(str(path), "", f"cannot read the MJCF: {exc}") from exc
         except (RuntimeError, ValueError) as exc:  # Pinocchio reports parse errors this way
             raise ModelError(str(path), "", f"Pinocchio cannot read the MJCF: {exc}") from exc
         for j in range(1, model.njoints if check_inertia else 1):
@@ -173,7 +184,7 @@ class FreeFloatingRobot:
                                  "[kg m^2]: not a physical rigid body (positive mass and "
                                  "moments, A + B >= C).",
                                  "correct the body's <inertial> values.")
-        return cls(model, ee_frame, str(path))
+        return cls(model, ee_frame, str(path), sha)
 
     def locked(self, joint_names: tuple[str, ...] | list[str]) -> FreeFloatingRobot:
         """The same robot with ``joint_names`` locked at 0 (their reference angle): Pinocchio's
@@ -187,7 +198,7 @@ class FreeFloatingRobot:
                              f"the model has {list(self.joint_names)}.")
         reduced = pin.buildReducedModel(self.model, ids, pin.neutral(self.model))
         return FreeFloatingRobot(reduced, self.ee_frame, f"{self.source} (locked: "
-                                 f"{', '.join(joint_names)})")
+                                 f"{', '.join(joint_names)})", self.source_sha256)
 
     # ------------------------------------------------------------------ core
     def _centroidal(self, state: RobotState, with_velocity: bool = False) -> None:

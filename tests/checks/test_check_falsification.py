@@ -20,8 +20,12 @@ from freefloat.validation.checks import CHECKS, Bound, Check, planned
 from freefloat.validation.scenario import load_scenario, shipped_scenarios
 
 #: checks no shipped scenario can exercise, and why
-NOT_EXERCISED: dict[str, str] = {}  # every check has a shipped scenario (seed7-pose-line has
-# the pose task orientation_tracking_error needs: a 6-row task on the 7-joint arm)
+NOT_EXERCISED: dict[str, str] = {  # seed7-pose-line has the pose task orientation_tracking_error
+    # needs (a 6-row task on the 7-joint arm)
+    "controller_model_applied": "no shipped scenario has a controller_model (a campaign's "
+    "mismatch samples do): its corruption and the injected bug run in tests/studies/"
+    "test_campaign.py (test_controller_built_before_its_model_was_assigned_is_caught)",
+}
 
 
 def _scenario_for() -> dict[str, str]:

@@ -492,3 +492,206 @@ def test_reactionless_under_mass_mismatch(tmp_path, freefloat):
     assert np.all(turn > 10 * 1.21e-8) and np.all(turn < 1e-4), turn
     assert max(t["check:base_attitude_momentum_model"]) < 1e-13  # the plant's momentum model
     assert "check:joint_accel_model" not in t  # switched off by the campaign, with its reason
+
+
+# ------------------------------------------------------------------ claims verified (issue 24)
+# The injected bugs of issue 24's "campaigns can claim a mismatch that never happened", each a
+# mutation applied here, each caught by the check or error named in its test.
+def _sha_file(p: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(p.read_bytes()).hexdigest()
+
+
+def _build_before_assigning(monkeypatch) -> None:
+    """The mutation: prepare builds the controller before the mismatched model is assigned
+    (``setup.controller_robot`` is set, but only after the controller took its model)."""
+    from freefloat.validation.run import prepare as prep
+
+    real = prep.build_controller
+
+    def built_early(setup, controller=None):
+        assigned, setup.controller_robot = setup.controller_robot, None
+        try:
+            return real(setup, controller)
+        finally:
+            setup.controller_robot = assigned
+
+    monkeypatch.setattr(prep, "build_controller", built_early)
+
+
+def test_controller_built_before_its_model_was_assigned_is_caught(tmp_path, monkeypatch):
+    c = load_campaign(small(tmp_path, 1))
+    s = samples(c, base_scenario(c))[0]
+    nominal = _sha_file(SEED_MODEL)
+    # clean: the controller's model, read back from the built controller, is the sample's file
+    row = run_sample(Job(c, s, str(tmp_path / "ok")))
+    rdir = tmp_path / "ok" / "runs" / s.id
+    assert row["status"] == "completed" and row["pass:controller_model_applied"], row["reason"]
+    assert row["check:controller_model_applied"] == 0.0
+    assert row["controller_sha256"] == _sha_file(rdir / "controller_model.xml") != nominal
+    assert row["plant_sha256"] == nominal
+    summ = json.loads((rdir / "summary.json").read_text())
+    held = summ["controller_model"]
+    assert [m["held_at"] for m in held["models"]] == ["controller.rate.robot"]
+    assert held["fingerprint"] != summ["plant_model"]["fingerprint"]
+    # the drawn mass properties are what the controller's model holds (read back)
+    for b, drawn in s.bodies.items():
+        assert held["bodies"][b]["mass"] == drawn["mass"]  # repr written: exact
+    # the mutation: every physics check still passes, tracking is the nominal value
+    _build_before_assigning(monkeypatch)
+    bad = run_sample(Job(c, s, str(tmp_path / "bad")))
+    assert bad["status"] == "not_applied" and not bad["passed"]
+    assert "the mismatch never happened" in bad["reason"] and "controller_model.xml" in \
+        bad["reason"], bad["reason"]
+    assert bad["check:controller_model_applied"] == 1.0  # the registry check on its own
+    assert not bad["pass:controller_model_applied"]
+    assert bad["controller_sha256"] == bad["plant_sha256"] == nominal
+    for k in ("base_position_momentum_model", "base_attitude_momentum_model"):
+        assert bad[f"pass:{k}"]  # the physics checks cannot see it: they judge the plant
+    # the bug reran the nominal controller: the nominal tracking value to the last bit
+    nom = run_sample(Job(c, s.__class__(**{**s.__dict__, "bodies": {}}),
+                         str(tmp_path / "nom")))
+    assert bad["check:tracking_error"] == nom["check:tracking_error"] != \
+        row["check:tracking_error"]
+
+
+def test_the_check_controller_model_applied_fails_on_its_corruption(tmp_path):
+    """The registry's own falsification (no shipped scenario has a controller_model)."""
+    from freefloat.validation.checks import CHECKS
+    from freefloat.validation.run.runner import run_scenario
+
+    c = load_campaign(small(tmp_path, 1))
+    base = base_scenario(c)
+    materialize(c, base, samples(c, base)[0], tmp_path / "r")
+    res = run_scenario(load_scenario(tmp_path / "r" / "scenario.toml"), write=False,
+                       record=False)
+    spec = CHECKS["controller_model_applied"]
+    assert spec.make(spec.evaluate(res.data), 0.0).passed
+    assert spec.evaluate(spec.corruption.apply(res.data, 0.0)) == 1.0
+    assert spec.evaluate(res.data) == 0.0  # the corruption worked on a copy
+
+
+def test_mismatch_plant_keeps_the_nominal_controller(tmp_path):
+    """mismatch = "plant": the dispersed model is the plant's, the controller keeps the nominal
+    one (it used to get the plant's own: "plant" ran as "both", and nothing said so)."""
+    p = tmp_path / "plant.toml"
+    p.write_text(SMALL.format(samples=1).replace('mismatch = "controller"',
+                                                 'mismatch = "plant"'), encoding="utf-8")
+    c = load_campaign(p)
+    s = samples(c, base_scenario(c))[0]
+    row = run_sample(Job(c, s, str(tmp_path / "camp")))
+    rdir = tmp_path / "camp" / "runs" / s.id
+    assert row["status"] == "completed", row["reason"]
+    assert row["plant_sha256"] == _sha_file(rdir / "plant.xml")
+    assert row["controller_sha256"] == _sha_file(SEED_MODEL)
+    summ = json.loads((rdir / "summary.json").read_text())
+    for b, drawn in s.bodies.items():  # MuJoCo's compiled plant holds the draws
+        assert summ["plant_model"]["bodies"][b]["mass"] == drawn["mass"]
+
+
+def _draws(seed: int, tmp_path: Path) -> list[tuple[float, ...]]:
+    c = parse_campaign(SMALL.format(samples=3).replace("seed = 3", f"seed = {seed}"),
+                       tmp_path / "c.toml")
+    return [s.draws for s in samples(c, base_scenario(c))]
+
+
+def _seed_ignored(monkeypatch) -> None:
+    """The mutation: the dispersion seed ignored (every campaign draws from seed 0)."""
+    from freefloat.validation.studies.campaign import samples as smp
+
+    real = smp.sample_stream
+    monkeypatch.setattr(smp, "sample_stream", lambda seed, j: real(0, j))
+
+
+def test_another_seed_gives_other_draws(tmp_path, monkeypatch):
+    a, b = _draws(3, tmp_path), _draws(4, tmp_path)
+    assert len(a) == 6 and all(len(x) == 12 for x in a)  # 3 bodies x (mass + 3 moments)
+    # every value differs (uniform doubles: equal by chance with probability ~1e-16)
+    assert all(x != y for xa, xb in zip(a, b, strict=True) for x, y in zip(xa, xb, strict=True))
+    assert a == _draws(3, tmp_path)  # and the same seed the same draws, bit for bit
+    _seed_ignored(monkeypatch)
+    assert _draws(3, tmp_path) == _draws(4, tmp_path)  # what the assertion above catches
+
+
+@pytest.fixture(scope="module")
+def two_runs(tmp_path_factory) -> tuple[Path, Path]:
+    """(campaign file, its complete 2-run directory)."""
+    tmp = tmp_path_factory.mktemp("two")
+    f = small(tmp, 1)
+    res = run_campaign(load_campaign(f), tmp / "done", workers=1)
+    # (the short line fails tracking_error, as every run of SMALL does: not what is tested)
+    assert res.status == "complete" and {r["status"] for r in res.rows} == {"completed"}
+    return f, tmp / "done"
+
+
+def test_draws_are_stored_and_verified_on_resume(tmp_path, two_runs):
+    import shutil
+
+    f, done = two_runs
+    c = load_campaign(f)
+    ss = samples(c, base_scenario(c))
+    t = table(done)
+    for s in ss:
+        stored = json.loads((done / "runs" / s.id / "draws.json").read_text())
+        assert tuple(stored["values"]) == s.draws and stored["seed"] == 3
+        for k, v in s.named_draws.items():
+            assert t[f"draw:{k}"][int(s.id)] == v
+    meta = json.loads((done / "campaign.json").read_text())
+    assert meta["verified"] == {"stored_draws": 0, "models_applied": 2, "not_applied": 0}
+    out = tmp_path / "again"
+    shutil.copytree(done, out)
+    r = run_campaign(c, out, workers=1)  # resumed: the draws recomputed and verified
+    assert r.resumed == 2 and r.meta["verified"]["stored_draws"] == 2
+    assert table(out) == t
+
+
+def test_a_seed_ignored_under_a_resumed_campaign_is_refused(tmp_path, two_runs, monkeypatch):
+    import shutil
+
+    from freefloat.validation.studies.campaign.verify import CampaignChangedError
+
+    f, done = two_runs
+    out = tmp_path / "resumed"
+    shutil.copytree(done, out)
+    before = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()}
+    _seed_ignored(monkeypatch)
+    with pytest.raises(CampaignChangedError, match=r"runs/0000/draws.json: the stored draws "
+                       r"of run 0000 are not what seed 3, draw 0 gives now: link1.mass.draw "
+                       r"stored .*refusing to mix two campaigns"):
+        run_campaign(load_campaign(f), out, workers=1)
+    assert {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()} == before
+
+
+def test_a_seed_the_parser_dropped_is_refused(tmp_path):
+    import dataclasses
+
+    from freefloat.validation.studies.campaign.verify import CampaignChangedError
+
+    c = dataclasses.replace(load_campaign(small(tmp_path, 1)), seed=0)  # the file says 3
+    with pytest.raises(CampaignChangedError, match="the file says seed = 3"):
+        run_campaign(c, tmp_path / "o", workers=1)
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("what", ["named", "stream"])
+def test_a_tampered_stored_draw_is_refused_on_resume(tmp_path, two_runs, freefloat, what):
+    """One ulp changed in a stored draw: refused (the comparison is bit for bit: the same
+    stream and arithmetic give the same doubles, and JSON keeps a float's repr)."""
+    import shutil
+
+    f, done = two_runs
+    out = tmp_path / "tampered"
+    shutil.copytree(done, out)
+    p = out / "runs" / "0001" / "draws.json"
+    d = json.loads(p.read_text())
+    if what == "named":
+        k = "link1.inertia.draw[1]"
+        d["named"][k] = float(np.nextafter(d["named"][k], 1.0))
+        expect = re.escape(f"{k} stored {d['named'][k]!r}")
+    else:
+        d["values"][2] = float(np.nextafter(d["values"][2], 1.0))
+        expect = re.escape(f"stream value 2 stored {d['values'][2]!r}")
+    p.write_text(json.dumps(d), encoding="utf-8")
+    proc = freefloat("campaign", str(f), "--out", str(out), "--workers", "1")
+    assert_refused(proc, re.escape(str(p)), "run 0001", expect, "new --out directory")

@@ -17,6 +17,7 @@ from freefloat.validation.checks import (
     motion,
     planar,
     prediction,
+    provenance,
     tracking,
 )
 from freefloat.validation.checks.base import (
@@ -29,7 +30,7 @@ from freefloat.validation.checks.base import (
 )
 
 _FAMILIES = (conservation, prediction, tracking, planar, motion, dynamics, bookkeeping,
-             flexible)
+             flexible, provenance)
 
 #: name -> declaration, in family order
 CHECKS: dict[str, CheckSpec] = {s.name: s for f in _FAMILIES for s in f.SPECS}

@@ -3,6 +3,7 @@
 - :mod:`.prepare`: everything a run needs before its first step (model, timing, initial state,
   references, the controller built); :mod:`.budget`: rates and memory, known beforehand;
 - :mod:`.controllers`: a built-in or the user's controller from ``[controller]``;
+  :mod:`.model_provenance`: which models the built controller really holds (read back);
 - :mod:`.simulate`: the closed loop in Python (the reference), :mod:`.compiled_loop`: the same
   loop through the compiled kernel;
 - :mod:`.runner`: one scenario end to end (prepare, simulate, analyse, check, write).

@@ -37,6 +37,7 @@ from freefloat.validation.results.outputs import (
     write_json,
     write_parquet,
 )
+from freefloat.validation.run import model_provenance
 from freefloat.validation.run.prepare import RunSetup, prepare
 from freefloat.validation.run.simulate import Simulation
 from freefloat.validation.scenario import Scenario
@@ -252,6 +253,9 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
         "model_sha256": lm.sha256,
         "controller_model_file": (str(setup.controller_robot.source)
                                   if s.controller_model is not None else None),
+        # read back from the objects, not the scenario (validation/run/model_provenance.py)
+        "plant_model": model_provenance.plant_record(lm),
+        "controller_model": model_provenance.controller_record(setup.controller, (lm.robot,)),
         "versions": versions(),
         "parameters": setup.parameters(),
         "status": raw.status,

@@ -11,7 +11,10 @@ campaign.json says ``interrupted`` and how far it got).
 Interrupted (Ctrl-C, SIGTERM) the campaign ends its workers and exits 1; started again with the
 same command it keeps every run verified complete (:func:`worker.completed_row`) and runs the
 rest. Rows are rebuilt from the runs' summaries, so the resumed campaign.parquet equals an
-uninterrupted one (but for wall times).
+uninterrupted one (but for wall times). Before it keeps anything, a resumed campaign recomputes
+every stored run's draws from ``[seed, j]`` and refuses (exit 2) if one differs
+(:func:`verify.stored_draws`); every row, kept or new, is verified against the models its run
+really used (:func:`verify.applied`). ``campaign.json["verified"]`` says how many of each.
 """
 
 from __future__ import annotations
@@ -29,6 +32,11 @@ from freefloat.validation.errors import UsageError
 from freefloat.validation.results.outputs import atomic_path, provenance, versions, write_json
 from freefloat.validation.studies.campaign.samples import base_scenario, materialize, samples
 from freefloat.validation.studies.campaign.spec import Campaign
+from freefloat.validation.studies.campaign.verify import (
+    NOT_APPLIED,
+    seed_as_written,
+    stored_draws,
+)
 from freefloat.validation.studies.campaign.worker import Job, completed_row
 
 PARQUET = "campaign.parquet"
@@ -165,8 +173,9 @@ def write_parquet(path: Path, rows: list[dict[str, Any]], meta: dict) -> None:
     for r in rows:
         cols += [k for k in r if k not in cols]
     first = ["run", "point", "draw", "status", "reason", "passed", "t_end", "wall_time_s",
-             "run_call_s", "redraws", "run_dir"]
+             "run_call_s", "redraws", "run_dir", "plant_sha256", "controller_sha256"]
     order = ([k for k in first if k in cols] + sorted(k for k in cols if k.startswith("param:"))
+             + sorted(k for k in cols if k.startswith("draw:"))
              + sorted(k for k in cols if k.startswith("check:"))
              + sorted(k for k in cols if k.startswith("pass:"))
              + sorted(k for k in cols if k.startswith("tol:")))
@@ -191,6 +200,7 @@ def run_campaign(c: Campaign, out: Path | None = None, workers: int | None = Non
 
     t0 = time.perf_counter()
     out = Path(out) if out is not None else default_dir(c)
+    seed_as_written(c)
     base = base_scenario(c)
     all_samples = samples(c, base)
     # The first sample's scenario is validated here: a key the schema refuses is bad input
@@ -205,6 +215,7 @@ def run_campaign(c: Campaign, out: Path | None = None, workers: int | None = Non
             raise
     else:
         _claim(out, c)
+    draws_verified = stored_draws(out, c, all_samples)  # before any run is kept or rewritten
     jobs = [Job(c, s, str(out)) for s in all_samples]
     rows: dict[str, dict[str, Any]] = {}
     for j in jobs:
@@ -234,6 +245,11 @@ def run_campaign(c: Campaign, out: Path | None = None, workers: int | None = Non
     ordered = [rows[k] for k in sorted(rows)]
     wall = time.perf_counter() - t0
     counts = _counts(ordered, len(jobs))
+    meta["verified"] = {
+        "stored_draws": draws_verified,  # runs whose draws.json matched [seed, j] on start
+        "models_applied": sum(r.get("plant_sha256") is not None and r["status"] != NOT_APPLIED
+                              for r in ordered),  # rows whose run used the sample's models
+        "not_applied": sum(r["status"] == NOT_APPLIED for r in ordered)}
     meta.update(status=status, counts=counts, wall_time_s=wall,
                 run_wall_time_s=sum(r["wall_time_s"] for r in ordered),
                 finished_utc=datetime.now(UTC).isoformat(timespec="seconds"))

@@ -5,6 +5,13 @@ A :class:`Sample` is data (picklable, cheap): its id, the varied parameters (the
 dispersed mass properties. :func:`materialize` turns it into the run's own files: the dispersed
 MJCF (``plant.xml`` or ``controller_model.xml``, written with MjSpec) and ``scenario.toml``,
 which names it, so ``freefloat run runs/<id>/scenario.toml`` repeats the run from its files.
+
+Draws: every value sample ``j`` takes from its stream (:func:`sample_stream`, ``default_rng([seed,
+j])``) is kept in order in :attr:`Sample.draws` (redrawn non-physical attempts included), and the
+accepted ones by name in :attr:`Sample.named_draws`. The worker stores both in the run's
+``draws.json`` and the row's ``draw:*`` columns; a resumed campaign recomputes them and refuses
+to go on if they differ (:mod:`.verify`): a seed the code stopped reading, or a changed
+distribution, would otherwise mix two campaigns in one table.
 """
 
 from __future__ import annotations
@@ -57,6 +64,32 @@ class Sample:
     bodies: dict[str, dict[str, Any]] = field(default_factory=dict)
     redraws: int = 0
     refused: str | None = None
+    draws: tuple[float, ...] = ()
+    named_draws: dict[str, float] = field(default_factory=dict)
+
+
+def sample_stream(seed: int, j: int) -> np.random.Generator:
+    """The random stream of draw ``j`` of every sweep point: ``default_rng([seed, j])`` (numpy
+    SeedSequence: independent streams per j, and per seed)."""
+    return np.random.default_rng([seed, j])
+
+
+class _Logged:
+    """A stream that keeps every value it hands out, in order (what :attr:`Sample.draws`
+    stores). Only the two calls the draws make are offered."""
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self.rng, self.values = rng, []
+
+    def random(self, shape) -> np.ndarray:
+        x = self.rng.random(shape)
+        self.values += np.ravel(x).tolist()
+        return x
+
+    def standard_normal(self, shape) -> np.ndarray:
+        x = self.rng.standard_normal(shape)
+        self.values += np.ravel(x).tolist()
+        return x
 
 
 def _get(raw: dict, dotted: str) -> Any:
@@ -115,9 +148,10 @@ def samples(c: Campaign, base: Scenario) -> list[Sample]:
     out = []
     for p, point in enumerate(c.points()):
         for j in range(c.samples):
-            rng = np.random.default_rng([c.seed, j])
+            rng = _Logged(sample_stream(c.seed, j))
             changes = dict(point)
             params: dict[str, float] = {}
+            named: dict[str, float] = {}
             for k, v in point.items():
                 params.update(_flat(k, v))
             for d in c.dispersions:
@@ -129,13 +163,14 @@ def samples(c: Campaign, base: Scenario) -> list[Sample]:
                 shape = np.shape(nominal) if nominal is not None else np.shape(d.draw.low
                                                                                 or d.draw.mean)
                 x = d.draw.sample(rng, shape)
+                named.update(_flat(f"{d.key}.draw", x.tolist()))
                 v = {"add": lambda n, x: np.asarray(n) + x,
                      "scale": lambda n, x: np.asarray(n) * (1 + x),
                      "set": lambda n, x: x}[d.mode](nominal, x)
                 v = v.tolist()
                 changes[d.key] = v
                 params.update(_flat(d.key, v))
-            bodies, redraws, refused = _mass_sample(c, nominal_bodies, rng)
+            bodies, redraws, refused = _mass_sample(c, nominal_bodies, rng, named)
             for b, mp in bodies.items():
                 m0 = nominal_bodies[b][0]
                 params[f"{b}.mass"] = mp["mass"]
@@ -148,11 +183,11 @@ def samples(c: Campaign, base: Scenario) -> list[Sample]:
                 for k in range(3):
                     params[f"{b}.I{k + 1}_rel"] = float(lam[k] / lam0[k] - 1)
             out.append(Sample(f"{len(out):04d}", p, j, params, changes, bodies, redraws,
-                              refused))
+                              refused, tuple(rng.values), named))
     return out
 
 
-def _mass_sample(c: Campaign, nominal: dict, rng: np.random.Generator
+def _mass_sample(c: Campaign, nominal: dict, rng: _Logged, named: dict[str, float]
                  ) -> tuple[dict, int, str | None]:
     bodies: dict[str, dict[str, Any]] = {}
     redraws = 0
@@ -160,10 +195,17 @@ def _mass_sample(c: Campaign, nominal: dict, rng: np.random.Generator
         for b in md.bodies:
             m0, com0, I0 = nominal[b]
             for attempt in range(c.max_redraws + 1):
-                mass = m0 * (1 + float(md.mass.sample(rng, ()))) if md.mass else m0
-                f = 1 + md.inertia.sample(rng, (3,)) if md.inertia else np.ones(3)
-                turn = md.rotation * rng.standard_normal(3) if md.rotation else np.zeros(3)
-                com = com0 + md.com.sample(rng, (3,)) if md.com else com0.copy()
+                x_m = float(md.mass.sample(rng, ())) if md.mass else None
+                x_i = md.inertia.sample(rng, (3,)) if md.inertia else None
+                x_t = md.rotation * rng.standard_normal(3) if md.rotation else None
+                x_c = md.com.sample(rng, (3,)) if md.com else None
+                mass = m0 * (1 + x_m) if x_m is not None else m0
+                f = 1 + x_i if x_i is not None else np.ones(3)
+                turn = x_t if x_t is not None else np.zeros(3)
+                com = com0 + x_c if x_c is not None else com0.copy()
+                for k, x in (("mass", x_m), ("inertia", x_i), ("turn", x_t), ("com", x_c)):
+                    if x is not None:  # the attempt's draws (an accepted one overwrites)
+                        named.update(_flat(f"{b}.{k}.draw", np.asarray(x).tolist()))
                 why = None
                 if md.inertia_mode == "second_moments" and np.any(f < 0):
                     why = (f"second moments of mass scaled by {np.round(f, 6).tolist()}: a "
@@ -226,6 +268,9 @@ def materialize(c: Campaign, base: Scenario, s: Sample, run_dir: Path | None
             raw["controller_model"] = CONTROLLER_FILE
         else:
             raw["model"] = PLANT_FILE
+            if c.mismatch == "plant":  # the controller keeps the nominal model (without this
+                # it got the plant's own, dispersed one: mismatch "plant" ran as "both")
+                raw["controller_model"] = str(base.model_path().resolve())
     head = [f"# campaign {c.name} (sha256 {c.sha256[:16]}), sample {s.id}: point {s.point}, "
             f"draw {s.draw}, seed {c.seed}"]
     head += [f"# {k} sha256 {hashlib.sha256(v.encode()).hexdigest()}" for k, v in files.items()]

@@ -11,6 +11,13 @@ that, and a resumed campaign skips exactly those runs.
 A sample that is refused (a non-physical draw, a scenario the schema refuses), a run that
 raises, diverges or whose controller fails is a row with its ``status`` and ``reason``, never the
 end of the campaign.
+
+Each run directory also holds ``draws.json`` (the sample's drawn values, written before the run:
+a resumed campaign compares it with the draws recomputed from ``[seed, j]``, :mod:`.verify`),
+and each row is verified against what the run really used (:func:`verify.applied`: the plant's
+and the built controller's model sha256 against the files written for the sample, the drawn
+mass properties read back): a run that fails it is the row ``status = "not_applied"``. The row
+carries ``plant_sha256`` and ``controller_sha256`` (read back) and the ``draw:*`` columns.
 """
 
 from __future__ import annotations
@@ -32,6 +39,12 @@ from freefloat.validation.studies.campaign.samples import (
     materialize,
 )
 from freefloat.validation.studies.campaign.spec import Campaign
+from freefloat.validation.studies.campaign.verify import (
+    DRAWS_FILE,
+    NOT_APPLIED,
+    applied,
+    draws_record,
+)
 
 FAILED = "failed.json"  # a run that did not get to write a summary: why
 FINAL = ("completed", "diverged", "controller_error")  # statuses a resume keeps
@@ -59,12 +72,20 @@ def enable_model_cache() -> None:
         loader.MODEL_CACHE = {}
 
 
-def row_from_summary(s: Sample, summary: dict, rdir: Path) -> dict[str, Any]:
-    """The campaign.parquet row of a run that wrote its summary."""
+def row_from_summary(job: Job, summary: dict, rdir: Path, files: dict[str, str]
+                     ) -> dict[str, Any]:
+    """The campaign.parquet row of a run that wrote its summary, verified against what the
+    campaign wrote for it (``files``, :func:`verify.applied`)."""
+    s = job.sample
     row = _base_row(s, rdir)
     row.update(status=summary["status"], reason=summary.get("reason") or "",
                passed=bool(summary["passed"]), wall_time_s=float(summary["wall_time_s"]),
-               t_end=float(summary["t_end"]))
+               t_end=float(summary["t_end"]),
+               plant_sha256=(summary.get("plant_model") or {}).get("sha256"),
+               controller_sha256=(summary.get("controller_model") or {}).get("sha256"))
+    why = applied(job.campaign, s, summary, _nominal_sha256(job), files)
+    if why is not None:
+        row.update(status=NOT_APPLIED, passed=False, reason=f"campaign: {why}")
     for name, c in summary["checks"].items():
         v = c["value"]
         row[f"check:{name}"] = float(v) if isinstance(v, int | float) else float("nan")
@@ -78,6 +99,7 @@ def _base_row(s: Sample, rdir: Path) -> dict[str, Any]:
     row: dict[str, Any] = {"run": s.id, "point": s.point, "draw": s.draw,
                            "run_dir": str(Path("runs") / rdir.name), "redraws": s.redraws}
     row.update({f"param:{k}": v for k, v in s.params.items()})
+    row.update({f"draw:{k}": v for k, v in s.named_draws.items()})
     return row
 
 
@@ -101,12 +123,12 @@ def completed_row(job: Job) -> dict[str, Any] | None:
         summary = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, json.JSONDecodeError):
         return None
-    if summary.get("status") not in FINAL:
-        return None
-    text, _ = materialize(job.campaign, _base(job), job.sample, None)
+    if summary.get("status") not in FINAL or "controller_model" not in summary:
+        return None  # (a summary without model provenance predates it: run again)
+    text, files = materialize(job.campaign, _base(job), job.sample, None)
     if summary.get("scenario_sha256") != hashlib.sha256(text.encode()).hexdigest():
         return None
-    return row_from_summary(job.sample, summary, rdir)
+    return row_from_summary(job, summary, rdir, files)
 
 
 _BASES: dict[str, Any] = {}
@@ -120,6 +142,11 @@ def _base(job: Job):
     if key not in _BASES:
         _BASES[key] = base_scenario(job.campaign)
     return _BASES[key]
+
+
+def _nominal_sha256(job: Job) -> str:
+    """sha256 of the base scenario's (nominal) model file."""
+    return hashlib.sha256(_base(job).model_path().read_bytes()).hexdigest()
 
 
 def _clear(rdir: Path) -> None:
@@ -140,13 +167,14 @@ def run_sample(job: Job) -> dict[str, Any]:
     t0 = time.perf_counter()
     _clear(rdir)
     rdir.mkdir(parents=True)
+    write_json(rdir / DRAWS_FILE, draws_record(job.campaign, s))
     if s.refused is not None:
         write_json(rdir / FAILED, {"status": "refused", "reason": s.refused})
         return failed_row(s, rdir, "refused", s.refused)
     try:
-        materialize(job.campaign, _base(job), s, rdir)
+        _, files = materialize(job.campaign, _base(job), s, rdir)
         sc = load_scenario(rdir / SCENARIO_FILE)
-        inputs = tuple(n for n in (SCENARIO_FILE, PLANT_FILE, CONTROLLER_FILE)
+        inputs = tuple(n for n in (SCENARIO_FILE, PLANT_FILE, CONTROLLER_FILE, DRAWS_FILE)
                        if (rdir / n).exists())
         t_run = time.perf_counter()
         res = run_scenario(sc, rdir, record=False, inputs=inputs)
@@ -159,7 +187,7 @@ def run_sample(job: Job) -> dict[str, Any]:
         write_json(rdir / FAILED, {"status": "error", "reason": reason,
                                    "traceback": traceback.format_exc()})
         return failed_row(s, rdir, "error", reason, time.perf_counter() - t0)
-    row = row_from_summary(s, res.summary, rdir)
+    row = row_from_summary(job, res.summary, rdir, files)
     row["run_call_s"] = t_run  # the whole normal run, its own output writes included
     return row
 

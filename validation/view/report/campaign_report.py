@@ -109,6 +109,27 @@ def _param_panel(ax, x: np.ndarray, y: np.ndarray, passed: np.ndarray, tol: floa
     ax.legend(fontsize="small", loc="best")
 
 
+def _models_used(page: Page, meta: dict, rows: dict) -> None:
+    """The models the runs really used (sha256 read back from the plant and the built
+    controller, validation/studies/campaign/verify.py) and what was verified."""
+    if "plant_sha256" not in rows:
+        return  # a campaign from before the read-back
+    v = meta.get("verified", {})
+    page.h2("Models used (read back) and what was verified")
+    page.p(f"{v.get('models_applied', '?')} runs used the models written for their sample "
+           "(the plant's and the built controller's model sha256 against the sample's files, "
+           f"the drawn mass properties read back from them); {v.get('not_applied', 0)} did "
+           f"not (status not_applied). Stored draws verified against [seed, j] on start: "
+           f"{v.get('stored_draws', 0)} runs.")
+    pairs: dict[tuple[str, str], list[str]] = {}
+    for r, p, c in zip(rows["run"], rows["plant_sha256"], rows["controller_sha256"],
+                       strict=True):
+        pairs.setdefault((str(p)[:12] if p else "-", str(c)[:12] if c else "-"), []).append(r)
+    page.table(["plant model sha256", "controller model sha256", "runs"],
+               [[p, c, f"{len(rs)} ({', '.join(rs[:3])}{', ...' if len(rs) > 3 else ''})"]
+                for (p, c), rs in pairs.items()])
+
+
 def campaign_report(d: Path) -> Path:
     """Write the campaign's report.html (and PNGs, and the worst runs' own reports)."""
     from freefloat.validation.view.report.run_report import run_report
@@ -123,6 +144,7 @@ def campaign_report(d: Path) -> Path:
            + (f", model mismatch: dispersed model to the {meta['mismatch']}"
               if meta.get("mismatch") else "")
            + f". Executor {meta.get('executor', {})}. Counts: {counts}.")
+    _models_used(page, meta, rows)
     swept: set[str] = set()
     if meta.get("campaign_text"):
         from freefloat.validation.studies.campaign.spec import parse_campaign

@@ -186,6 +186,12 @@ def run_report(run_dir: Path, title_prefix: str = "") -> Path:
            f"{'PASSED' if summary['passed'] else 'FAILED'}. Model {summary.get('model_file')}"
            + (f"; controller model {summary['controller_model_file']} (model mismatch)"
               if summary.get("controller_model_file") else "") + ".")
+    if summary.get("controller_model"):  # read back from the built controller
+        held = summary["controller_model"]["models"]
+        page.p("Models as run (sha256 of the file each was built from): plant "
+               f"{str(summary['plant_model']['sha256'])[:12]}; the controller holds "
+               + ("; ".join(f"{m['source']} ({str(m['sha256'])[:12]})" for m in held)
+                  or "no analytic model") + ".")
     for note in summary.get("notes", []):
         page.p(f"Note: {note}")
     page.h2("Checks")
