@@ -18,6 +18,7 @@ from freefloat.validation.checks import (
     motion,
     planar,
     prediction,
+    provenance,
     tracking,
 )
 from freefloat.validation.checks.base import (
@@ -30,7 +31,7 @@ from freefloat.validation.checks.base import (
 )
 
 _FAMILIES = (conservation, prediction, tracking, planar, motion, dynamics, bookkeeping,
-             flexible, controller)
+             flexible, controller, provenance)
 
 #: name -> declaration, in family order
 CHECKS: dict[str, CheckSpec] = {s.name: s for f in _FAMILIES for s in f.SPECS}

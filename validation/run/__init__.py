@@ -5,6 +5,7 @@
   :mod:`.references`: the hand lines and joint paths checked against the model;
   :mod:`.budget`: rates and memory, known beforehand;
 - :mod:`.controllers`: a built-in or the user's controller from ``[controller]``;
+  :mod:`.model_provenance`: which models the built controller really holds (read back);
 - :mod:`.simulate`: the closed loop in Python (the reference), :mod:`.compiled_loop`: the same
   loop through the compiled kernel;
   :mod:`.buffers`: the run's buffers, :mod:`.tick`: one control tick and its checks;

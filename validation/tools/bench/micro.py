@@ -92,7 +92,7 @@ def _torque_ticks(timed: Callable[[str, Callable[[], object]], None]) -> None:
     st = state_from_mj(setup.d.qpos, setup.d.qvel)
     qdd = np.full(setup.lm.n, 0.1)
     timed("inverse_dynamics_us", lambda: ctl.dyn.inverse(st, qdd))
-    # the two Pinocchio routes to the same tau (tests/test_dynamics.py shows they agree)
+    # the two Pinocchio routes to the same tau (tests/controller/test_dynamics.py shows they agree)
     pm, pdata = ctl.dyn.model, ctl.dyn.data
     q, v = state_to_pin(st)
     a = np.r_[ctl.dyn.inverse(st, qdd).a_base_pin, qdd]

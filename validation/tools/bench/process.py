@@ -77,7 +77,7 @@ def _cli_refusal(reps: int) -> float:
 
 def _interrupt_exit(reps: int) -> float:
     """Seconds from SIGINT to exit of ``freefloat run seed-line`` well inside its loop (analysis
-    and the three writes of the partial run; tests/test_interrupts.py only bounds it)."""
+    and the three writes of the partial run; tests/run/test_interrupts.py only bounds it)."""
     out = []
     for _ in range(reps):
         with tempfile.TemporaryDirectory() as tmp:
@@ -107,7 +107,7 @@ def _interrupt_exit(reps: int) -> float:
 def _recorder_refusals(m: mujoco.MjModel) -> tuple[float, float]:
     """Seconds until a recorder refuses ``--connect`` to a port nobody listens on and
     ``--spawn`` without a display: a UsageError before any viewer or sink (a real attempt
-    stalls ~15 s; tests/test_recording.py checks the refusals)."""
+    stalls ~15 s; tests/view/test_recording.py checks the refusals)."""
     with socket.socket() as sock:  # a port nobody listens on (bound, then released)
         sock.bind(("127.0.0.1", 0))
         port = sock.getsockname()[1]
