@@ -100,3 +100,59 @@ def test_a_torque_controller_ignoring_the_motor_limit_fails_on_the_saturating_sc
     c = bad.checks["joint_accel_model"]
     assert not c.passed and c.value > 1e-3, c
     assert bad.checks["linear_momentum_rel"].passed  # momentum cannot see it
+
+
+def _transposed_attitude(original):
+    """The audit's bug: J* evaluated with the base rotation transposed (the recursion's body
+    inertia rotated the wrong way): exact at the start (identity attitude), wrong as the base
+    turns (2 % after 0.1 rad of yaw)."""
+    import numpy as np
+
+    def task_terms(self, state, momentum):
+        w, x, y, z = state.quat_world_base
+        bad = state._replace(quat_world_base=np.array([w, -x, -y, -z]))
+        return original(self, bad, momentum)
+
+    return task_terms
+
+
+def _drift_sign_slip(original):
+    def task_terms(self, state, momentum):
+        J, drift, p, R = original(self, state, momentum)
+        return J, -drift, p, R
+
+    return task_terms
+
+
+@pytest.mark.parametrize("mode", ["auto", "python"])
+def test_a_wrong_controller_jstar_fails_controller_jstar(monkeypatch, mode):
+    """The controller's own J* (through its model's route, the kernel's on the default path)
+    against MuJoCo's: the transposed rotation passed seed-line before (the hand line closes the
+    loop around a wrong J*)."""
+    from freefloat.controller import kernel
+    from freefloat.controller.robot import FreeFloatingRobot
+
+    kernel.set_mode(None if mode == "auto" else "python")
+    try:
+        sc = resolve_scenario("seed-line").with_overrides(duration=6.0)
+        good = _run(sc).checks["controller_jstar"]
+        assert good.passed and 0 < good.value < 1e-13, good  # measured 2e-15
+        monkeypatch.setattr(FreeFloatingRobot, "task_terms",
+                            _transposed_attitude(FreeFloatingRobot.task_terms))
+        bad = _run(sc).checks["controller_jstar"]
+        assert not bad.passed and bad.value > 1e-4, bad
+    finally:
+        kernel.set_mode(None)
+
+
+def test_a_drift_sign_slip_fails_controller_jstar(monkeypatch):
+    from freefloat.controller.robot import FreeFloatingRobot
+
+    sc = resolve_scenario("seed-line-momentum").with_overrides(duration=2.0)
+    good = _run(sc)
+    assert good.checks["controller_jstar"].passed
+    assert good.summary["reference_values"]["controller_jstar_drift_rel"] < 1e-13
+    monkeypatch.setattr(FreeFloatingRobot, "task_terms",
+                        _drift_sign_slip(FreeFloatingRobot.task_terms))
+    bad = _run(sc).checks["controller_jstar"]
+    assert not bad.passed and bad.value == pytest.approx(2.0, rel=1e-6), bad  # |-d - d| / |d|

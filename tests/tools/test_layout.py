@@ -66,12 +66,13 @@ def test_every_module_resolves_from_the_tree_alone():
 def test_every_import_in_the_repository_resolves_statically():
     """Every ``freefloat.*`` name the code and tests import (an absolute ``import`` or
     ``from ... import``) is a module or a package attribute a plain resolver finds: the repo's
-    own code uses no old path (those exist at run time only, for users)."""
+    own code uses no old path (those exist at run time only, for users; this file imports
+    them on purpose)."""
     files = subprocess.run(["git", "ls-files", "*.py"], cwd=ROOT, capture_output=True,
                            text=True, check=True).stdout.split()
     unresolved = []
     for f in files:
-        if Path(ROOT, f).is_symlink():
+        if Path(ROOT, f).is_symlink() or Path(ROOT, f).resolve() == Path(__file__).resolve():
             continue
         for node in ast.walk(ast.parse(Path(ROOT, f).read_text(), f)):
             names = []
