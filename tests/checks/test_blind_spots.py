@@ -156,3 +156,52 @@ def test_a_drift_sign_slip_fails_controller_jstar(monkeypatch):
                         _drift_sign_slip(FreeFloatingRobot.task_terms))
     bad = _run(sc).checks["controller_jstar"]
     assert not bad.passed and bad.value == pytest.approx(2.0, rel=1e-6), bad  # |-d - d| / |d|
+
+
+def _w_in_body_axes(state):
+    """The audit's bug in the state conversion: the base angular velocity left in base axes
+    (MuJoCo's qvel[3:6]) instead of world axes."""
+    R = state.R_world_base
+    return state._replace(w_world_base=R.T @ state.w_world_base)
+
+
+def test_a_state_conversion_in_body_axes_fails_state_handed_on_the_compiled_loop(monkeypatch):
+    """seed-line-rac on the default (compiled) loop: the C++ loop builds the RobotState; the
+    mutation wraps the constructor it calls (what a wrong C++ conversion would hand over)."""
+    from freefloat.controller.conventions import RobotState
+    from freefloat.validation.run import compiled_loop
+
+    sc = resolve_scenario("seed-line-rac").with_overrides(duration=3.0)
+    good = _run(sc)
+    assert good.summary["provenance"]["kernel"]["loop"] == "compiled (python)"
+    assert good.checks["state_handed"].passed
+
+    class Buggy(RobotState):
+        @classmethod
+        def _make(cls, values):
+            return _w_in_body_axes(RobotState._make(values))
+
+    monkeypatch.setattr(compiled_loop, "RobotState", Buggy)
+    bad = _run(sc).checks["state_handed"]
+    # 3 s: the base has turned little yet (4e-6 relative measured), 1e5 tolerances
+    assert not bad.passed and bad.value > 1e5 * bad.tolerance, bad
+
+
+def test_a_state_conversion_in_body_axes_fails_state_handed_on_the_python_loop(monkeypatch):
+    """The Python loop (FREEFLOAT_KERNEL=python, and a controller the compiled loop cannot run):
+    the conversion the loop hands the controller is ``kernel.state_converter()``."""
+    from freefloat.controller import kernel
+    from freefloat.controller.conventions import state_from_mj
+    from freefloat.validation.run import tick
+
+    sc = resolve_scenario("seed-line-torque").with_overrides(duration=3.0)
+    monkeypatch.setattr(tick, "state_converter",
+                        lambda: lambda qpos, qvel: _w_in_body_axes(state_from_mj(qpos, qvel)))
+    kernel.set_mode("python")
+    try:
+        bad = _run(sc)
+    finally:
+        kernel.set_mode(None)
+    assert bad.summary["provenance"]["kernel"]["loop"] == "python"
+    c = bad.checks["state_handed"]
+    assert not c.passed and c.value > 1e5 * c.tolerance, c

@@ -110,6 +110,82 @@ def _controller_jstar(d: RunData) -> float:
     return j if np.isnan(dr) else max(j, dr)
 
 
+def handed_errors(d: RunData) -> dict[str, float]:
+    """Per part of the state the controller was handed at its ticks (``raw.handed``, recorded
+    from the call itself), max |handed - MuJoCo| / max |MuJoCo| over the ticks:
+
+    - ``q``, ``qd``: the controller's joints' qpos / qvel entries, by MuJoCo's joint addresses,
+      at every tick;
+    - ``p``, ``R``, ``v``, ``w``: the base position and rotation matrix (MuJoCo's ``xpos``,
+      ``xmat`` of the base body) and its twist, world-aligned, linear part at the base origin
+      (:func:`mj_adapter.body_twist`: MuJoCo's ``mj_objectVelocity``, shifted from the CoM),
+      at up to MAX_SAMPLES ticks (the first and last always).
+
+    Empty when no tick handed a state (a built-in whose kernel tick reads MuJoCo's qpos)."""
+    raw, setup = d.raw, d.setup
+    if raw.handed is None:
+        return {}
+    ce = setup.ctrl_every
+    n_t = len(range(0, raw.steps, ce))
+    rows = np.flatnonzero(~np.isnan(raw.handed[:n_t, 0]))
+    if not len(rows):
+        return {}
+    m, lm = setup.lm.mj, setup.lm
+    H = raw.handed[rows]
+    k = rows * ce
+    jid = 1 + np.asarray(lm.actuated)  # the controller's joints (MuJoCo joint ids)
+    n = len(jid)
+    q_mj, qd_mj = raw.qpos[k][:, m.jnt_qposadr[jid]], raw.qvel[k][:, m.jnt_dofadr[jid]]
+
+    def rel(a: np.ndarray, b: np.ndarray) -> float:
+        scale = float(np.max(np.abs(b))) if b.size else 0.0
+        err = float(np.max(np.abs(a - b))) if b.size else 0.0
+        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+            return float("nan")
+        return err / scale if scale > 0 else (0.0 if err == 0 else float("inf"))
+
+    out = {"q": rel(H[:, 13:13 + n], q_mj), "qd": rel(H[:, 13 + n:13 + 2 * n], qd_mj)}
+    pick = np.unique(np.linspace(0, len(rows) - 1, min(len(rows), MAX_SAMPLES)).round()
+                     .astype(int))
+    md = mujoco.MjData(m)
+    base = int(m.jnt_bodyid[0])
+    P, Rm, V, W, Ph, Rh = (np.empty((len(pick), 3)), np.empty((len(pick), 9)),
+                           np.empty((len(pick), 3)), np.empty((len(pick), 3)),
+                           H[pick, 0:3], np.empty((len(pick), 9)))
+    for i, j in enumerate(pick):
+        md.qpos[:], md.qvel[:] = raw.qpos[k[j]], raw.qvel[k[j]]
+        mujoco.mj_kinematics(m, md)
+        mujoco.mj_comPos(m, md)
+        mujoco.mj_comVel(m, md)
+        P[i], Rm[i] = md.xpos[base], md.xmat[base]
+        tw = mj_adapter.body_twist(m, md, base)
+        V[i], W[i] = tw[:3], tw[3:]
+        mujoco.mju_quat2Mat(Rh[i], H[j, 3:7])  # the handed attitude as a rotation matrix
+    out.update(p=rel(Ph, P), R=rel(Rh, Rm), v=rel(H[pick, 7:10], V), w=rel(H[pick, 10:13], W))
+    return out
+
+
+def _state_handed(d: RunData) -> float:
+    errs = handed_errors(d)
+    if not errs:
+        return float("nan")
+    return max(errs.values())
+
+
+def _body_axes(d: RunData, tol: float) -> RunData:
+    # the audit's bug: the state conversion left the base angular velocity in base axes
+    # (MuJoCo's qvel[3:6]) instead of world axes
+    from freefloat.controller.conventions import FREE_NV as _NV
+
+    raw = d.raw
+    H = raw.handed.copy()
+    ce = d.setup.ctrl_every
+    k = np.arange(len(H)) * ce
+    ok = (k <= raw.steps) & ~np.isnan(H[:, 0])
+    H[ok, 10:13] = raw.qvel[k[ok], 3:_NV]
+    return replace(d, raw=replace(raw, handed=H), references={})
+
+
 def _stale_inertia(d: RunData, tol: float) -> RunData:
     # the controller holds a model that is not the file's: the last body's mass 1 % off (a
     # stale cache, a dispersion applied to the wrong copy)
@@ -122,6 +198,17 @@ def _stale_inertia(d: RunData, tol: float) -> RunData:
     return replace(d, setup=replace(d.setup, description=desc), references={})
 
 
+def _handed_at_all(scenario, setup) -> str | None:
+    if setup is None:
+        return None
+    lm = setup.lm
+    lean = getattr(setup.controller, "command_mj", None) is not None
+    if lean and len(lm.actuated) == lm.n:
+        return ("the built-in's kernel tick reads MuJoCo's qpos itself: no state is handed "
+                "(the J* it computes from it is checked by controller_jstar)")
+    return None
+
+
 def _needs_model(scenario, setup) -> str | None:
     if scenario.controller.type == "prescribed":
         return "a prescribed joint path: the controller uses no J*."
@@ -129,6 +216,16 @@ def _needs_model(scenario, setup) -> str | None:
 
 
 SPECS = (
+    CheckSpec(
+        "state_handed", "1", Bound.MAX,
+        "max relative difference, over the control ticks, between the state the controller "
+        "was handed (recorded from the call) and MuJoCo's: base position, rotation, twist "
+        "(world-aligned, at the base origin) and joint angles and rates", _state_handed,
+        Corruption("wrong quantity", "the base angular velocity handed in base axes "
+                   "(MuJoCo's qvel) instead of world axes", _body_axes),
+        inputs=("raw handed", "raw qpos", "raw qvel"), why_not=_handed_at_all, default=1e-12,
+        default_reason="the state is MuJoCo's, copied or rotated once: round-off of one "
+                       "quaternion rotation (~1e-16) against MuJoCo's own objectVelocity"),
     CheckSpec(
         "controller_jstar", "1", Bound.MAX,
         "max relative difference between the J* (and, with momentum, the end-effector drift) "

@@ -34,7 +34,8 @@ def memory_estimate(m: mujoco.MjModel, n_steps: int, rec_every: int, ctrl_every:
     n = m.nv - 6
     n_cols = 120 + 4 * n + 7 * m.nbody  # declared per-sample columns, with room to spare
     buffers = (n_steps + 1) * (1 + m.nq + m.nv + m.nu) * 8
-    ticks = (n_steps // ctrl_every + 1) * TICK_BYTES
+    # + the state each tick was handed (RawRun.handed: 13 + 2n floats)
+    ticks = (n_steps // ctrl_every + 1) * (TICK_BYTES + (13 + 2 * n) * 8)
     samples = (n_steps // rec_every + 1) * n_cols * 8 * 2
     analysis = min(n_steps + 1, PREDICTION_CHUNK) * PREDICTION_BYTES_PER_STEP
     return {"buffers": buffers, "ticks": ticks, "samples": samples, "analysis": analysis,

@@ -102,5 +102,10 @@ class RawRun:
     controller_error: dict | None = None  # tick, t, error, location of a failed command
     warnings: list[str] = field(default_factory=list)  # MuJoCo's warning texts, in order
     expect: np.ndarray | None = None  # (ticks, 6 + n), see above
+    #: per control tick, the RobotState the controller was handed, as the call got it:
+    #: [p_world_base (3), quat_world_base (4), v_world_base (3), w_world_base (3), q (n),
+    #: qd (n)] (n: the joints the controller knows); NaN rows where none was handed (a
+    #: built-in whose kernel tick reads MuJoCo's qpos itself). Checked by ``state_handed``.
+    handed: np.ndarray | None = None
     drive: str = ""  # the actuator set the controller drove
 

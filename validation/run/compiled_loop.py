@@ -109,7 +109,16 @@ class CompiledLoop:
             self.loop.set_selection(_indices(tick.sel), True)
         else:
             self.mode = "python"
-            self.loop.set_python(ctl.command, RobotState._make, finish, tick.n)
+            handed, calls = raw.handed, iter(range(len(raw.handed)))
+            make = RobotState._make
+
+            def make_state(values: tuple) -> RobotState:
+                """The state the C++ loop built, recorded as handed (``state_handed``)."""
+                state = make(values)
+                np.concatenate(state, out=handed[next(calls)])
+                return state
+
+            self.loop.set_python(ctl.command, make_state, finish, tick.n)
 
     def _finish(self, i: int, t: float, out) -> np.ndarray:
         """Tick i's command through the Python checks (``_Tick.check``); tells the loop the

@@ -47,6 +47,7 @@ class Simulation:
                                 np.empty((N + 1, m.nv)), np.zeros((N + 1, m.nu)))
         raw.t[0], raw.qpos[0], raw.qvel[0], raw.ctrl[0] = d.time, d.qpos, d.qvel, d.ctrl
         raw.expect = np.full((N // setup.ctrl_every + 1, m.nv), np.nan)
+        raw.handed = np.full((len(raw.expect), 13 + 2 * len(setup.lm.actuated)), np.nan)
         self._command = _Tick(setup, self.raw)
         self._compiled = None
         #: why the Python loop runs (None: the compiled one does)

@@ -59,6 +59,7 @@ class _Tick:
         self.raw = raw
         self.diag = raw.diagnostics
         self.costs = raw.tick_costs
+        self.handed = raw.handed
         self.clock = time.perf_counter
         self.sel: slice | np.ndarray = _as_slice(setup.act_ids)
         self.torque: bool | None = None  # decided by the first command
@@ -88,6 +89,7 @@ class _Tick:
             out = self.command_mj(t, qpos, qvel)
         else:
             state = self.state_from_mj(qpos, qvel)
+            np.concatenate(state, out=self.handed[self.tick])  # what this call is handed
             c0 = self.clock()
             out = self.command(t, state)
         self.costs.append(self.clock() - c0)
