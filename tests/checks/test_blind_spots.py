@@ -205,3 +205,52 @@ def test_a_state_conversion_in_body_axes_fails_state_handed_on_the_python_loop(m
     assert bad.summary["provenance"]["kernel"]["loop"] == "python"
     c = bad.checks["state_handed"]
     assert not c.passed and c.value > 1e5 * c.tolerance, c
+
+
+def _mutate(monkeypatch, owner, name: str, old: str, new: str) -> None:
+    """Replace ``owner.name`` by its own source with ``old`` replaced by ``new`` (one injected
+    line, compiled in the function's module), for the test's duration."""
+    import inspect
+    import textwrap
+
+    fn = getattr(owner, name)
+    src = textwrap.dedent(inspect.getsource(fn))
+    assert src.count(old) == 1, f"the mutation's line is not in {name} (once): {old}"
+    scope: dict = {}
+    exec(compile(src.replace(old, new), inspect.getsourcefile(fn), "exec"),
+         fn.__globals__, scope)
+    monkeypatch.setattr(owner, name, scope[name])
+
+
+def test_prediction_a_fed_the_measured_attitude_is_exposed_by_the_raw_falsification(
+        monkeypatch):
+    """The audit's bug: prediction (a) fed MuJoCo's measured attitude instead of its own
+    (prediction (b)'s). Every check still passes (base_position_com_model degrades into a copy
+    of com_drift), and a falsification on the columns after the analysis still fails it. The
+    falsification now corrupts the raw buffers before the analysis: the clean check fails on
+    it, the mutated one does not, so tests/checks/test_check_falsification.py catches the bug."""
+    from freefloat.validation.analysis.samples import Analysis
+    from freefloat.validation.checks import CHECKS
+
+    spec = CHECKS["base_position_com_model"]
+    sc = resolve_scenario("seed-line").with_overrides(duration=4.0)
+    tol = 1e-9
+
+    def falsified():
+        from freefloat.validation.run.prepare import prepare
+        from freefloat.validation.run.simulate import Simulation
+
+        setup = prepare(sc)
+        raw = Simulation(setup).run()
+        a = Analysis(setup, raw)
+        a.process(raw.steps)
+        d = a.run_data()
+        return spec.evaluate(d), spec.evaluate(spec.corruption.apply(d, tol))
+
+    clean, corrupted = falsified()
+    assert clean < tol < corrupted, (clean, corrupted)
+    _mutate(monkeypatch, Analysis, "_samples", "com_constraint(t - raw.t[0], Q, C)",
+            "com_constraint(t - raw.t[0], base_quat, C)")
+    mutated, mutated_corrupted = falsified()
+    assert mutated < tol  # the bug passes the check on a normal run
+    assert mutated_corrupted < tol  # and the raw falsification no longer fails it: caught

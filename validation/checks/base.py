@@ -242,6 +242,20 @@ def not_vacuous(value: float, signal: float) -> float:
 
 
 # ------------------------------------------------------------------ shared corruptions
+def reanalysed(data: RunData, raw: Any) -> RunData:
+    """The run's analysis done again on other physics buffers ``raw`` (a corruption of what
+    MuJoCo produced, applied *before* the analysis): every column, prediction and tick quantity
+    recomputed from them, as a run whose plant had behaved so would be analysed. Corrupting the
+    columns after the analysis cannot show that a check reads its own prediction: a prediction
+    fed MuJoCo's measurement follows a corrupted measurement there too."""
+    from freefloat.validation.analysis.samples import Analysis
+
+    a = Analysis(data.setup, raw)
+    a.process(raw.steps)
+    return a.run_data()
+
+
+
 def ramp(data: RunData, prefix: str, size: float, axes: tuple[str, ...] = XYZ) -> RunData:
     """Add ``size * t / t_end`` to the columns ``<prefix>_<axis>`` (a slow leak)."""
     t = data.t

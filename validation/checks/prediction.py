@@ -61,10 +61,41 @@ def _vel_err(meas: str, pred: str):
     return f
 
 
-def _replaced_by_measurement(pred: str):
-    def f(d: RunData, tol: float) -> RunData:
-        return d.with_cols(**{f"{pred}_{a}": d.cols[f"base_pos_{a}"].copy() for a in "xyz"})
-    return f
+def _plant_turned(d: RunData, tol: float) -> RunData:
+    """MuJoCo's recorded configuration turned rigidly about the system CoM by an angle growing
+    to th over the run (about world z), every physics step, before the analysis: the CoM
+    stays where it was (com_drift cannot see it), the base ends where a plant that turned the
+    wrong way would put it. Prediction (a) along its own attitude (the momentum model's) must
+    then miss the base position by ~th |p_base - c|; a prediction (a) fed MuJoCo's measured
+    attitude follows the corruption and would pass (the audit's bug). th: 10 tolerances over the
+    base's lever arm about the CoM."""
+    import mujoco
+
+    from freefloat.validation.checks.base import reanalysed
+
+    raw, m = d.raw, d.setup.lm.mj
+    n = raw.steps + 1
+    md = mujoco.MjData(m)
+    qpos = raw.qpos.copy()
+    com = np.empty((n, 3))
+    for k in range(n):
+        md.qpos[:] = raw.qpos[k]
+        mujoco.mj_kinematics(m, md)
+        mujoco.mj_comPos(m, md)
+        com[k] = md.subtree_com[0]
+    lever = float(np.max(np.linalg.norm(raw.qpos[:n, :3] - com, axis=1)))
+    th = 10.0 * tol / max(lever, 1e-9) * np.linspace(0.0, 1.0, n)
+    c, s_ = np.cos(th), np.sin(th)
+    r = raw.qpos[:n, :3] - com  # rotate the base origin about the CoM, about world z
+    qpos[:n, 0] = com[:, 0] + c * r[:, 0] - s_ * r[:, 1]
+    qpos[:n, 1] = com[:, 1] + s_ * r[:, 0] + c * r[:, 1]
+    w, x, y, z = (raw.qpos[:n, 3 + i] for i in range(4))  # q' = (cos th/2, 0, 0, sin th/2) q
+    ch, sh = np.cos(th / 2), np.sin(th / 2)
+    qpos[:n, 3], qpos[:n, 4] = ch * w - sh * z, ch * x - sh * y
+    qpos[:n, 5], qpos[:n, 6] = ch * y + sh * x, ch * z + sh * w
+    from dataclasses import replace
+
+    return reanalysed(d, replace(raw, qpos=qpos))
 
 
 def _flipped(pred: str):
@@ -77,9 +108,9 @@ SPECS = (
     CheckSpec(
         "base_position_com_model", "m", Bound.MAX,
         "max |base position - CoM-constraint prediction (a)|", _pos_err("pred_com_base_pos"),
-        Corruption("stale read-out", "prediction (a) replaced by MuJoCo's own base position "
-                   "(an exact zero is not an independent check)",
-                   _replaced_by_measurement("pred_com_base_pos")),
+        Corruption("raw buffers", "MuJoCo's configuration turned about the system CoM before "
+                   "the analysis (10 tolerances at the base): a prediction fed MuJoCo's "
+                   "attitude would follow it", _plant_turned),
         inputs=("base_pos", "pred_com_base_pos"), assumes=(NO_EXTERNAL_FORCE,)),
     CheckSpec(
         "base_position_momentum_model", "m", Bound.MAX,
