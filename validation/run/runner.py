@@ -116,9 +116,11 @@ def prepare_out_dir(out: Path | None, scenario_name: str, inputs: tuple[str, ...
 def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool = True,
                  record: bool = True, spawn: bool = False, connect: str | None = None,
                  progress: Callable[[str], None] | None = None, controller: Any = None,
-                 inputs: tuple[str, ...] = ()) -> RunResult:
+                 inputs: tuple[str, ...] = (), prove: bool = False) -> RunResult:
     """Run ``scenario``; write outputs into ``out_dir`` (a new default directory if None) unless
     ``write`` is False. ``record`` writes the Rerun file; ``spawn``/``connect`` stream live.
+    ``prove``: apply every check's own falsification to this run (:mod:`.checks.prove`); a
+    check it does not make fail makes the run fail (summary ``prove``).
     ``controller`` replaces the scenario's (a class or an object with ``command(t, state)``).
     ``inputs``: file names already in ``out_dir`` that belong to this run (its scenario and
     model files, written by a campaign) and do not make it an earlier run's directory."""
@@ -132,7 +134,7 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
     # writes must not abort them (the loop has stopped already; the writes take ~0.1 s).
     with _StopFlag() as stop:
         try:
-            return _run(setup, out, rrd_tmp, stop, spawn, connect, progress)
+            return _run(setup, out, rrd_tmp, stop, spawn, connect, progress, prove)
         except BaseException:
             if rrd_tmp is not None:
                 rrd_tmp.unlink(missing_ok=True)
@@ -140,7 +142,8 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
 
 
 def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFlag, spawn: bool,
-         connect: str | None, progress: Callable[[str], None] | None) -> RunResult:
+         connect: str | None, progress: Callable[[str], None] | None,
+         prove: bool = False) -> RunResult:
     scenario = setup.scenario
     recorder = None
     if rrd_tmp is not None or spawn or connect:
@@ -185,6 +188,9 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
     # which loop ran (validation/run/compiled_loop.py), and why not the compiled one
     summary["provenance"]["kernel"]["loop"] = sim.loop_path
     summary["provenance"]["kernel"]["loop_fallback"] = sim.loop_fallback
+    data = analysis.run_data()
+    if prove:
+        _prove(summary, data, checks)
     if out is not None:
         meta = {"scenario": scenario.name, "status": raw.status}
         write_parquet(out / TIMESERIES, cols, meta)
@@ -194,7 +200,21 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
         summary["outputs"] = {"dir": str(out), "summary": SUMMARY, "timeseries": TIMESERIES,
                               "recording": RECORDING if rrd_tmp is not None else None}
         write_json(out / SUMMARY, summary)  # last: its presence marks a finished write
-    return RunResult(summary, checks, out, cols, analysis.run_data())
+    return RunResult(summary, checks, out, cols, data)
+
+
+def _prove(summary: dict, data, checks: list[Check]) -> None:
+    """``--prove``: each check's falsification on this run into the summary; a check that
+    survives its own corruption fails the run. Only on a completed run (a partial run is no
+    pass anyway, and its data is what the checks saw of the valid part)."""
+    from freefloat.validation.checks.prove import prove
+
+    if summary["status"] != "completed":
+        summary["prove"] = {"skipped": f"the run did not complete ({summary['status']})"}
+        return
+    proofs = prove(data, checks)
+    summary["prove"] = {p.name: p.to_json() for p in proofs}
+    summary["passed"] = bool(summary["passed"] and all(p.alive for p in proofs))
 
 
 def _read_back(rrd: Path, m) -> dict[str, np.ndarray]:

@@ -49,6 +49,25 @@ def _print_checks(summary: dict) -> None:
     if not complete and summary["checks"]:
         print(f"  (PART: evaluated on the valid part only, t <= {summary['t_end']:.6g} s of "
               f"{summary['parameters']['duration']:g} s; not a pass)")
+    _print_proofs(summary)
+
+
+def _print_proofs(summary: dict) -> None:
+    """``--prove``: per check, its value on this run and on its own corruption; ALIVE when the
+    corruption made it fail, DEAD when it still passed (the run then fails)."""
+    proofs = summary.get("prove")
+    if proofs is None:
+        return
+    if "skipped" in proofs:
+        print(f"  prove: skipped, {proofs['skipped']}")
+        return
+    dead = [n for n, p in proofs.items() if not p["alive"]]
+    print(f"  prove: {len(proofs) - len(dead)} of {len(proofs)} checks fail on their own "
+          "corruption of this run" + (f"; DEAD: {', '.join(dead)}" if dead else ""))
+    for name, p in proofs.items():
+        mark = "ALIVE" if p["alive"] else "DEAD "
+        print(f"  {mark} {name:30s} {p['clean']:11.3e} -> {p['corrupted']:11.3e} "
+              f"(tol {p['tolerance']:.1e})  {p.get('error') or p['corruption']}")
 
 
 def _run_line(summary: dict) -> str:
@@ -64,7 +83,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     _kernel_mode(args)
     sc = _scenario(args)
     res = run_scenario(sc, Path(args.out) if args.out else None, spawn=args.spawn,
-                       connect=args.connect, progress=None if args.quiet else print_progress)
+                       connect=args.connect, progress=None if args.quiet else print_progress,
+                       prove=args.prove)
     if args.quiet:
         print(res.out_dir)
     else:
@@ -79,8 +99,9 @@ def _check_one(job: tuple) -> dict:
     """Run one scenario of ``freefloat check`` (in a worker process); return its summary."""
     from freefloat.validation.run.runner import run_scenario
 
-    sc, out = job
-    return run_scenario(sc, out, write=out is not None, record=out is not None).summary
+    sc, out, prove = job
+    return run_scenario(sc, out, write=out is not None, record=out is not None,
+                        prove=prove).summary
 
 
 class _CheckInterrupted(KeyboardInterrupt):
@@ -129,7 +150,7 @@ def _cmd_check(args: argparse.Namespace) -> int:
               zip(scenarios, names, strict=True)]
     if len(set(labels)) != len(labels):
         labels = [f"{i + 1}-{lb}" for i, lb in enumerate(labels)]
-    jobs = [(sc, (root / Path(lb).stem) if root else None)
+    jobs = [(sc, (root / Path(lb).stem) if root else None, args.prove)
             for sc, lb in zip(scenarios, labels, strict=True)]
     if args.jobs is not None and args.jobs < 1:
         from freefloat.validation.errors import UsageError
@@ -256,6 +277,12 @@ def _overrides(p: argparse.ArgumentParser, duration: bool = True) -> None:
                    help="recording rate override [Hz], or 'physics' (every physics step)")
 
 
+def _prove_flag(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--prove", action="store_true",
+                   help="also apply every check's own corruption to this run and show that "
+                   "each then fails (a check that does not is DEAD: exit 1)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The CLI's argument parser."""
     ap = argparse.ArgumentParser(prog="freefloat", description="Physics validation harness for "
@@ -276,6 +303,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", metavar="FILE.py:CLASS|MODULE:CLASS",
                    help="run your own controller (the protocol of freefloat.controller."
                    "protocol) instead of the scenario's")
+    _prove_flag(p)
     _overrides(p)
     p.set_defaults(func=_cmd_run)
     p = sub.add_parser("check", help="run every shipped scenario (or the given ones): the "
@@ -285,6 +313,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--jobs", type=int, help="worker processes (default: one per core)")
     p.add_argument("--out", help="write each run's outputs under this directory")
     p.add_argument("--quiet", action="store_true", help="only the final table")
+    _prove_flag(p)
     _overrides(p, duration=False)
     p.set_defaults(func=_cmd_check)
     p = sub.add_parser("view", help="open a saved recording in the Rerun viewer")
