@@ -14,6 +14,7 @@ import importlib.util
 import os
 import sys
 import sysconfig
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from setuptools import Extension, setup
@@ -47,8 +48,37 @@ def _cmeel_include() -> Path:
                             "install libpinocchio and cmeel-eigen in the build environment")
 
 
+def _cpu_count() -> int:
+    """The CPUs this process may run on (the CI runner's 2, not the host's count)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # no sched_getaffinity (macOS)
+        return os.cpu_count() or 1
+
+
 class BuildKernel(build_ext):
-    """Finds the headers at build time (they live in the isolated build environment)."""
+    """Finds the headers at build time (they live in the isolated build environment) and
+    compiles the kernel's units in parallel (``-j``/``--parallel``; default: one job per CPU)."""
+
+    def finalize_options(self) -> None:
+        super().finalize_options()
+        if not self.parallel:
+            self.parallel = _cpu_count()
+
+    def _compile_parallel(self, compile_serial):
+        """``compiler.compile`` one source per job: setuptools' ``parallel`` builds extensions
+        side by side, not the sources of one extension (the kernel is one extension of several
+        translation units, four of them with Pinocchio's headers: ~1-2 min of CPU each)."""
+        jobs = self.parallel if isinstance(self.parallel, int) and self.parallel > 0 else 1
+
+        def compile_sources(sources, *args, **kwargs):
+            if jobs == 1 or len(sources) < 2:
+                return compile_serial(sources, *args, **kwargs)
+            with ThreadPoolExecutor(max_workers=jobs) as pool:
+                parts = list(pool.map(lambda s: compile_serial([s], *args, **kwargs), sources))
+            return [obj for objs in parts for obj in objs]  # in the order of the sources
+
+        return compile_sources
 
     def build_extension(self, ext: Extension) -> None:
         try:
@@ -69,14 +99,25 @@ class BuildKernel(build_ext):
         else:
             print("freefloat: mujoco headers not found in the build environment; the kernel is "
                   "built without its C++ loop", file=sys.stderr)
-        super().build_extension(ext)
+        compile_serial = self.compiler.compile
+        self.compiler.compile = self._compile_parallel(compile_serial)
+        try:
+            super().build_extension(ext)
+        finally:
+            self.compiler.compile = compile_serial
 
 
 KERNEL = Extension(
     "freefloat.controller._kernel",
-    sources=["kernel/freefloat_kernel.cpp", "kernel/nanobind_core.cpp"],
-    # the headers freefloat_kernel.cpp includes: rebuilt when they change (MANIFEST.in ships them)
-    depends=["kernel/jstar.hpp", "kernel/pybuf.hpp", "kernel/loop.hpp", "kernel/analysis.hpp"],
+    # one unit per part (kernel/bindings.hpp: which binds what), compiled in parallel: the
+    # longest first (kernel_model, bind_analysis: Pinocchio's algorithms; nanobind's own sources)
+    sources=["kernel/kernel_model.cpp", "kernel/bind_analysis.cpp", "kernel/nanobind_core.cpp",
+             "kernel/bind_loop.cpp", "kernel/bind_model.cpp", "kernel/bind_state.cpp",
+             "kernel/module.cpp"],
+    # the headers the units include: all rebuilt when one changes (MANIFEST.in ships them)
+    depends=["kernel/common.hpp", "kernel/kernel_model.hpp", "kernel/jstar.hpp",
+             "kernel/pybuf.hpp", "kernel/analysis.hpp", "kernel/loop.hpp", "kernel/state.hpp",
+             "kernel/bindings.hpp"],
     define_macros=[*PINOCCHIO_DEFINES, ("NDEBUG", None), ("NB_COMPACT_ASSERTIONS", None)],
     # -O3: 15 % less J* at 50 joints than -O2 (measured); no -march: the wheel runs on any
     # x86-64, Eigen keeps its default alignment, and no FMA contraction changes the rounding

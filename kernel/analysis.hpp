@@ -1,11 +1,31 @@
 // The after-loop analysis of a run in batch, each in one crossing from Python: the base-pose
-// prediction (b) over a chunk of physics steps (validation/analysis/prediction.py, BasePrediction) and the
-// Pinocchio side of the recorded samples (validation/analysis/samples.py, Analysis._samples).
+// prediction (b) over a chunk of physics steps (validation/analysis/prediction.py,
+// BasePrediction) and the Pinocchio side of the recorded samples (validation/analysis/samples.py,
+// Analysis._samples).
 //
-// Included by freefloat_kernel.cpp after class Kernel (it works on a Kernel's model and data
-// through its public accessors; shift_rows, FREE_NQ/FREE_NV and the Out* helpers come from
-// there). Every formula names the Python routine it mirrors: the Python stays the reference
-// and the fallback (tests/test_kernel_analysis.py compares the two column by column).
+// Bound as Kernel methods by bind_analysis.cpp (it works on a Kernel's model and data through
+// its public accessors, kernel_model.hpp; shift_rows, FREE_NQ/FREE_NV and the Out* helpers come
+// from common.hpp). Every formula names the Python routine it mirrors: the Python stays the
+// reference and the fallback (tests/test_kernel_analysis.py compares the two column by column).
+
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/LU>
+#include <Eigen/SVD>
+
+#include "pinocchio/algorithm/centroidal.hpp"
+#include "pinocchio/algorithm/frames.hpp"
+
+#include "common.hpp"
+#include "kernel_model.hpp"
 
 namespace analysis {
 

@@ -19,13 +19,24 @@
 
 #include <dlfcn.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <cstring>
 #include <stdexcept>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include <mujoco/mujoco.h>
+
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+
+#include "common.hpp"
+#include "kernel_model.hpp"  // Kernel::rmrc_tick, the built-in RMRC's tick
+#include "state.hpp"         // state_tuple, the Python ticks' state
 
 namespace ffloop {
 
@@ -335,18 +346,3 @@ class Loop {
   int n_py_ = 0;
   bool rates_ = true, picked_ = false;
 };
-
-inline void bind_loop(nb::module_ &m) {
-  nb::class_<Loop>(m, "Loop")
-      .def(nb::init<uintptr_t, uintptr_t, const std::string &, Buf1, Buf2, Buf2, Buf2, int,
-                    double, double, int, Buf2, Buf2, Buf2, Buf1>())
-      .def("set_rmrc", &Loop::set_rmrc, nb::keep_alive<1, 2>())
-      .def("set_reference", &Loop::set_reference)
-      .def("set_python", &Loop::set_python)
-      .def("set_selection", &Loop::set_selection)
-      .def("run", &Loop::run, nb::arg("k0"), nb::arg("k1"), nb::arg("stop").none())
-      .def("release", &Loop::release)
-      .def_prop_ro("k", &Loop::k)
-      .def_prop_ro("ticks_done", &Loop::ticks_done);
-  m.attr("LOOP_MUJOCO_VERSION") = mjVERSION_HEADER;
-}

@@ -1,0 +1,27 @@
+// kernel/bind_loop.cpp: the binding of the closed loop in C++ (class Loop, kernel/loop.hpp),
+// compiled only with FREEFLOAT_WITH_MUJOCO (setup.py: the mujoco headers were found).
+
+#ifdef FREEFLOAT_WITH_MUJOCO
+
+#include <cstdint>
+#include <string>
+
+#include "bindings.hpp"
+#include "loop.hpp"
+
+void bind_loop(nb::module_ &m) {
+  nb::class_<Loop>(m, "Loop")
+      .def(nb::init<uintptr_t, uintptr_t, const std::string &, Buf1, Buf2, Buf2, Buf2, int,
+                    double, double, int, Buf2, Buf2, Buf2, Buf1>())
+      .def("set_rmrc", &Loop::set_rmrc, nb::keep_alive<1, 2>())
+      .def("set_reference", &Loop::set_reference)
+      .def("set_python", &Loop::set_python)
+      .def("set_selection", &Loop::set_selection)
+      .def("run", &Loop::run, nb::arg("k0"), nb::arg("k1"), nb::arg("stop").none())
+      .def("release", &Loop::release)
+      .def_prop_ro("k", &Loop::k)
+      .def_prop_ro("ticks_done", &Loop::ticks_done);
+  m.attr("LOOP_MUJOCO_VERSION") = mjVERSION_HEADER;
+}
+
+#endif  // FREEFLOAT_WITH_MUJOCO
