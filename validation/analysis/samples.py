@@ -325,7 +325,8 @@ class Analysis:
     def run_data(self) -> RunData:
         """Everything recorded so far, as the checks registry reads it."""
         ticks = None
-        if any(n in self.tolerances for n in registry.dynamics.NEEDS_TICKS):
+        if any(n in self.tolerances for n in registry.dynamics.NEEDS_TICKS
+               + registry.energy.NEEDS_TICKS):
             if self._ticks is None or self._ticks[0] != self.raw.steps:  # once per length
                 self._ticks = (self.raw.steps, tick_dynamics(self.setup, self.raw, self.d))
             ticks = self._ticks[1]

@@ -13,6 +13,7 @@ from freefloat.validation.checks import (
     bookkeeping,
     conservation,
     dynamics,
+    energy,
     flexible,
     motion,
     planar,
@@ -29,7 +30,7 @@ from freefloat.validation.checks.base import (
 )
 
 _FAMILIES = (conservation, prediction, tracking, planar, motion, dynamics, bookkeeping,
-             flexible)
+             flexible, energy)
 
 #: name -> declaration, in family order
 CHECKS: dict[str, CheckSpec] = {s.name: s for f in _FAMILIES for s in f.SPECS}

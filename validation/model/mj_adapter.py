@@ -8,6 +8,7 @@ for the analytic side. All results are world-frame, SI units. Functions that rea
 from __future__ import annotations
 
 import contextlib
+import copy
 from collections.abc import Iterator
 
 import mujoco
@@ -125,3 +126,35 @@ def captured_warnings(sink: list[str]) -> Iterator[list[str]]:
 def warnings_raised(d: mujoco.MjData) -> list[str]:
     """Names of MuJoCo warnings that have fired (``d.warning[i].number > 0``)."""
     return [mujoco.mjtWarning(i).name for i in range(len(d.warning)) if d.warning[i].number > 0]
+
+
+def actuator_velocity_map(m: mujoco.MjModel) -> np.ndarray | None:
+    """G = d qfrc_actuator / d qvel (nv, nv), MuJoCo's, where the actuator force is affine in
+    qvel at fixed ctrl and position (every actuator a joint transmission with fixed gain, no
+    activation, an affine or no bias without a length term: the loader's servos and motors),
+    so that qfrc_actuator = F_c + G qvel exactly with F_c fixed while ctrl is; else None.
+    Read by evaluating MuJoCo (velocity and actuation stages) at unit joint rates, on a copy
+    with force clamping off (a saturated force is not affine: the run's ticks then disagree)."""
+    dyn_none, gain_fixed = int(mujoco.mjtDyn.mjDYN_NONE), int(mujoco.mjtGain.mjGAIN_FIXED)
+    biases = (int(mujoco.mjtBias.mjBIAS_NONE), int(mujoco.mjtBias.mjBIAS_AFFINE))
+    for a in range(m.nu):
+        if (m.actuator_dyntype[a] != dyn_none or m.actuator_gaintype[a] != gain_fixed
+                or m.actuator_biastype[a] not in biases
+                or m.actuator_trntype[a] != int(mujoco.mjtTrn.mjTRN_JOINT)
+                or m.actuator_biasprm[a, 1] != 0):
+            return None
+    m2 = copy.deepcopy(m)
+    m2.actuator_forcelimited[:] = 0
+    d = mujoco.MjData(m2)
+    d.qpos[:] = m2.qpos0
+    mujoco.mj_fwdPosition(m2, d)
+
+    def qfrc(v: np.ndarray) -> np.ndarray:
+        d.qvel[:] = v
+        mujoco.mj_fwdVelocity(m2, d)
+        mujoco.mj_fwdActuation(m2, d)
+        return d.qfrc_actuator.copy()
+
+    f0 = qfrc(np.zeros(m.nv))
+    G = np.stack([qfrc(e) - f0 for e in np.eye(m.nv)], axis=1)
+    return G

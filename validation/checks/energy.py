@@ -1,0 +1,203 @@
+"""The power balance (Basilisk's check on its articulated bodies): the system's mechanical energy
+change against the work the actuators did, on every run.
+
+Momentum cannot see an error that conserves it (a joint damper or friction MuJoCo adds and the
+model lacks, a wrong inertia about an axis the momentum balance does not weigh); energy can.
+
+    E(t) = T(t) + V(t),  T = 1/2 v^T M(q) v  (Pinocchio's model, from MuJoCo's state through
+    controller/conventions.py), V = sum 1/2 k (q - q_ref)^2 over the elastic joints
+    E(t) - E(0) = W(t) - D(t),  W = int qfrc_actuator . qvel dt,  D = int qd^T C qd dt
+
+k and C are the declared springs and dampers: the elastic joints' (class "elastic", scaled as
+run, read as validation/model/flexible.py's linear plant reads them) and every other joint's
+damping in Pinocchio's model (zero in the shipped files). Whatever MuJoCo dissipates beyond them
+(a damper, a frictionloss, a joint limit's constraint force) breaks the balance.
+
+The work, from MuJoCo's own actuator forces: the loader admits joint servos and motors only, so
+MuJoCo's force is affine in the velocity, qfrc = F_c + G qvel, with F_c constant while ctrl is
+(one control interval) and G = d qfrc / d qvel MuJoCo's (read by evaluating MuJoCo,
+:func:`mj_adapter.actuator_velocity_map`). F_c is MuJoCo's own qfrc_actuator at each control
+tick (``RunData.ticks``) minus G qvel there. Per physics step then
+    int F_c . qd dt = F_c . (q_{k+1} - q_k)            exactly (hinge/slide joints; the free
+                                                        joint carries no actuator force)
+    int qd^T (G - C) qd dt = trapezoid + e_k,           e_k = -h^3/12 g''  (g = qd^T (G-C) qd)
+The trapezoid's error e_k is estimated from the data: g'' = 2 (a^T (G-C) a + v^T (G-C) j) with
+a = (qd_{k+1} - qd_k)/h the step's mean acceleration, v the mean rate and j = 2 (a - qacc_k)/h
+the jerk inside the step (qacc_k MuJoCo's at the step's start, the tick's; the servo's ctrl
+jumps at every tick, so differences across steps do not see it). The check's value is the
+balance corrected by that estimate, over its own size:
+
+    value = max_k |E_k - E_0 - W_k + D_k - sum_{j<k} e_j| / max(sum_k |e_k|, floor)
+
+i.e. what is left of the balance after the trapezoid's O(h^2) term, in units of that term's
+bound (its sum of magnitudes). What is left is RK4's O(h^4) energy error and the estimate's own
+O(h^3) error: on the shipped runs 3e-4..2e-3 of the bound. Default 1: an unmodelled energy flow
+as large as the quadrature's own second-order error fails. ``floor`` = 1e-13 x the energy scale
+(round-off of ~1e4 summed steps), so a hold at rest (nothing moves, bound 0) must close exactly.
+The relative figures (residual and bound over the energy scale max(T + V, |W|, D)) are in the
+summary's references.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pinocchio as pin
+
+from freefloat.controller.conventions import mj_to_pin_q, mj_to_pin_v
+from freefloat.validation.checks.base import Bound, CheckSpec, Corruption, RunData
+from freefloat.validation.model import mj_adapter
+
+MAX_POINTS = 256  # comparison points along the run (the balance is cumulative and smooth)
+ROUNDOFF = 1e-13  # [1] of the energy scale: the floor of the bound
+_KEY = "_energy_balance"
+
+
+def _why_not(scenario, setup) -> str | None:
+    if setup is None:
+        return None
+    if mj_adapter.actuator_velocity_map(setup.lm.mj) is None:
+        return ("an actuator whose force is not affine in the joint rates at fixed ctrl (not a "
+                "joint servo or motor): the work integral would need MuJoCo's force inside "
+                "each step.")
+    if np.any(setup.lm.robot.model.friction > 0):
+        return ("the model declares joint friction (frictionloss): MuJoCo applies it as a soft "
+                "constraint whose dissipation the analytic model cannot balance.")
+    return None
+
+
+def passive(lm) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The declared springs and dampers, per joint (model order): stiffness k [N m/rad] (the
+    elastic joints', else 0), spring reference q_ref, damping c [N m s/rad] (elastic joints:
+    the run's MuJoCo model as the linear plant reads it; the others: Pinocchio's model)."""
+    m, pm = lm.mj, lm.robot.model
+    jid = np.arange(1, m.njnt)
+    el = lm.elastic if len(lm.elastic) else np.zeros(lm.n, dtype=bool)
+    k = np.where(el, m.jnt_stiffness[jid], 0.0)
+    q_ref = m.qpos_spring[lm.mj_qpos_adr]
+    c_pin = np.array([pm.damping[pm.joints[pm.getJointId(nm)].idx_v] for nm in lm.joint_names])
+    c = np.where(el, m.dof_damping[m.jnt_dofadr[jid]], c_pin)
+    return k, q_ref, c, el
+
+
+def balance(d: RunData) -> dict[str, float]:
+    """The energy balance of the run (cached on ``d`` per buffer): ``value`` (the check's),
+    ``residual_rel``, ``bound_rel``, ``scale`` [J]."""
+    cache = d.__dict__.setdefault(_KEY, {})
+    key = (id(d.raw.qpos), id(d.raw.qvel), id(d.raw.ctrl),
+           id(d.ticks["qfrc_actuator"]) if d.ticks is not None else None)
+    if key not in cache:
+        cache[key] = _balance(d)
+    out = cache[key]
+    d.references.update(energy_balance_residual_rel=out["residual_rel"],
+                        energy_balance_quadrature_bound_rel=out["bound_rel"],
+                        energy_balance_scale=out["scale"])
+    return out
+
+
+def _nan() -> dict[str, float]:
+    return {"value": float("nan"), "residual_rel": float("nan"), "bound_rel": float("nan"),
+            "scale": float("nan")}
+
+
+def _balance(d: RunData) -> dict[str, float]:
+    setup, raw, tk = d.setup, d.raw, d.ticks
+    lm, m = setup.lm, setup.lm.mj
+    N = raw.steps
+    vmap = mj_adapter.actuator_velocity_map(m)
+    if tk is None or vmap is None or N < 1:
+        return _nan()
+    G = vmap
+    n = N + 1
+    t, qpos, qvel = raw.t[:n], raw.qpos[:n], raw.qvel[:n]
+    qfrc, qacc = tk["qfrc_actuator"], tk["qacc"]
+    if not (np.all(np.isfinite(qpos)) and np.all(np.isfinite(qvel)) and np.all(np.isfinite(qfrc))
+            and np.all(np.isfinite(qacc))):
+        return _nan()
+    ce = setup.ctrl_every
+    nt = len(qfrc)
+    ks = np.arange(nt) * ce
+    # F_c per control interval from MuJoCo's own forces at its tick, held over the interval
+    Fc_tick = qfrc - qvel[ks] @ G.T
+    tick_of = np.minimum(np.arange(N) // ce, nt - 1)
+    Fc = Fc_tick[tick_of]  # (N, nv)
+    qa, da = lm.mj_qpos_adr, lm.mj_dof_adr
+    k, q_ref, c, _ = passive(lm)
+    # joint dofs only: the joints' actuators exert nothing on the free joint (base_wrench_zero)
+    # and G has no base rows or columns; matrix products, no per-step Python
+    v = qvel[:, da]
+    Gc = G[np.ix_(da, da)] - np.diag(c)  # declared dampers: -c qd^2, as a servo's -kv qd^2
+    exact = np.sum(Fc[:, da] * np.diff(qpos[:, qa], axis=0), axis=1)
+    g = np.sum((v @ Gc) * v, axis=1)
+    h = np.diff(t)
+    trap = 0.5 * h * (g[:-1] + g[1:])
+    # the trapezoid's error per step, -h^3/12 g'' (module docstring), from the data
+    a = np.diff(v, axis=0) / h[:, None]
+    a0 = np.empty_like(a)  # the acceleration at each step's start (with the step's ctrl)
+    a0[1:] = 0.5 * (a[:-1] + a[1:])  # continuous where ctrl did not change
+    a0[0] = a[0]
+    a0[ks] = qacc[:, da]  # MuJoCo's own at the ticks
+    j = 2.0 * (a - a0) / h[:, None]
+    vm = 0.5 * (v[:-1] + v[1:])
+    g2 = 2.0 * np.sum((a @ Gc) * a + (vm @ Gc) * j, axis=1)
+    e = -(h ** 3) / 12.0 * g2
+    W_net = np.r_[0.0, np.cumsum(exact + trap)]  # work of the actuators minus the dampers
+    E_corr = np.r_[0.0, np.cumsum(e)]
+    bound = float(np.sum(np.abs(e)))
+    # the comparison points: at most MAX_POINTS steps, the last one included
+    pts = np.unique(np.r_[np.linspace(0, N, min(MAX_POINTS, n)).round().astype(int), N])
+    T = kinetic_energy(lm.robot.model, lm.robot.data, qpos[pts], qvel[pts])
+    V = 0.5 * np.sum(k * (qpos[pts][:, qa] - q_ref) ** 2, axis=1)
+    E = T + V
+    resid = E - E[0] - W_net[pts] - E_corr[pts]
+    scale = float(max(np.max(E), np.max(np.abs(W_net)), np.max(np.abs(np.cumsum(trap)),
+                                                                initial=0.0)))
+    r = float(np.max(np.abs(resid)))
+    floor = ROUNDOFF * scale
+    value = r / max(bound, floor) if max(bound, floor) > 0 else (0.0 if r == 0.0 else np.inf)
+    return {"value": float(value), "residual_rel": r / scale if scale > 0 else r,
+            "bound_rel": bound / scale if scale > 0 else bound, "scale": scale}
+
+
+def kinetic_energy(pm: pin.Model, pd: pin.Data, qpos: np.ndarray, qvel: np.ndarray
+                   ) -> np.ndarray:
+    """(k,) 1/2 v^T M(q) v [J] by Pinocchio at MuJoCo states (k, nq), (k, nv)."""
+    out = np.empty(len(qpos))
+    for i in range(len(qpos)):
+        out[i] = pin.computeKineticEnergy(pm, pd, mj_to_pin_q(qpos[i]),
+                                          mj_to_pin_v(qpos[i], qvel[i]))
+    return out
+
+
+def _value(d: RunData) -> float:
+    return balance(d)["value"]
+
+
+def _lagged_ctrl(d: RunData, tol: float) -> RunData:
+    """MuJoCo's actuator forces read one control tick late (the previous tick's qfrc_actuator
+    booked against this interval's motion: an off-by-one between the command and the step)."""
+    f = d.ticks["qfrc_actuator"]
+    return replace(d, ticks={**d.ticks, "qfrc_actuator": np.r_[f[:1], f[:-1]]}, references={})
+
+
+SPECS = (
+    CheckSpec(
+        "energy_balance", "1", Bound.MAX,
+        "max |E(t) - E(0) - W(t) + D(t)| (T + V by Pinocchio vs the work of MuJoCo's actuator "
+        "forces and the declared dampers, trapezoid over the physics steps corrected by its "
+        "estimated O(dt^2) error) over that error's bound sum |h^3/12 P''|",
+        _value,
+        Corruption("lagged series", "MuJoCo's actuator forces of the previous control tick "
+                   "booked against each interval's motion", _lagged_ctrl),
+        inputs=("raw qpos", "raw qvel", "ticks qfrc_actuator", "ticks qacc"),
+        why_not=_why_not,
+        default=1.0,
+        default_reason="the balance after the trapezoid's estimated O(dt^2) error must close to "
+        "within that error's own bound (sum over steps of |h^3/12 P''|, P'' from the step's "
+        "acceleration and jerk, MuJoCo's qacc at the ticks); what is left is RK4's O(dt^4) "
+        "energy error: 3e-4..2e-3 of the bound measured on the shipped scenarios"),
+)
+
+#: the checks that read ``RunData.ticks``
+NEEDS_TICKS = tuple(s.name for s in SPECS)
