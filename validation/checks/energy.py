@@ -2,7 +2,8 @@
 change against the work the actuators did, on every run.
 
 Momentum cannot see an error that conserves it (a joint damper or friction MuJoCo adds and the
-model lacks, a wrong inertia about an axis the momentum balance does not weigh); energy can.
+model lacks, a rotor inertia no body carries); energy can (the last paragraph says which
+inertia errors each sees).
 
     E(t) = T(t) + V(t),  T = 1/2 v^T M(q) v  (Pinocchio's model, from MuJoCo's state through
     controller/conventions.py), V = sum 1/2 k (q - q_ref)^2 over the elastic joints
@@ -27,15 +28,48 @@ the jerk inside the step (qacc_k MuJoCo's at the step's start, the tick's; the s
 jumps at every tick, so differences across steps do not see it). The check's value is the
 balance corrected by that estimate, over its own size:
 
-    value = max_k |E_k - E_0 - W_k + D_k - sum_{j<k} e_j| / max(sum_k |e_k|, floor)
+    value = max_k |E_k - E_0 - W_k + D_k - sum_{j<k} e_j| / (sum_k |e_k| + floor)
 
 i.e. what is left of the balance after the trapezoid's O(h^2) term, in units of that term's
-bound (its sum of magnitudes). What is left is RK4's O(h^4) energy error and the estimate's own
-O(h^3) error: on the shipped runs 3e-4..2e-3 of the bound. Default 1: an unmodelled energy flow
-as large as the quadrature's own second-order error fails. ``floor`` = 1e-13 x the energy scale
-(round-off of ~1e4 summed steps), so a hold at rest (nothing moves, bound 0) must close exactly.
-The relative figures (residual and bound over the energy scale max(T + V, |W|, D)) are in the
-summary's references.
+bound (its sum of magnitudes) plus the round-off floor. What is left is RK4's O(h^4) energy
+error and the estimate's own higher-order error: on the shipped servo runs 5e-4..2e-3 of the
+bound; 1.7e-2 and 7.5e-2 on the two flexible ones (dt = 0.25 ms but lambda_max dt = 0.73: the
+stiff elastic modes make RK4's leftover a larger share). Default 1: an unmodelled energy flow
+as large as the quadrature's own second-order error fails. The shipped values span 146x
+(5.1e-4 dual-arm-cancel .. 7.5e-2 seed-line-flexible), wider than the 10..1000x headroom window
+one constant can give every scenario: at 1 the flexible arm has 13x, dual-arm-cancel 1950x and
+seed-computed-torque 1090x (a tighter default would leave the flexible arm under 10x).
+
+``floor`` is the balance's worst-case round-off, derived rather than picked: each of the N steps
+rounds the state (q to eps |q|: a work F_c . dq booked that no force did; qd to eps |qd|: T off
+by 2 eps T) and adds one term to each running sum (rounded at eps of the sum), so
+    floor = eps N (scale + max_k sum_i |F_c,i q_i|),  scale = max(T + V, |W|, |trapezoid part|).
+It matters only where the quadrature bound vanishes: torque motors (no velocity term, the work
+F_c . dq exact per step). There the residual is round-off plus RK4's O(h^4) energy error
+(halving dt shrinks seed-line-torque's by 3.6x, seed7-line-reactionless-torque's by 1.7x:
+mostly round-off at 1 ms), 0.09..0.25 % of the floor on the shipped runs. Neither a false
+alarm (the floor is the worst case; the measured residuals, 1e-14..2e-13 of the energy scale,
+are ~sqrt(N) eps) nor vacuous: the floor is 1e-11..8e-11 of the energy scale, ~1e-10 J,
+where a damper of 1 N m s/rad dissipates ~1e-1 J in 10 s. The floor shrinks as 1/dt and
+RK4's truncation grows as dt^4: a torque run at dt >~ 2 ms (a control rate of 'physics') may
+meet the truncation before the floor; the shipped ones run at 1 ms.
+
+Not applicable (``why_not``): a first-order integrator (Euler, implicit, implicitfast: their
+own energy error is O(dt), 1e2x the quadrature bound at 1 ms), an actuator not affine in the
+rates, a model that declares joint friction (a soft constraint the analytic side cannot
+balance). Joint limits: a limit MuJoCo's constraint holds does work the balance does not book,
+and the check fails; no shipped run touches one (each closes its balance, on both paths). A run
+that reaches a limit has left the workspace its scenario was sized for (the models' headers):
+that failure is meant.
+The relative figures (residual, bound and floor over the energy scale) are in the summary's
+references.
+
+Momentum and energy see different errors. A joint damper or friction (internal torques)
+conserves momentum and breaks the balance. A link inertia wrong in one engine only cannot be
+seen by energy alone: 1/2 w^T dI w is nonzero only where dI w, the angular-momentum error
+momentum_cross_engine measures, is; about an axis the motion does not excite neither sees it.
+The inertia momentum is blind to is one no body carries, a joint's reflected rotor inertia
+(MuJoCo's armature): energy sees it (tests/checks/test_energy.py keeps each as a test).
 """
 
 from __future__ import annotations
@@ -50,13 +84,18 @@ from freefloat.validation.checks.base import Bound, CheckSpec, Corruption, RunDa
 from freefloat.validation.model import mj_adapter
 
 MAX_POINTS = 256  # comparison points along the run (the balance is cumulative and smooth)
-ROUNDOFF = 1e-13  # [1] of the energy scale: the floor of the bound
+EPS = float(np.finfo(float).eps)
 _KEY = "_energy_balance"
 
 
 def _why_not(scenario, setup) -> str | None:
     if setup is None:
         return None
+    if setup.integrator != "RK4":
+        return (f"the {setup.integrator} integrator is first order: its own energy error, O(dt) "
+                "per unit time, is 1e2..1e3 x the work quadrature's O(dt^2) bound this check "
+                "holds the balance to (seed-line, dt = 1 ms: 214 with Euler, 181 with "
+                "implicitfast); the balance is checked at RK4's limit.")
     if mj_adapter.actuator_velocity_map(setup.lm.mj) is None:
         return ("an actuator whose force is not affine in the joint rates at fixed ctrl (not a "
                 "joint servo or motor): the work integral would need MuJoCo's force inside "
@@ -92,13 +131,14 @@ def balance(d: RunData) -> dict[str, float]:
     out = cache[key]
     d.references.update(energy_balance_residual_rel=out["residual_rel"],
                         energy_balance_quadrature_bound_rel=out["bound_rel"],
+                        energy_balance_roundoff_floor_rel=out["floor_rel"],
                         energy_balance_scale=out["scale"])
     return out
 
 
 def _nan() -> dict[str, float]:
     return {"value": float("nan"), "residual_rel": float("nan"), "bound_rel": float("nan"),
-            "scale": float("nan")}
+            "floor_rel": float("nan"), "scale": float("nan")}
 
 
 def _balance(d: RunData) -> dict[str, float]:
@@ -154,10 +194,17 @@ def _balance(d: RunData) -> dict[str, float]:
     scale = float(max(np.max(E), np.max(np.abs(W_net)), np.max(np.abs(np.cumsum(trap)),
                                                                 initial=0.0)))
     r = float(np.max(np.abs(resid)))
-    floor = ROUNDOFF * scale
-    value = r / max(bound, floor) if max(bound, floor) > 0 else (0.0 if r == 0.0 else np.inf)
-    return {"value": float(value), "residual_rel": r / scale if scale > 0 else r,
-            "bound_rel": bound / scale if scale > 0 else bound, "scale": scale}
+    # round-off, worst case: each of the N steps rounds the state (q to eps |q|, qd to eps |qd|)
+    # and adds one work term to the running sums; a rounding of q by dq books F . dq of work
+    # that no force did, one of qd changes T by eps 2T, a sum's term is rounded at eps of the
+    # sum: per step at most eps (max_i sum |F_c q| + the energy scale), N steps in a row
+    fq = float(np.max(np.sum(np.abs(Fc_tick[:, da] * qpos[ks][:, qa]), axis=1), initial=0.0))
+    floor = EPS * N * (scale + fq)
+    den = bound + floor
+    value = r / den if den > 0 else (0.0 if r == 0.0 else np.inf)
+    rel = (lambda x: x / scale) if scale > 0 else (lambda x: x)
+    return {"value": float(value), "residual_rel": rel(r), "bound_rel": rel(bound),
+            "floor_rel": rel(floor), "scale": scale}
 
 
 def kinetic_energy(pm: pin.Model, pd: pin.Data, qpos: np.ndarray, qvel: np.ndarray
@@ -195,8 +242,12 @@ SPECS = (
         default=1.0,
         default_reason="the balance after the trapezoid's estimated O(dt^2) error must close to "
         "within that error's own bound (sum over steps of |h^3/12 P''|, P'' from the step's "
-        "acceleration and jerk, MuJoCo's qacc at the ticks); what is left is RK4's O(dt^4) "
-        "energy error: 3e-4..2e-3 of the bound measured on the shipped scenarios"),
+        "acceleration and jerk, MuJoCo's qacc at the ticks) plus the worst-case round-off "
+        "eps N (energy scale + max sum |F_c q|) (torque motors: bound 0); what is left is "
+        "RK4's O(dt^4) energy error and round-off: 5e-4..2e-3 of it on the shipped servo "
+        "runs, 1.7e-2..7.5e-2 on the flexible ones (stiff elastic modes, lambda_max dt = "
+        "0.73), 9e-4..2.5e-3 on the torque runs: 13x (seed-line-flexible) .. 1950x "
+        "(dual-arm-cancel) headroom, a 146x span no single constant fits into 10..1000x"),
 )
 
 #: the checks that read ``RunData.ticks``
