@@ -10,7 +10,8 @@ fail while the momentum checks still pass. Each is a bug that was (or could be) 
 (b) a wrong inertia momentum cannot see. A link inertia wrong in Pinocchio's model only is not
     one of them: the energy error 1/2 w^T dI w is nonzero only where dI w is, and dI w is
     exactly the angular momentum error momentum_cross_engine measures (1e-10 of the scale); an
-    inertia about an axis the motion does not excite (dI w = 0) is invisible to both. The
+    inertia about an axis the motion does not excite (dI w = 0) is invisible to both (kept as
+    a test: 1 % on link2 fails energy_balance at 2.7x, momentum_cross_engine at 9e5x). The
     inertia momentum is blind to is the one no body carries: the joints' reflected rotor
     inertia (MuJoCo's armature, refused by the loader for this reason). Here 0.05 kg m^2 on
     joint2 in MuJoCo's plant only (a 5e-6 kg m^2 rotor through a 100:1 gear; joint2's own
@@ -131,3 +132,31 @@ def test_declared_passive_elements_are_in_the_balance():
     e = _run(name="seed-line-flexible", duration=1.5)["energy_balance"]
     assert e["passed"], e
     assert np.isfinite(e["value"])
+
+
+def test_a_link_inertia_wrong_in_pinocchio_is_seen_by_momentum_first(monkeypatch):
+    """(b), the claim the module docstring makes: link2's rotational inertia 1 % too large in
+    Pinocchio's model only. The energy error 1/2 w^T dI w comes with the momentum error dI w:
+    energy_balance fails (~2.7x its tolerance), momentum_cross_engine fails by ~1e6x (8.8e-5
+    against 1e-10); MuJoCo's own conservation still passes. On the Python path: the compiled
+    kernel holds its own copy of the model, built at load, which this mutation does not
+    reach."""
+    import pinocchio as pin
+
+    from freefloat.controller import kernel
+
+    def heavier(lm):
+        m = lm.robot.model
+        j = m.getJointId("joint2")
+        inertia = m.inertias[j]
+        m.inertias[j] = pin.Inertia(inertia.mass, inertia.lever, 1.01 * inertia.inertia)
+
+    kernel.set_mode("python")
+    try:
+        chk = _run(monkeypatch, heavier)
+    finally:
+        kernel.set_mode(None)
+    e, x = chk["energy_balance"], chk["momentum_cross_engine"]
+    assert not e["passed"] and not x["passed"], (e, x)
+    assert x["value"] / x["tolerance"] > 100 * e["value"] / e["tolerance"], (e, x)
+    assert chk["linear_momentum"]["passed"] and chk["angular_momentum"]["passed"]

@@ -67,7 +67,9 @@ references.
 Momentum and energy see different errors. A joint damper or friction (internal torques)
 conserves momentum and breaks the balance. A link inertia wrong in one engine only cannot be
 seen by energy alone: 1/2 w^T dI w is nonzero only where dI w, the angular-momentum error
-momentum_cross_engine measures, is; about an axis the motion does not excite neither sees it.
+momentum_cross_engine measures, is (link2's inertia 1 % off in Pinocchio on seed-line, 3 s:
+energy 2.7, cross-engine momentum 8.8e-5 against 1e-10); about an axis the motion does not
+excite neither sees it.
 The inertia momentum is blind to is one no body carries, a joint's reflected rotor inertia
 (MuJoCo's armature): energy sees it (tests/checks/test_energy.py keeps each as a test).
 """
