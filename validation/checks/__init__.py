@@ -14,6 +14,7 @@ from freefloat.validation.checks import (
     conservation,
     controller,
     dynamics,
+    energy,
     flexible,
     motion,
     planar,
@@ -31,7 +32,7 @@ from freefloat.validation.checks.base import (
 )
 
 _FAMILIES = (conservation, prediction, tracking, planar, motion, dynamics, bookkeeping,
-             flexible, controller, provenance)
+             flexible, energy, controller, provenance)
 
 #: name -> declaration, in family order
 CHECKS: dict[str, CheckSpec] = {s.name: s for f in _FAMILIES for s in f.SPECS}
