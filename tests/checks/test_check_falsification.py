@@ -25,6 +25,9 @@ NOT_EXERCISED: dict[str, str] = {  # seed7-pose-line has the pose task orientati
     "controller_model_applied": "no shipped scenario has a controller_model (a campaign's "
     "mismatch samples do): its corruption and the injected bug run in tests/studies/"
     "test_campaign.py (test_controller_built_before_its_model_was_assigned_is_caught)",
+    "base_attitude_disturbance": "a mission's requirement, only where a scenario states one; no "
+    "shipped scenario pins a measured figure as a bound any more (summary 'figures' reports "
+    "it)",
 }
 
 
@@ -90,6 +93,7 @@ def _nan_inputs(data, spec):
         if inp.startswith("raw "):
             arr = getattr(raw, inp.split()[1]).copy()
             arr[raw.steps] = np.nan
+            arr[len(arr) // 2] = np.nan  # and one inside (a per-tick buffer ends before steps)
             raw = replace(raw, **{inp.split()[1]: arr})
             continue
         for k, v in data.cols.items():
@@ -124,7 +128,7 @@ def test_every_declaration_is_complete():
     for name, spec in CHECKS.items():
         assert spec.name == name and spec.unit and spec.description, name
         assert spec.corruption.kind in ("wrong quantity", "perturbed model", "lagged series",
-                                        "non-finite", "stale read-out"), name
+                                        "non-finite", "stale read-out", "raw buffers"), name
         assert spec.corruption.description, name
         if spec.default is not None:
             assert spec.default_reason, f"{name}: a default tolerance needs its reason"

@@ -84,9 +84,13 @@ def test_both_paths_agree_on_every_shipped_scenario(name, python_path_summaries,
     assert kc["provenance"]["kernel"]["prediction"] == "compiled"
     assert kc["provenance"]["kernel"]["controller_model"] == "compiled"
     assert (py["status"], py["passed"]) == (kc["status"], kc["passed"])
-    assert py["checks"].keys() == kc["checks"].keys()
-    for check, a in py["checks"].items():
-        b = kc["checks"][check]
+    # state_handed judges the RobotState a controller is handed; the built-in RMRC on the kernel
+    # path is handed none (its kernel tick reads MuJoCo's qpos itself), on the Python path it is
+    lean = kc["provenance"]["kernel"].get("loop") == "compiled (rmrc)"
+    assert py["checks"].keys() - kc["checks"].keys() == ({"state_handed"} if lean else set())
+    assert kc["checks"].keys() <= py["checks"].keys()
+    for check, b in kc["checks"].items():
+        a = py["checks"][check]
         assert a["passed"] == b["passed"], check
         va, vb, tol = a["value"], b["value"], a["tolerance"]
         if va == vb:

@@ -80,6 +80,9 @@ def jstar_errors(d: RunData, robot: FreeFloatingRobot | None = None) -> tuple[fl
     qadr, dadr = ref.jnt_qposadr[jid], ref.jnt_dofadr[jid]
     cols = dadr - FREE_NV  # J* columns (joints after the free joint's 6 dofs)
     worst_j, worst_d = 0.0, 0.0 if h.any() else float("nan")
+    every = np.round(np.asarray(d.t) / setup.dt).astype(np.int64)
+    if not np.all(np.isfinite(raw.qpos[every[(every >= 0) & (every <= raw.steps)]])):
+        return float("nan"), float("nan")  # a non-finite sample, compared or not
     for k in _steps(d):
         state = state_from_mj(raw.qpos[k], raw.qvel[k], joints)
         J_c, drift_c, _, _ = robot.task_terms(state, h)
@@ -90,6 +93,8 @@ def jstar_errors(d: RunData, robot: FreeFloatingRobot | None = None) -> tuple[fl
         mujoco.mj_comPos(ref, rd)
         J_full = mj_adapter.generalized_jacobian_mj(ref, rd, sid)
         J_mj = J_full[:, cols]
+        if not (np.all(np.isfinite(J_c)) and np.all(np.isfinite(J_mj))):
+            return float("nan"), float("nan")
         scale = np.max(np.abs(J_mj))
         worst_j = max(worst_j, float(np.max(np.abs(J_c - J_mj)) / scale))
         if h.any():
@@ -133,6 +138,10 @@ def handed_errors(d: RunData) -> dict[str, float]:
     m, lm = setup.lm.mj, setup.lm
     H = raw.handed[rows]
     k = rows * ce
+    if len(rows) < n_t or not (np.all(np.isfinite(H)) and np.all(np.isfinite(raw.qpos[k]))
+                               and np.all(np.isfinite(raw.qvel[k]))):
+        # a tick whose state was not recorded, or a non-finite one: nothing passes on it
+        return {"recorded": float("nan")}
     jid = 1 + np.asarray(lm.actuated)  # the controller's joints (MuJoCo joint ids)
     n = len(jid)
     q_mj, qd_mj = raw.qpos[k][:, m.jnt_qposadr[jid]], raw.qvel[k][:, m.jnt_dofadr[jid]]
@@ -172,17 +181,14 @@ def _state_handed(d: RunData) -> float:
     return max(errs.values())
 
 
-def _body_axes(d: RunData, tol: float) -> RunData:
-    # the audit's bug: the state conversion left the base angular velocity in base axes
-    # (MuJoCo's qvel[3:6]) instead of world axes
-    from freefloat.controller.conventions import FREE_NV as _NV
-
+def _twist_swapped(d: RunData, tol: float) -> RunData:
+    # a conversion that kept MuJoCo's [angular; linear] twist order (mj_objectVelocity's):
+    # the base's linear and angular velocity handed in each other's place. (The audit's own
+    # bug, the angular velocity left in base axes, is invisible on a run whose base does not
+    # turn, e.g. dual-arm-cancel; tests/checks/test_blind_spots.py keeps it on seed-line-rac.)
     raw = d.raw
     H = raw.handed.copy()
-    ce = d.setup.ctrl_every
-    k = np.arange(len(H)) * ce
-    ok = (k <= raw.steps) & ~np.isnan(H[:, 0])
-    H[ok, 10:13] = raw.qvel[k[ok], 3:_NV]
+    H[:, 7:10], H[:, 10:13] = raw.handed[:, 10:13], raw.handed[:, 7:10]
     return replace(d, raw=replace(raw, handed=H), references={})
 
 
@@ -221,8 +227,8 @@ SPECS = (
         "max relative difference, over the control ticks, between the state the controller "
         "was handed (recorded from the call) and MuJoCo's: base position, rotation, twist "
         "(world-aligned, at the base origin) and joint angles and rates", _state_handed,
-        Corruption("wrong quantity", "the base angular velocity handed in base axes "
-                   "(MuJoCo's qvel) instead of world axes", _body_axes),
+        Corruption("wrong quantity", "the base twist handed in MuJoCo's [angular; linear] "
+                   "order (linear and angular velocity swapped)", _twist_swapped),
         inputs=("raw handed", "raw qpos", "raw qvel"), why_not=_handed_at_all, default=1e-12,
         default_reason="the state is MuJoCo's, copied or rotated once: round-off of one "
                        "quaternion rotation (~1e-16) against MuJoCo's own objectVelocity"),
