@@ -78,10 +78,12 @@ def test_servo_modes_match_the_shipped_tables(tmp_path):
 
 
 def test_default_integrator_tolerances_scale_with_the_fastest_servo_mode(case):
-    """IntegratorBound: r = max(dt / 1 ms, lambda_max dt / 0.05). The tiny robot (lambda_max dt
-    0.042 at 1 ms) keeps r = 1; with kv four times stiffer (lambda_max dt 0.17) the RK4 bounds
-    grow by (0.17 / 0.05)^4."""
+    """RunBound (validation/checks/defaults.py): r = max(dt / 1 ms, lambda_max dt / 0.05). The
+    tiny robot (lambda_max dt 0.042 at 1 ms) keeps r = 1; with kv four times stiffer
+    (lambda_max dt 0.17) the servo term of the RK4 bounds grows by (0.17 / 0.05)^2, over the
+    round-off floor, for the same planned motion."""
     from freefloat.validation.checks import CHECKS
+    from freefloat.validation.checks.defaults import EPS
 
     stiff = edit(edit(VALID_MJCF, 'kv="13"/>', 'kv="52"/>'), 'kv="77"/>', 'kv="308"/>')
     tol = {}
@@ -91,9 +93,13 @@ def test_default_integrator_tolerances_scale_with_the_fastest_servo_mode(case):
         summary, _ = run_outputs(out)
         shutil.rmtree(out)
         tol[name] = (summary["checks"]["linear_momentum_rel"]["tolerance"],
-                     summary["servo_modes"]["lambda_max_dt"])
-    (t_soft, l_soft), (t_stiff, l_stiff) = tol["soft"], tol["stiff"]
+                     summary["servo_modes"]["lambda_max_dt"],
+                     summary["planned_motion"]["omega"], summary["steps"])
     spec = CHECKS["linear_momentum_rel"].default
-    assert l_soft < 0.05 and t_soft == max(spec.margin * spec.at_1ms["RK4"], spec.floor)
-    assert l_stiff > 0.15
-    assert np.isclose(t_stiff, spec.margin * spec.at_1ms["RK4"] * (l_stiff / 0.05) ** 4)
+    (t_soft, l_soft, w_soft, n_soft), (t_stiff, l_stiff, w_stiff, n_stiff) = (tol["soft"],
+                                                                              tol["stiff"])
+    assert l_soft < 0.05 and l_stiff > 0.15 and w_soft == w_stiff > 0
+    for t, r, n in ((t_soft, 1.0, n_soft), (t_stiff, l_stiff / 0.05, n_stiff)):
+        assert np.isclose(t, max(spec.servo * w_soft ** spec.power * r ** 2,
+                                 spec.floor * EPS * np.sqrt(n)))
+    assert t_stiff > t_soft

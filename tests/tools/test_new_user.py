@@ -15,6 +15,8 @@ from pathlib import Path
 import pytest
 from conftest import BackgroundJob, assert_refused, copy_shipped_model, shipped_scenario_text
 
+from freefloat.validation.checks import CHECKS
+from freefloat.validation.checks.defaults import EPS
 from freefloat.validation.results.outputs import SUMMARY
 from freefloat.validation.run.budget import MAX_RUN_BYTES
 from freefloat.validation.run.prepare import prepare
@@ -70,8 +72,11 @@ def test_a_scenario_without_checks_still_checks_the_physics(tmp_path):
         assert name in checks, name
         assert checks[name]["default_tolerance"], name  # says where its tolerance comes from
     assert res.passed
-    # RK4 at 1 ms: 100x the shipped maximum (5.4e-11), the seed line is far below it
-    assert checks["linear_momentum_rel"]["tolerance"] == pytest.approx(5.4e-9)
+    # RK4 at 1 ms, derived from the planned motion (validation/checks/defaults.py): the seed
+    # line measures 10-1000x below it
+    tol = checks["linear_momentum_rel"]["tolerance"]
+    assert tol == pytest.approx(CHECKS["linear_momentum_rel"].default_tolerance(res.data.setup))
+    assert 10 <= checks["linear_momentum_rel"]["headroom"] <= 1000
 
 
 def test_a_default_check_can_be_switched_off_explicitly(tmp_path):
@@ -89,9 +94,18 @@ def test_default_tolerances_scale_with_the_integrator_order(tmp_path):
     euler = prepare(sc.with_overrides(timestep=5e-4, integrator="Euler"))
     from freefloat.validation.checks import planned
 
+    at_1ms = prepare(sc)
+    t_1ms = planned(sc, at_1ms)["com_drift"]
     t_rk4, t_eu = planned(sc, rk4)["com_drift"], planned(sc, euler)["com_drift"]
-    assert t_rk4 == pytest.approx(max(100 * 3.3e-11 / 16, 1e-12))  # (dt/1ms)^4
-    assert t_eu == pytest.approx(100 * 7.7e-5 / 2)  # (dt/1ms)^1
+    # RK4: the servo term of validation/checks/defaults.py scales with r^2 (r = dt / 1 ms here)
+    spec = CHECKS["com_drift"].default
+    omega = at_1ms.motion["omega"]
+    assert rk4.motion["omega"] == pytest.approx(omega)
+    assert t_1ms == pytest.approx(max(spec.servo * omega ** 3, spec.floor * EPS * 12000 ** 0.5))
+    assert t_rk4 == pytest.approx(max(spec.servo * omega ** 3 / 4,
+                                      spec.floor * EPS * 24000 ** 0.5))
+    assert t_rk4 < t_1ms
+    assert t_eu == pytest.approx(100 * 7.7e-5 / 2)  # first order: (dt/1ms)^1
 
 
 def test_initial_joints_out_of_range_are_refused(tmp_path, freefloat):

@@ -118,7 +118,8 @@ class CheckSpec:
             while parsing (``setup`` None) and again once the model is loaded.
         default: tolerance applied when a scenario does not list the check (None: only when
             listed), a number or a function of the prepared run (e.g. of its integrator and
-            timestep: :class:`IntegratorBound`); ``default_reason`` says where it comes from.
+            timestep and its planned motion: ``validation/checks/defaults.py``);
+            ``default_reason`` says where it comes from.
         default_if: scenario -> whether the default applies to it (where ``why_not`` allows
             a check a scenario may list, but the default would not fit every such scenario:
             a user's controller may or may not return torques).
@@ -207,11 +208,26 @@ class Check:
             return False
         return self.value >= self.tolerance if self.at_least else self.value <= self.tolerance
 
+    @property
+    def headroom(self) -> float | None:
+        """How far the value lies inside its tolerance: tolerance / value for a max-bound,
+        value / tolerance for a min-bound (> 1: passes with that factor to spare; < 1: fails).
+        inf for an exact 0 under a positive tolerance, NaN where the value is NaN, None for an
+        exact check (tolerance 0 on a max-bound: a count or a comparison, no headroom)."""
+        v, tol = self.value, self.tolerance
+        if math.isnan(v) or math.isnan(tol):
+            return float("nan")
+        if self.at_least:
+            return v / tol if tol > 0 else (float("inf") if v > 0 else None)
+        if tol == 0:
+            return None
+        return tol / v if v > 0 else float("inf")
+
     def to_json(self) -> dict:
-        """{value, tolerance, unit, passed, kind, description} for summary.json."""
+        """{value, tolerance, unit, passed, kind, headroom, description} for summary.json."""
         out = {"value": self.value, "tolerance": self.tolerance, "unit": self.unit,
                "passed": self.passed, "kind": ">=" if self.at_least else "<=",
-               "description": self.description}
+               "headroom": self.headroom, "description": self.description}
         if self.default_reason:
             out["default_tolerance"] = self.default_reason
         return out

@@ -1,8 +1,10 @@
 """Conservation: with no external force the momentum h = [p; L_G] is constant, and the system
 CoM moves as c0 + p t / M. Checked against MuJoCo's own read-out, and across engines.
 
-Tolerances come from the integrator: RK4 at dt = 1 ms drifts ~1e-11 of the momentum the joints
-exchange over a shipped run (README); the shipped scenarios set ~100x their measured values.
+Default tolerances come from the run (validation/checks/defaults.py): with RK4 the error grows
+with the planned motion's rate omega and the step r measured in the fastest servo mode, over a
+round-off floor eps sqrt(steps); calibrated so that every shipped scenario measures 10-1000x
+below its default (tests/checks/test_defaults.py).
 """
 
 from __future__ import annotations
@@ -21,13 +23,31 @@ from freefloat.validation.checks.base import (
     not_vacuous,
     ramp,
 )
+from freefloat.validation.checks.defaults import RoundOff, RunBound
 
 # Largest relative momentum error of the shipped scenarios at dt = 1 ms, per integrator
 # (planar-2dof-loop, the fastest motion relative to its servos; measured on this version)
 _REL_AT_1MS = {"RK4": 5.4e-11, "Euler": 4.6e-4, "implicit": 1.0e-4, "implicitfast": 4.6e-4}
-_REL_REASON = ("100x the largest relative momentum error of the shipped scenarios at dt = 1 ms "
-               "for the integrator, scaled by r^order (4 for RK4, else 1), r = max(dt / 1 ms, "
-               "lambda_max dt / 0.05) with the model's fastest servo mode lambda_max")
+_FIRST_ORDER = ("; first-order integrators: 100x the shipped maximum at dt = 1 ms times r (no "
+                "shipped run uses one)")
+
+
+def _run_reason(servo: float, floor: float, power: int, what: str = "", extra: str = "") -> str:
+    return (f"from the run (RK4): max({servo:.2g} (omega / 1 rad/s)^{power} r^2 [velocity "
+            f"servos], {floor:.2g} eps sqrt(steps){what}), omega = planned peak joint rate + "
+            "initial base spin, r = max(dt / 1 ms, lambda_max dt / 0.05); constants set so the "
+            f"shipped scenarios measure 10-1000x below{extra}{_FIRST_ORDER}")
+
+
+_RESIDUAL = (", x1000 where the {} scale is a residual by design ({})")
+# RK4 (validation/checks/defaults.py): servo-term constant, round-off constant (calibrated on
+# the shipped runs: the log-centre of tolerance / measured value is ~100x)
+_LIN = RunBound(2.8e-8, 130.0, IntegratorBound(_REL_AT_1MS, floor=1e-11), part="linear")
+_ANG = RunBound(4e-9, 30.0, IntegratorBound(_REL_AT_1MS, floor=1e-11), part="angular",
+                power=2.0)  # p = 2: the angular error follows the rate more weakly (fitted)
+_COM = RunBound(1.8e-9, 3.2, IntegratorBound({"RK4": 3.3e-11, "Euler": 7.7e-5,
+                                              "implicit": 7.6e-5, "implicitfast": 7.7e-5},
+                                             floor=1e-12))
 
 
 def _lin(d: RunData) -> float:
@@ -93,7 +113,9 @@ SPECS = (
         Corruption("wrong quantity", "linear momentum leaks 10 tolerances of the exchanged "
                    "momentum", lambda d, tol: ramp(d, "lin_mom_err", 10 * tol * d.exchanged[0])),
         inputs=("lin_mom_err",), assumes=(NO_EXTERNAL_FORCE,),
-        default=IntegratorBound(_REL_AT_1MS, floor=1e-11), default_reason=_REL_REASON),
+        default=_LIN, default_reason=_run_reason(
+            _LIN.servo, _LIN.floor, 3, extra=_RESIDUAL.format(
+                "linear", "joints held with a pure initial spin: the servos' holding residual"))),
     CheckSpec(
         "angular_momentum_rel", "1", Bound.MAX,
         "max |L - L0| / max(|L0|, max |angular momentum the joints exchange|)",
@@ -101,18 +123,16 @@ SPECS = (
         Corruption("wrong quantity", "angular momentum leaks 10 tolerances of the exchanged "
                    "momentum", lambda d, tol: ramp(d, "ang_mom_err", 10 * tol * d.exchanged[1])),
         inputs=("ang_mom_err",), assumes=(NO_EXTERNAL_FORCE,),
-        default=IntegratorBound(_REL_AT_1MS, floor=1e-11), default_reason=_REL_REASON),
+        default=_ANG, default_reason=_run_reason(
+            _ANG.servo, _ANG.floor, 2, extra=_RESIDUAL.format(
+                "angular", "a reactionless null space: the controller's residual"))),
     CheckSpec(
         "com_drift", "m", Bound.MAX, "max |CoM(t) - CoM(0) - p0 t / M|", _com,
         Corruption("wrong quantity", "the CoM read from the base body instead of the whole "
                    "system", lambda d, tol: d.with_cols(**{f"com_{a}": d.cols[f"base_pos_{a}"]
                                                            for a in "xyz"})),
         inputs=("com",), assumes=(NO_EXTERNAL_FORCE,),
-        default=IntegratorBound({"RK4": 3.3e-11, "Euler": 7.7e-5, "implicit": 7.6e-5,
-                                 "implicitfast": 7.7e-5}, floor=1e-12),
-        default_reason="100x the largest CoM drift of the shipped scenarios at dt = 1 ms for "
-        "the integrator (planar-2dof-loop), scaled by r^order, r = max(dt / 1 ms, "
-        "lambda_max dt / 0.05) with the model's fastest servo mode lambda_max"),
+        default=_COM, default_reason=_run_reason(_COM.servo, _COM.floor, 3, " m")),
     CheckSpec(
         "momentum_cross_engine", "1", Bound.MAX,
         "max |h_Pinocchio(state the controller got) - h_MuJoCo| / momentum scale, per sample",
@@ -124,8 +144,12 @@ SPECS = (
                                                   norms(d.vec("ang_mom")))))),
                    ),
         inputs=("lin_mom_cross_engine", "ang_mom_cross_engine"),
-        # Both engines evaluate h = A(q) v on the same state: agreement is a static identity
-        # (1e-10 of the scale; measured 6e-13 on seed-momentum), independent of the integrator.
-        default=1e-10, default_reason="static identity between the engines: machine precision "
-        "times the condition of the momentum map (measured <= 1e-12)"),
+        # Both engines evaluate h = A(q) v on the same state: agreement is a static identity,
+        # round-off of the momentum relative to its scale (measured 2e-15..6e-15, 2.3e-14 for
+        # two arms cancelling each other): 2000 eps. Where the scale is a residual by design
+        # (reactionless: 9e-13; joints held with a pure spin: 4e-12) x1000.
+        default=RoundOff(2000.0, part="both"), default_reason="static identity between the "
+        "engines: 2000 eps (round-off of h relative to its scale; the shipped runs measure "
+        "10-1000x below), x1000 where the momentum scale is a residual by design "
+        "(a reactionless null space, joints held with a pure spin)"),
 )

@@ -8,9 +8,12 @@ controller's expectation (``Command.qdd``, ``Command.base_accel``). Why not MuJo
 ``mj_step``: with RK4 it is a later stage's (7.9e-5 rad/s^2 off the start state's on the seed
 model), not the acceleration at the tick's state.
 
-Tolerances: the inverse dynamics is exact up to round-off, so the two sides agree to ~1e-14 of
+Tolerances: the inverse dynamics is exact up to round-off, so the two sides agree to ~5e-15 of
 the largest acceleration on the shipped runs (both engines factor the same 9x9 mass matrix,
-condition ~1e4); 1e-9 relative leaves 1e5 of margin, while a 1 % mass error on one link of
+condition ~1e4): the default is 1.6e4 eps = 3.6e-12 (10-1000x above every shipped run;
+validation/checks/defaults.py), x1000 for the base's angular acceleration under a reactionless
+null space (nulled to the controller's residual: seed7-line-reactionless-torque measures 2.5e-10
+relative to it), while a 1 % mass error on one link of
 the controller's model gives 7.5e-5 (link1) to 8e-3 (link3) on seed-computed-torque
 (``tests/controller/test_dynamics.py``). The base wrench is an exact zero for joint
 actuators (MuJoCo's moment arm of a joint transmission has no base entries); 1e-12 relative
@@ -26,6 +29,7 @@ import numpy as np
 from freefloat.controller.builtin import TORQUE_CONTROLLERS
 from freefloat.controller.choices import ControllerType
 from freefloat.validation.checks.base import Bound, CheckSpec, Corruption, RunData
+from freefloat.validation.checks.defaults import RoundOff
 
 TORQUE_CONTROLLER = "a controller that returns joint torques with its expected accelerations"
 
@@ -139,8 +143,9 @@ SPECS = (
         Corruption("stale read-out", "MuJoCo's qacc of the previous tick", _lagged_qacc),
         inputs=("ticks qacc", "ticks expect"), assumes=(TORQUE_CONTROLLER,),
         why_not=_needs_torque,
-        default=1e-9, default_if=_default_torque,
-        default_reason="free-floating inverse dynamics is exact: ~1e-14 measured, 1e-9 bound"),
+        default=RoundOff(1.6e4), default_if=_default_torque,
+        default_reason="free-floating inverse dynamics is exact: round-off, 1.6e4 eps "
+        "(the shipped runs measure 5e-15..2.4e-13, 10-1000x below)"),
     CheckSpec(
         "base_accel_model", "1", Bound.MAX,
         "max |MuJoCo base acceleration - the analytic a_b| / max |a_b| (linear, angular) over "
@@ -149,8 +154,10 @@ SPECS = (
                    _unrotated),
         inputs=("ticks a_base", "ticks expect"), assumes=(TORQUE_CONTROLLER,),
         why_not=_needs_torque,
-        default=1e-9, default_if=_default_torque,
-        default_reason="the zero-wrench base row of the same exact dynamics: 1e-9 bound"),
+        default=RoundOff(1.6e4, part="angular"), default_if=_default_torque,
+        default_reason="the zero-wrench base row of the same exact dynamics: round-off, "
+        "1.6e4 eps, x1000 under a reactionless null space (the base's angular acceleration, "
+        "the scale, is nulled to the controller's residual)"),
     CheckSpec(
         "base_wrench_zero", "1", Bound.MAX,
         "max |actuator force on the free joint's 6 dofs| / max |actuator force on the joints| "
@@ -159,8 +166,9 @@ SPECS = (
                    "yaw dof",
                    _wired_to_base),
         inputs=("ticks qfrc_actuator",), default=1e-12,
+        # exempt from the 10-1000x rule: every shipped run measures an exact 0 (headroom inf)
         default_reason="joint actuators have no base moment arm: an exact zero, 1e-12 for "
-                       "round-off"),
+                       "round-off of a tendon or site transmission (exact: no headroom rule)"),
 )
 
 SPECS = (*SPECS, CheckSpec(

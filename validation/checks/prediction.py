@@ -24,12 +24,32 @@ from freefloat.validation.checks.base import (
     norms,
     not_vacuous,
 )
+from freefloat.validation.checks.defaults import RunBound
 
 WXYZ = ("w", "x", "y", "z")
-_REASON = ("the prediction integrates MuJoCo's joint path at O(dt^4), so it differs from MuJoCo "
-           "by MuJoCo's own integration error: 100x the largest value of the shipped scenarios "
-           "at dt = 1 ms for the integrator (planar-2dof-loop), scaled by r^order, "
-           "r = max(dt / 1 ms, lambda_max dt / 0.05) with the model's fastest servo mode")
+
+
+def _reason(b: RunBound, unit: str, what: str) -> str:
+    return (f"{what}: from the run (RK4): max({b.servo:.2g} (omega / 1 rad/s)^{b.power:g} r^2 "
+            f"[velocity servos], {b.floor:.2g} eps{' sqrt(steps)' if b.per_step else ''}"
+            f"{' max(omega, 0.01)' if b.rate_floor else ''}) {unit}, omega = planned peak joint "
+            "rate + initial base spin, r = max(dt / 1 ms, lambda_max dt / 0.05); constants set "
+            "so the shipped scenarios measure 10-1000x below; first-order integrators: 100x "
+            "the shipped maximum at dt = 1 ms times r")
+
+
+_PRED = ("the prediction integrates MuJoCo's joint path at O(dt^4), so it differs from MuJoCo "
+         "by MuJoCo's own integration error")
+_TWIST = ("a static identity per sample whose MuJoCo side is read after the step (on velocity "
+          "servo runs it follows the servo-driven integration error)")
+# validation/checks/defaults.py: servo-term and round-off constants calibrated on the shipped
+# runs (tolerance / measured value 10-1000x, log-centre ~100x)
+_POS = RunBound(8.9e-10, 14.0, IntegratorBound({"RK4": 3.2e-11, "Euler": 7.5e-5, "implicit": 7.4e-5,
+                                                "implicitfast": 7.5e-5}, floor=1e-12))
+_ATT = RunBound(1.1e-8, 6.3, IntegratorBound({"RK4": 2.4e-11, "Euler": 5.5e-5, "implicit": 5.3e-5,
+                                              "implicitfast": 5.5e-5}, floor=1e-12))
+_VEL = RunBound(2.8e-10, 250.0, per_step=False, rate_floor=True)
+_ANGVEL = RunBound(1.1e-10, 4000.0, per_step=False, rate_floor=True)
 
 
 def _base_motion(d: RunData) -> float:
@@ -118,18 +138,14 @@ SPECS = (
         Corruption("lagged series", "prediction (b) one recorded sample late",
                    lambda d, tol: lagged(d, tuple(f"pred_base_pos_{a}" for a in "xyz"))),
         inputs=("base_pos", "pred_base_pos"), assumes=(NO_EXTERNAL_FORCE,),
-        default=IntegratorBound({"RK4": 3.2e-11, "Euler": 7.5e-5, "implicit": 7.4e-5,
-                                 "implicitfast": 7.5e-5}, floor=1e-12),
-        default_reason=_REASON),
+        default=_POS, default_reason=_reason(_POS, "m", _PRED)),
     CheckSpec(
         "base_attitude_momentum_model", "rad", Bound.MAX,
         "max base attitude angle to prediction (b)", _att_err,
         Corruption("lagged series", "predicted attitude one recorded sample late",
                    lambda d, tol: lagged(d, tuple(f"pred_base_quat_{a}" for a in WXYZ))),
         inputs=("base_quat", "pred_base_quat"), assumes=(NO_EXTERNAL_FORCE,),
-        default=IntegratorBound({"RK4": 2.4e-11, "Euler": 5.5e-5, "implicit": 5.3e-5,
-                                 "implicitfast": 5.5e-5}, floor=1e-12),
-        default_reason=_REASON),
+        default=_ATT, default_reason=_reason(_ATT, "rad", _PRED)),
     CheckSpec(
         "ee_velocity_model", "m/s", Bound.MAX, "max |J* qd + drift - MuJoCo ee velocity|",
         _vel_err("ee_vel", "ee_vel_pred"),
@@ -143,11 +159,10 @@ SPECS = (
         Corruption("wrong quantity", "the base reaction map's sign flipped",
                    _flipped("base_vel_pred")),
         inputs=("base_vel", "base_vel_pred"), assumes=(NO_EXTERNAL_FORCE,),
-        # a static identity per sample (the momentum map solved at the sampled state): the
-        # shipped runs measure <= 1e-14 m/s; 1e-9 leaves 1e5 of margin yet is 1e-7 of a
-        # typical base speed (cm/s)
-        default=1e-9, default_reason="static identity (J_base from the momentum map at each "
-        "sample; measured <= 1e-14 m/s)"),
+        # a static identity per sample (the momentum map solved at the sampled state): torque
+        # runs measure round-off (2.5e-17..3.2e-15 m/s, with the base speed), velocity-servo
+        # runs up to 5.5e-12 m/s (planar-2dof-loop: the servo transient within the step)
+        default=_VEL, default_reason=_reason(_VEL, "m/s", _TWIST)),
     CheckSpec(
         "base_angular_velocity_model", "rad/s", Bound.MAX,
         "max |angular part of J_base qd + base drift - MuJoCo base angular velocity|",
@@ -155,5 +170,5 @@ SPECS = (
         Corruption("wrong quantity", "the base reaction map's sign flipped",
                    _flipped("base_angvel_pred")),
         inputs=("base_angvel", "base_angvel_pred"), assumes=(NO_EXTERNAL_FORCE,),
-        default=1e-9, default_reason="static identity (measured <= 1e-14 rad/s)"),
+        default=_ANGVEL, default_reason=_reason(_ANGVEL, "rad/s", _TWIST)),
 )

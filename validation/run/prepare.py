@@ -19,6 +19,7 @@ from freefloat.controller.conventions import FREE_NV, state_from_mj, state_to_mj
 from freefloat.controller.references import JointPath
 from freefloat.controller.trajectory import SpeedProfile
 from freefloat.validation import checks as checks_registry
+from freefloat.validation.checks.defaults import planned_motion
 from freefloat.validation.errors import MissingSiteError, ScenarioError
 from freefloat.validation.model import flexible, mj_adapter, servo
 from freefloat.validation.model.actuation import Actuation
@@ -171,6 +172,7 @@ def prepare(scenario: Scenario, controller: Any = None) -> RunSetup:
     if s.trajectory is not None:
         _hand_line(setup)
     _servo_modes(setup)
+    setup.motion = planned_motion(setup)  # before the controller moves d (the defaults' sizes)
     if isinstance(c.qd_max, tuple) and len(c.qd_max) != n:
         raise ScenarioError(sp, "controller.qd_max", f"has {len(c.qd_max)} limits but the model "
                             f"has {n} joints.", "give one limit [rad/s] per joint, or a single "

@@ -53,6 +53,9 @@ class RunSetup:
     memory_estimate: dict[str, int] = field(default_factory=dict)  # [bytes], memory_estimate()
     actuation: Actuation | None = None  # the servo and motor sets (validation.model.actuation)
     servo_modes: dict[str, float] = field(default_factory=dict)  # validation/model/servo.py summary
+    # the planned motion's rates [rad/s] (validation/checks/defaults.py planned_motion): what the
+    # run-derived default tolerances are sized from, taken at the initial state
+    motion: dict[str, float] = field(default_factory=dict)
     # The controller's analytic model, when it is not the plant's own (``lm.robot``, which the
     # predictions and checks always use): e.g. a rigid reduced model of a flexible arm, or the
     # nominal model of a campaign whose plant is dispersed. None: the controller gets lm.robot.

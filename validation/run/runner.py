@@ -310,6 +310,7 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
         "mujoco_warnings": list(raw.warnings),
         "memory_estimate_bytes": setup.memory_estimate,
         "servo_modes": setup.servo_modes,
+        "planned_motion": setup.motion,  # [rad/s] what the default tolerances are sized from
         "passed": passed,
         "steps": int(raw.steps),
         "samples": len(analysis.columns().get("t", [])),

@@ -7,6 +7,7 @@ Exit codes: 0 = every check passed, 1 = a check failed (or a run diverged / was 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 from pathlib import Path
@@ -45,11 +46,25 @@ def _print_checks(summary: dict) -> None:
     for name, c in summary["checks"].items():
         mark = ("PASS" if c["passed"] else "FAIL") if complete else "PART"
         print(f"  {mark}  {name:30s} {c['value']:11.3e} {c['kind']} {c['tolerance']:.1e} "
-              f"{c['unit']}")
+              f"{_headroom(c.get('headroom', math.nan)):>7s} {c['unit']}")
     if not complete and summary["checks"]:
         print(f"  (PART: evaluated on the valid part only, t <= {summary['t_end']:.6g} s of "
               f"{summary['parameters']['duration']:g} s; not a pass)")
     _print_proofs(summary)
+
+
+def _headroom(h: float | None) -> str:
+    """A check's headroom as the table shows it: ``x120`` (tolerance / value), ``x inf`` for an
+    exact zero, ``exact`` for a check without one, ``-`` for NaN or an older summary."""
+    if h is None:
+        return "exact"
+    if isinstance(h, float) and math.isnan(h):
+        return "-"
+    if math.isinf(h):
+        return "x inf"
+    if h >= 1e4:
+        return f"x{h:.0e}".replace("e+0", "e").replace("e+", "e")
+    return f"x{h:.0f}" if h >= 100 else f"x{h:.3g}"
 
 
 def _print_proofs(summary: dict) -> None:
