@@ -33,6 +33,10 @@ EXEMPT: dict[str, str] = {
     "run_timestep": "round-off of time += dt, declared with the bookkeeping checks",
     "time_axis": "round-off of the summed time, declared with the bookkeeping checks",
     "run_as_requested": "declared with the bookkeeping checks (8 eps max(steps, 1000))",
+    "energy_balance": "declared with the energy check: default 1 in units of the quadrature's "
+    "own error bound; the shipped values span 146x (5e-4..7.5e-2), wider than one constant's "
+    "10-1000x window (13x on seed-line-flexible, 1950x on dual-arm-cancel, 1090x on "
+    "seed-computed-torque; validation/checks/energy.py)",
     "controller_jstar": "declared with the controller checks (1e-10; measured 1e-15..7e-15)",
     "state_handed": "declared with the controller checks (1e-12; measured 1e-17..3e-15)",
 }
