@@ -157,7 +157,9 @@ SHIPPED_LAMBDA_DT = 0.05  # the shipped models' largest fastest-servo-mode lambd
 
 @dataclass(frozen=True)
 class IntegratorBound:
-    """A default tolerance from the integrator's own error: 100x the largest value measured on
+    """A default tolerance from the integrator's own error (today the first-order integrators'
+    part of ``validation/checks/defaults.py``'s RunBound: RK4 defaults come from the run's
+    planned motion): 100x the largest value measured on
     the shipped scenarios at dt = 1 ms with that integrator, scaled by r^order (order 4 for
     RK4, 1 for the first-order schemes, as ``freefloat converge`` measures), and never below
     ``floor`` (round-off accumulated over many steps). ``r = max(dt / 1 ms, lambda_max dt /
