@@ -74,6 +74,11 @@ def test_list_names_every_shipped_scenario_with_its_description(freefloat):
     for name, path in shipped.items():
         description = load_scenario(path).description
         assert description and rows[name] == description
+    # each says what its own scenario does: no description copied from another one (issue 24:
+    # seed-line-torque carried seed-line-rac's)
+    repeated = {d for d in rows.values() if list(rows.values()).count(d) > 1}
+    assert not repeated, [n for n, d in rows.items() if d in repeated]
+    assert "torque" in rows["seed-line-torque"]
 
 
 # ----------------------------------------------------------------------------- run
