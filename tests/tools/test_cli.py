@@ -36,6 +36,7 @@ from freefloat import models
 from freefloat.validation.errors import ScenarioError
 from freefloat.validation.results.outputs import RECORDING, SUMMARY, TIMESERIES
 from freefloat.validation.scenario import load_scenario, parse_scenario, shipped_scenarios
+from freefloat.validation.tools.cli import check_verdict
 from freefloat.validation.view.rerun.readback import read_transform
 
 SUBCOMMANDS = ("list", "run", "check", "view", "converge", "bench")
@@ -215,11 +216,47 @@ def test_huge_step_count_is_refused_before_allocating(tmp_path, freefloat):
     (["--timestep", "inf"], r"\[physics\.timestep\] must be a positive number \[s\], got inf"),
     (["--duration", "-2"], r"command line: \[duration\] must be a positive number"),
     (["--duration", "nan"], r"\[duration\] must be a positive number \[s\], got nan"),
+    # negative numbers with an exponent or no leading digit are values too (issue 24: argparse
+    # took -1e-3 for an option, "expected one argument")
+    (["--timestep", "-1e-3"], r"command line: \[physics\.timestep\] must be a positive "
+                              r"number \[s\], got -0\.001\. Fix: use a value > 0\."),
+    (["--timestep", "-.5"], r"\[physics\.timestep\] must be a positive number \[s\], got -0\.5"),
+    (["--duration", "-2E1"], r"\[duration\] must be a positive number \[s\], got -20\.0"),
+    (["--timestep", "-inf"], r"\[physics\.timestep\] must be a positive number \[s\], got -inf"),
 ], ids=["timestep-negative", "timestep-zero", "timestep-inf", "duration-negative",
-        "duration-nan"])
+        "duration-nan", "timestep-negative-exponent", "timestep-negative-no-digit",
+        "duration-negative-exponent", "timestep-negative-inf"])
 def test_bad_override_is_refused(tmp_path, args, pattern, freefloat):
     p = freefloat("run", "planar-1dof-sweep", "--quiet", "--out", str(tmp_path / "o"), *args)
     assert_refused(p, pattern)
+
+
+def test_check_counts_the_failures_not_the_passes(tmp_path, freefloat):
+    """Regression (issue 24): three scenarios, one failing, ended in ``FAILED: 2/3 scenarios``
+    (the passes, read as failures). It now says how many failed, and the passes."""
+    text = shipped_scenario_text("planar-1dof-sweep")
+    files = []
+    for name, body in [("a", text), ("b", edit(text, "closed_form_base_angle = 1e-9 ",
+                                                "closed_form_base_angle = 1e-30")), ("c", text)]:
+        (tmp_path / f"{name}.toml").write_text(body)
+        files.append(str(tmp_path / f"{name}.toml"))
+    p = freefloat("check", *files, "--jobs", "1", "--quiet")
+    no_traceback(p)
+    assert p.returncode == 1, p.stderr
+    assert re.search(r"^FAILED: 1 of 3 scenarios \(2 passed\) \(1 worker\)$", p.stdout, re.M), \
+        p.stdout
+    assert re.search(r"b\.toml\s+completed .*FAIL$", p.stdout, re.M), p.stdout
+
+
+@pytest.mark.parametrize(("passed", "total", "line"), [
+    ([True, False, True], 3, "FAILED: 1 of 3 scenarios (2 passed)"),
+    ([True, True], 2, "ALL PASS: 2 of 2 scenarios"),
+    ([False], 1, "FAILED: 1 of 1 scenario (0 passed)"),
+    ([True], 3, "NOT ALL RUN: 2 of 3 scenarios not run (1 passed)"),
+    ([False], 3, "FAILED: 1 of 3 scenarios (0 passed, 2 not run)"),
+])
+def test_check_verdict_line(passed, total, line):
+    assert check_verdict(passed, total) == line
 
 
 @pytest.mark.parametrize(("args", "pattern"), [

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -158,9 +159,23 @@ def _cmd_check(args: argparse.Namespace) -> int:
     for name, status, passed, npass, n, wall in rows:
         print(f"{name:24s} {status:11s} {npass:>3d}/{n:<3d} {wall:9.2f}  "
               f"{'PASS' if passed else 'FAIL'}")
-    print(f"\n{'ALL PASS' if ok else 'FAILED'}: {sum(r[2] for r in rows)}/{len(rows)} scenarios"
-          f" ({workers} worker{'s' if workers > 1 else ''})")
+    print(f"\n{check_verdict([r[2] for r in rows], len(jobs))} ({workers} "
+          f"worker{'s' if workers > 1 else ''})")
     return EXIT_OK if ok else EXIT_FAIL
+
+
+def check_verdict(passed: list[bool], total: int) -> str:
+    """The last line of ``freefloat check``: how many scenarios *failed* of how many, the
+    passes and any not run (Ctrl-C) in parentheses, e.g. ``FAILED: 1 of 3 scenarios (2
+    passed)``; ``ALL PASS: 3 of 3 scenarios`` only when every one ran and passed."""
+    npass, nfail, notrun = sum(passed), len(passed) - sum(passed), total - len(passed)
+    noun = "scenario" if total == 1 else "scenarios"
+    if nfail == 0 and notrun == 0:
+        return f"ALL PASS: {npass} of {total} {noun}"
+    if nfail == 0:
+        return f"NOT ALL RUN: {notrun} of {total} {noun} not run ({npass} passed)"
+    extra = [f"{npass} passed"] + ([f"{notrun} not run"] if notrun else [])
+    return f"FAILED: {nfail} of {total} {noun} ({', '.join(extra)})"
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
@@ -256,9 +271,22 @@ def _overrides(p: argparse.ArgumentParser, duration: bool = True) -> None:
                    help="recording rate override [Hz], or 'physics' (every physics step)")
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, with every number a value: argparse takes ``-1e-3`` (its pattern of a
+    negative number has no exponent) for an option, so ``--timestep -1e-3`` was \"expected one
+    argument\" instead of the range error (exit 2) that ``--timestep -1`` gets. Subparsers
+    are made by the same class."""
+
+    _NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.I)
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = self._NUMBER
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The CLI's argument parser."""
-    ap = argparse.ArgumentParser(prog="freefloat", description="Physics validation harness for "
+    ap = _Parser(prog="freefloat", description="Physics validation harness for "
                                  "free-floating space robots (MuJoCo vs the generalized-Jacobian "
                                  "model). Exit codes: 0 pass, 1 a check failed, 2 bad input.")
     from freefloat import __version__
