@@ -186,6 +186,31 @@ def test_a_failing_command_stops_the_run_named_and_keeps_the_samples(ctl_dir, fr
         assert "ctl_t_seen" in cols
 
 
+def test_a_run_that_stops_at_tick_0_says_no_samples(ctl_dir, freefloat):
+    """Regression (issue 24): a command failing at tick 0 left one sample (the initial state);
+    the table showed ``time_axis 1.200e+01 <= 1e-09 s`` (the missing time), ``nan`` and
+    vacuous zeros, the report empty axes and a matplotlib warning on the terminal. Now the
+    table, the summary and the report say "no samples", and the report draws no figure."""
+    out = ctl_dir / "o"
+    p = freefloat("run", str(_scenario(ctl_dir, "ctl.py:Raises", "when = 0.0")), "--out",
+                  str(out))
+    assert p.returncode == 1 and "Traceback" not in p.stderr, p.stderr
+    assert "controller_error" in p.stdout and "at tick 0 (t = 0 s)" in p.stdout
+    assert "no samples: the run stopped at tick 0" in p.stdout, p.stdout
+    assert "time_axis" not in p.stdout and "nan" not in p.stdout and "PART" not in p.stdout
+    summary = json.loads((out / SUMMARY).read_text())
+    assert summary["no_samples"] is True and summary["checks"]
+    for name, c in summary["checks"].items():
+        assert c["value"] is None and c["passed"] is False, (name, c)
+        assert c["evaluated_on"].startswith("no samples"), (name, c)
+    r = freefloat("report", str(out))
+    assert r.returncode == 0 and r.stderr == "", r.stderr  # no matplotlib warning
+    html = (out / "report.html").read_text()
+    assert "No samples: the run stopped at tick 0" in html
+    assert "<img" not in html and not list(out.glob("*.png"))
+    assert ">nan<" not in html and "1.200e+01" not in html
+
+
 def test_a_slow_controller_is_reported_not_failed(ctl_dir, freefloat):
     out = ctl_dir / "o"
     p = freefloat("run", str(_scenario(ctl_dir, "ctl.py:Slow", duration=0.3)), "--out",

@@ -7,6 +7,7 @@ written atomically. ``summary["status"]`` is ``completed``, ``diverged`` or ``in
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import signal
 import sys
@@ -137,6 +138,10 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
             raise
 
 
+#: a check's ``evaluated_on`` (and the table's and report's word) when a run stopped at tick 0
+NO_SAMPLES = "no samples: the run stopped at tick 0, before its first step; not evaluated"
+
+
 def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFlag, spawn: bool,
          connect: str | None, progress: Callable[[str], None] | None) -> RunResult:
     scenario = setup.scenario
@@ -177,6 +182,8 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
     # the recording read back (the file as a viewer will see it), for its bookkeeping check
     readback = _read_back(rrd_tmp, setup.lm.mj) if rrd_tmp is not None else None
     checks = analysis.checks(recording=readback)
+    if raw.status != "completed" and raw.steps == 0:  # no samples: nothing was evaluated
+        checks = [dataclasses.replace(c, value=float("nan")) for c in checks]
     wall = time.perf_counter() - t0
     cols = analysis.columns()
     summary = _summary(setup, raw, checks, wall, wall_sim, analysis, started_utc)
@@ -236,6 +243,12 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
     complete = raw.status == "completed"
     evaluated_on = ("the whole run" if complete else
                     f"the valid part only (t <= {raw.t_stop:.6g} s): not a pass")
+    # stopped at tick 0 (before its first step): the one sample is the initial state, so a
+    # check's "value" would be a vacuous 0, a NaN or the missing time (time_axis = duration);
+    # none is evaluated, and the summary says so instead of showing numbers
+    no_samples = not complete and int(raw.steps) == 0
+    if no_samples:
+        evaluated_on = NO_SAMPLES
     out = {
         "scenario": s.name,
         "description": s.description,
@@ -257,7 +270,10 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
         "status": raw.status,
         "reason": raw.reason,
         "t_end": raw.t_stop,
-        "checks": {c.name: {**c.to_json(), "evaluated_on": evaluated_on} for c in checks},
+        "checks": {c.name: {**c.to_json(), "evaluated_on": evaluated_on,
+                            **({"value": None, "passed": False} if no_samples else {})}
+                   for c in checks},
+        "no_samples": no_samples,
         "notes": list(setup.notes),
         "mujoco_warnings": list(raw.warnings),
         "memory_estimate_bytes": setup.memory_estimate,

@@ -43,9 +43,15 @@ def _print_checks(summary: dict) -> None:
     for note in summary.get("notes", []):
         print(f"  note: {note}")
     complete = summary["status"] == "completed"
+    if summary.get("no_samples"):  # stopped at tick 0: no row has a value to show
+        print(f"  no samples: the run stopped at tick 0 (t = 0 s of "
+              f"{summary['parameters']['duration']:g} s), before its first step; none of its "
+              f"{len(summary['checks'])} checks was evaluated (not a pass)")
+        return
     for name, c in summary["checks"].items():
         mark = ("PASS" if c["passed"] else "FAIL") if complete else "PART"
-        print(f"  {mark}  {name:30s} {c['value']:11.3e} {c['kind']} {c['tolerance']:.1e} "
+        value = "no value" if c["value"] is None else f"{c['value']:.3e}"
+        print(f"  {mark}  {name:30s} {value:>11s} {c['kind']} {c['tolerance']:.1e} "
               f"{c['unit']}")
     if not complete and summary["checks"]:
         print(f"  (PART: evaluated on the valid part only, t <= {summary['t_end']:.6g} s of "
@@ -152,12 +158,14 @@ def _cmd_check(args: argparse.Namespace) -> int:
             _print_checks(summary)
         checks = summary["checks"].values()
         rows.append((label, summary["status"], summary["passed"],
-                     sum(c["passed"] for c in checks), len(checks), summary["wall_time_s"]))
+                     sum(c["passed"] for c in checks), len(checks), summary["wall_time_s"],
+                     bool(summary.get("no_samples"))))
     if not args.quiet:
         print()
-    print(f"{'scenario':24s} {'status':11s} {'checks':>7s} {'wall [s]':>9s}  result")
-    for name, status, passed, npass, n, wall in rows:
-        print(f"{name:24s} {status:11s} {npass:>3d}/{n:<3d} {wall:9.2f}  "
+    print(f"{'scenario':24s} {'status':16s} {'checks':>10s} {'wall [s]':>9s}  result")
+    for name, status, passed, npass, n, wall, empty in rows:
+        counted = "no samples" if empty else f"{npass:>6d}/{n:<3d}"
+        print(f"{name:24s} {status:16s} {counted:>10s} {wall:9.2f}  "
               f"{'PASS' if passed else 'FAIL'}")
     print(f"\n{check_verdict([r[2] for r in rows], len(jobs))} ({workers} "
           f"worker{'s' if workers > 1 else ''})")

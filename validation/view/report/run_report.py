@@ -191,13 +191,22 @@ def run_report(run_dir: Path, title_prefix: str = "") -> Path:
     page.h2("Checks")
     rows, classes = [], []
     complete = summary["status"] == "completed"
+    empty = bool(summary.get("no_samples"))  # stopped at tick 0: nothing to evaluate or plot
+    if empty:
+        page.p(f"No samples: the run stopped at tick 0 (t = 0 s of "
+               f"{summary.get('parameters', {}).get('duration', float('nan')):g} s), before its "
+               "first step. No check was evaluated and there is nothing to plot.")
     for name, c in summary["checks"].items():
-        mark = ("PASS" if c["passed"] else "FAIL") if complete else "PART"
-        rows.append([name, _fmt(c["value"]), c.get("kind", ""), _fmt(c.get("tolerance")),
+        mark = "no samples" if empty else ("PASS" if c["passed"] else "FAIL") if complete \
+            else "PART"
+        value = "no samples" if empty else "no value" if c["value"] is None else _fmt(c["value"])
+        rows.append([name, value, c.get("kind", ""), _fmt(c.get("tolerance")),
                      c.get("unit", ""), mark, c.get("description", "")])
         classes.append("pass" if c["passed"] and complete else "fail")
     page.table(["check", "value", "bound", "tolerance", "unit", "result", "what"], rows,
                classes)
+    if empty or len(cols.get("t", [])) < 2:
+        return page.write()
     t = cols["t"]
     page.h2("Motion")
     path_figures(page, summary, cols)
