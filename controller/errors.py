@@ -10,6 +10,18 @@ from __future__ import annotations
 class FreefloatError(Exception):
     """Base class of every error freefloat raises on bad input or usage."""
 
+    def __reduce__(self):
+        # picklable whatever a subclass's __init__ takes: a refusal raised in a worker process
+        # (freefloat check, campaigns) reaches the parent as itself, message and attributes
+        return _rebuild, (type(self), str(self), dict(self.__dict__))
+
+
+def _rebuild(cls: type, message: str, attrs: dict) -> FreefloatError:
+    exc = cls.__new__(cls)
+    Exception.__init__(exc, message)
+    exc.__dict__.update(attrs)
+    return exc
+
 
 class ModelError(FreefloatError):
     """An MJCF model that the harness cannot use, with the file and offending element.

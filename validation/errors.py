@@ -21,6 +21,12 @@ class ScenarioError(FreefloatError):
         super().__init__(where + problem + (f" Fix: {fix}" if fix else ""))
 
 
+class MotorError(ModelError):
+    """A controller drives joint torques but the model cannot take them: joints without a
+    ``<motor>`` actuator, or a motor's gear other than 1. Raised before the first step for the
+    built-in torque controllers, else at the controller's first command (exit 2 either way)."""
+
+
 class UsageError(FreefloatError):
     """Bad command-line usage (unknown scenario name, existing output directory, ...)."""
 
@@ -31,6 +37,7 @@ __all__ = [
     "FreefloatError",
     "MissingSiteError",
     "ModelError",
+    "MotorError",
     "ScenarioError",
     "UsageError",
 ]

@@ -10,6 +10,7 @@ error (a 1 % mass error gives 1e-3).
 
 from __future__ import annotations
 
+import re
 from dataclasses import replace
 from pathlib import Path
 
@@ -20,7 +21,7 @@ import pytest
 from chains import load_chain, random_chain
 
 from freefloat import models
-from freefloat.controller.builtin import ComputedTorque
+from freefloat.controller.builtin import ComputedTorque, GjmRacTorque
 from freefloat.controller.conventions import (
     base_accel_pin_to_world,
     base_accel_world_to_mj,
@@ -31,7 +32,7 @@ from freefloat.controller.conventions import (
 from freefloat.controller.dynamics import FreeFloatingDynamics
 from freefloat.controller.protocol import Command
 from freefloat.controller.robot import FreeFloatingRobot
-from freefloat.validation.errors import ScenarioError
+from freefloat.validation.errors import MotorError, ScenarioError
 from freefloat.validation.model.loader import load_model
 from freefloat.validation.run.prepare import prepare
 from freefloat.validation.run.runner import run_scenario
@@ -197,7 +198,7 @@ def test_torque_limits_clip_and_are_reported(tmp_path):
     assert s["checks"]["joint_accel_model"]["passed"], s["checks"]["joint_accel_model"]
 
 
-def test_torques_on_a_model_without_motors_are_refused_by_name(tmp_path):
+def _servo_only_model(tmp_path: Path) -> Path:
     text = models.model_path("seed_3dof").read_text()
     for i in (1, 2, 3):
         text = text.replace(f'<motor name="joint{i}_motor" joint="joint{i}" gear="1" '
@@ -205,22 +206,102 @@ def test_torques_on_a_model_without_motors_are_refused_by_name(tmp_path):
     text = text.replace('ctrl="0 0 0 0 0 0"', 'ctrl="0 0 0"')
     p = tmp_path / "seed_servos.xml"
     p.write_text(text)
-    sc = _scenario_on(tmp_path, p)
+    return p
+
+
+class _Torques:  # a user's controller returning torques: its kind shows at its first command
+    def command(self, t, state):
+        return Command(tau=np.zeros(3))
+
+
+MISSING = (r"seed_servos\.xml: actuators: the controller {cls} {what}, but joints \['joint1', "
+           r"'joint2', 'joint3'\] have no <motor> actuator in the model\. Fix: add <motor "
+           r"name=\"jointN_motor\" joint=\"jointN\" gear=\"1\"/> next to each velocity servo")
+
+
+def test_torques_on_a_model_without_motors_are_refused_by_name(tmp_path):
+    sc = _scenario_on(tmp_path, _servo_only_model(tmp_path))
     # a built-in torque controller: refused before the run, file, key and line named
     with pytest.raises(ScenarioError, match=r"sc.toml: \[controller.type \(line \d+\)\] "
                        r"controller type 'computed_torque' drives joint torques, but joints "
                        r"\['joint1', 'joint2', 'joint3'\] of .*seed_servos.xml have no <motor>"):
         prepare(sc)
 
-    class Torques:  # a user's controller returning torques: refused at its first tick
-        def command(self, t, state):
-            return Command(tau=np.zeros(3))
 
-    res = run_scenario(sc, write=False, record=False, controller=Torques())
-    assert res.summary["status"] == "controller_error"
-    err = res.summary["controller_error"]["error"]
-    assert "no <motor> actuator" in err and "joint1" in err and "Command.qd" in err
-    assert "seed_servos.xml" in err
+@pytest.mark.parametrize("mode", ["python", "compiled"])
+def test_a_user_torque_controller_without_motors_is_bad_input(tmp_path, mode, monkeypatch):
+    """Regression (issue 24): a controller returning torques on a model without motors ran
+    into a controller_error (exit 1, a table of PART rows). It is bad input (the model): a
+    MotorError (exit 2) at the first command, naming the model, the joints and the fix, on
+    either loop; nothing is written."""
+    from freefloat.controller import kernel
+
+    monkeypatch.setenv(kernel.ENV, mode)
+    sc = _scenario_on(tmp_path, _servo_only_model(tmp_path), "seed-line")
+    out = tmp_path / "out"
+    with pytest.raises(MotorError, match=MISSING.format(
+            cls="_Torques", what=r"returned joint torques \(Command\.tau\) at its first "
+                                 r"command")):
+        run_scenario(sc, out, controller=_Torques())
+    assert not out.exists()
+
+
+def test_a_builtin_torque_controller_named_otherwise_is_refused_before_the_run(tmp_path,
+                                                                                freefloat):
+    """The built-in torque controllers are known to drive torques however they are named (the
+    API, ``--controller``): refused before the first step, exit 2, no output directory."""
+    model = _servo_only_model(tmp_path)
+    sc = _scenario_on(tmp_path, model, "seed-line")
+    with pytest.raises(MotorError, match=MISSING.format(cls="GjmRacTorque",
+                                                        what="drives joint torques")):
+        prepare(sc, GjmRacTorque)
+    out = tmp_path / "out"
+    p = freefloat("run", str(tmp_path / "sc.toml"), "--controller",
+                  "freefloat.controller.builtin:GjmRacTorque", "--out", str(out))
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+    assert re.search(MISSING.format(cls="GjmRacTorque", what="drives joint torques"),
+                     p.stderr), p.stderr
+    assert p.stdout == "" and not out.exists()
+    # a user's torque controller from the command line: the same, at its first command
+    (tmp_path / "tq.py").write_text("import numpy as np\nfrom freefloat import Command\n"
+                                    "class T:\n    def __init__(self, robot):\n        pass\n"
+                                    "    def command(self, t, state):\n"
+                                    "        return Command(tau=np.zeros(3))\n")
+    p = freefloat("run", str(tmp_path / "sc.toml"), "--controller", f"{tmp_path / 'tq.py'}:T",
+                  "--out", str(out))
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+    assert "the controller T returned joint torques (Command.tau) at its first command" \
+        in p.stderr and "PART" not in p.stdout
+    assert not out.exists()
+    # in `freefloat check`'s worker processes: the refusal reaches the parent (it did not
+    # unpickle: BrokenProcessPool traceback), exit 2, the other worker ended
+    (tmp_path / "user.toml").write_text((tmp_path / "sc.toml").read_text().replace(
+        'type = "gjm_rmrc"', f'type = "python"\nentry = "{tmp_path / "tq.py"}:T"'))
+    for bad in ("sc.toml", "user.toml"):  # the built-in (before the run), the user's (first tick)
+        args = ["check", str(tmp_path / "sc.toml"), "planar-1dof-sweep", "--jobs", "2", "--quiet"]
+        if bad == "sc.toml":
+            (tmp_path / "bt.toml").write_text((tmp_path / "sc.toml").read_text().replace(
+                'type = "gjm_rmrc"', 'type = "python"\nentry = '
+                '"freefloat.controller.builtin:GjmRacTorque"'))
+            args[1] = str(tmp_path / "bt.toml")
+        else:
+            args[1] = str(tmp_path / "user.toml")
+        p = freefloat(*args)
+        assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+        assert re.search(r"^freefloat: error: .*seed_servos\.xml: actuators: the controller "
+                         r"(GjmRacTorque|T) ", p.stderr), p.stderr
+
+
+def test_refusals_cross_process_boundaries():
+    """A FreefloatError raised in a worker process is pickled back to the parent: every
+    subclass, whatever its __init__ takes, as itself with its message and attributes."""
+    import pickle
+
+    for exc in (ScenarioError("a.toml", "duration", "must be > 0.", "fix it."),
+                MotorError("m.xml", "actuators", "no motors.", "add them.")):
+        back = pickle.loads(pickle.dumps(exc))
+        assert type(back) is type(exc) and str(back) == str(exc)
+        assert back.__dict__ == exc.__dict__
 
 
 def test_velocity_runs_leave_the_motors_idle(shipped_run):

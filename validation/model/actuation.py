@@ -80,14 +80,12 @@ class Actuation:
         """
         missing = [nm for nm, a in zip(joint_names, self.motor, strict=True) if a < 0]
         if missing:
-            raise ValueError(f"returned joint torques (Command.tau) but joints {missing} have no "
-                             "<motor> actuator in the model: add <motor joint=... gear=\"1\"/> "
-                             "next to each velocity servo, or return joint rates (Command.qd)")
+            raise ValueError(f"joints {missing} have no <motor> actuator in the model")
         geared = [nm for nm, a in zip(joint_names, self.motor, strict=True)
                   if m.actuator_gear[a, 0] != 1.0]
         if geared:
-            raise ValueError(f"the motors of joints {geared} have a gear other than 1; the "
-                             "harness writes torques [N m] into ctrl: set gear=\"1\"")
+            raise ValueError(f"the motors of joints {geared} have a gear other than 1 (the "
+                             "harness writes torques [N m] into ctrl: set gear=\"1\")")
         for a in self.servo[self.servo >= 0]:
             m.actuator_gainprm[a, :] = 0.0
             m.actuator_biasprm[a, :] = 0.0

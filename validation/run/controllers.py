@@ -10,6 +10,7 @@ scenario key and line, and where in the user's code it went wrong.
 
 from __future__ import annotations
 
+import copy
 import importlib
 import importlib.util
 import inspect
@@ -23,7 +24,7 @@ import numpy as np
 from freefloat.controller.builtin import BUILTIN
 from freefloat.controller.choices import ControllerType
 from freefloat.controller.protocol import Reference, RobotDescription
-from freefloat.validation.errors import ScenarioError
+from freefloat.validation.errors import MotorError, ScenarioError
 
 
 def user_code_location(exc: BaseException) -> str:
@@ -99,6 +100,12 @@ def build_controller(setup: Any, controller: Any = None) -> Any:
                             tau_max=setup.actuation.tau_max)
     setup.description = desc
     src = str(s.path or s.name)
+    return _motors_present(setup, _build(setup, controller, desc, src))
+
+
+def _build(setup: Any, controller: Any, desc: RobotDescription, src: str) -> Any:
+    s = setup.scenario
+    c = s.controller
     if controller is not None and not inspect.isclass(controller):
         if not callable(getattr(controller, "command", None)):
             raise ScenarioError(src, "controller", f"{controller!r} has no `command(t, state)` "
@@ -114,6 +121,35 @@ def build_controller(setup: Any, controller: Any = None) -> Any:
     key = s.where("controller.entry") if "controller.entry" not in s.overrides else "--controller"
     cls = load_class(c.entry, s.path.parent if s.path is not None else Path.cwd(), src, key)
     return _construct(cls, desc, dict(c.params or {}), c.entry, src, key)
+
+
+def motor_error(setup: Any, problem: str) -> MotorError:
+    """The refusal of joint torques on a model that cannot take them (``problem``: what
+    validation.model.actuation found), naming the model, the controller and the fix."""
+    name = type(setup.controller).__qualname__ if setup.controller is not None else "controller"
+    return MotorError(str(setup.lm.path), "actuators", f"the controller {name} {problem}.",
+                      "add <motor name=\"jointN_motor\" joint=\"jointN\" gear=\"1\"/> next to "
+                      "each velocity servo (models/README.md), or use a controller that returns "
+                      "joint rates (Command.qd).")
+
+
+def _motors_present(setup: Any, ctl: Any) -> Any:
+    """``ctl``, refused before the first step if it is known to drive joint torques (a built-in
+    torque controller, however it was named: a scenario type, ``--controller`` or the API) on a
+    model without a motor (gear 1) on every joint. A user's controller shows its kind only at
+    its first command: refused there (validation/run/simulate.py), as the same MotorError."""
+    from freefloat.controller.builtin import _TorqueLevel
+
+    if not isinstance(ctl, _TorqueLevel):
+        return ctl
+    lm, act = setup.lm, setup.actuation
+    if (act.motor < 0).any() or (lm.mj.actuator_gear[act.motor[act.motor >= 0], 0] != 1).any():
+        setup.controller = ctl
+        try:
+            act.drive_torques(copy.copy(lm.mj), lm.actuated_names)  # its refusal only
+        except ValueError as exc:
+            raise motor_error(setup, f"drives joint torques, but {exc}") from None
+    return ctl
 
 
 def _construct(cls: type, desc: RobotDescription, params: dict, name: str, src: str, key: str

@@ -24,7 +24,7 @@ from freefloat.controller.kernel import run_report
 from freefloat.validation.analysis import intervals
 from freefloat.validation.analysis.samples import Analysis
 from freefloat.validation.checks import Check, RunData
-from freefloat.validation.errors import UsageError
+from freefloat.validation.errors import FreefloatError, UsageError
 from freefloat.validation.model import mj_adapter
 from freefloat.validation.results.outputs import (
     RECORDING,
@@ -125,6 +125,7 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
     for note in setup.notes:  # warnings are said before the run (and kept in the summary)
         if note.startswith("warning: "):
             sys.stderr.write(f"freefloat: {note}\n")
+    existed = out_dir is not None and out_dir.exists()
     out = prepare_out_dir(out_dir, scenario.name, inputs) if write else None
     rrd_tmp = tmp_name(out / RECORDING) if (record and out is not None) else None
     # The handler stays installed until the last file is written: a second Ctrl-C during the
@@ -132,9 +133,14 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
     with _StopFlag() as stop:
         try:
             return _run(setup, out, rrd_tmp, stop, spawn, connect, progress)
-        except BaseException:
+        except BaseException as exc:
             if rrd_tmp is not None:
                 rrd_tmp.unlink(missing_ok=True)
+            # bad input found at the first command (e.g. torques on a model without motors,
+            # exit 2): nothing ran, so the directory made for it goes too
+            if isinstance(exc, FreefloatError) and out is not None and not existed \
+                    and not any(out.iterdir()):
+                out.rmdir()
             raise
 
 

@@ -21,6 +21,8 @@ import numpy as np
 from freefloat.controller.conventions import state_from_mj
 from freefloat.controller.kernel import state_converter
 from freefloat.controller.protocol import Command
+from freefloat.validation.errors import MotorError
+from freefloat.validation.run.controllers import motor_error
 from freefloat.validation.run.prepare import RunSetup
 
 _WARN = mujoco.mjtWarning
@@ -189,6 +191,8 @@ class Simulation:
                 try:
                     out = command(d.time, qpos, qvel)
                     ctrl[command.sel] = out  # the set the first command picked
+                except MotorError:  # bad input (the model), not a controller fault
+                    raise
                 except Exception as exc:  # the controller's fault: named, the samples kept
                     self._controller_error(k, exc)
                     return
@@ -228,6 +232,8 @@ class Simulation:
                 k1 = min(N, (k // every + 1) * every)
                 try:
                     code = loop.run(k, k1, stop)
+                except MotorError:
+                    raise
                 except Exception as exc:  # the controller's fault (or a refusal of _Tick.check)
                     self._controller_error(loop.loop.k, exc)
                     return
@@ -356,8 +362,9 @@ class _Tick:
                 try:
                     self.sel = _as_slice(s.actuation.drive_torques(s.lm.mj,
                                                                    s.lm.actuated_names))
-                except ValueError as exc:
-                    raise ControllerFault(f"{exc} (model {s.lm.path})") from None
+                except ValueError as exc:  # the model, not the controller: exit 2, named
+                    raise motor_error(s, f"returned joint torques (Command.tau) at its "
+                                      f"first command, but {exc}") from None
         elif torque != self.torque:
             raise ControllerFault(f"returned joint {'torques' if torque else 'rates'} after "
                                   f"joint {'rates' if torque else 'torques'}: the first command "

@@ -118,6 +118,11 @@ def _parallel(jobs: list, workers: int) -> list[dict]:
             proc.kill()
         ex.shutdown(wait=True, cancel_futures=True)
         raise _CheckInterrupted(f"{len(done)} of {len(jobs)} scenarios had finished") from None
+    except BaseException:  # bad input found in a worker (exit 2): the others are ended too
+        for proc in list(getattr(ex, "_processes", {}).values()):
+            proc.kill()
+        ex.shutdown(wait=True, cancel_futures=True)
+        raise
     finally:
         signal.signal(signal.SIGTERM, old)
     ex.shutdown()
