@@ -3,6 +3,7 @@
     import freefloat
     sc = freefloat.load("seed-line").replace(duration=6, trajectory={"duration": 4})
     res = freefloat.run(sc, controller=MyController)       # a class: built with the robot
+    res = freefloat.run(sc, controller=functools.partial(MyController, gain=2.0))  # a factory
     print(res.passed, res.checks["tracking_error"].value)  # [m]
     table = res.timeseries                                  # pyarrow.Table, units in metadata
 
@@ -75,8 +76,12 @@ def run(scenario: Scenario | str | Path, controller: Any = None, *,
 
     Args:
         controller: replaces the scenario's controller: a class constructed as
-            ``cls(robot: RobotDescription, **[controller.params])``, or an object with
-            ``command(t, state)`` (see :mod:`freefloat.controller.protocol`).
+            ``cls(robot: RobotDescription, **[controller.params])``, an object with
+            ``command(t, state)`` (see :mod:`freefloat.controller.protocol`), or a factory:
+            any callable returning a controller given the RobotDescription, e.g.
+            ``functools.partial(MyController, gain=2.0)``. Parameters through the scenario
+            instead: ``sc.replace(controller={"type": "python", "entry": "my_ctl.py:MyCtl",
+            "params": {"gain": 2.0}})``.
         out: output directory (new or empty); implies ``write``.
         write: write summary.json and timeseries.parquet (default: only when ``out`` given).
         record: also write the Rerun recording (needs ``write``).

@@ -240,6 +240,66 @@ def test_the_api_runs_a_controller_object_and_a_class(ctl_dir):
         freefloat.run(sc, controller=object())
 
 
+def test_the_api_takes_a_factory_and_parameters(ctl_dir):
+    """Regression (issue 24): ``controller=functools.partial(Cls, gain=...)`` or a factory was
+    refused ("has no `command`"). Any callable returning a controller given the
+    RobotDescription is one; parameters also go through ``sc.replace(controller=...)`` (the
+    README's form), validated like the TOML. Each reaches the constructor."""
+    import functools
+
+    sys.path.insert(0, str(ctl_dir))
+    try:
+        import ctl  # the user's module
+    finally:
+        sys.path.remove(str(ctl_dir))
+    sc = freefloat.load("seed-line").replace(duration=0.2, trajectory={"duration": 0.1,
+                                                                   "start_time": 0.05})
+    seen = []
+
+    class Gain(ctl.Zero):
+        def __init__(self, robot, gain=1.0):
+            super().__init__(robot)
+            seen.append((type(robot).__name__, gain))
+
+    runs = [freefloat.run(sc, controller=functools.partial(Gain, gain=2.0)),
+            freefloat.run(sc, controller=lambda robot: Gain(robot, gain=3.0)),
+            freefloat.run(sc.replace(controller={"type": "python", "entry": "ctl.py:Zero",
+                                                 "params": {"gain": 4.0}}), controller=Gain)]
+    assert [r.status for r in runs] == ["completed"] * 3
+    assert seen == [("RobotDescription", 2.0), ("RobotDescription", 3.0),
+                    ("RobotDescription", 4.0)]
+    assert runs[0].summary["controller"]["class"].endswith("Gain")
+    # the scenario's params reach a file entry too (no controller= at all)
+    res = freefloat.run(freefloat.load(str(_scenario(ctl_dir, "ctl.py:Raises", "when = 0.1",
+                                                     duration=0.2))))
+    assert res.status == "controller_error" and "t = 0.1 s" in res.summary["reason"]
+    # what a factory must be, named
+    with pytest.raises(freefloat.FreefloatError, match=r"<lambda>\(robot\) returned 3, which "
+                       r"has no `command\(t, state\)` method"):
+        freefloat.run(sc, controller=lambda robot: 3)
+    with pytest.raises(freefloat.FreefloatError, match=r"cannot be called as <lambda>\(robot\)"):
+        freefloat.run(sc, controller=lambda: None)
+    with pytest.raises(freefloat.FreefloatError, match=r"partial\(.*Gain, gian=2\) cannot be "
+                       r"called"):
+        freefloat.run(sc, controller=functools.partial(Gain, gian=2))
+
+
+def test_readme_lists_the_protocol_fields():
+    """The README's controller protocol section names every field of RobotState and
+    RobotDescription (issue 24: a user had to read the source)."""
+    import dataclasses
+
+    from freefloat.controller.conventions import RobotState
+    from freefloat.controller.protocol import RobotDescription
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    section = readme.split("### The controller protocol")[1].split("\n## ")[0]
+    for name in [*RobotState._fields, *(f.name for f in dataclasses.fields(RobotDescription))]:
+        assert f"`{name}`" in section, name
+    assert "functools.partial(MyController" in section and "factory" in section
+    assert 'sc.replace(controller={"type": "python"' in section
+
+
 def test_replace_is_validated_like_the_toml():
     sc = freefloat.load("seed-line")
     v = sc.replace(duration=3, trajectory={"offset": [0.5, 0, 0], "duration": 1.0})

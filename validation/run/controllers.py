@@ -107,11 +107,23 @@ def _build(setup: Any, controller: Any, desc: RobotDescription, src: str) -> Any
     s = setup.scenario
     c = s.controller
     if controller is not None and not inspect.isclass(controller):
-        if not callable(getattr(controller, "command", None)):
-            raise ScenarioError(src, "controller", f"{controller!r} has no `command(t, state)` "
-                                "method.", "pass a controller class or object (freefloat."
-                                "controller.protocol.Controller).")
-        return controller
+        if callable(getattr(controller, "command", None)):
+            return controller  # an object, built already
+        if callable(controller):  # a factory: functools.partial(Cls, ...), a function, ...
+            name = _callable_name(controller)
+            built = _construct(controller, desc, dict(c.params or {}), name, src, "controller",
+                               factory=True)
+            if not callable(getattr(built, "command", None)):
+                raise ScenarioError(src, "controller", f"{name}(robot) returned {built!r}, "
+                                    "which has no `command(t, state)` method.", "return a "
+                                    "controller object (freefloat.controller.protocol."
+                                    "Controller) from the factory.")
+            return built
+        raise ScenarioError(src, "controller", f"{controller!r} has no `command(t, state)` "
+                            "method.", "pass a controller class, an object with command(t, "
+                            "state), or a factory: any callable taking the RobotDescription "
+                            "(e.g. functools.partial(MyController, gain=2.0)) that returns "
+                            "one (freefloat.controller.protocol.Controller).")
     if controller is not None:
         return _construct(controller, desc, dict(c.params or {}), controller.__qualname__,
                           src, "controller")
@@ -152,17 +164,43 @@ def _motors_present(setup: Any, ctl: Any) -> Any:
     return ctl
 
 
-def _construct(cls: type, desc: RobotDescription, params: dict, name: str, src: str, key: str
-               ) -> Any:
+def _callable_name(f: Any) -> str:
+    """How a factory is named in messages: ``partial(MyController, gain=2.0)``, a function's
+    qualified name, else its repr."""
+    import functools
+
+    if isinstance(f, functools.partial):
+        args = [repr(a) for a in f.args] + [f"{k}={v!r}" for k, v in f.keywords.items()]
+        return f"partial({_callable_name(f.func)}{''.join(', ' + a for a in args)})"
+    name = getattr(f, "__qualname__", None)
+    return name.split(".<locals>.")[-1] if name else repr(f)
+
+
+def _construct(cls: Any, desc: RobotDescription, params: dict, name: str, src: str, key: str,
+               factory: bool = False) -> Any:
     """``cls(desc, **params)``, its failures named (parameters that do not fit, or what the
-    constructor raised and where)."""
-    if not callable(getattr(cls, "command", None)):
+    constructor raised and where). ``factory``: ``cls`` is any callable returning a controller
+    (the caller checks what it returned), not a class that must have ``command``."""
+    if not factory and not callable(getattr(cls, "command", None)):
         raise ScenarioError(src, key, f"{name} has no `command(t, state)` method, so it is not "
                             "a controller.", "add `def command(self, t, state)` returning "
                             "joint rates [rad/s].")
     try:
-        inspect.signature(cls).bind(desc, **params)
+        sig = inspect.signature(cls)
+    except ValueError as exc:  # e.g. a partial whose keywords its function does not take
+        raise ScenarioError(src, key, f"{name} cannot be called: {exc}.", "give the "
+                            "function's own keyword arguments.") from None
+    except TypeError:  # no signature to read (a builtin): the call will tell
+        sig = None
+    try:
+        if sig is not None:
+            sig.bind(desc, **params)
     except TypeError as exc:
+        if factory and not params:
+            raise ScenarioError(src, key, f"{name} cannot be called as {name}(robot): {exc}.",
+                                "a factory takes the RobotDescription as its one positional "
+                                "argument, e.g. lambda robot: MyController(robot, gain=2.0).") \
+                from None
         raise ScenarioError(src, "controller.params", f"{name} does not take these "
                             f"parameters: {exc}.", "match [controller.params] to the "
                             "constructor's keyword arguments.") from None
