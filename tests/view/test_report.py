@@ -156,3 +156,32 @@ def test_readable_ticks_no_offset_and_units(tmp_path):
     assert not any("0.0000" in lb for lb in labels), labels
     offset = ax2.yaxis.get_offset_text().get_text().replace("\N{MINUS SIGN}", "-")
     assert "10^{-14}" in offset, offset  # scientific: x10^-14 above the axis, once
+
+
+def test_run_report_names_the_controller_that_ran_and_every_override(tmp_path, freefloat):
+    """Regression (issue 24): the run report named neither a ``--controller`` override nor the
+    other overrides (the summary had them): both now stand in its text and its Run table."""
+    out = tmp_path / "o"
+    p = freefloat("run", "planar-1dof-sweep", "--controller",
+                  "freefloat.controller.builtin:Prescribed", "--timestep", "5e-4",
+                  "--duration", "9", "--record-rate", "50", "--quiet", "--out", str(out))
+    assert p.returncode in (0, 1) and "Traceback" not in p.stderr, p.stderr
+    assert freefloat("report", str(out)).returncode == 0
+    text = html.unescape((out / "report.html").read_text(encoding="utf-8"))
+    assert re.search(r"Controller: Prescribed \(type python, entry freefloat\.controller\."
+                     r"builtin:Prescribed\); from --controller\. Overrides: --controller, "
+                     r"--duration, --record-rate, --timestep", text), text[:3000]
+    rows = {r[0]: r[1:] for r in re.findall(r"<tr[^>]*><td>([^<]*)</td><td[^>]*>([^<]*)</td>"
+                                            r"<td[^>]*>([^<]*)</td></tr>", text)}
+    assert rows["controller"] == ("Prescribed (type python, entry freefloat.controller.builtin:"
+                                  "Prescribed)", "--controller (override)")
+    assert rows["override --timestep"] == ("0.0005 s", "command line")
+    assert rows["override --duration"] == ("9 s", "command line")
+    assert rows["override --record-rate"] == ("50 Hz", "command line")
+    assert rows["integrator"] == ("RK4", "scenario file")
+    # without overrides: the scenario's own controller, and "none"
+    out2 = tmp_path / "o2"
+    freefloat("run", "planar-1dof-sweep", "--quiet", "--out", str(out2))
+    assert freefloat("report", str(out2)).returncode == 0
+    text = html.unescape((out2 / "report.html").read_text(encoding="utf-8"))
+    assert re.search(r"Controller: Prescribed \(type prescribed\)\. Overrides: none", text)

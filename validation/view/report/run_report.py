@@ -172,6 +172,46 @@ def error_figure(page: Page, summary: dict, cols: dict) -> None:
                 "dashed: the check's tolerance")
 
 
+#: a summary's ``overrides`` key -> (the command-line option, the run's value of it)
+_OVERRIDES = {
+    "timestep": ("--timestep", lambda s: f"{s['parameters']['timestep']:g} s"),
+    "integrator": ("--integrator", lambda s: s["parameters"]["integrator"]),
+    "duration": ("--duration", lambda s: f"{s['parameters']['duration']:g} s"),
+    "controller": ("--control-rate", lambda s: f"{s['parameters']['control_rate']:g} Hz"),
+    "record": ("--record-rate", lambda s: f"{s['parameters']['record_rate']:g} Hz"),
+    "controller.entry": ("--controller", lambda s: s["controller"]["entry"]),
+}
+
+
+def run_settings(summary: dict) -> list[list[str]]:
+    """Rows (setting, value, from) of the run's controller and every override: what ran, not
+    only what the scenario file says (a ``--controller`` or ``--timestep`` changes that)."""
+    c = summary.get("controller", {})
+    par = summary.get("parameters", {})
+    ov = set(summary.get("overrides", []))
+    entry = f", entry {c['entry']}" if c.get("entry") else ""
+    rows = [["controller", f"{c.get('class', '?')} (type {c.get('type', '?')}{entry})",
+             "--controller (override)" if "controller.entry" in ov else "scenario file"]]
+    for key in sorted(ov):
+        opt, value = _OVERRIDES.get(key, (key, lambda s: ""))
+        try:
+            shown = value(summary)
+        except (KeyError, TypeError, ValueError):
+            shown = ""
+        rows.append([f"override {opt}", shown, "command line"])
+    for key, unit in (("timestep", "s"), ("integrator", ""), ("duration", "s"),
+                      ("control_rate", "Hz"), ("record_rate", "Hz")):
+        if key in par and not _overridden(key, ov):
+            v = par[key]
+            rows.append([key.replace("_", " "), f"{v:g} {unit}".strip()
+                         if isinstance(v, int | float) else str(v), "scenario file"])
+    return rows
+
+
+def _overridden(param: str, ov: set[str]) -> bool:
+    return {"control_rate": "controller", "record_rate": "record"}.get(param, param) in ov
+
+
 def _fmt(v) -> str:
     return f"{v:.3e}" if isinstance(v, int | float) else str(v)
 
@@ -186,8 +226,16 @@ def run_report(run_dir: Path, title_prefix: str = "") -> Path:
            f"{'PASSED' if summary['passed'] else 'FAILED'}. Model {summary.get('model_file')}"
            + (f"; controller model {summary['controller_model_file']} (model mismatch)"
               if summary.get("controller_model_file") else "") + ".")
+    overrides = [r[0].removeprefix("override ") for r in run_settings(summary)
+                 if r[0].startswith("override ")]
+    page.p(f"Controller: {run_settings(summary)[0][1]}"
+           + ("; from --controller" if "controller.entry" in summary.get("overrides", [])
+              else "") + ". Overrides: " + (", ".join(overrides) if overrides else "none")
+           + " (the table below).")
     for note in summary.get("notes", []):
         page.p(f"Note: {note}")
+    page.h2("Run")
+    page.table(["setting", "value", "from"], run_settings(summary))
     page.h2("Checks")
     rows, classes = [], []
     complete = summary["status"] == "completed"
