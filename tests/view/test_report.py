@@ -185,3 +185,95 @@ def test_run_report_names_the_controller_that_ran_and_every_override(tmp_path, f
     assert freefloat("report", str(out2)).returncode == 0
     text = html.unescape((out2 / "report.html").read_text(encoding="utf-8"))
     assert re.search(r"Controller: Prescribed \(type prescribed\)\. Overrides: none", text)
+
+
+# ------------------------------------------------------------------ campaign report (issue 24)
+ZIPPED = """
+name = "zipped"
+description = "short seed-line, line and run durations swept together"
+scenario = "seed-line"
+[overrides]
+"trajectory.offset" = [-0.2, 0.12, 0.1]
+[[sweep]]
+keys = ["trajectory.duration", "duration"]
+values = [[1.0, 2.0], [1.5, 2.5], [2.0, 3.0], [2.5, 3.5]]
+"""
+
+
+def test_campaign_report_reads_as_written_for_a_person(tmp_path):
+    """Regressions (issue 24): the header printed raw Python dicts; the x axis of a zipped
+    sweep was the run's ``duration`` (sorted first) rather than the swept line duration; the
+    worst runs' reports were drawn one after the other and again on every report."""
+    from freefloat.validation.view.report import write_report
+
+    (tmp_path / "zipped.toml").write_text(ZIPPED)
+    res = run_campaign(load_campaign(tmp_path / "zipped.toml"), tmp_path / "camp", workers=2)
+    assert res.status == "complete"
+    d = tmp_path / "camp"
+    write_report(d)
+    text = html.unescape((d / "report.html").read_text(encoding="utf-8"))
+    head = text.split("</h1>")[1].split("<h2>")[0]
+    assert "{" not in head and "'type'" not in head, head
+    assert re.search(r"run on 2 local worker processes in [\d.]+ s wall\. Runs: 4 of 4 runs "
+                     r"done, \d passed, \d completed but failed a check\.", head), head
+    figs = re.findall(r"(\w+) against (trajectory\.duration|duration)[ ,(]", text)
+    assert figs and all(x == "trajectory.duration" for _, x in figs), figs
+    # 4 runs cannot make any rank correlation significant (p >= 1/12): none is claimed
+    assert "no significant rank correlation" in text and "rank correlation +" not in text
+    assert "permutation test" in text  # how it is decided is said
+    reports = sorted(d.glob("runs/*/report.html"))
+    assert len(reports) == 4
+    stamps = [r.stat().st_mtime_ns for r in reports]
+    write_report(d)  # again: the run reports are up to date, not redrawn
+    assert [r.stat().st_mtime_ns for r in reports] == stamps
+
+
+def test_rank_correlation_is_drawn_only_when_significant():
+    """Spearman's rho with a seeded permutation p-value; ties at their mean rank (a round-off
+    staircase stored in run order must not look ordered)."""
+    from freefloat.validation.view.report.campaign_report import PERMUTATIONS, spearman_test
+
+    rng = np.random.default_rng(1)
+    x = np.arange(13.0)
+    rho, p = spearman_test(x, rng.normal(size=13))
+    assert p > 0.05, (rho, p)  # noise: not significant
+    rho, p = spearman_test(x, np.exp(-x))
+    assert rho == pytest.approx(-1.0) and p <= 1.5 / (PERMUTATIONS + 1)
+    y = rng.normal(size=13)
+    assert spearman_test(x, y) == spearman_test(x, y)  # seeded: the same report every time
+    # all tied: constant, no correlation; ties get one mean rank (not their storage order)
+    assert np.isnan(spearman_test(x, np.ones(13))[0])
+    rho, _ = spearman_test(x, np.array([1.0] * 6 + [2.0] * 7))
+    assert rho == pytest.approx(np.corrcoef(x, [3.5] * 6 + [9.0] * 7)[0, 1])
+
+
+def test_check_panel_of_tiny_values_is_logarithmic_and_titles_fit():
+    """1e-15 against a 1e-10 tolerance on a linear axis read "0.0" (issue 24); such panels are
+    log, exact zeros drawn on the bottom edge; a long title is wrapped, never cut."""
+    from freefloat.validation.view.report.campaign_report import (
+        FIG_MIN_WIDTH,
+        _param_panel,
+        _wrapped,
+    )
+
+    x = np.arange(8.0)
+    y = np.array([3e-15, 4e-15, 2e-15, 5e-15, 3e-15, 0.0, 4e-15, 2e-15])
+    fig = new_figure(FIG_MIN_WIDTH, 470)
+    title = ("base_angular_velocity_model [rad/s] against the swept and the significantly "
+             "correlated parameters")
+    fig.suptitle(_wrapped(title, FIG_MIN_WIDTH))
+    ax = fig.add_subplot()
+    _param_panel(ax, x, y, np.ones(8, bool), 1e-10, "trajectory.duration",
+                 "base_angular_velocity_model", "rad/s", True)
+    assert ax.get_yscale() == "log"
+    fig.canvas.draw()
+    lo, hi = ax.get_ylim()
+    assert lo < 2e-15 and hi > 1e-10  # the values and the tolerance, decades apart, both shown
+    assert any("exactly 0 (1 runs)" in t.get_text() for t in ax.get_legend().get_texts())
+    box = fig._suptitle.get_window_extent()
+    assert box.x0 >= 0 and box.x1 <= fig.bbox.width, (box, fig.bbox)
+    # a spread of order one stays linear
+    fig2 = new_figure(FIG_MIN_WIDTH, 470)
+    ax2 = fig2.add_subplot()
+    _param_panel(ax2, x, 1.0 + x / 10, np.ones(8, bool), 3.0, "p", "c", "m", False)
+    assert ax2.get_yscale() == "linear"

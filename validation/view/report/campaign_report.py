@@ -2,8 +2,22 @@
 rate per check, and the worst runs (linked to their own run reports, written on the way).
 
 A parameter with few distinct values (a sweep axis, <= :data:`BOX_MAX_LEVELS`) gets one box per
-value; a dispersed one a scatter. Per check, the parameters shown are those its values follow
-most closely (|Spearman rank correlation|), at most :data:`MAX_PARAMS_PER_CHECK`.
+value; a dispersed one a scatter. Per check, the x axes are the swept parameters (the first key
+of a zipped sweep: the one the campaign varies, e.g. ``trajectory.duration`` rather than the run
+``duration`` that follows it), then the dispersed parameters its values follow significantly,
+most closely first (|Spearman rank correlation|), at most :data:`MAX_PARAMS_PER_CHECK`.
+
+A rank correlation is drawn (named in a panel's title) only when it is significant: a
+permutation test (:data:`PERMUTATIONS` shuffles of the runs, seeded, ties ranked by their mean
+rank) gives p, the share of shuffles whose |rho| reaches the observed one, and p must be below
+:data:`ALPHA` divided by the number of parameters tried for that check (Bonferroni). Otherwise
+the title says "no significant rank correlation" with its p; a dispersed parameter without one
+is not drawn at all.
+
+Check values that span more than :data:`LOG_SPAN` (their tolerance included) go on log axes;
+exact zeros among them are drawn on the bottom edge and counted in the legend.
+
+The worst runs' own reports are written in parallel (one process per core).
 """
 
 from __future__ import annotations
@@ -23,24 +37,49 @@ BOX_MAX_LEVELS = 20
 MAX_PARAMS_PER_CHECK = 3
 WORST_RUNS = 10
 PASS_NAMES = ("completed",)
+ALPHA = 0.01  # family-wise significance level of the drawn rank correlations, per check
+PERMUTATIONS = 4000  # shuffles of the permutation test (p resolves down to 1 / 4001)
+LOG_SPAN = 30.0  # max / min of a check's values (and tolerance) above which the axis is log
+FIG_MIN_WIDTH = 900  # [px]: room for a wrapped title above one panel
 
 
 def _ranks(x: np.ndarray) -> np.ndarray:
+    """Ranks 0..n-1, tied values sharing their mean rank (a staircase of equal round-off
+    values must not look ordered by the order it happened to be stored in)."""
     order = np.argsort(x, kind="stable")
     r = np.empty(len(x))
     r[order] = np.arange(len(x))
+    _, inv, counts = np.unique(x, return_inverse=True, return_counts=True)
+    if len(counts) < len(x):
+        sums = np.bincount(inv, weights=r)
+        r = (sums / counts)[inv]
     return r
 
 
 def spearman(x: np.ndarray, y: np.ndarray) -> float:
     """Rank correlation of two finite series (NaN if either is constant)."""
+    return spearman_test(x, y, permutations=0)[0]
+
+
+def spearman_test(x: np.ndarray, y: np.ndarray, permutations: int = PERMUTATIONS,
+                  seed: int = 0) -> tuple[float, float]:
+    """(rho, p): Spearman's rank correlation of the finite pairs and its two-sided permutation
+    p-value, (k + 1) / (permutations + 1) with k the shuffles of y whose |rho| is at least the
+    observed (seeded: the same report every time). (NaN, 1) for a constant series or fewer than
+    3 pairs; p is NaN when ``permutations`` is 0."""
     ok = np.isfinite(x) & np.isfinite(y)
-    if ok.sum() < 3:
-        return float("nan")
+    if ok.sum() < 3 or np.ptp(x[ok]) == 0 or np.ptp(y[ok]) == 0:
+        return float("nan"), 1.0
     rx, ry = _ranks(x[ok]), _ranks(y[ok])
-    if rx.std() == 0 or ry.std() == 0 or np.ptp(x[ok]) == 0 or np.ptp(y[ok]) == 0:
-        return float("nan")
-    return float(np.corrcoef(rx, ry)[0, 1])
+    rx, ry = rx - rx.mean(), ry - ry.mean()
+    norm = np.sqrt((rx @ rx) * (ry @ ry))
+    rho = float(rx @ ry / norm)
+    if permutations == 0:
+        return rho, float("nan")
+    rng = np.random.default_rng(seed)
+    shuffled = rng.permuted(np.broadcast_to(ry, (permutations, len(ry))), axis=1)
+    k = int(np.count_nonzero(np.abs(shuffled @ rx) / norm >= abs(rho) - 1e-12))
+    return rho, (k + 1) / (permutations + 1)
 
 
 def _read(d: Path) -> tuple[dict, dict[str, np.ndarray]]:
@@ -93,26 +132,106 @@ def param_label(name: str) -> str:
 def _param_panel(ax, x: np.ndarray, y: np.ndarray, passed: np.ndarray, tol: float,
                  pname: str, check: str, unit: str, swept: bool) -> None:
     levels = np.unique(x[np.isfinite(x)])
-    logy = np.nanmin(np.where(y > 0, y, np.nan)) > 0 if np.any(y > 0) else False
-    if logy and np.nanmax(y) / np.nanmin(np.where(y > 0, y, np.nan)) > 30:
+    fin = np.isfinite(y)
+    pos = y[fin & (y > 0)]
+    zero = fin & (y == 0)
+    span = [*pos, tol] if np.isfinite(tol) and tol > 0 else list(pos)
+    logy = len(pos) > 0 and not np.any(fin & (y < 0)) and max(span) / min(span) > LOG_SPAN
+    if logy:  # 1e-15 against a 1e-10 tolerance: on a linear axis every point reads "0.0"
         ax.set_yscale("log")
     unit_panel(ax, check, unit, param_label(pname), f"{check}-{pname}")
+    yp = np.where(zero, np.nan, y) if logy else y
     if swept and 1 < len(levels) <= BOX_MAX_LEVELS and len(levels) < len(x):
-        groups = [y[(x == v) & np.isfinite(y)] for v in levels]
+        groups = [yp[(x == v) & np.isfinite(yp)] for v in levels]
         width = 0.6 * (np.min(np.diff(levels)) if len(levels) > 1 else 1.0)
         ax.boxplot(groups, positions=levels, widths=width, manage_ticks=False)
-    ax.scatter(x[passed], y[passed], s=14, color="C0", label="passed", zorder=3)
-    ax.scatter(x[~passed], y[~passed], s=22, color="C3", marker="x", label="failed", zorder=3)
+    ax.scatter(x[passed], yp[passed], s=14, color="C0", label="passed", zorder=3)
+    ax.scatter(x[~passed], yp[~passed], s=22, color="C3", marker="x", label="failed", zorder=3)
     if np.isfinite(tol) and tol > 0:
         ax.axhline(tol, color="C3", linestyle="--", linewidth=1.2, label=f"tolerance {tol:.2g}")
+    if logy and zero.any():  # exact zeros: on the bottom edge, counted
+        ax.scatter(x[zero], np.zeros(zero.sum()), s=26, marker="v", color="0.35", zorder=3,
+                   label=f"exactly 0 ({int(zero.sum())} runs)", clip_on=False,
+                   transform=ax.get_xaxis_transform())
     readable_ticks(ax)
     ax.legend(fontsize="small", loc="best")
 
 
-def campaign_report(d: Path) -> Path:
-    """Write the campaign's report.html (and PNGs, and the worst runs' own reports)."""
+def _wrapped(text: str, width_px: int) -> str:
+    """``text`` broken into lines that fit ``width_px`` at the suptitle's size (~8.5 px a
+    character), so a long title is never cut at both ends."""
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, max(20, int(width_px / 8.5))))
+
+
+def _executor_text(ex: dict) -> str:
+    if ex.get("type") == "ray":
+        return f"a Ray cluster at {ex.get('address')}"
+    if ex.get("type") == "process_pool":
+        w = ex.get("workers")
+        return f"{w} local worker process{'es' if w != 1 else ''}" if w else "local processes"
+    return ", ".join(f"{k} {v}" for k, v in ex.items()) or "unknown"
+
+
+def _counts_text(k: dict) -> str:
+    if not k:
+        return ""
+    known = ("runs", "done", "passed", "completed", "failed_checks")
+    parts = [f"{k.get('done', 0)} of {k.get('runs', 0)} runs done", f"{k.get('passed', 0)} "
+             "passed", f"{k.get('failed_checks', 0)} completed but failed a check"]
+    parts += [f"{n} {s.replace('_', ' ')}" for s, n in k.items() if s not in known]
+    return ", ".join(parts)
+
+
+def _swept_axes(sweeps) -> tuple[list[str], set[str]]:
+    """(the key each sweep is plotted against: its first, in the file's order; every swept
+    key). A zipped sweep's other keys follow the first (e.g. the run's duration = the line's
+    + 2 s) and are not drawn again."""
+    return [sw.keys[0] for sw in sweeps], {k for sw in sweeps for k in sw.keys}
+
+
+def _up_to_date(run_dir: Path) -> bool:
+    """The run's report.html is newer than its results and than the code that draws it (a
+    campaign report written again, e.g. after a resume, redraws only what changed)."""
+    import freefloat.validation.view.plotting as plotting
+    import freefloat.validation.view.report.html as html
+    import freefloat.validation.view.report.run_report as rr
+
+    out = run_dir / "report.html"
+    if not out.is_file():
+        return False
+    inputs = [run_dir / "summary.json", run_dir / "timeseries.parquet",
+              Path(rr.__file__), Path(plotting.__file__), Path(html.__file__)]
+    return out.stat().st_mtime > max(p.stat().st_mtime for p in inputs if p.exists())
+
+
+def _one_run_report(job: tuple[Path, str]) -> Path:
     from freefloat.validation.view.report.run_report import run_report
 
+    run_report(job[0], title_prefix=job[1])
+    return job[0]
+
+
+def _run_reports(jobs: list[tuple[Path, str]]) -> list[Path]:
+    """The run reports of ``jobs`` (run directory, title prefix), on one spawned process per
+    core (each report is ~8 figures of matplotlib, seconds each: in series they took most of
+    a campaign report's time); the processes end with the pool."""
+    import multiprocessing
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+
+    done = [j[0] for j in jobs if _up_to_date(j[0])]
+    jobs = [j for j in jobs if j[0] not in done]
+    workers = min(len(jobs), os.cpu_count() or 1)
+    if workers <= 1:
+        return done + [_one_run_report(j) for j in jobs]
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as ex:
+        return done + list(ex.map(_one_run_report, jobs))
+
+
+def campaign_report(d: Path) -> Path:
+    """Write the campaign's report.html (and PNGs, and the worst runs' own reports)."""
     d = Path(d)
     meta, rows = _read(d)
     n = len(rows["run"])
@@ -122,13 +241,17 @@ def campaign_report(d: Path) -> Path:
            f"{meta.get('seed')}, {n} runs"
            + (f", model mismatch: dispersed model to the {meta['mismatch']}"
               if meta.get("mismatch") else "")
-           + f". Executor {meta.get('executor', {})}. Counts: {counts}.")
+           + f"; run on {_executor_text(meta.get('executor', {}))}"
+           + (f" in {meta['wall_time_s']:.1f} s wall" if isinstance(meta.get("wall_time_s"),
+                                                                   int | float) else "")
+           + (f". Runs: {_counts_text(counts)}" if counts else "") + ".")
     swept: set[str] = set()
+    sweep_axes: list[str] = []
     if meta.get("campaign_text"):
         from freefloat.validation.studies.campaign.spec import parse_campaign
 
         with contextlib.suppress(Exception):  # a report of an older file still draws
-            swept = {k for sw in parse_campaign(meta["campaign_text"]).sweeps for k in sw.keys}
+            sweep_axes, swept = _swept_axes(parse_campaign(meta["campaign_text"]).sweeps)
     checks = sorted(k[6:] for k in rows if k.startswith("check:"))
     params = sorted(k[6:] for k in rows if k.startswith("param:"))
     status = rows["status"]
@@ -175,36 +298,62 @@ def campaign_report(d: Path) -> Path:
     if not varying:
         page.p("No parameter varies in this campaign.")
     passed_all = np.array([bool(v) for v in rows["passed"]])
+    px = {p: _floats(rows[f"param:{p}"]) for p in varying}
+    # the x axes: each sweep's first key, then the dispersed parameters (not a key of a sweep)
+    axes_first = [p for p in sweep_axes if p in px]
+    others = [p for p in varying if p not in swept]
+    candidates = axes_first + others
+    flat: list[str] = []
     for c in checks:
         y = _floats(rows[f"check:{c}"])
         if np.ptp(y[np.isfinite(y)]) == 0 if np.any(np.isfinite(y)) else True:
             continue  # constant (e.g. exactly 0): nothing to show against parameters
         ok = np.array([bool(v) if v is not None else False for v in rows[f"pass:{c}"]])
         tol = float(np.nanmax(_floats(rows[f"tol:{c}"]))) if f"tol:{c}" in rows else np.nan
-        ranked = []
-        for p in sorted(varying, key=lambda p: -abs(np.nan_to_num(
-                spearman(_floats(rows[f"param:{p}"]), y)))):
-            x = _floats(rows[f"param:{p}"])
-            # a parameter that moves in lockstep with one shown (a zipped sweep key, a mass
-            # and its relative change) adds nothing: skip it
-            if any(abs(spearman(x, _floats(rows[f"param:{q}"]))) > 1 - 1e-12 for q in ranked):
+        tests = {p: spearman_test(px[p], y) for p in candidates}
+        alpha = ALPHA / max(len(candidates), 1)  # Bonferroni over the parameters tried
+        significant = {p for p, (rho, pv) in tests.items() if np.isfinite(rho) and pv < alpha}
+        ranked = list(axes_first)
+        for p in sorted((q for q in others if q in significant),
+                        key=lambda q: -abs(tests[q][0])):
+            # a parameter that moves in lockstep with one shown (a mass and its relative
+            # change) adds nothing: skip it
+            if any(abs(spearman(px[p], px[q])) > 1 - 1e-12 for q in ranked):
                 continue
             ranked.append(p)
-            if len(ranked) == MAX_PARAMS_PER_CHECK:
-                break
+        ranked = ranked[:MAX_PARAMS_PER_CHECK]
         if not ranked:
+            flat.append(c)
             continue
         unit = _check_unit(d, rows, c)
-        fig = new_figure(420 * len(ranked) + 200, 430)
-        fig.suptitle(f"{c} [{unit}] against the parameters it follows most closely")
+        width = max(FIG_MIN_WIDTH, 420 * len(ranked) + 200)
+        fig = new_figure(width, 470)
+        fig.suptitle(_wrapped(f"{c} [{unit}] against "
+                              + ("the swept parameter" if ranked == axes_first[:1] else
+                                 "the swept and the significantly correlated parameters"),
+                              width))
         axes = np.atleast_1d(fig.subplots(1, len(ranked)))
+        said = []
         for ax, p in zip(axes, ranked, strict=True):
-            _param_panel(ax, _floats(rows[f"param:{p}"]), y, ok, tol, p, c, unit,
-                         p in swept)
-            rho = spearman(_floats(rows[f"param:{p}"]), y)
-            ax.set_title(f"rank correlation {rho:+.2f}" if np.isfinite(rho) else "",
-                         fontsize="medium")
-        page.figure(fig, f"check_{c}", f"{c} against {', '.join(ranked)}")
+            _param_panel(ax, px[p], y, ok, tol, p, c, unit, p in swept)
+            rho, pv = tests[p]
+            pshow = (f"p <= {pv:.2g}" if pv <= 1.5 / (PERMUTATIONS + 1) else f"p = {pv:.2g}")
+            ax.set_title(_wrapped(f"rank correlation {rho:+.2f} ({pshow})" if p in
+                                  significant else "no significant rank correlation"
+                                  + (f" (p = {pv:.2g})" if np.isfinite(rho) else ""),
+                                  width // len(ranked)), fontsize="medium")
+            said.append(f"{p}: " + (f"rank correlation {rho:+.2f} ({pshow})" if p in
+                                    significant else "no significant rank correlation"))
+        page.figure(fig, f"check_{c}", f"{c} against {', '.join(ranked)} ({'; '.join(said)})")
+    if flat:
+        page.p(f"No significant dependence on a dispersed parameter (and no sweep), so not "
+               f"drawn: {', '.join(flat)}. A rank correlation counts when its permutation "
+               f"p-value is below {ALPHA:g} / (the parameters tried).")
+    page.p(f"Rank correlations: Spearman's rho (ties at their mean rank); drawn only when "
+           f"significant: a permutation test ({PERMUTATIONS} seeded shuffles of the runs) "
+           f"gives p, which must be below {ALPHA:g} divided by the number of parameters tried "
+           "for that check (Bonferroni). Values spanning more than "
+           f"{LOG_SPAN:g}x (tolerance included) are on log axes.")
     # worst runs by margin (value / tolerance of their worst check)
     page.h2(f"Worst runs (largest value / tolerance over the checks; at most {WORST_RUNS})")
     margin = np.full(n, -np.inf)
@@ -223,11 +372,14 @@ def campaign_report(d: Path) -> Path:
             margin[i], worst_check[i] = np.inf, status[i]
     order = np.argsort(-margin, kind="stable")[:WORST_RUNS]
     wrows = []
+    jobs = [(d / rows["run_dir"][i], f"{meta.get('name', '')} run {rows['run'][i]}: ")
+            for i in order if (d / rows["run_dir"][i] / "summary.json").is_file()
+            and (d / rows["run_dir"][i] / "timeseries.parquet").is_file()]
+    written = set(_run_reports(jobs))
     for i in order:
         rd = d / rows["run_dir"][i]
         link = rows["run"][i]
-        if (rd / "summary.json").is_file() and (rd / "timeseries.parquet").is_file():
-            run_report(rd, title_prefix=f"{meta.get('name', '')} run {rows['run'][i]}: ")
+        if rd in written:
             link = f'<a href="{rows["run_dir"][i]}/report.html">{rows["run"][i]}</a>'
         shown = ", ".join(f"{p} = {float(rows[f'param:{p}'][i]):.4g}" for p in varying[:4])
         wrows.append([link, str(status[i]), "yes" if passed_all[i] else "no", worst_check[i],

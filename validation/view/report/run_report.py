@@ -11,6 +11,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+from matplotlib.ticker import NullLocator
 
 from freefloat.validation.errors import UsageError
 from freefloat.validation.results.outputs import SUMMARY, TIMESERIES
@@ -60,7 +61,9 @@ def _vec(cols: dict, prefix: str) -> np.ndarray | None:
 def _series(ax, t, ys, labels, style_every=1) -> None:
     for y, lb in zip(ys, labels, strict=True):
         ax.plot(t, y, label=lb, linewidth=1.4)
-    ax.legend(fontsize="small", loc="best")
+    # beside the axes, never over the data: loc="best" scanned every sample of every line
+    # for the emptiest corner (a third of the figure's time) and could still cover a curve
+    ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
 
 
 def _time_figure(title: str, t, ys, labels, quantity: str, unit: str, key: str):
@@ -160,6 +163,9 @@ def error_figure(page: Page, summary: dict, cols: dict) -> None:
                     transform=ax.transAxes, ha="center", va="center", color="0.4")
         else:
             ax.plot(t, yy, color="C0", linewidth=1.2, label="error")
+            lo, hi = np.nanmin(yy), np.nanmax(yy)
+            if hi / lo > 1e6:  # many decades: the minor ticks are noise (and half the time)
+                ax.yaxis.set_minor_locator(NullLocator())
         c = summary.get("checks", {}).get(check)
         if c is not None and isinstance(c.get("tolerance"), int | float) and c["tolerance"] > 0:
             ax.axhline(c["tolerance"], color="C3", linestyle="--", linewidth=1.4,
