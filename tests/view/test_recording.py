@@ -402,3 +402,35 @@ def test_3d_eye_sees_the_whole_scene(recorded, model):
     tan_y = np.tan(np.radians(55.0) / 2)
     assert np.all(np.abs(rel @ up) / depth <= tan_y)
     assert np.all(np.abs(rel @ right) / depth <= tan_y * layout.VIEW_ASPECT)
+
+
+def test_seven_joints_are_all_named_in_legends_that_fit(tmp_path):
+    """Regression (issue 24): the 7-joint arm's joint-angle panel legend showed 5 names and cut
+    the other two (the default layout's panels are ~120 px high). The joints are split over
+    panels of at most MAX_LEGEND_ENTRIES, every joint in exactly one, each title naming its
+    joints; the recording of a real run has those views and the joints' scalars there."""
+    import subprocess
+    import sys
+
+    from freefloat import models
+
+    m7 = mujoco.MjModel.from_xml_path(str(models.model_path("seed_7dof")))
+    joints = [p for p in layout.joint_panels(m7) if p.key.startswith("joint_angles")]
+    assert len(joints) == 2 and all(len(p.series) <= layout.MAX_LEGEND_ENTRIES for p in joints)
+    names = [s.name for p in joints for s in p.series]
+    assert names == [m7.joint(j).name for j in range(1, m7.njnt)]  # all 7, once, in order
+    assert joints[0].name == "Joint angles (Fig. 5), joint1..joint4 [rad]"
+    assert joints[1].name == "Joint angles (Fig. 5), joint5..joint7 [rad]"
+    # three joints: one panel, as before
+    m3 = mujoco.MjModel.from_xml_path(str(models.model_path("seed_3dof")))
+    assert [p.key for p in layout.joint_panels(m3)] == ["joint_angles"]
+    out = tmp_path / "run"
+    p = subprocess.run([sys.executable, "-m", "freefloat.validation.tools.cli", "run",
+                        "seed7-line", "--duration", "1", "--quiet", "--out", str(out)],
+                       capture_output=True, text=True, timeout=300)
+    assert "Traceback" not in p.stderr, p.stderr
+    views = read_views(out / "recording.rrd")
+    for panel in joints:
+        assert views[f"plots/{panel.key}"]["ViewBlueprint:display_name"] == panel.name
+    _, q7 = read_scalar_column(out / "recording.rrd", "plots/joint_angles/2/joint7")
+    assert len(q7) > 10 and np.all(np.isfinite(q7))

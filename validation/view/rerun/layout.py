@@ -36,6 +36,9 @@ _DEFAULT_VIEW = np.array([1.0, -1.4, 0.0])  # horizontal eye direction without a
 # 120 px plot (1600x1000 window, five rows of panels) showed 7, hid 8; 5 leaves a margin.
 MAX_LABELLED_TICKS = 5
 RANGE_PAD = 0.04  # fraction of the range added at both ends: the end ticks stay inside
+# A 7-joint panel's legend (RightTop) showed 5 names and cut the rest in the default layout's
+# ~120 px panels: at most this many series share one panel (the joints are split over several)
+MAX_LEGEND_ENTRIES = 4
 
 
 @dataclass(frozen=True)
@@ -134,10 +137,16 @@ def joint_panels(m: mujoco.MjModel) -> tuple[Panel, ...]:
         else:
             hinge.append(Series(col, part(name), name, color))
     out = []
-    if hinge:
-        out.append(Panel("joint_angles", "Joint angles (Fig. 5)", tuple(hinge)))
-    if slide:
-        out.append(Panel("joint_positions", "Joint positions (slide joints)", tuple(slide)))
+    for key, title, series in (("joint_angles", "Joint angles (Fig. 5)", hinge),
+                               ("joint_positions", "Joint positions (slide joints)", slide)):
+        chunks = [series[i:i + MAX_LEGEND_ENTRIES]
+                  for i in range(0, len(series), MAX_LEGEND_ENTRIES)]
+        for i, chunk in enumerate(chunks):  # a legend that fits: every joint named
+            if len(chunks) == 1:
+                out.append(Panel(key, title, tuple(chunk)))
+            else:
+                names = f"{chunk[0].name}..{chunk[-1].name}" if len(chunk) > 1 else chunk[0].name
+                out.append(Panel(f"{key}/{i + 1}", f"{title}, {names}", tuple(chunk)))
     return tuple(out)
 
 
