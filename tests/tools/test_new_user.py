@@ -197,7 +197,7 @@ def test_check_runs_the_users_files_in_parallel(tmp_path, freefloat):
     p = freefloat("check", str(a), str(b), "--quiet")
     assert p.returncode == 0, p.stderr
     assert not p.stdout.startswith("\n")  # --quiet: the table first
-    assert "2/2 scenarios" in p.stdout and "(2 workers)" in p.stdout
+    assert "ALL PASS: 2 of 2 scenarios (2 workers)" in p.stdout
     assert str(a) in p.stdout and str(b) in p.stdout
 
 
