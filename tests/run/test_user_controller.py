@@ -186,6 +186,31 @@ def test_a_failing_command_stops_the_run_named_and_keeps_the_samples(ctl_dir, fr
         assert "ctl_t_seen" in cols
 
 
+def test_a_run_that_stops_at_tick_0_says_no_samples(ctl_dir, freefloat):
+    """Regression (issue 24): a command failing at tick 0 left one sample (the initial state);
+    the table showed ``time_axis 1.200e+01 <= 1e-09 s`` (the missing time), ``nan`` and
+    vacuous zeros, the report empty axes and a matplotlib warning on the terminal. Now the
+    table, the summary and the report say "no samples", and the report draws no figure."""
+    out = ctl_dir / "o"
+    p = freefloat("run", str(_scenario(ctl_dir, "ctl.py:Raises", "when = 0.0")), "--out",
+                  str(out))
+    assert p.returncode == 1 and "Traceback" not in p.stderr, p.stderr
+    assert "controller_error" in p.stdout and "at tick 0 (t = 0 s)" in p.stdout
+    assert "no samples: the run stopped at tick 0" in p.stdout, p.stdout
+    assert "time_axis" not in p.stdout and "nan" not in p.stdout and "PART" not in p.stdout
+    summary = json.loads((out / SUMMARY).read_text())
+    assert summary["no_samples"] is True and summary["checks"]
+    for name, c in summary["checks"].items():
+        assert c["value"] is None and c["passed"] is False, (name, c)
+        assert c["evaluated_on"].startswith("no samples"), (name, c)
+    r = freefloat("report", str(out))
+    assert r.returncode == 0 and r.stderr == "", r.stderr  # no matplotlib warning
+    html = (out / "report.html").read_text()
+    assert "No samples: the run stopped at tick 0" in html
+    assert "<img" not in html and not list(out.glob("*.png"))
+    assert ">nan<" not in html and "1.200e+01" not in html
+
+
 def test_a_slow_controller_is_reported_not_failed(ctl_dir, freefloat):
     out = ctl_dir / "o"
     p = freefloat("run", str(_scenario(ctl_dir, "ctl.py:Slow", duration=0.3)), "--out",
@@ -213,6 +238,66 @@ def test_the_api_runs_a_controller_object_and_a_class(ctl_dir):
     assert res2.checks["tracking_error"].value == res.checks["tracking_error"].value
     with pytest.raises(freefloat.FreefloatError, match="has no `command"):
         freefloat.run(sc, controller=object())
+
+
+def test_the_api_takes_a_factory_and_parameters(ctl_dir):
+    """Regression (issue 24): ``controller=functools.partial(Cls, gain=...)`` or a factory was
+    refused ("has no `command`"). Any callable returning a controller given the
+    RobotDescription is one; parameters also go through ``sc.replace(controller=...)`` (the
+    README's form), validated like the TOML. Each reaches the constructor."""
+    import functools
+
+    sys.path.insert(0, str(ctl_dir))
+    try:
+        import ctl  # the user's module
+    finally:
+        sys.path.remove(str(ctl_dir))
+    sc = freefloat.load("seed-line").replace(duration=0.2, trajectory={"duration": 0.1,
+                                                                   "start_time": 0.05})
+    seen = []
+
+    class Gain(ctl.Zero):
+        def __init__(self, robot, gain=1.0):
+            super().__init__(robot)
+            seen.append((type(robot).__name__, gain))
+
+    runs = [freefloat.run(sc, controller=functools.partial(Gain, gain=2.0)),
+            freefloat.run(sc, controller=lambda robot: Gain(robot, gain=3.0)),
+            freefloat.run(sc.replace(controller={"type": "python", "entry": "ctl.py:Zero",
+                                                 "params": {"gain": 4.0}}), controller=Gain)]
+    assert [r.status for r in runs] == ["completed"] * 3
+    assert seen == [("RobotDescription", 2.0), ("RobotDescription", 3.0),
+                    ("RobotDescription", 4.0)]
+    assert runs[0].summary["controller"]["class"].endswith("Gain")
+    # the scenario's params reach a file entry too (no controller= at all)
+    res = freefloat.run(freefloat.load(str(_scenario(ctl_dir, "ctl.py:Raises", "when = 0.1",
+                                                     duration=0.2))))
+    assert res.status == "controller_error" and "t = 0.1 s" in res.summary["reason"]
+    # what a factory must be, named
+    with pytest.raises(freefloat.FreefloatError, match=r"<lambda>\(robot\) returned 3, which "
+                       r"has no `command\(t, state\)` method"):
+        freefloat.run(sc, controller=lambda robot: 3)
+    with pytest.raises(freefloat.FreefloatError, match=r"cannot be called as <lambda>\(robot\)"):
+        freefloat.run(sc, controller=lambda: None)
+    with pytest.raises(freefloat.FreefloatError, match=r"partial\(.*Gain, gian=2\) cannot be "
+                       r"called"):
+        freefloat.run(sc, controller=functools.partial(Gain, gian=2))
+
+
+def test_readme_lists_the_protocol_fields():
+    """The README's controller protocol section names every field of RobotState and
+    RobotDescription (issue 24: a user had to read the source)."""
+    import dataclasses
+
+    from freefloat.controller.conventions import RobotState
+    from freefloat.controller.protocol import RobotDescription
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    section = readme.split("### The controller protocol")[1].split("\n## ")[0]
+    for name in [*RobotState._fields, *(f.name for f in dataclasses.fields(RobotDescription))]:
+        assert f"`{name}`" in section, name
+    assert "functools.partial(MyController" in section and "factory" in section
+    assert 'sc.replace(controller={"type": "python"' in section
 
 
 def test_replace_is_validated_like_the_toml():

@@ -7,6 +7,7 @@ written atomically. ``summary["status"]`` is ``completed``, ``diverged`` or ``in
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import signal
 import sys
@@ -23,7 +24,7 @@ from freefloat.controller.kernel import run_report
 from freefloat.validation.analysis import intervals
 from freefloat.validation.analysis.samples import Analysis
 from freefloat.validation.checks import Check, RunData
-from freefloat.validation.errors import UsageError
+from freefloat.validation.errors import FreefloatError, UsageError
 from freefloat.validation.model import mj_adapter
 from freefloat.validation.results.outputs import (
     RECORDING,
@@ -128,6 +129,7 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
     for note in setup.notes:  # warnings are said before the run (and kept in the summary)
         if note.startswith("warning: "):
             sys.stderr.write(f"freefloat: {note}\n")
+    existed = out_dir is not None and out_dir.exists()
     out = prepare_out_dir(out_dir, scenario.name, inputs) if write else None
     rrd_tmp = tmp_name(out / RECORDING) if (record and out is not None) else None
     # The handler stays installed until the last file is written: a second Ctrl-C during the
@@ -135,10 +137,19 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
     with _StopFlag() as stop:
         try:
             return _run(setup, out, rrd_tmp, stop, spawn, connect, progress, prove)
-        except BaseException:
+        except BaseException as exc:
             if rrd_tmp is not None:
                 rrd_tmp.unlink(missing_ok=True)
+            # bad input found at the first command (e.g. torques on a model without motors,
+            # exit 2): nothing ran, so the directory made for it goes too
+            if isinstance(exc, FreefloatError) and out is not None and not existed \
+                    and not any(out.iterdir()):
+                out.rmdir()
             raise
+
+
+#: a check's ``evaluated_on`` (and the table's and report's word) when a run stopped at tick 0
+NO_SAMPLES = "no samples: the run stopped at tick 0, before its first step; not evaluated"
 
 
 def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFlag, spawn: bool,
@@ -182,6 +193,8 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
     # the recording read back (the file as a viewer will see it), for its bookkeeping check
     readback = _read_back(rrd_tmp, setup.lm.mj) if rrd_tmp is not None else None
     checks = analysis.checks(recording=readback)
+    if raw.status != "completed" and raw.steps == 0:  # no samples: nothing was evaluated
+        checks = [dataclasses.replace(c, value=float("nan")) for c in checks]
     wall = time.perf_counter() - t0
     cols = analysis.columns()
     summary = _summary(setup, raw, checks, wall, wall_sim, analysis, started_utc)
@@ -277,6 +290,12 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
     complete = raw.status == "completed"
     evaluated_on = ("the whole run" if complete else
                     f"the valid part only (t <= {raw.t_stop:.6g} s): not a pass")
+    # stopped at tick 0 (before its first step): the one sample is the initial state, so a
+    # check's "value" would be a vacuous 0, a NaN or the missing time (time_axis = duration);
+    # none is evaluated, and the summary says so instead of showing numbers
+    no_samples = not complete and int(raw.steps) == 0
+    if no_samples:
+        evaluated_on = NO_SAMPLES
     out = {
         "scenario": s.name,
         "description": s.description,
@@ -303,7 +322,10 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
         "status": raw.status,
         "reason": raw.reason,
         "t_end": raw.t_stop,
-        "checks": {c.name: {**c.to_json(), "evaluated_on": evaluated_on} for c in checks},
+        "checks": {c.name: {**c.to_json(), "evaluated_on": evaluated_on,
+                            **({"value": None, "passed": False} if no_samples else {})}
+                   for c in checks},
+        "no_samples": no_samples,
         # figures the run reports without judging them (a pinned measurement is not a bound)
         "figures": _figures(analysis.columns()),
         "notes": list(setup.notes),

@@ -16,6 +16,7 @@ from collections.abc import Callable, Iterator
 import mujoco
 import numpy as np
 
+from freefloat.validation.errors import MotorError
 from freefloat.validation.run.buffers import RawRun
 from freefloat.validation.run.prepared import RunSetup
 from freefloat.validation.run.tick import ControllerFault, _Tick
@@ -100,6 +101,8 @@ class Simulation:
                 try:
                     out = command(d.time, qpos, qvel)
                     ctrl[command.sel] = out  # the set the first command picked
+                except MotorError:  # bad input (the model), not a controller fault
+                    raise
                 except Exception as exc:  # the controller's fault: named, the samples kept
                     self._controller_error(k, exc)
                     return
@@ -139,6 +142,8 @@ class Simulation:
                 k1 = min(N, (k // every + 1) * every)
                 try:
                     code = loop.run(k, k1, stop)
+                except MotorError:
+                    raise
                 except Exception as exc:  # the controller's fault (or a refusal of _Tick.check)
                     self._controller_error(loop.loop.k, exc)
                     return

@@ -18,6 +18,7 @@ from freefloat.controller.conventions import state_from_mj
 from freefloat.controller.kernel import state_converter
 from freefloat.controller.protocol import Command
 from freefloat.validation.run.buffers import RawRun
+from freefloat.validation.run.controllers import motor_error
 from freefloat.validation.run.prepared import RunSetup
 
 
@@ -76,8 +77,9 @@ class _Tick:
                 try:
                     self.sel = _as_slice(s.actuation.drive_torques(s.lm.mj,
                                                                    s.lm.actuated_names))
-                except ValueError as exc:
-                    raise ControllerFault(f"{exc} (model {s.lm.path})") from None
+                except ValueError as exc:  # the model, not the controller: exit 2, named
+                    raise motor_error(s, f"returned joint torques (Command.tau) at its "
+                                      f"first command, but {exc}") from None
         elif torque != self.torque:
             raise ControllerFault(f"returned joint {'torques' if torque else 'rates'} after "
                                   f"joint {'rates' if torque else 'torques'}: the first command "

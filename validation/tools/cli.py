@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -43,9 +44,15 @@ def _print_checks(summary: dict) -> None:
     for note in summary.get("notes", []):
         print(f"  note: {note}")
     complete = summary["status"] == "completed"
+    if summary.get("no_samples"):  # stopped at tick 0: no row has a value to show
+        print(f"  no samples: the run stopped at tick 0 (t = 0 s of "
+              f"{summary['parameters']['duration']:g} s), before its first step; none of its "
+              f"{len(summary['checks'])} checks was evaluated (not a pass)")
+        return
     for name, c in summary["checks"].items():
         mark = ("PASS" if c["passed"] else "FAIL") if complete else "PART"
-        print(f"  {mark}  {name:30s} {c['value']:11.3e} {c['kind']} {c['tolerance']:.1e} "
+        value = "no value" if c["value"] is None else f"{c['value']:.3e}"
+        print(f"  {mark}  {name:30s} {value:>11s} {c['kind']} {c['tolerance']:.1e} "
               f"{_headroom(c.get('headroom', math.nan)):>7s} {c['unit']}")
     if not complete and summary["checks"]:
         print(f"  (PART: evaluated on the valid part only, t <= {summary['t_end']:.6g} s of "
@@ -147,6 +154,11 @@ def _parallel(jobs: list, workers: int) -> list[dict]:
             proc.kill()
         ex.shutdown(wait=True, cancel_futures=True)
         raise _CheckInterrupted(f"{len(done)} of {len(jobs)} scenarios had finished") from None
+    except BaseException:  # bad input found in a worker (exit 2): the others are ended too
+        for proc in list(getattr(ex, "_processes", {}).values()):
+            proc.kill()
+        ex.shutdown(wait=True, cancel_futures=True)
+        raise
     finally:
         signal.signal(signal.SIGTERM, old)
     ex.shutdown()
@@ -187,16 +199,32 @@ def _cmd_check(args: argparse.Namespace) -> int:
             _print_checks(summary)
         checks = summary["checks"].values()
         rows.append((label, summary["status"], summary["passed"],
-                     sum(c["passed"] for c in checks), len(checks), summary["wall_time_s"]))
+                     sum(c["passed"] for c in checks), len(checks), summary["wall_time_s"],
+                     bool(summary.get("no_samples"))))
     if not args.quiet:
         print()
-    print(f"{'scenario':24s} {'status':11s} {'checks':>7s} {'wall [s]':>9s}  result")
-    for name, status, passed, npass, n, wall in rows:
-        print(f"{name:24s} {status:11s} {npass:>3d}/{n:<3d} {wall:9.2f}  "
+    print(f"{'scenario':24s} {'status':16s} {'checks':>10s} {'wall [s]':>9s}  result")
+    for name, status, passed, npass, n, wall, empty in rows:
+        counted = "no samples" if empty else f"{npass:>6d}/{n:<3d}"
+        print(f"{name:24s} {status:16s} {counted:>10s} {wall:9.2f}  "
               f"{'PASS' if passed else 'FAIL'}")
-    print(f"\n{'ALL PASS' if ok else 'FAILED'}: {sum(r[2] for r in rows)}/{len(rows)} scenarios"
-          f" ({workers} worker{'s' if workers > 1 else ''})")
+    print(f"\n{check_verdict([r[2] for r in rows], len(jobs))} ({workers} "
+          f"worker{'s' if workers > 1 else ''})")
     return EXIT_OK if ok else EXIT_FAIL
+
+
+def check_verdict(passed: list[bool], total: int) -> str:
+    """The last line of ``freefloat check``: how many scenarios *failed* of how many, the
+    passes and any not run (Ctrl-C) in parentheses, e.g. ``FAILED: 1 of 3 scenarios (2
+    passed)``; ``ALL PASS: 3 of 3 scenarios`` only when every one ran and passed."""
+    npass, nfail, notrun = sum(passed), len(passed) - sum(passed), total - len(passed)
+    noun = "scenario" if total == 1 else "scenarios"
+    if nfail == 0 and notrun == 0:
+        return f"ALL PASS: {npass} of {total} {noun}"
+    if nfail == 0:
+        return f"NOT ALL RUN: {notrun} of {total} {noun} not run ({npass} passed)"
+    extra = [f"{npass} passed"] + ([f"{notrun} not run"] if notrun else [])
+    return f"FAILED: {nfail} of {total} {noun} ({', '.join(extra)})"
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
@@ -298,9 +326,22 @@ def _prove_flag(p: argparse.ArgumentParser) -> None:
                    "each then fails (a check that does not is DEAD: exit 1)")
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, with every number a value: argparse takes ``-1e-3`` (its pattern of a
+    negative number has no exponent) for an option, so ``--timestep -1e-3`` was \"expected one
+    argument\" instead of the range error (exit 2) that ``--timestep -1`` gets. Subparsers
+    are made by the same class."""
+
+    _NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.I)
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = self._NUMBER
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The CLI's argument parser."""
-    ap = argparse.ArgumentParser(prog="freefloat", description="Physics validation harness for "
+    ap = _Parser(prog="freefloat", description="Physics validation harness for "
                                  "free-floating space robots (MuJoCo vs the generalized-Jacobian "
                                  "model). Exit codes: 0 pass, 1 a check failed, 2 bad input.")
     from freefloat import __version__

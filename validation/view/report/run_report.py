@@ -11,6 +11,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+from matplotlib.ticker import NullLocator
 
 from freefloat.validation.errors import UsageError
 from freefloat.validation.results.outputs import SUMMARY, TIMESERIES
@@ -60,7 +61,9 @@ def _vec(cols: dict, prefix: str) -> np.ndarray | None:
 def _series(ax, t, ys, labels, style_every=1) -> None:
     for y, lb in zip(ys, labels, strict=True):
         ax.plot(t, y, label=lb, linewidth=1.4)
-    ax.legend(fontsize="small", loc="best")
+    # beside the axes, never over the data: loc="best" scanned every sample of every line
+    # for the emptiest corner (a third of the figure's time) and could still cover a curve
+    ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
 
 
 def _time_figure(title: str, t, ys, labels, quantity: str, unit: str, key: str):
@@ -160,6 +163,9 @@ def error_figure(page: Page, summary: dict, cols: dict) -> None:
                     transform=ax.transAxes, ha="center", va="center", color="0.4")
         else:
             ax.plot(t, yy, color="C0", linewidth=1.2, label="error")
+            lo, hi = np.nanmin(yy), np.nanmax(yy)
+            if hi / lo > 1e6:  # many decades: the minor ticks are noise (and half the time)
+                ax.yaxis.set_minor_locator(NullLocator())
         c = summary.get("checks", {}).get(check)
         if c is not None and isinstance(c.get("tolerance"), int | float) and c["tolerance"] > 0:
             ax.axhline(c["tolerance"], color="C3", linestyle="--", linewidth=1.4,
@@ -170,6 +176,46 @@ def error_figure(page: Page, summary: dict, cols: dict) -> None:
         ax.set_visible(False)
     page.figure(fig, "errors", "Prediction and conservation errors over time on log axes; "
                 "dashed: the check's tolerance")
+
+
+#: a summary's ``overrides`` key -> (the command-line option, the run's value of it)
+_OVERRIDES = {
+    "timestep": ("--timestep", lambda s: f"{s['parameters']['timestep']:g} s"),
+    "integrator": ("--integrator", lambda s: s["parameters"]["integrator"]),
+    "duration": ("--duration", lambda s: f"{s['parameters']['duration']:g} s"),
+    "controller": ("--control-rate", lambda s: f"{s['parameters']['control_rate']:g} Hz"),
+    "record": ("--record-rate", lambda s: f"{s['parameters']['record_rate']:g} Hz"),
+    "controller.entry": ("--controller", lambda s: s["controller"]["entry"]),
+}
+
+
+def run_settings(summary: dict) -> list[list[str]]:
+    """Rows (setting, value, from) of the run's controller and every override: what ran, not
+    only what the scenario file says (a ``--controller`` or ``--timestep`` changes that)."""
+    c = summary.get("controller", {})
+    par = summary.get("parameters", {})
+    ov = set(summary.get("overrides", []))
+    entry = f", entry {c['entry']}" if c.get("entry") else ""
+    rows = [["controller", f"{c.get('class', '?')} (type {c.get('type', '?')}{entry})",
+             "--controller (override)" if "controller.entry" in ov else "scenario file"]]
+    for key in sorted(ov):
+        opt, value = _OVERRIDES.get(key, (key, lambda s: ""))
+        try:
+            shown = value(summary)
+        except (KeyError, TypeError, ValueError):
+            shown = ""
+        rows.append([f"override {opt}", shown, "command line"])
+    for key, unit in (("timestep", "s"), ("integrator", ""), ("duration", "s"),
+                      ("control_rate", "Hz"), ("record_rate", "Hz")):
+        if key in par and not _overridden(key, ov):
+            v = par[key]
+            rows.append([key.replace("_", " "), f"{v:g} {unit}".strip()
+                         if isinstance(v, int | float) else str(v), "scenario file"])
+    return rows
+
+
+def _overridden(param: str, ov: set[str]) -> bool:
+    return {"control_rate": "controller", "record_rate": "record"}.get(param, param) in ov
 
 
 def _fmt(v) -> str:
@@ -186,6 +232,12 @@ def run_report(run_dir: Path, title_prefix: str = "") -> Path:
            f"{'PASSED' if summary['passed'] else 'FAILED'}. Model {summary.get('model_file')}"
            + (f"; controller model {summary['controller_model_file']} (model mismatch)"
               if summary.get("controller_model_file") else "") + ".")
+    overrides = [r[0].removeprefix("override ") for r in run_settings(summary)
+                 if r[0].startswith("override ")]
+    page.p(f"Controller: {run_settings(summary)[0][1]}"
+           + ("; from --controller" if "controller.entry" in summary.get("overrides", [])
+              else "") + ". Overrides: " + (", ".join(overrides) if overrides else "none")
+           + " (the table below).")
     if summary.get("controller_model"):  # read back from the built controller
         held = summary["controller_model"]["models"]
         page.p("Models as run (sha256 of the file each was built from): plant "
@@ -194,16 +246,27 @@ def run_report(run_dir: Path, title_prefix: str = "") -> Path:
                   or "no analytic model") + ".")
     for note in summary.get("notes", []):
         page.p(f"Note: {note}")
+    page.h2("Run")
+    page.table(["setting", "value", "from"], run_settings(summary))
     page.h2("Checks")
     rows, classes = [], []
     complete = summary["status"] == "completed"
+    empty = bool(summary.get("no_samples"))  # stopped at tick 0: nothing to evaluate or plot
+    if empty:
+        page.p(f"No samples: the run stopped at tick 0 (t = 0 s of "
+               f"{summary.get('parameters', {}).get('duration', float('nan')):g} s), before its "
+               "first step. No check was evaluated and there is nothing to plot.")
     for name, c in summary["checks"].items():
-        mark = ("PASS" if c["passed"] else "FAIL") if complete else "PART"
-        rows.append([name, _fmt(c["value"]), c.get("kind", ""), _fmt(c.get("tolerance")),
+        mark = "no samples" if empty else ("PASS" if c["passed"] else "FAIL") if complete \
+            else "PART"
+        value = "no samples" if empty else "no value" if c["value"] is None else _fmt(c["value"])
+        rows.append([name, value, c.get("kind", ""), _fmt(c.get("tolerance")),
                      c.get("unit", ""), mark, c.get("description", "")])
         classes.append("pass" if c["passed"] and complete else "fail")
     page.table(["check", "value", "bound", "tolerance", "unit", "result", "what"], rows,
                classes)
+    if empty or len(cols.get("t", [])) < 2:
+        return page.write()
     t = cols["t"]
     page.h2("Motion")
     path_figures(page, summary, cols)
