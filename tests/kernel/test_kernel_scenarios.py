@@ -39,6 +39,10 @@ pytestmark = [
 
 
 REL_TO_TOLERANCE = 1e-3  # |value_compiled - value_python| / tolerance (measured <= 8.9e-4)
+# A dimensionless value that is itself round-off (a relative error of a few eps) differs between
+# the paths' summation orders by round-off too: once defaults were derived from the run
+# (momentum_cross_engine: 2000 eps), 1e-3 of the tolerance fell below that (measured <= 4.5 eps)
+ROUNDOFF_1 = 16 * float(np.finfo(float).eps)
 SHIPPED = sorted(shipped_scenarios())
 
 
@@ -96,7 +100,10 @@ def test_both_paths_agree_on_every_shipped_scenario(name, python_path_summaries,
         if va == vb:
             continue
         scale = tol if tol else max(abs(va), 1.0)
-        assert abs(va - vb) <= REL_TO_TOLERANCE * scale, (check, va, vb, tol)
+        allowed = REL_TO_TOLERANCE * scale
+        if a["unit"] == "1":
+            allowed = max(allowed, ROUNDOFF_1)
+        assert abs(va - vb) <= allowed, (check, va, vb, tol)
 
 
 def test_every_shipped_scenario_ran_on_the_python_path(python_path_summaries):
