@@ -91,7 +91,7 @@ def test_the_summary_gives_each_checks_headroom(runs):
 
 
 def test_the_cli_table_shows_the_headroom():
-    from freefloat.validation.tools.cli import _headroom
+    from freefloat.validation.tools.tables import headroom_text as _headroom
 
     assert _headroom(120.4) == "x120"
     assert _headroom(1800.0) == "x1800"

@@ -36,7 +36,7 @@ from freefloat import models
 from freefloat.validation.errors import ScenarioError
 from freefloat.validation.results.outputs import RECORDING, SUMMARY, TIMESERIES
 from freefloat.validation.scenario import load_scenario, parse_scenario, shipped_scenarios
-from freefloat.validation.tools.cli import check_verdict
+from freefloat.validation.tools.tables import check_verdict
 from freefloat.validation.view.rerun.readback import read_transform
 
 SUBCOMMANDS = ("list", "run", "check", "view", "converge", "bench")

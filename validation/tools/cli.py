@@ -7,7 +7,6 @@ Exit codes: 0 = every check passed, 1 = a check failed (or a run diverged / was 
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import re
 import sys
@@ -15,8 +14,9 @@ from pathlib import Path
 
 from freefloat.controller.choices import Integrator, names
 from freefloat.controller.errors import FreefloatError
-
-EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
+from freefloat.validation.tools.args import EXIT_FAIL, EXIT_OK, EXIT_USAGE, kernel_mode, scenario_of
+from freefloat.validation.tools.check import CheckInterrupted, cmd_check
+from freefloat.validation.tools.tables import print_checks, run_line
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
@@ -27,83 +27,11 @@ def _cmd_list(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _scenario(args: argparse.Namespace, name_or_file: str | None = None):
-    from freefloat.validation.scenario import resolve_scenario
-
-    return resolve_scenario(name_or_file or args.scenario).with_overrides(
-        timestep=args.timestep, integrator=args.integrator,
-        duration=getattr(args, "duration", None), control_rate=args.control_rate,
-        record_rate=args.record_rate, controller=getattr(args, "controller", None))
-
-
-def _print_checks(summary: dict) -> None:
-    """The check table of one run. A run that did not complete evaluated its checks on the
-    valid part only: those rows say so (``PART``), never ``PASS``."""
-    print(f"{summary['scenario']}: {summary['status']}"
-          + (f" ({summary['reason']})" if summary["reason"] else ""))
-    for note in summary.get("notes", []):
-        print(f"  note: {note}")
-    complete = summary["status"] == "completed"
-    if summary.get("no_samples"):  # stopped at tick 0: no row has a value to show
-        print(f"  no samples: the run stopped at tick 0 (t = 0 s of "
-              f"{summary['parameters']['duration']:g} s), before its first step; none of its "
-              f"{len(summary['checks'])} checks was evaluated (not a pass)")
-        return
-    for name, c in summary["checks"].items():
-        mark = ("PASS" if c["passed"] else "FAIL") if complete else "PART"
-        value = "no value" if c["value"] is None else f"{c['value']:.3e}"
-        print(f"  {mark}  {name:30s} {value:>11s} {c['kind']} {c['tolerance']:.1e} "
-              f"{_headroom(c.get('headroom', math.nan)):>7s} {c['unit']}")
-    if not complete and summary["checks"]:
-        print(f"  (PART: evaluated on the valid part only, t <= {summary['t_end']:.6g} s of "
-              f"{summary['parameters']['duration']:g} s; not a pass)")
-    _print_proofs(summary)
-
-
-def _headroom(h: float | None) -> str:
-    """A check's headroom as the table shows it: ``x120`` (tolerance / value), ``x inf`` for an
-    exact zero, ``exact`` for a check without one, ``-`` for NaN or an older summary."""
-    if h is None:
-        return "exact"
-    if isinstance(h, float) and math.isnan(h):
-        return "-"
-    if math.isinf(h):
-        return "x inf"
-    if h >= 1e4:
-        return f"x{h:.0e}".replace("e+0", "e").replace("e+", "e")
-    return f"x{h:.0f}" if h >= 100 else f"x{h:.3g}"
-
-
-def _print_proofs(summary: dict) -> None:
-    """``--prove``: per check, its value on this run and on its own corruption; ALIVE when the
-    corruption made it fail, DEAD when it still passed (the run then fails)."""
-    proofs = summary.get("prove")
-    if proofs is None:
-        return
-    if "skipped" in proofs:
-        print(f"  prove: skipped, {proofs['skipped']}")
-        return
-    dead = [n for n, p in proofs.items() if not p["alive"]]
-    print(f"  prove: {len(proofs) - len(dead)} of {len(proofs)} checks fail on their own "
-          "corruption of this run" + (f"; DEAD: {', '.join(dead)}" if dead else ""))
-    for name, p in proofs.items():
-        mark = "ALIVE" if p["alive"] else "DEAD "
-        print(f"  {mark} {name:30s} {p['clean']:11.3e} -> {p['corrupted']:11.3e} "
-              f"(tol {p['tolerance']:.1e})  {p.get('error') or p['corruption']}")
-
-
-def _run_line(summary: dict) -> str:
-    sim = summary["simulation_wall_time_s"]
-    return (f"  outputs: {summary.get('outputs', {}).get('dir')}  ({summary['steps']} steps: "
-            f"simulation {sim:.2f} s wall, {summary['steps_per_second']:.0f} steps/s; "
-            f"whole run {summary['wall_time_s']:.2f} s wall)")
-
-
 def _cmd_run(args: argparse.Namespace) -> int:
     from freefloat.validation.run.runner import print_progress, run_scenario
 
-    _kernel_mode(args)
-    sc = _scenario(args)
+    kernel_mode(args)
+    sc = scenario_of(args)
     res = run_scenario(sc, Path(args.out) if args.out else None, spawn=args.spawn,
                        connect=args.connect, progress=None if args.quiet else print_progress,
                        prove=args.prove)
@@ -112,119 +40,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     else:
         if sys.stderr.isatty() and res.summary["wall_time_s"] > 2.0:
             sys.stderr.write("\n")
-        _print_checks(res.summary)
-        print(_run_line(res.summary))
+        print_checks(res.summary)
+        print(run_line(res.summary))
     return EXIT_OK if res.passed else EXIT_FAIL
-
-
-def _check_one(job: tuple) -> dict:
-    """Run one scenario of ``freefloat check`` (in a worker process); return its summary."""
-    from freefloat.validation.run.runner import run_scenario
-
-    sc, out, prove = job
-    return run_scenario(sc, out, write=out is not None, record=out is not None,
-                        prove=prove).summary
-
-
-class _CheckInterrupted(KeyboardInterrupt):
-    """Ctrl-C or SIGTERM during a parallel check: the workers were ended."""
-
-
-def _parallel(jobs: list, workers: int) -> list[dict]:
-    """Run the jobs on ``workers`` spawned processes (a clean interpreter each: no engine state
-    inherited through fork); the summaries in job order. On Ctrl-C or SIGTERM every worker is
-    ended (not left running its scenario) before the interrupt goes on."""
-    import multiprocessing
-    import signal
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    def on_term(signum, frame):
-        raise KeyboardInterrupt
-
-    old = signal.signal(signal.SIGTERM, on_term)
-    ex = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
-    done: dict[int, dict] = {}
-    try:
-        futures = {ex.submit(_check_one, job): i for i, job in enumerate(jobs)}
-        for f in as_completed(futures):
-            done[futures[f]] = f.result()
-    except KeyboardInterrupt:
-        # the executor has no public way to stop a running task: end its processes
-        for proc in list(getattr(ex, "_processes", {}).values()):
-            proc.kill()
-        ex.shutdown(wait=True, cancel_futures=True)
-        raise _CheckInterrupted(f"{len(done)} of {len(jobs)} scenarios had finished") from None
-    except BaseException:  # bad input found in a worker (exit 2): the others are ended too
-        for proc in list(getattr(ex, "_processes", {}).values()):
-            proc.kill()
-        ex.shutdown(wait=True, cancel_futures=True)
-        raise
-    finally:
-        signal.signal(signal.SIGTERM, old)
-    ex.shutdown()
-    return [done[i] for i in range(len(jobs))]
-
-
-def _cmd_check(args: argparse.Namespace) -> int:
-    from freefloat.validation.scenario import shipped_scenarios
-
-    _kernel_mode(args)
-    root = Path(args.out) if args.out else None
-    # every scenario is parsed (and refused, exit 2) before anything runs
-    names = args.scenarios or list(shipped_scenarios())
-    scenarios = [_scenario(args, n) for n in names]
-    labels = [sc.name if n in shipped_scenarios() else n for sc, n in
-              zip(scenarios, names, strict=True)]
-    if len(set(labels)) != len(labels):
-        labels = [f"{i + 1}-{lb}" for i, lb in enumerate(labels)]
-    jobs = [(sc, (root / Path(lb).stem) if root else None, args.prove)
-            for sc, lb in zip(scenarios, labels, strict=True)]
-    if args.jobs is not None and args.jobs < 1:
-        from freefloat.validation.errors import UsageError
-
-        raise UsageError(f"--jobs {args.jobs}: must be >= 1 (worker processes).")
-    workers = min(len(jobs), args.jobs or os.cpu_count() or 1)
-    if workers > 1:
-        summaries = _parallel(jobs, workers)
-    else:
-        summaries = []
-        for job in jobs:
-            summaries.append(_check_one(job))
-            if summaries[-1]["status"] == "interrupted":  # Ctrl-C: stop, report what ran
-                break
-    rows, ok = [], len(summaries) == len(jobs)
-    for label, summary in zip(labels, summaries, strict=False):
-        ok &= bool(summary["passed"])
-        if not args.quiet:
-            _print_checks(summary)
-        checks = summary["checks"].values()
-        rows.append((label, summary["status"], summary["passed"],
-                     sum(c["passed"] for c in checks), len(checks), summary["wall_time_s"],
-                     bool(summary.get("no_samples"))))
-    if not args.quiet:
-        print()
-    print(f"{'scenario':24s} {'status':16s} {'checks':>10s} {'wall [s]':>9s}  result")
-    for name, status, passed, npass, n, wall, empty in rows:
-        counted = "no samples" if empty else f"{npass:>6d}/{n:<3d}"
-        print(f"{name:24s} {status:16s} {counted:>10s} {wall:9.2f}  "
-              f"{'PASS' if passed else 'FAIL'}")
-    print(f"\n{check_verdict([r[2] for r in rows], len(jobs))} ({workers} "
-          f"worker{'s' if workers > 1 else ''})")
-    return EXIT_OK if ok else EXIT_FAIL
-
-
-def check_verdict(passed: list[bool], total: int) -> str:
-    """The last line of ``freefloat check``: how many scenarios *failed* of how many, the
-    passes and any not run (Ctrl-C) in parentheses, e.g. ``FAILED: 1 of 3 scenarios (2
-    passed)``; ``ALL PASS: 3 of 3 scenarios`` only when every one ran and passed."""
-    npass, nfail, notrun = sum(passed), len(passed) - sum(passed), total - len(passed)
-    noun = "scenario" if total == 1 else "scenarios"
-    if nfail == 0 and notrun == 0:
-        return f"ALL PASS: {npass} of {total} {noun}"
-    if nfail == 0:
-        return f"NOT ALL RUN: {notrun} of {total} {noun} not run ({npass} passed)"
-    extra = [f"{npass} passed"] + ([f"{notrun} not run"] if notrun else [])
-    return f"FAILED: {nfail} of {total} {noun} ({', '.join(extra)})"
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
@@ -296,13 +114,6 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _kernel_mode(args: argparse.Namespace) -> None:
-    from freefloat.controller import kernel
-
-    if args.kernel is not None:  # for this process and (through the environment) its workers
-        kernel.set_mode(args.kernel)
-
-
 def _overrides(p: argparse.ArgumentParser, duration: bool = True) -> None:
     from freefloat.controller.kernel import ENV, MODES
 
@@ -371,7 +182,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="only the final table")
     _prove_flag(p)
     _overrides(p, duration=False)
-    p.set_defaults(func=_cmd_check)
+    p.set_defaults(func=cmd_check)
     p = sub.add_parser("view", help="open a saved recording in the Rerun viewer")
     p.add_argument("target", help="run directory or .rrd file")
     p.add_argument("--screenshot", metavar="PNG", help="render to a PNG and exit (under xvfb)")
@@ -449,7 +260,7 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # the reader went away (e.g. `| head`): the output is incomplete
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_FAIL
-    except _CheckInterrupted as exc:
+    except CheckInterrupted as exc:
         print(f"freefloat check: interrupted ({exc}); the workers were ended", file=sys.stderr)
         return EXIT_FAIL
     except KeyboardInterrupt:  # before a run installed its handler: nothing was written
