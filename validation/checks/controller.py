@@ -79,31 +79,36 @@ def jstar_errors(d: RunData, robot: FreeFloatingRobot | None = None) -> tuple[fl
         return float("nan"), float("nan")
     qadr, dadr = ref.jnt_qposadr[jid], ref.jnt_dofadr[jid]
     cols = dadr - FREE_NV  # J* columns (joints after the free joint's 6 dofs)
-    worst_j, worst_d = 0.0, 0.0 if h.any() else float("nan")
     every = np.round(np.asarray(d.t) / setup.dt).astype(np.int64)
     if not np.all(np.isfinite(raw.qpos[every[(every >= 0) & (every <= raw.steps)]])):
         return float("nan"), float("nan")  # a non-finite sample, compared or not
-    for k in _steps(d):
+    ks = _steps(d)
+    n_s, nv = len(ks), ref.nv
+    J_c = np.empty((n_s, 6, len(jid)))
+    drift_c = np.empty((n_s, 6))
+    J_site, A = np.empty((n_s, 6, nv)), np.empty((n_s, 6, nv))
+    for i, k in enumerate(ks):
         state = state_from_mj(raw.qpos[k], raw.qvel[k], joints)
-        J_c, drift_c, _, _ = robot.task_terms(state, h)
+        J_c[i], drift_c[i], _, _ = robot.task_terms(state, h)
         rd.qpos[:] = ref.qpos0
         rd.qpos[:FREE_NQ] = raw.qpos[k][:FREE_NQ]
         rd.qpos[qadr] = state.q
         mujoco.mj_kinematics(ref, rd)
         mujoco.mj_comPos(ref, rd)
-        J_full = mj_adapter.generalized_jacobian_mj(ref, rd, sid)
-        J_mj = J_full[:, cols]
-        if not (np.all(np.isfinite(J_c)) and np.all(np.isfinite(J_mj))):
-            return float("nan"), float("nan")
-        scale = np.max(np.abs(J_mj))
-        worst_j = max(worst_j, float(np.max(np.abs(J_c - J_mj)) / scale))
-        if h.any():
-            Jb = mj_adapter.site_jacobian(ref, rd, sid)[:, :FREE_NV]
-            A = mj_adapter.momentum_matrix(ref, rd)
-            drift_mj = Jb @ np.linalg.solve(A[:, :FREE_NV], h)
-            worst_d = max(worst_d, float(np.max(np.abs(drift_c - drift_mj))
-                                         / np.max(np.abs(drift_mj))))
-    return worst_j, worst_d
+        mj_adapter.site_jacobian(ref, rd, sid, out=J_site[i])
+        mj_adapter.momentum_matrix(ref, rd, out=A[i])
+    J_mj = mj_adapter.jstar_from_maps(J_site, A)[:, :, cols]
+    if not (np.all(np.isfinite(J_c)) and np.all(np.isfinite(J_mj))):
+        return float("nan"), float("nan")
+    per = np.max(np.abs(J_c - J_mj), axis=(1, 2)) / np.max(np.abs(J_mj), axis=(1, 2))
+    worst_j = float(np.max(per, initial=0.0))
+    if not h.any():
+        return worst_j, float("nan")
+    # the hand's twist with the joints at rest: J_b v_b with A_b v_b = h
+    v_b = np.linalg.solve(A[:, :, :FREE_NV], np.broadcast_to(h, (n_s, 6))[..., None])[..., 0]
+    drift_mj = np.einsum("kij,kj->ki", J_site[:, :, :FREE_NV], v_b)
+    per_d = np.max(np.abs(drift_c - drift_mj), axis=1) / np.max(np.abs(drift_mj), axis=1)
+    return worst_j, float(np.max(per_d, initial=0.0))
 
 
 def _controller_jstar(d: RunData) -> float:
@@ -158,18 +163,21 @@ def handed_errors(d: RunData) -> dict[str, float]:
                      .astype(int))
     md = mujoco.MjData(m)
     base = int(m.jnt_bodyid[0])
-    P, Rm, V, W, Ph, Rh = (np.empty((len(pick), 3)), np.empty((len(pick), 9)),
-                           np.empty((len(pick), 3)), np.empty((len(pick), 3)),
-                           H[pick, 0:3], np.empty((len(pick), 9)))
+    n_p = len(pick)
+    P, Pcom = np.empty((n_p, 3)), np.empty((n_p, 3))
+    Rm, Rh = np.empty((n_p, 9)), np.empty((n_p, 9))
+    res = np.empty((n_p, 6))  # mj_objectVelocity: [w; v at the body's CoM], world-aligned
     for i, j in enumerate(pick):
         md.qpos[:], md.qvel[:] = raw.qpos[k[j]], raw.qvel[k[j]]
         mujoco.mj_kinematics(m, md)
         mujoco.mj_comPos(m, md)
         mujoco.mj_comVel(m, md)
-        P[i], Rm[i] = md.xpos[base], md.xmat[base]
-        tw = mj_adapter.body_twist(m, md, base)
-        V[i], W[i] = tw[:3], tw[3:]
+        P[i], Pcom[i], Rm[i] = md.xpos[base], md.xipos[base], md.xmat[base]
+        mujoco.mj_objectVelocity(m, md, mujoco.mjtObj.mjOBJ_BODY, base, res[i], 0)
         mujoco.mju_quat2Mat(Rh[i], H[j, 3:7])  # the handed attitude as a rotation matrix
+    tw = mj_adapter.twist_at_origin(res, P, Pcom)  # as mj_adapter.body_twist, in a batch
+    V, W = tw[:, :3], tw[:, 3:]
+    Ph = H[pick, 0:3]
     out.update(p=rel(Ph, P), R=rel(Rh, Rm), v=rel(H[pick, 7:10], V), w=rel(H[pick, 10:13], W))
     return out
 

@@ -48,33 +48,48 @@ def body_twist(m: mujoco.MjModel, d: mujoco.MjData, body_id: int) -> np.ndarray:
     base origin: 8.5e-3 m/s before the shift, 1e-15 after.)"""
     res = np.zeros(6)
     mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, body_id, res, 0)
-    w, v_com = res[:3], res[3:]
-    return np.r_[v_com + np.cross(w, d.xpos[body_id] - d.xipos[body_id]), w]
+    return twist_at_origin(res, d.xpos[body_id], d.xipos[body_id])
 
 
-def site_jacobian(m: mujoco.MjModel, d: mujoco.MjData, site_id: int) -> np.ndarray:
-    """(6, nv) site Jacobian [jacp; jacr] acting on MuJoCo ``qvel``."""
-    jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-    mujoco.mj_jacSite(m, d, jacp, jacr, site_id)
-    return np.vstack([jacp, jacr])
+def twist_at_origin(res: np.ndarray, xpos: np.ndarray, xipos: np.ndarray) -> np.ndarray:
+    """[v; w] at a body's frame origin (..., 6) from ``mj_objectVelocity``'s body result
+    ``res`` = [w; v at the CoM] (..., 6), the body's origin ``xpos`` and CoM ``xipos`` (..., 3);
+    world-aligned. Stacks of samples broadcast."""
+    w, v_com = res[..., :3], res[..., 3:]
+    return np.concatenate([v_com + np.cross(w, xpos - xipos), w], axis=-1)
 
 
-def momentum_matrix(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
-    """(6, nv) map from MuJoCo ``qvel`` to [p; L about the system CoM] (world)."""
-    jc, H = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-    mujoco.mj_jacSubtreeCom(m, d, jc, 0)
-    mujoco.mj_angmomMat(m, d, H, 0)
-    return np.vstack([m.body_subtreemass[0] * jc, H])
+def site_jacobian(m: mujoco.MjModel, d: mujoco.MjData, site_id: int,
+                  out: np.ndarray | None = None) -> np.ndarray:
+    """(6, nv) site Jacobian [jacp; jacr] acting on MuJoCo ``qvel`` (into ``out`` if given: a
+    C-contiguous (6, nv) float64 array, e.g. one row of a stack)."""
+    out = np.empty((6, m.nv)) if out is None else out
+    mujoco.mj_jacSite(m, d, out[:3], out[3:], site_id)
+    return out
+
+
+def momentum_matrix(m: mujoco.MjModel, d: mujoco.MjData, out: np.ndarray | None = None
+                    ) -> np.ndarray:
+    """(6, nv) map from MuJoCo ``qvel`` to [p; L about the system CoM] (world); into ``out``
+    (C-contiguous (6, nv)) if given."""
+    out = np.empty((6, m.nv)) if out is None else out
+    mujoco.mj_jacSubtreeCom(m, d, out[:3], 0)
+    out[:3] *= m.body_subtreemass[0]
+    mujoco.mj_angmomMat(m, d, out[3:], 0)
+    return out
+
+
+def jstar_from_maps(J: np.ndarray, A: np.ndarray) -> np.ndarray:
+    """J* = J_m - J_b A_b^-1 A_m from a site Jacobian ``J`` and the momentum matrix ``A``
+    (each (..., 6, nv) on MuJoCo ``qvel``; stacks of samples broadcast): (..., 6, n)."""
+    b, m_ = slice(0, FREE_NV), slice(FREE_NV, None)
+    return J[..., m_] - J[..., b] @ np.linalg.solve(A[..., b], A[..., m_])
 
 
 def generalized_jacobian_mj(m: mujoco.MjModel, d: mujoco.MjData, site_id: int) -> np.ndarray:
     """J* (6, n) computed from MuJoCo quantities only: J_m - J_b H_b^-1 H_bm with the momentum
     matrix playing H (zero momentum). The reference route that does not use Pinocchio."""
-    A = momentum_matrix(m, d)
-    J = site_jacobian(m, d, site_id)
-    b = slice(0, FREE_NV)
-    m_ = slice(FREE_NV, None)
-    return J[:, m_] - J[:, b] @ np.linalg.solve(A[:, b], A[:, m_])
+    return jstar_from_maps(site_jacobian(m, d, site_id), momentum_matrix(m, d))
 
 
 def applied_ctrl(m: mujoco.MjModel, ctrl: np.ndarray, act: np.ndarray) -> np.ndarray:
