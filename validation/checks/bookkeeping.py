@@ -47,7 +47,7 @@ def requested(d: RunData) -> dict[str, float | str | None]:
     they were applied), else the scenario file's (the model file's timestep and integrator
     where the scenario names none). Rates in [Hz], None: every physics step."""
     s, setup = d.scenario, d.setup
-    typed = dict(getattr(s, "requested", ()))
+    typed = dict(s.requested)
     out: dict[str, float | str | None] = {
         "timestep": setup.requested_dt, "integrator": setup.requested_integrator,
         "duration": s.duration, "control_rate": s.controller.rate,

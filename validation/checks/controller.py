@@ -33,8 +33,8 @@ from freefloat.controller.robot import FreeFloatingRobot
 from freefloat.validation.checks.base import Bound, CheckSpec, Corruption, RunData
 from freefloat.validation.model import mj_adapter
 
-#: at most this many recorded samples are compared (evenly spread, the first and last always):
-#: each costs ~30 us of MuJoCo and ~5 us of the controller's model; 400 covers every shipped
+#: at most this many recorded samples (or ticks) are compared with MuJoCo's read-outs (evenly
+#: spread, the first and last always): ~30 us each, in all; 400 covers every shipped
 #: run's recorded samples at 100 Hz over its motion densely enough for a J* that varies with the
 #: attitude and the joints on the motion's own time scale (>= 1 s)
 MAX_SAMPLES = 400
@@ -47,14 +47,15 @@ def _reference_model(d: RunData) -> mujoco.MjModel:
     return lm.mj
 
 
-def _steps(d: RunData) -> np.ndarray:
-    """Physics-step indices of the recorded samples compared (at most MAX_SAMPLES)."""
-    dt = d.setup.dt
-    k = np.round(np.asarray(d.t) / dt).astype(np.int64)
-    k = k[(k >= 0) & (k <= d.raw.steps)]
-    if len(k) > MAX_SAMPLES:
-        k = k[np.unique(np.linspace(0, len(k) - 1, MAX_SAMPLES).round().astype(int))]
-    return k
+def _spread(n: int) -> np.ndarray:
+    """Indices of at most MAX_SAMPLES of ``n`` items, evenly spread, the first and last always."""
+    return np.unique(np.linspace(0, n - 1, min(n, MAX_SAMPLES)).round().astype(int))
+
+
+def _recorded_steps(d: RunData) -> np.ndarray:
+    """Physics-step indices of every recorded sample of the valid part of the run."""
+    k = np.round(np.asarray(d.t) / d.setup.dt).astype(np.int64)
+    return k[(k >= 0) & (k <= d.raw.steps)]
 
 
 def jstar_errors(d: RunData, robot: FreeFloatingRobot | None = None) -> tuple[float, float]:
@@ -79,10 +80,10 @@ def jstar_errors(d: RunData, robot: FreeFloatingRobot | None = None) -> tuple[fl
         return float("nan"), float("nan")
     qadr, dadr = ref.jnt_qposadr[jid], ref.jnt_dofadr[jid]
     cols = dadr - FREE_NV  # J* columns (joints after the free joint's 6 dofs)
-    every = np.round(np.asarray(d.t) / setup.dt).astype(np.int64)
-    if not np.all(np.isfinite(raw.qpos[every[(every >= 0) & (every <= raw.steps)]])):
+    every = _recorded_steps(d)
+    if not np.all(np.isfinite(raw.qpos[every])):
         return float("nan"), float("nan")  # a non-finite sample, compared or not
-    ks = _steps(d)
+    ks = every[_spread(len(every))]
     n_s, nv = len(ks), ref.nv
     J_c = np.empty((n_s, 6, len(jid)))
     drift_c = np.empty((n_s, 6))
@@ -159,8 +160,7 @@ def handed_errors(d: RunData) -> dict[str, float]:
         return err / scale if scale > 0 else (0.0 if err == 0 else float("inf"))
 
     out = {"q": rel(H[:, 13:13 + n], q_mj), "qd": rel(H[:, 13 + n:13 + 2 * n], qd_mj)}
-    pick = np.unique(np.linspace(0, len(rows) - 1, min(len(rows), MAX_SAMPLES)).round()
-                     .astype(int))
+    pick = _spread(len(rows))
     md = mujoco.MjData(m)
     base = int(m.jnt_bodyid[0])
     n_p = len(pick)

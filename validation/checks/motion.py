@@ -35,14 +35,19 @@ def _max_rate(d: RunData) -> float:
     return max_or_nan(np.max(np.abs(qd), axis=0)) if qd.size else float("nan")
 
 
+def attitude_change(cols: dict[str, np.ndarray]) -> float:
+    """Max rotation angle of the base from its initial attitude [rad] over the recorded
+    samples ``cols`` (NaN for no samples or a non-finite one)."""
+    q = np.stack([cols[f"base_quat_{a}"] for a in WXYZ], axis=1)
+    return max_or_nan(quat_angle(q, q[:1]))
+
+
 def _attitude_deg(d: RunData) -> float:
-    q = np.stack([d.cols[f"base_quat_{a}"] for a in WXYZ], axis=1)
-    return float(np.degrees(max_or_nan(quat_angle(q, q[:1]))))
+    return float(np.degrees(attitude_change(d.cols)))
 
 
 def _attitude_rad(d: RunData) -> float:
-    q = np.stack([d.cols[f"base_quat_{a}"] for a in WXYZ], axis=1)
-    return max_or_nan(quat_angle(q, q[:1]))
+    return attitude_change(d.cols)
 
 
 def _gyro_bias(d: RunData, tol: float) -> RunData:

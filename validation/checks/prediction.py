@@ -9,6 +9,8 @@ at each sample (machine precision times the conditioning).
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from freefloat.controller.conventions import quat_angle
@@ -113,8 +115,6 @@ def _plant_turned(d: RunData, tol: float) -> RunData:
     ch, sh = np.cos(th / 2), np.sin(th / 2)
     qpos[:n, 3], qpos[:n, 4] = ch * w - sh * z, ch * x - sh * y
     qpos[:n, 5], qpos[:n, 6] = ch * y + sh * x, ch * z + sh * w
-    from dataclasses import replace
-
     return reanalysed(d, replace(raw, qpos=qpos))
 
 

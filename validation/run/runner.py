@@ -271,10 +271,10 @@ def _figures(cols: dict[str, np.ndarray]) -> dict[str, dict]:
     ``[checks]``, the mission's bound, not a measured one."""
     if not len(cols.get("t", ())):
         return {}
-    from freefloat.controller.conventions import quat_angle
+    from freefloat.validation.checks.motion import attitude_change
 
-    q = np.stack([cols[f"base_quat_{a}"] for a in "wxyz"], axis=1)
-    deg = float(np.degrees(np.max(quat_angle(q, q[:1])))) if np.all(np.isfinite(q)) else None
+    rad = attitude_change(cols)
+    deg = float(np.degrees(rad)) if np.isfinite(rad) else None
     return {"base_attitude_disturbance": {
         "value": deg, "unit": "deg",
         "description": "max rotation of the base from its initial attitude (the seed paper's "
