@@ -18,14 +18,15 @@ from conftest import run_outputs
 from freefloat.validation.model.loader import load_model
 
 FIX = Path(__file__).resolve().parents[1] / "fixtures" / "ets_vii"
-IMPORT = ("--ee-link", "link_6", "--ee-offset", "0.3", "0", "0")
+IMPORT = ("--ee-link", "link_6", "--ee-offset", "0.3", "0", "0", "--bandwidth", "1")
 
 
 def test_published_numbers_are_refused_by_name(tmp_path, freefloat):
     p = freefloat("import-urdf", str(FIX / "ets_vii_published.urdf"), "-o",
                   str(tmp_path / "x.xml"), *IMPORT)
     assert p.returncode == 2, p.stderr
-    assert ("ets_vii_published.urdf: link 'link_5': its <inertia> has principal moments "
+    # the URDF's own file and line (not a temporary file), the link and the numbers
+    assert ("ets_vii_published.urdf:51: link 'link_5': its <inertia> has principal moments "
             "0.03015, 0.599, 0.6688 kg m^2: 0.03015 + 0.599 < 0.6688 violates A + B >= C"
             in p.stderr), p.stderr
     assert "not balanceinertia" in p.stderr and not (tmp_path / "x.xml").exists()
@@ -66,16 +67,20 @@ def test_seed_line_gain_on_etsvii_is_warned_before_the_run(tmp_path, freefloat):
                   str(tmp_path / "run"))
     warn = [ln for ln in p.stderr.splitlines() if ln.startswith("freefloat: warning:")]
     assert len(warn) == 1, p.stderr
-    assert "gain_position = 10 1/s is 10.4x the slowest servo mode (0.961 1/s" in warn[0], warn
-    assert "Fix: set gain_position <= 3.84 1/s" in warn[0], warn
+    assert ("gain_position = 10 1/s (8.58x) is above 4x the slowest servo mode (1.16 1/s"
+            in warn[0]), warn
+    assert "(damping ratio 0.171, below 0.25)" in warn[0], warn
+    assert "Fix: set gain_position <= 4.66 1/s" in warn[0], warn
+    assert "import-urdf --bandwidth 2.5 or more" in warn[0], warn
 
 
 def test_published_numbers_with_balanceinertia_are_refused_naming_the_option(tmp_path, freefloat):
     """The issue's case: MuJoCo's own refusal suggests balanceinertia; with it MuJoCo silently
     balances link_5 while Pinocchio keeps the published tensor. The loader refuses it."""
     text = (FIX / "ets_vii.xml").read_text()
-    text = text.replace('<compiler angle="radian"/>',
-                        '<compiler angle="radian" balanceinertia="true"/>')
+    old = '<compiler angle="radian" autolimits="true" inertiafromgeom="false"/>'
+    assert old in text
+    text = text.replace(old, old[:-2] + ' balanceinertia="true"/>')
     text = text.replace('fullinertia="0.57 0.599 0.2 0.0 -0.231 0.0"',
                         'fullinertia="0.57 0.599 0.129 0.0 -0.231 0.0"')
     (tmp_path / "ets_vii.xml").write_text(text)
@@ -86,6 +91,7 @@ def test_published_numbers_with_balanceinertia_are_refused_naming_the_option(tmp
     assert (f"ets_vii.xml: body 'link_5' <inertial> (line {line}): MuJoCo and Pinocchio "
             "disagree on its inertia: MuJoCo [" in p.stderr), p.stderr
     assert "Pinocchio [0.57 0 -0.231; 0 0.599 0; -0.231 0 0.129]" in p.stderr, p.stderr
-    assert '<compiler balanceinertia="true"> (line 21)' in p.stderr
+    line_c = text[:text.index("<compiler")].count("\n") + 1
+    assert f'<compiler balanceinertia="true"> (line {line_c})' in p.stderr
     assert "Without it MuJoCo refuses the file: Error: inertia must satisfy A + B >= C" in p.stderr
     assert not (tmp_path / "run").exists()

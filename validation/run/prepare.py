@@ -236,13 +236,18 @@ def _servo_modes(setup: RunSetup) -> None:
     gains = {"prescribed": ("joint_gain",)}.get(
         c.type, () if c.type == "python" else ("gain_position",) +
         (("gain_orientation",) if c.task == "pose" else ()))
-    for g in gains:
-        K = float(getattr(c, g))
-        if K > servo.SLOW_RATIO * lam:
-            zeta = 1.0 / (2.0 * np.sqrt(K / lam))
-            setup.notes.append(
-                f"warning: [controller] {g} = {K:g} 1/s is {K / lam:.3g}x the slowest servo "
-                f"mode ({lam:.3g} 1/s, time constant {1 / lam:.3g} s, from the model's kv and "
-                f"its joint-space inertia): the loop would ring (damping ratio {zeta:.2f} < "
-                f"{servo.MIN_DAMPING:g}). Fix: set {g} <= {servo.SLOW_RATIO * lam:.3g} 1/s, "
-                "or stiffen the servos (larger kv, within lambda_max dt <= 0.05).")
+    over = [(g, float(getattr(c, g))) for g in gains
+            if float(getattr(c, g)) > servo.SLOW_RATIO * lam]
+    if over:  # one warning for every gain the servos cannot follow (a pose task has two)
+        K = max(k for _, k in over)
+        zeta = 1.0 / (2.0 * np.sqrt(K / lam))
+        said = " and ".join(f"{g} = {k:g} 1/s ({k / lam:.3g}x)" for g, k in over)
+        setup.notes.append(
+            f"warning: [controller] {said} {'is' if len(over) == 1 else 'are'} above 4x the "
+            f"slowest servo mode ({lam:.3g} 1/s, time constant {1 / lam:.3g} s, from the "
+            f"model's kv and its joint-space inertia): the loop would ring (damping ratio "
+            f"{zeta:.3g}, below {servo.MIN_DAMPING:g}). Fix: set "
+            f"{' and '.join(g for g, _ in over)} <= {servo.SLOW_RATIO * lam:.3g} 1/s, or "
+            "stiffen the servos (an imported URDF: import-urdf --bandwidth "
+            f"{K / servo.SLOW_RATIO:.3g} or more; by hand: larger kv, within lambda_max dt "
+            "<= 0.05).")

@@ -81,23 +81,52 @@ def _cmd_import_urdf(args: argparse.Namespace) -> int:
     from freefloat.validation.errors import UsageError
     from freefloat.validation.model.loader import load_model
     from freefloat.validation.model.urdf import import_urdf
+    from freefloat.validation.model.urdf.proof import TOL, prove
 
     out = Path(args.out)
     if out.exists() and not args.force:
         raise UsageError(f"{out}: exists; refusing to overwrite it. Give a new -o FILE or "
                          "--force.")
+    weld: dict[str, float | None] = {}
+    for w in args.weld:
+        name, eq, val = w.partition("=")
+        try:
+            weld[name] = float(val) if eq else None
+        except ValueError:
+            raise UsageError(f"--weld {w}: the value after = is not a number [rad or m]. "
+                             "Write --weld NAME or --weld NAME=VALUE.") from None
     tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
     try:
-        import_urdf(args.urdf, tmp, args.ee_link, tuple(args.ee_offset))
+        rep = import_urdf(args.urdf, tmp, args.ee_link, tuple(args.ee_offset),
+                          package_paths=args.package_path, weld=weld,
+                          bandwidth=args.bandwidth)
+        worst, pnotes = prove(rep.tree, tmp)
         lm = load_model(tmp)  # the written file, through every refusal and the identities
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+    if max(worst.values()) > TOL:
+        tmp.unlink(missing_ok=True)
+        print(f"{args.urdf}: the written model differs from the URDF read by urdfdom: "
+              + ", ".join(f"{k} {v:.2e}" for k, v in worst.items()) + f" relative > {TOL:g}; "
+              "nothing written", file=sys.stderr)
+        return EXIT_FAIL
     tmp.replace(out)
-    worst = max(max(q.values()) for q in lm.identity.values())
-    print(f"{out}: {lm.n} joints ({', '.join(lm.joint_names)}), total mass "
-          f"{lm.robot.total_mass:.6g} kg; MuJoCo and Pinocchio agree on every body and joint "
-          f"to {worst:.1e} relative")
+    ident = max(max(q.values()) for q in lm.identity.values())
+    s = rep.servos
+    print(f"{out}: {lm.n} joints ({', '.join(lm.joint_names)}), {rep.n_bodies} bodies, total "
+          f"mass {lm.robot.total_mass:.6g} kg; {rep.n_geoms} geoms kept ({rep.n_meshes} "
+          "meshes)")
+    print(f"  servo modes {s.lambda_min:.4g}-{s.lambda_max:.4g} 1/s (time constants "
+          f"{1e3 / s.lambda_max:.3g}-{1e3 / s.lambda_min:.3g} ms; slowest = --bandwidth "
+          f"{s.bandwidth:g} 1/s), dt = {s.timestep:g} s (lambda_max dt "
+          f"{s.lambda_max * s.timestep:.3g} <= 0.05)")
+    print(f"  against the URDF read by urdfdom (Pinocchio): frames {worst['frames']:.1e}, "
+          f"CoM {worst['com']:.1e}, mass {worst['mass']:.1e}, inertia {worst['inertia']:.1e} "
+          f"relative (bound {TOL:g})")
+    print(f"  MuJoCo and Pinocchio agree on every body and joint to {ident:.1e} relative")
+    for n in rep.notes + pnotes:
+        print(f"  note: {n}")
     return EXIT_OK
 
 
@@ -218,6 +247,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ee-link", required=True, help="link that carries the end-effector site ee")
     p.add_argument("--ee-offset", type=float, nargs=3, default=[0.0, 0.0, 0.0],
                    metavar=("X", "Y", "Z"), help="site position in that link's frame [m]")
+    p.add_argument("--package-path", action="append", default=[], metavar="DIR",
+                   help="directory holding the packages that package:// mesh paths name "
+                   "(repeatable)")
+    p.add_argument("--weld", action="append", default=[], metavar="JOINT[=VALUE]",
+                   help="weld a joint at VALUE [rad or m] (default 0 clipped into its range; "
+                   "repeatable); mimic joints are welded without it")
+    p.add_argument("--bandwidth", type=float, default=5.0, metavar="RATE",
+                   help="slowest servo mode wanted [1/s] (default %(default)s: a hand line of "
+                   "gain <= 20 1/s closes with damping ratio >= 0.25); the RK4 time step "
+                   "follows from the fastest mode")
     p.add_argument("--force", action="store_true", help="overwrite -o if it exists")
     p.set_defaults(func=_cmd_import_urdf)
     p = sub.add_parser("bench", help="benchmark the harness against the raw engines")
