@@ -52,10 +52,13 @@ def rel_err(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def random_state(m: mujoco.MjModel, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """MuJoCo (qpos, qvel): random base pose, joints uniform in their ranges, random rates."""
+    """MuJoCo (qpos, qvel): random base pose, joints uniform in their ranges (every shipped
+    joint has one, models/README.md; an imported joint without limits: one turn, +-pi), random
+    rates."""
     quat = rng.normal(size=4)
-    lo, hi = m.jnt_range[1:, 0], m.jnt_range[1:, 1]
-    assert np.all(m.jnt_limited[1:]), "every shipped joint has a range (models/README.md)"
+    lim = m.jnt_limited[1:].astype(bool)
+    lo = np.where(lim, m.jnt_range[1:, 0], -np.pi)
+    hi = np.where(lim, m.jnt_range[1:, 1], np.pi)
     qpos = np.r_[rng.normal(scale=BASE_POS_SCALE, size=3), quat / np.linalg.norm(quat),
                  rng.uniform(lo, hi)]
     qvel = np.r_[rng.normal(scale=BASE_TWIST_SCALE, size=6),

@@ -125,6 +125,7 @@ def prepare(scenario: Scenario, controller: Any = None) -> RunSetup:
                            what="starts at", fix="give initial joints inside the range, in "
                            "radians (not degrees).")
         d.qpos[lm.mj_qpos_adr[act]] = joints
+        setup_notes.extend(_turns_warnings(lm, joints, s.where("initial.joints")))
     rates = _vector(s, "initial.joint_rates", ini.joint_rates, n)
     if rates is not None:
         d.qvel[lm.mj_dof_adr[act]] = rates
@@ -251,3 +252,18 @@ def _servo_modes(setup: RunSetup) -> None:
             "stiffen the servos (an imported URDF: import-urdf --bandwidth "
             f"{K / servo.SLOW_RATIO:.3g} or more; by hand: larger kv, within lambda_max dt "
             "<= 0.05).")
+
+
+def _turns_warnings(lm, joints: np.ndarray, key: str) -> list[str]:
+    """Warnings for hinges without limits started more than one turn from 0: the range would
+    have refused a degree value on a limited joint; on an unlimited one it passes silently."""
+    m = lm.mj
+    out = []
+    for j, (nm, jid) in enumerate(zip(lm.actuated_names, 1 + lm.actuated, strict=True)):
+        if (not m.jnt_limited[jid] and m.jnt_type[jid] == mujoco.mjtJoint.mjJNT_HINGE
+                and abs(joints[j]) > 2 * np.pi):
+            out.append(f"warning: [{key}] joint {nm!r} (no limits) starts at {joints[j]:g} rad "
+                       f"= {np.degrees(joints[j]):.4g} deg, more than a full turn: joint angles "
+                       "are in radians. Fix: give it in radians (a value in degrees? "
+                       f"{np.radians(joints[j]):.4g} rad).")
+    return out

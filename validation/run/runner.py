@@ -349,6 +349,9 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
         out["singular_intervals"] = intervals.singular(
             raw.diagnostics, s.controller.sigma_threshold, analysis.columns(), setup.ctrl_dt)
     out["actuation"] = _actuation(setup, raw)
+    lag = _servo_lag_note(setup, out, analysis.columns())
+    if lag:
+        out["notes"].append(lag)
     if raw.diagnostics and "saturated" in raw.diagnostics.names():
         out["torque_saturation_intervals"] = intervals.torque_saturated(raw.diagnostics)
     sat = mj_adapter.saturation_intervals(lm.mj, raw.t[:raw.steps + 1],
@@ -399,3 +402,34 @@ def print_progress(msg: str) -> None:
     if sys.stderr.isatty():
         sys.stderr.write(msg)
         sys.stderr.flush()
+
+
+def _servo_lag_note(setup: RunSetup, out: dict, cols: dict) -> str:
+    """A failed ``tracking_error`` named as servo lag when the run's own servo figures explain
+    it: the hand gain K above the slowest servo mode lambda (damping ratio of the outer loop
+    below 0.5), or the lag tau v_peak of the slowest servo at the hand's peak planned speed
+    at least 30 % of the error. "" otherwise (the error has another cause)."""
+    c = out["checks"].get("tracking_error")
+    if c is None or c["passed"] or c["value"] is None or not setup.servo_modes:
+        return ""
+    if out["actuation"].get("driven") != "velocity servos":
+        return ""
+    K = getattr(setup.scenario.controller, "gain_position", None)
+    ref = [cols.get(f"ee_ref_{a}") for a in "xyz"]
+    if K is None or any(r is None for r in ref) or len(cols.get("t", [])) < 2:
+        return ""
+    P = np.stack(ref, axis=1)
+    v = float(np.max(np.linalg.norm(np.diff(P, axis=0), axis=1) / np.diff(cols["t"])))
+    lam = float(setup.servo_modes["lambda_min"])
+    tau, K = 1.0 / lam, float(K)
+    lag = tau * v
+    if not (K > lam or lag >= 0.3 * c["value"]):
+        return ""
+    zeta = 1.0 / (2.0 * np.sqrt(K / lam))
+    return (f"tracking_error failed ({c['value'] * 1e3:.3g} mm): servo lag explains it: the "
+            f"slowest servo mode over the run's configurations is {lam:.3g} 1/s (time constant "
+            f"{tau:.3g} s), the hand gain {K:g} 1/s is {K / lam:.3g}x it (outer-loop damping "
+            f"ratio {zeta:.2f}), and at the hand's peak planned speed {v:.3g} m/s the slowest "
+            f"servo lags by up to ~{lag * 1e3:.3g} mm. Fix: stiffer servos (an imported URDF: "
+            f"import-urdf --bandwidth {max(4 * K, 2 * lam):.3g} or more), a lower gain_position "
+            "or a slower line.")

@@ -40,7 +40,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     else:
         if sys.stderr.isatty() and res.summary["wall_time_s"] > 2.0:
             sys.stderr.write("\n")
-        print_checks(res.summary)
+        print_checks(res.summary, warned=True)  # the runner said the warnings before the run
         print(run_line(res.summary))
     return EXIT_OK if res.passed else EXIT_FAIL
 

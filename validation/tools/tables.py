@@ -6,13 +6,15 @@ from __future__ import annotations
 import math
 
 
-def print_checks(summary: dict) -> None:
+def print_checks(summary: dict, warned: bool = False) -> None:
     """The check table of one run. A run that did not complete evaluated its checks on the
-    valid part only: those rows say so (``PART``), never ``PASS``."""
+    valid part only: those rows say so (``PART``), never ``PASS``. ``warned``: the run's
+    warnings were said before it ran (``freefloat run``): not repeated here."""
     print(f"{summary['scenario']}: {summary['status']}"
           + (f" ({summary['reason']})" if summary["reason"] else ""))
     for note in summary.get("notes", []):
-        print(f"  note: {note}")
+        if not (warned and note.startswith("warning: ")):
+            print(f"  note: {note}")
     complete = summary["status"] == "completed"
     if summary.get("no_samples"):  # stopped at tick 0: no row has a value to show
         print(f"  no samples: the run stopped at tick 0 (t = 0 s of "

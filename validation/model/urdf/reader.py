@@ -204,11 +204,12 @@ class _Reader:
                            "frame); a fixed-base arm's base link often carries mass 0 to "
                            "pin it: give the real one.")
         if mass > 0:
-            if lam[0] <= 1e-12 * scale:
-                raise self.err(i_el.line, what, f"inertia {vals} kg m^2 is not positive "
-                               f"definite (principal moments {lam[0]:.4g}, {lam[1]:.4g}, "
-                               f"{lam[2]:.4g}): a body of mass {mass:g} kg has inertia "
-                               "about every axis.", "give the link's inertia about its CoM.")
+            # a point mass (all-zero inertia) or a thin rod is a limit a URDF may state; the
+            # body it ends up in must turn (tree.py checks the composed inertia)
+            if lam[0] < -1e-12 * scale:
+                raise self.err(i_el.line, what, f"inertia {vals} kg m^2 has a negative "
+                               f"principal moment ({lam[0]:.4g}, {lam[1]:.4g}, {lam[2]:.4g}): "
+                               "no body has it.", "give the link's inertia about its CoM.")
             if lam[0] + lam[1] < lam[2] * (1 - 1e-9):
                 raise self.err(i_el.line, what, f"its <inertia> has principal moments "
                                f"{lam[0]:.4g}, {lam[1]:.4g}, {lam[2]:.4g} kg m^2: "

@@ -201,8 +201,19 @@ def build_tree(u: Urdf, weld: dict[str, float | None] | None = None) -> Tree:
     tree = Tree(u, bodies, moving, welded, notes)
     for b in bodies:
         mp = tree.mass_props(b)
-        if mp.mass > 0:
+        lam = np.linalg.eigvalsh(mp.I_com)
+        if mp.mass > 0 and lam[0] > 1e-12 * max(lam[2], 1e-300):
             continue
+        if mp.mass > 0:
+            ln = u.links[b.name]
+            merged = [x for x in b.links if x != b.name]
+            raise ModelError(
+                f"{u.path}:{ln.line}", f"link '{b.name}'",
+                f"{'with ' + ', '.join(merged) + ' fixed to it, ' if merged else ''}mass "
+                f"{mp.mass:g} kg but principal moments of inertia {lam[0]:.4g}, {lam[1]:.4g}, "
+                f"{lam[2]:.4g} kg m^2 about its CoM: a point mass or a thin rod cannot be a "
+                "rigid body that turns (MuJoCo refuses it).",
+                "give the link's <inertia> about its CoM.")
         ln = u.links[b.name]
         if b.joint is None:
             raise ModelError(f"{u.path}:{ln.line}", f"link '{b.name}'", "the base (the root "
