@@ -119,8 +119,9 @@ def test_massless_frames_are_merged_and_stay_usable_as_sites(imported):
     mujoco.mj_forward(m, d)
     assert np.allclose(d.site("ee").xpos, d.site("tool0").xpos, rtol=0, atol=1e-15)
     path, stdout = imported["panda"]
-    assert ("joint 'panda_finger_joint2' (prismatic, <mimic joint=\"panda_finger_joint1\"> line "
-            "342) and 'panda_finger_joint1': a mimic pair (a gripper), welded" in stdout)
+    assert ("joint 'panda_finger_joint2' (prismatic, line 342, <mimic joint="
+            "\"panda_finger_joint1\">) and 'panda_finger_joint1': a mimic pair (a gripper), "
+            "welded" in stdout), stdout
     m = load_model(path).mj
     assert m.njnt == 8  # the free joint and the arm's 7: the fingers are welded to the hand
     assert m.site("panda_leftfinger").id >= 0

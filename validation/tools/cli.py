@@ -78,7 +78,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _cmd_import_urdf(args: argparse.Namespace) -> int:
-    from freefloat.validation.errors import UsageError
+    from freefloat.validation.errors import ModelError, UsageError
     from freefloat.validation.model.loader import load_model
     from freefloat.validation.model.urdf import import_urdf
     from freefloat.validation.model.urdf.proof import TOL, prove
@@ -102,6 +102,12 @@ def _cmd_import_urdf(args: argparse.Namespace) -> int:
                           bandwidth=args.bandwidth)
         worst, pnotes = prove(rep.tree, tmp)
         lm = load_model(tmp)  # the written file, through every refusal and the identities
+    except ModelError as exc:
+        tmp.unlink(missing_ok=True)
+        if exc.path.startswith(str(tmp)):  # never name the temporary file: it is gone
+            raise ModelError(args.urdf, exc.element, f"{exc.problem} (in the MJCF written "
+                             "from it, not kept)", exc.fix) from exc
+        raise
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise

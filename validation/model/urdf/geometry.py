@@ -108,20 +108,21 @@ def drawn(link: Link, urdf: Path, package_paths: list[Path]) -> tuple[list[Drawn
             out.append(_primitive(g, rgba, src))
             continue
         f, why = _usable(g, urdf, package_paths)
+        why = f"{src} {why}"
         if f is not None:
             out.append(Drawn("mesh", (), f, g.scale, g.T_link_geom, rgba, src))
             continue
         alt = link.collisions[i] if not g.collision and i < len(link.collisions) else None
         if alt is not None and alt.kind != "mesh":
             out.append(_primitive(alt, rgba, "collision"))
-            notes.append(f"link '{link.name}': visual {why} (line {g.line}); drawn with its "
+            notes.append(f"link '{link.name}': {why} (line {g.line}); drawn with its "
                          "<collision> primitive")
             continue
         if alt is not None:
             fa, why_a = _usable(alt, urdf, package_paths)
             if fa is not None:
                 out.append(Drawn("mesh", (), fa, alt.scale, alt.T_link_geom, rgba, "collision"))
-                notes.append(f"link '{link.name}': visual {why} (line {g.line}); drawn with "
+                notes.append(f"link '{link.name}': {why} (line {g.line}); drawn with "
                              f"its <collision> mesh {fa.name}")
                 continue
             why += f"; collision {why_a}"

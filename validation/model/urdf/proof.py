@@ -35,27 +35,45 @@ N_STATES = 8
 
 
 def _pin_model(urdf: Path) -> tuple[pin.Model, list[str]]:
+    """Pinocchio's model of ``urdf`` through urdfdom, on a copy where urdfdom's stricter
+    reading needs one: ``<limit>`` added to revolute/prismatic joints without it, missing
+    ``<inertia>`` attributes written as 0 (as this importer reads them). Neither enters the
+    frames or the inertias the proof compares beyond what both readers take the same way."""
     notes: list[str] = []
     text = urdf.read_text()
+    n_lim = n_ine = 0
     out = []
-    n_added = 0
     for blk in re.split(r"(<joint\b[\s\S]*?</joint>)", text):
         if blk.startswith("<joint") and re.search(r'type="(revolute|prismatic)"', blk) \
                 and "<limit" not in blk:
             blk = blk.replace("</joint>", '<limit lower="-3.14" upper="3.14" effort="0" '
                               'velocity="0"/></joint>')
-            n_added += 1
+            n_lim += 1
         out.append(blk)
-    if n_added:
-        notes.append(f"urdfdom needs <limit> on revolute/prismatic joints: added to "
-                     f"{n_added} in its copy")
-        with tempfile.NamedTemporaryFile("w", suffix=".urdf", delete=False) as f:
-            f.write("".join(out))
-        try:
-            return pin.buildModelFromUrdf(f.name, pin.JointModelFreeFlyer()), notes
-        finally:
-            Path(f.name).unlink()
-    return pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer()), notes
+
+    def fill(mt: re.Match) -> str:
+        nonlocal n_ine
+        tag = mt.group(0)
+        miss = [k for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+                if not re.search(rf"\b{k}\s*=", tag)]
+        n_ine += bool(miss)
+        return tag.replace("<inertia", "<inertia " + " ".join(f'{k}="0"' for k in miss), 1)
+
+    text = re.sub(r"<inertia\b[^>]*>", fill, "".join(out))
+    if n_lim:
+        notes.append(f"urdfdom needs <limit> on revolute/prismatic joints: added to {n_lim} "
+                     "in its copy")
+    if n_ine:
+        notes.append(f"urdfdom needs all six <inertia> attributes: {n_ine} element(s) got the "
+                     "missing ones as 0 in its copy (as this importer reads them)")
+    if not (n_lim or n_ine):
+        return pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer()), notes
+    with tempfile.NamedTemporaryFile("w", suffix=".urdf", delete=False) as f:
+        f.write(text)
+    try:
+        return pin.buildModelFromUrdf(f.name, pin.JointModelFreeFlyer()), notes
+    finally:
+        Path(f.name).unlink()
 
 
 def prove(tree: Tree, mjcf: Path, rng_seed: int = 0) -> tuple[dict[str, float], list[str]]:
@@ -97,7 +115,11 @@ def prove(tree: Tree, mjcf: Path, rng_seed: int = 0) -> tuple[dict[str, float], 
         for i in range(2, pm.njoints):
             nm = pm.names[i]
             v = qj.get(nm, tree.welded.get(nm, 0.0))
-            q[pm.joints[i].idx_q] = v
+            iq = pm.joints[i].idx_q
+            if pm.joints[i].nq == 2:  # continuous: Pinocchio's unbounded joint (cos, sin)
+                q[iq:iq + 2] = np.cos(v), np.sin(v)
+            else:
+                q[iq] = v
         pin.framesForwardKinematics(pm, pd, q)
         F = pd.oMf[fid[root_link]] if root_link in fid else pin.SE3.Identity()
         X = pin.SE3(quat_wxyz_to_matrix(qb), pos) * F.inverse()

@@ -148,8 +148,9 @@ def build_tree(u: Urdf, weld: dict[str, float | None] | None = None) -> Tree:
         master = u.joints[j.mimic.joint]
         mv = welded.setdefault(master.name, _weld_value(master))
         welded[j.name] = j.mimic.multiplier * mv + j.mimic.offset
-        notes.append(f"joint '{j.name}' ({j.type}, <mimic joint=\"{master.name}\"> line "
-                     f"{j.line}) and '{master.name}': a mimic pair (a gripper), welded at "
+        notes.append(f"joint '{j.name}' ({j.type}, line {j.line}, <mimic joint="
+                     f"\"{master.name}\">) and '{master.name}': a mimic pair (a gripper), "
+                     "welded at "
                      f"{welded[j.name]:g} and {mv:g} (the harness's models have no equality "
                      "constraints; the fingers' mass stays on the hand)")
     for j in u.joints.values():
