@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 import test_cross_engine
 from conftest import run_outputs
+from rerun.chunk import RrdReader
 
 from freefloat.validation.model.loader import load_model
 
@@ -31,8 +32,9 @@ SPART, ERD = FIX / "spart", FIX / "example-robot-data"
 CORPUS = {
     "sc_3dof": (SPART / "SC_3DoF.urdf", "Link_EE", (), [0.0, 0.6, 1.2], [0.0, 0.25, -0.2], 9,
                 0),
-    "iiwa": (SPART / "kuka_iiwa_corrected.urdf", "lbr_iiwa_link_7", (),
-             [0.17, 1.44, 0.9, 0.94, 1.33, 1.3, 2.01], [0.04, 0.03, -0.03], 8, 0),
+    # its meshes are named meshes_kuka_iiwa/*.stl, a folder SPART ships as meshes_iiwa/
+    "iiwa": (SPART / "kuka_iiwa_corrected.urdf", "lbr_iiwa_link_7", (SPART / "meshes_iiwa",),
+             [0.17, 1.44, 0.9, 0.94, 1.33, 1.3, 2.01], [0.04, 0.03, -0.03], 8, 8),
     "ur5": (ERD / "robots/ur_description/urdf/ur5_robot.urdf", "tool0", (ERD,),
             [0.11, -2.38, -1.17, 3.36, 1.76, 0.35], [0.04, 0.03, -0.03], 8, 7),
     "panda": (ERD / "robots/panda_description/urdf/panda.urdf", "panda_hand_tcp", (ERD,),
@@ -143,6 +145,26 @@ def test_the_hand_moves_along_a_line_on_default_tolerances(imported, tmp_path, f
     assert tr["default_tolerance"] and tr["value"] < tr["tolerance"]
     assert summary["actuation"]["driven"] == ("motors" if kind == "torque" else
                                               "velocity servos")
+    if kind == "rate":  # the recording draws every geom the model kept (meshes as meshes)
+        m = mujoco.MjModel.from_xml_path(str(path))
+        shapes = recorded_geoms(tmp_path / "run" / "recording.rrd")
+        assert len(shapes) == m.ngeom, sorted(shapes)
+        assert sum("Mesh3D" in k for k in shapes.values()) == CORPUS[name][6]
+
+
+def recorded_geoms(rrd: Path) -> dict[str, str]:
+    """Static geom entities of the bodies in a recording -> the archetype logged there (the
+    predicted base's ghost, which repeats the base's geoms, left out)."""
+    out = {}
+    for chunk in RrdReader(str(rrd)).stream().to_chunks():
+        path = str(chunk.entity_path)
+        if (chunk.is_static and path.rsplit("/", 1)[-1].startswith("geom_")
+                and not path.startswith("/world/predicted_base/")):
+            names = chunk.to_record_batch().schema.names
+            kind = next((n.split(":")[0] for n in names if "vertex_positions" in n
+                         or "half_sizes" in n or "radii" in n or "lengths" in n), "")
+            out[path] = out.get(path, "") or kind
+    return out
 
 
 def test_servo_lag_is_named_when_the_servos_explain_a_tracking_failure(tmp_path, freefloat):
@@ -173,3 +195,34 @@ def test_published_iiwa_and_a_spacecraft_without_joints_are_refused_by_name(tmp_
                   str(tmp_path / "x.xml"), "--ee-link", "Fixture")
     assert p.returncode == 2
     assert "no revolute, continuous or prismatic joint left to move" in p.stderr, p.stderr
+
+
+@pytest.mark.parametrize("name", list(CORPUS))
+def test_the_report_draws_the_robot(imported, tmp_path, name):
+    """A screenshot of the report's robot figure: the robot's geoms cover a share of it (the
+    figure against itself with the geoms removed), within the robot's own extent."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from freefloat.validation.view.robot_figure import geom_triangles, robot_figure
+
+    path, _ = imported[name]
+    m = mujoco.MjModel.from_xml_path(str(path))
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    fig = robot_figure(m, [("qpos0", m.qpos0.copy())], name)
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    img = np.asarray(canvas.buffer_rgba())[..., :3].astype(int)
+    fig.savefig(tmp_path / "robot.png")
+    # the same figure with the geoms taken out: what differs is the robot's own pixels
+    for ax in fig.axes:
+        for c in list(ax.collections):
+            c.remove()
+    canvas.draw()
+    bare = np.asarray(canvas.buffer_rgba())[..., :3].astype(int)
+    covered = float(np.mean(np.any(np.abs(img - bare) > 8, axis=-1)))
+    assert covered > 0.02, covered  # measured 3.7-5.5 % of the figure per corpus robot
+    # every drawable geom became triangles, inside the robot's extent (meshes as compiled)
+    pts = np.vstack([T.reshape(-1, 3) for g in range(m.ngeom)
+                     if (T := geom_triangles(m, d, g)) is not None])
+    assert len(pts) > 0 and np.ptp(pts, axis=0).max() < 3.0  # these arms are < 3 m

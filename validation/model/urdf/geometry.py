@@ -2,7 +2,8 @@
 
 Mesh files are found as the URDF names them: ``package://PKG/rel`` under a ``--package-path``
 directory (``DIR/PKG/rel``, ROS's layout, or ``DIR/rel`` when DIR is the package itself),
-``file://`` absolute, or relative to the URDF's folder. MuJoCo reads STL and OBJ. Where a
+``file://`` absolute, or relative to the URDF's folder (else under a ``--package-path``, as
+written or by file name: a mesh folder renamed since). MuJoCo reads STL and OBJ. Where a
 visual cannot be drawn (file missing, or a format MuJoCo does not read such as COLLADA .dae),
 the link's ``<collision>`` geometry stands in, else a box with the link's own inertia (the
 uniform box of the same mass and principal moments, at its CoM), and a note says which.
@@ -55,7 +56,12 @@ def resolve(filename: str, urdf: Path, package_paths: list[Path]) -> Path | None
         p = Path(filename[len("file://"):])
         return p if p.is_file() else None
     p = Path(filename) if os.path.isabs(filename) else urdf.parent / filename
-    return p if p.is_file() else None
+    if p.is_file():
+        return p
+    # a relative path the URDF's folder does not hold: under each --package-path, as written
+    # or by its file name (a description whose mesh folder was renamed or moved)
+    cands = [c for d in package_paths for c in (d / filename, d / Path(filename).name)]
+    return next((c for c in cands if c.is_file()), None)
 
 
 def _primitive(g: Geometry, rgba: tuple[float, ...], source: str) -> Drawn:

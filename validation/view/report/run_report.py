@@ -132,6 +132,37 @@ def path_figures(page: Page, summary: dict, cols: dict) -> None:
                 "base's drift is in base_position)")
 
 
+def robot_figures(page: Page, summary: dict, cols: dict) -> None:
+    """The robot as MuJoCo compiled it (its geoms), at the first and the last sample."""
+    import mujoco
+
+    from freefloat.validation.view.robot_figure import robot_figure
+
+    path = summary.get("model_file")
+    if not path or not Path(path).is_file():
+        page.p(f"The robot is not drawn: its model file {path} is not at hand.")
+        return
+    m = mujoco.MjModel.from_xml_path(str(path))
+    if m.ngeom == 0:
+        page.p("The robot is not drawn: its model has no geoms.")
+        return
+    poses = []
+    for label, k in (("first sample", 0), ("last sample", -1)):
+        q = m.qpos0.copy()
+        if all(f"base_pos_{a}" in cols for a in "xyz"):
+            q[:3] = [cols[f"base_pos_{a}"][k] for a in "xyz"]
+            q[3:7] = [cols[f"base_quat_{a}"][k] for a in "wxyz"]
+        for j in range(1, m.njnt):
+            key = f"q_{m.joint(j).name}"
+            if key in cols:
+                q[m.jnt_qposadr[j]] = cols[key][k]
+        poses.append((f"{label}, t = {cols['t'][k]:.3g} s", q))
+    fig = robot_figure(m, poses, f"The robot ({m.ngeom} geoms of {Path(path).name}), world "
+                       "frame")
+    page.figure(fig, "robot", "The robot as MuJoCo compiled its model: every geom at the first "
+                "and the last recorded configuration (base pose and joints from the run).")
+
+
 def error_figure(page: Page, summary: dict, cols: dict) -> None:
     """Prediction and conservation errors on log axes, each with its check's tolerance."""
     t = cols["t"]
@@ -269,6 +300,7 @@ def run_report(run_dir: Path, title_prefix: str = "") -> Path:
         return page.write()
     t = cols["t"]
     page.h2("Motion")
+    robot_figures(page, summary, cols)
     path_figures(page, summary, cols)
     if "ee_speed" in cols:
         ys, lbs = [cols["ee_speed"]], ["hand speed (MuJoCo)"]
