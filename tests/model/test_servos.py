@@ -54,7 +54,7 @@ def test_a_gain_faster_than_the_servos_is_warned_before_the_run(case):
                                          'type = "prescribed"\njoint_gain = 5'))
     warn = [ln for ln in p.stderr.splitlines() if ln.startswith("freefloat: warning: ")]
     assert len(warn) == 1, p.stderr
-    assert "[controller] joint_gain = 5 1/s is" in warn[0]
+    assert "[controller] joint_gain = 5 1/s (12.3x) is above 4x" in warn[0]
     assert "the slowest servo mode (" in warn[0] and "Fix: set joint_gain <= " in warn[0]
     summary, _ = run_outputs(out)
     assert summary["notes"][0] == warn[0].removeprefix("freefloat: ")
