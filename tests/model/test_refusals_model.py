@@ -106,8 +106,10 @@ def _cases() -> list[Bad]:
     ]
     return [
         # ------------------------------------------------ files that are not MJCF
-        Bad("model-not-found", None, (r"robot\.xml: model file not found\. Fix: pass an "
-                                      r"existing",)),
+        Bad("model-not-found", None, (r"robot\.xml.? (model file )?not found",),
+            loader=(r"robot\.xml: model file not found\. Fix: pass an existing",),
+            cli=(r"s\.toml: \[model\] model file 'robot\.xml' not found: tried .*robot\.xml\. "
+                 r"A path is relative to the scenario file's folder",), cli_file="s.toml"),
         Bad("model-is-a-directory", DIR, (r"robot\.xml: is a directory",
                                           r"(not found|not a file|directory)")),
         Bad("empty-file", "", (r"MuJoCo rejects the model: .*empty file",)),

@@ -6,6 +6,7 @@ whose controller failed (status controller_error, the samples up to that tick ke
 from __future__ import annotations
 
 import json
+import re
 import sys
 import textwrap
 from pathlib import Path
@@ -126,6 +127,38 @@ def test_import_path_entry_and_cli_override(ctl_dir, freefloat, monkeypatch):
     summary = json.loads((ctl_dir / "o2" / SUMMARY).read_text())
     assert summary["controller"]["class"] == "Zero"
     assert summary["controller"]["entry"].endswith("ctl.py:Zero")
+
+
+def test_controller_files_are_relative_to_where_they_were_written(ctl_dir, freefloat):
+    """Issue 25: an entry in the scenario file is relative to the file's folder, a
+    ``--controller`` on the command line to the working directory, and each refusal says which
+    (it used to say "relative to the scenario file" for both)."""
+    sub = ctl_dir / "scenarios"
+    sub.mkdir()
+    (sub / "ctl.py").write_text(CONTROLLERS)  # beside the scenario
+    s = _scenario(sub, "ctl.py:Zero", duration=0.1)
+    cwd = ctl_dir / "elsewhere"
+    cwd.mkdir()
+    p = freefloat("run", str(s), "--quiet", "--out", "o1", cwd=cwd)  # the scenario's ctl.py
+    assert p.returncode in (0, 1), p.stderr
+    assert json.loads((cwd / "o1" / SUMMARY).read_text())["controller"]["class"] == "Zero"
+    # the same words on the command line: the working directory's ctl.py, which is not there
+    p = freefloat("run", str(s), "--controller", "ctl.py:Zero", "--out", "o2", cwd=cwd)
+    assert_refused(p, re.escape(f"[--controller] controller file '{cwd / 'ctl.py'}' not found "
+                                f"(a relative path here is relative to the working directory "
+                                f"{cwd})"), re.escape(f"Fix: give the path relative to the "
+                                                      f"working directory {cwd}"))
+    p = freefloat("run", str(s), "--controller", "ctl.py:Zero", "--quiet", "--out", "o3",
+                  cwd=ctl_dir)  # where there is one
+    assert p.returncode in (0, 1), p.stderr
+    summary = json.loads((ctl_dir / "o3" / SUMMARY).read_text())
+    assert summary["controller"]["entry"] == f"{ctl_dir / 'ctl.py'}:Zero"
+    # in the file, missing: the scenario's folder is named, not the working directory
+    s = _scenario(cwd, "nothere.py:Zero", duration=0.1)
+    p = freefloat("run", str(s), "--out", "o4", cwd=ctl_dir)
+    assert_refused(p, r"\[controller\.entry \(line \d+\)\]", re.escape(
+        f"controller file '{cwd / 'nothere.py'}' not found (a relative path here is relative "
+        f"to the scenario file's folder {cwd})"))
 
 
 @pytest.mark.parametrize(("entry", "params", "patterns"), [

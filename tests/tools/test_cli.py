@@ -164,6 +164,47 @@ def test_model_path_is_relative_to_the_scenario_not_the_cwd(tmp_path, freefloat)
     assert Path(summary["model_file"]) == (case / "robots" / "arm.xml").resolve()
 
 
+def test_misspelt_model_name_suggests_the_shipped_model(tmp_path, freefloat):
+    """Issue 25: a misspelt shipped model names the scenario file, the key and its line, the
+    closest shipped model, every shipped model, and the path rule (folder of the scenario)."""
+    text = shipped_scenario_text("seed-line")
+    s = tmp_path / "s.toml"
+    s.write_text(edit(text, 'model = "seed_3dof"', 'model = "seed_3dfo"'))
+    line = line_of(text, 'model = "seed_3dof"')
+    p = freefloat("run", str(s), "--quiet", "--out", str(tmp_path / "o"))
+    msg = assert_refused(
+        p, re.escape(f"{s}: [model (line {line})] 'seed_3dfo' is not a shipped model. Did you "
+                     "mean 'seed_3dof'?"),
+        "Shipped models: " + ", ".join(re.escape(m.stem) for m in models.shipped_models()) + r"\.",
+        r"a path \(with a folder or an extension", re.escape(f"relative to the scenario file's "
+                                                             f"folder {tmp_path.resolve()}"),
+        r"Fix: set model = 'seed_3dof'")
+    assert "Traceback" not in msg and not (tmp_path / "o").exists()
+
+
+def test_missing_model_path_names_the_path_tried(tmp_path, freefloat):
+    """A path that names no file: the absolute path tried (from the scenario's folder, not the
+    working directory), a model file of that folder with a close name, and a shipped model
+    written with its extension."""
+    case = tmp_path / "case"
+    copy_shipped_model("planar_1dof", case / "robots" / "arm.xml")
+    text = shipped_scenario_text("planar-1dof-sweep")
+    line = line_of(text, 'model = "planar_1dof"')
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    for value, hint in (("robots/amr.xml", r"Did you mean 'robots/arm\.xml'\?"),
+                        ("planar_1dof.xml", r"'planar_1dof' is a shipped model: did you mean "
+                                            r"'planar_1dof' \(the bare name")):
+        (case / "s.toml").write_text(edit(text, 'model = "planar_1dof"', f'model = "{value}"'))
+        p = freefloat("run", "../case/s.toml", "--quiet", "--out", "o", cwd=elsewhere)
+        assert_refused(p, re.escape(f"[model (line {line})] model file {value!r} not found: tried "
+                                    f"{(case / value).resolve()}. A path is relative to the "
+                                    f"scenario file's folder {case.resolve()}"),
+                       hint, r"Shipped models: .*planar_1dof, ", r"Fix: set model to a path "
+                       "relative to")
+        assert not (elsewhere / "o").exists()
+
+
 # ----------------------------------------------------------------------------- view
 def test_view_missing_path_exits_2(tmp_path, freefloat):
     p = freefloat("view", str(tmp_path / "no-such-run"))

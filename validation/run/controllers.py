@@ -1,7 +1,8 @@
 """From a scenario's ``[controller]`` to a controller object (the protocol of
 :mod:`freefloat.controller.protocol`): a built-in one, or the user's own class named by
 ``entry = "package.module:Class"`` or ``entry = "path/to/file.py:Class"`` (relative to the
-scenario file), constructed with the :class:`RobotDescription` and ``[controller.params]``.
+scenario file's folder; ``--controller file.py:Class`` is relative to the working directory, where
+it was typed), constructed with the :class:`RobotDescription` and ``[controller.params]``.
 
 Every way a user's controller can fail before the first tick (not importable, no such class,
 not a controller, the constructor raises) is a :class:`ScenarioError` naming the entry, the
@@ -37,8 +38,10 @@ def user_code_location(exc: BaseException) -> str:
     return f"{f.filename}:{f.lineno} in {f.name}" if f is not None else "(no traceback)"
 
 
-def load_class(entry: str, base: Path | None, src: str, key: str) -> type:
-    """The class named by ``entry`` (``module:Class`` or ``file.py:Class``)."""
+def load_class(entry: str, base: Path | None, src: str, key: str, base_is: str = "") -> type:
+    """The class named by ``entry`` (``module:Class`` or ``file.py:Class``); a relative
+    ``file.py`` is taken in ``base``, which ``base_is`` describes for messages (e.g. "the
+    scenario file's folder")."""
     mod_name, sep, cls_name = entry.rpartition(":")
     if not sep or not mod_name or not cls_name:
         raise ScenarioError(src, key, f"entry {entry!r} is not `module:Class` or "
@@ -49,8 +52,10 @@ def load_class(entry: str, base: Path | None, src: str, key: str) -> type:
             if not path.is_absolute() and base is not None:
                 path = base / path
             if not path.is_file():
-                raise ScenarioError(src, key, f"controller file {str(path)!r} not found.",
-                                    "give the path relative to the scenario file (or absolute).")
+                rel = f"relative to {base_is} {base}" if base is not None else "absolute"
+                raise ScenarioError(src, key, f"controller file {str(path)!r} not found (a "
+                                    f"relative path here is {rel}).", f"give the path {rel}, "
+                                    "or an absolute one.")
             name = f"freefloat_user_controller_{abs(hash(str(path.resolve())))}"
             spec = importlib.util.spec_from_file_location(name, path)
             module = importlib.util.module_from_spec(spec)
@@ -130,8 +135,14 @@ def _build(setup: Any, controller: Any, desc: RobotDescription, src: str) -> Any
     if c.type != ControllerType.PYTHON:
         cls, keys = BUILTIN[c.type]
         return cls(desc, **{k: getattr(c, k) for k in keys})
-    key = s.where("controller.entry") if "controller.entry" not in s.overrides else "--controller"
-    cls = load_class(c.entry, s.path.parent if s.path is not None else Path.cwd(), src, key)
+    if "controller.entry" in s.overrides:  # typed on the command line: where it was typed
+        key, base, base_is = "--controller", Path.cwd(), "the working directory"
+    elif s.path is not None:  # written in the scenario file: where the file is
+        key, base = s.where("controller.entry"), s.path.parent
+        base_is = "the scenario file's folder"
+    else:  # a scenario built in Python
+        key, base, base_is = "controller.entry", Path.cwd(), "the working directory"
+    cls = load_class(c.entry, base, src, key, base_is)
     return _construct(cls, desc, dict(c.params or {}), c.entry, src, key)
 
 

@@ -41,7 +41,7 @@ def prepare(scenario: Scenario, controller: Any = None) -> RunSetup:
     s = scenario
     sp = str(s.path or s.name)
     try:
-        lm = load_model(s.model_path(), s.ee_site, allow_contacts=s.allow_contacts)
+        lm = load_model(s.model_file(), s.ee_site, allow_contacts=s.allow_contacts)
     except MissingSiteError as exc:
         if s.path is None:
             raise

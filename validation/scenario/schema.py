@@ -29,6 +29,7 @@ from freefloat.validation.scenario.keys import (
     line_of,
     section_schema,
 )
+from freefloat.validation.scenario.model_file import is_shipped_name, model_file
 from freefloat.validation.scenario.sections import (
     SECTIONS,
     Controller,
@@ -101,12 +102,18 @@ class Scenario:
         from freefloat.models import MODELS_DIR
 
         model = self.model if model is None else model
-        p = Path(model)
-        if p.suffix or len(p.parts) > 1:  # a path (any extension or a directory part)
-            if not p.is_absolute() and self.path is not None:
-                p = self.path.parent / p
-            return p
-        return MODELS_DIR / f"{model}.xml"
+        if is_shipped_name(model):
+            return MODELS_DIR / f"{model}.xml"
+        p = Path(model)  # a path (any extension or a directory part)
+        if not p.is_absolute() and self.path is not None:
+            p = self.path.parent / p
+        return p
+
+    def model_file(self, key: str = "model") -> Path:
+        """:meth:`model_path` of the value of ``key`` (``model`` or ``controller_model``), which
+        must exist: else a :class:`ScenarioError` naming the key, its line, the rule, the path
+        tried and the closest shipped model (:func:`.model_file.model_file`)."""
+        return model_file(self, key)
 
     def where(self, dotted: str) -> str:
         """``section.key (line N)`` of a dotted key in the scenario file (for later errors)."""

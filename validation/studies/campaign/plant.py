@@ -108,12 +108,8 @@ def controller_model(setup: Any) -> Any:
     from freefloat.validation.model.loader import load_model
 
     s, lm = setup.scenario, setup.lm
-    path = s.model_path(s.controller_model)
+    path = s.model_file("controller_model")
     sp = str(s.path or s.name)
-    if not path.is_file():
-        raise ScenarioError(sp, s.where("controller_model"), f"controller model file "
-                            f"{str(path)!r} not found.", "give a shipped model name or a path "
-                            "relative to the scenario file.")
     clm = load_model(path, s.ee_site)
     if clm.joint_names != lm.joint_names:
         raise ScenarioError(sp, s.where("controller_model"), f"{path} has joints "

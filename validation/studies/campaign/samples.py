@@ -135,7 +135,7 @@ def samples(c: Campaign, base: Scenario) -> list[Sample]:
     """Every sample of the campaign, in id order (deterministic from the seed)."""
     nominal_bodies: dict[str, tuple[float, np.ndarray, np.ndarray]] = {}
     if c.masses:
-        spec = mujoco.MjSpec.from_file(str(base.model_path()))
+        spec = mujoco.MjSpec.from_file(str(base.model_file()))
         for i, md in enumerate(c.masses):
             for b in md.bodies:
                 try:
