@@ -151,6 +151,38 @@ def copy_shipped_model(name: str, dest: Path) -> str:
     return dest.read_text()
 
 
+# A shipped model scaled as a similar robot: lengths x s, masses x s^3 (same density), inertias
+# and servo gains x s^5 (so every servo mode, kv / I, and every joint motion stay the same),
+# motor torque limits x s^5 (torque ~ I qdd). Attribute -> power of s.
+SCALED_ATTRS = {"pos": 1, "fromto": 1, "size": 1, "mass": 3, "diaginertia": 5, "kv": 5}
+
+
+def scaled_model(name: str, s: float, dest: Path) -> Path:
+    """Shipped model ``name`` as a similar robot ``s`` times its size, written to ``dest``.
+
+    Only hinge joints (angles and rates do not scale); the keyframes' base positions are
+    zero in the shipped models, so they are kept; a motor's ``ctrlrange`` scales as a torque.
+    Run with the same scenario (hand offsets x s), the joint motion and every servo mode are the
+    seed's, and every length of the scene (geoms, paths, base drift) is ``s`` times the seed's.
+    """
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(models.model_path(name)).getroot()
+    for el in root.iter():
+        if el.tag == "joint" and el.get("type", "hinge") != "hinge":
+            raise ValueError(f"{name}: joint {el.get('name')} is {el.get('type')}, not a hinge")
+        if el.tag == "key" and any(float(x) for x in el.get("qpos", "0").split()[:3]):
+            raise ValueError(f"{name}: keyframe {el.get('name')} moves the base")
+        powers = dict(SCALED_ATTRS, ctrlrange=5) if el.tag == "motor" else SCALED_ATTRS
+        for attr, k in powers.items():
+            if attr in el.attrib and el.tag not in ("compiler", "option"):
+                el.set(attr, " ".join(repr(float(x) * s**k) for x in el.get(attr).split()))
+    root.set("model", f"{root.get('model')}_x{s:g}")
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    ET.ElementTree(root).write(dest, encoding="unicode")
+    return dest
+
+
 # Two-link planar robot: the shipped planar_2dof parameters, no keyframe (the scenario sets the
 # joints), so a mutation of the tree never trips over a keyframe of the wrong size first.
 VALID_MJCF = """\

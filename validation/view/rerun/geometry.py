@@ -13,11 +13,27 @@ import rerun as rr
 from freefloat.controller.conventions import quat_wxyz_to_matrix, quat_wxyz_to_rerun
 
 MAX_VISIBLE_GROUP = 2  # MuJoCo's viewer shows geom groups 0-2; 3+ is collision by convention
-LABEL_RADIUS = 0.01  # [m] the point a label hangs on
+LABEL_RADIUS = 0.001  # [model extents] the point a label hangs on (seed_3dof: 10 mm)
 _MJ_DEFAULT_RGBA = np.array([0.5, 0.5, 0.5, 1.0], dtype=np.float32)  # geom rgba if unset
 _DRAWABLE = {int(t) for t in (mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_SPHERE,
                               mujoco.mjtGeom.mjGEOM_ELLIPSOID, mujoco.mjtGeom.mjGEOM_CAPSULE,
                               mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_MESH)}
+
+
+def model_extent(m: mujoco.MjModel) -> float:
+    """The robot's own length scale [m], which every marker of the scene is sized by:
+    MuJoCo's ``m.stat.extent``.
+
+    MuJoCo computes it when it compiles the model, from the body frames and geom boxes at
+    ``qpos0`` (twice the largest distance from ``stat.center``; also for a model without geoms),
+    and sizes its own viewer's markers by it; ``<statistic extent="..."/>`` in the MJCF sets it.
+    seed_3dof: 10.13 m (three 3.5 m links on a 3.5 m base), planar_1dof: 2.3 m.
+    """
+    extent = float(m.stat.extent)
+    if not (np.isfinite(extent) and extent > 0):  # MuJoCo keeps it > 0; a hand-edited model
+        raise ValueError(f"model extent (stat.extent) is {extent!r}; set <statistic extent="
+                         "\"...\"/> to the robot's size in metres")
+    return extent
 
 
 def part(name: str) -> str:
@@ -80,8 +96,9 @@ def log_body_label(rec: rr.RecordingStream, m: mujoco.MjModel, body: int, entity
         anchor = m.geom_pos[g] + quat_wxyz_to_matrix(m.geom_quat[g]) @ m.geom_aabb[g, :3]
     else:
         anchor = 0.5 * (box[0] + box[1]) + 0.5 * np.max(box[1] - box[0]) * np.asarray(at, float)
-    rec.log(f"{entity}/label", rr.Points3D([anchor], colors=[color], radii=LABEL_RADIUS,
-                                           labels=[text]), static=True)
+    rec.log(f"{entity}/label", rr.Points3D([anchor], colors=[color],
+                                           radii=LABEL_RADIUS * model_extent(m), labels=[text]),
+            static=True)
 
 
 def scene_bounds(m: mujoco.MjModel, poses: dict[int, tuple[np.ndarray, np.ndarray]],

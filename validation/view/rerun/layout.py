@@ -3,7 +3,8 @@
 Units and legends come from the column declarations (:mod:`validation.results.columns`): a panel
 shows
 one unit, the one its columns share (mixing raises), optionally converted for display
-(attitude in degrees). The 3D view opens on the scene's bounding box (:func:`eye_controls`).
+(attitude in degrees). The 3D view opens on the scene's bounding box (:func:`eye_controls`):
+the robot's geometry and body frames over the run, and the planned line.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ FOV_Y = np.radians(55.0)  # Rerun's default vertical field of view of the 3D eye
 VIEW_ASPECT = 0.85  # width / height of the 3D view in the default layout (1600x1000 window)
 VIEW_ELEVATION = 0.55  # eye height above the horizon per unit horizontal distance (~29 deg)
 VIEW_MARGIN = 1.1  # distance beyond the tightest fit: room for labels at the edges
+MIN_VIEW_DISTANCE = 0.5  # [model extents] the eye never comes closer (a scene box of a point)
 _DEFAULT_VIEW = np.array([1.0, -1.4, 0.0])  # horizontal eye direction without a planned line
 # Rerun labels y ticks only at power-of-10 steps, and only where they are >= ~17 px apart: a
 # 120 px plot (1600x1000 window, five rows of panels) showed 7, hid 8; 5 leaves a margin.
@@ -156,8 +158,13 @@ def panels(m: mujoco.MjModel) -> tuple[Panel, ...]:
 
 
 def eye_controls(lo: np.ndarray, hi: np.ndarray,
-                 line: tuple[np.ndarray, np.ndarray] | None = None) -> rrb.EyeControls3D:
+                 line: tuple[np.ndarray, np.ndarray] | None = None,
+                 extent: float | None = None) -> rrb.EyeControls3D:
     """An orbit eye on the centre of the box ``lo``..``hi`` [m] with all 8 corners in view.
+
+    ``extent``: the robot's length scale [m] (:func:`.geometry.model_extent`); the eye stays
+    at least :data:`MIN_VIEW_DISTANCE` of it away (a box that is one point, e.g. a model without
+    geoms, would put it on the target).
 
     With a planned ``line`` the eye looks across it (perpendicular, from the side of the line
     away from the box centre, so the base does not hide it), from :data:`VIEW_ELEVATION`
@@ -186,7 +193,8 @@ def eye_controls(lo: np.ndarray, hi: np.ndarray,
     # a corner at (x, y) across and z towards the eye fits if |x| <= (D - z) tan_x, same for y
     need = corners @ back + np.maximum(np.abs(corners @ right) / tan_x,
                                        np.abs(corners @ up) / tan_y)
-    distance = VIEW_MARGIN * max(float(need.max()), 1e-3)
+    floor = MIN_VIEW_DISTANCE * extent if extent is not None else 1e-3  # [m]
+    distance = max(VIEW_MARGIN * float(need.max()), floor)
     return rrb.EyeControls3D(position=centre + distance * back, look_target=centre,
                              eye_up=(0.0, 0.0, 1.0))
 

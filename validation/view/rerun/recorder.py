@@ -19,7 +19,9 @@ Timelines: ``sim_time`` (duration, simulated seconds) and ``sample`` (recorded s
 Samples are sent with ``send_columns`` (one call per entity, batches of >= ``MIN_SEND``
 samples), never one ``rr.log`` per sample, which would cost ~50x a physics step. Time stamps
 are rounded to integer ns (``TimeColumn`` truncates float seconds, which would put ``k*dt`` on
-neighbouring ns). The blueprint's 3D eye frames the bodies and the planned line; a file-only
+neighbouring ns). The blueprint's 3D eye frames the bodies and the planned line (marker sizes
+and the eye's nearest distance scale with the model's extent, :func:`.geometry.model_extent`); a
+file-only
 recording sends it at :meth:`RunRecorder.close`, fitted to the whole run (eye and y ranges), a
 live one with its first samples (eye only: the data is still to come).
 """
@@ -37,7 +39,13 @@ import rerun as rr
 from freefloat.controller.conventions import quat_wxyz_to_rerun
 from freefloat.validation.errors import UsageError
 from freefloat.validation.view.rerun import layout, scene
-from freefloat.validation.view.rerun.geometry import body_name, free_base_body, part, scene_bounds
+from freefloat.validation.view.rerun.geometry import (
+    body_name,
+    free_base_body,
+    model_extent,
+    part,
+    scene_bounds,
+)
 from freefloat.validation.view.rerun.layout import SEQUENCE, TIMELINE
 from freefloat.validation.view.rerun.viewer import (
     NO_DISPLAY_SPAWN,
@@ -123,10 +131,13 @@ class RunRecorder:
                               static=True)
 
     def _update_extents(self, cols: dict[str, np.ndarray]) -> None:
-        """Grow the scene box by this batch's body poses (and the plan)."""
+        """Grow the scene box by this batch's body geoms and frames (a body without geoms
+        counts by its origin) and the plan."""
         poses = {b: p for b in self._bodies if (p := self._body_pose(cols, b)) is not None}
-        plan = np.vstack(self._plan) if self._plan is not None else None
-        box = scene_bounds(self._model, poses, plan)
+        points = [p[0] for p in poses.values()]
+        if self._plan is not None:
+            points.append(np.vstack(self._plan))
+        box = scene_bounds(self._model, poses, np.vstack(points) if points else None)
         if box is not None and self._box is not None:
             box = np.minimum(box[0], self._box[0]), np.maximum(box[1], self._box[1])
         self._box = box if box is not None else self._box
@@ -137,7 +148,8 @@ class RunRecorder:
         For the ``whole_run`` (a file, at close) also: y ranges that end on labelled ticks, and
         only the panels that got data.
         """
-        eye = layout.eye_controls(*self._box, line=self._plan) if self._box is not None else None
+        eye = None if self._box is None else layout.eye_controls(
+            *self._box, line=self._plan, extent=model_extent(self._model))
         shown, ranges = self._panels, {}
         if whole_run and self._extent:
             shown = tuple(p for p in self._panels if p.key in self._extent)
