@@ -16,9 +16,12 @@ Two renderers, neither needs a display:
 
 Both return the **drawn fraction**: the share of pixels whose colour differs from the empty
 scene's by more than :data:`DRAWN_TOL` in some channel (the viewer: its solid background colour;
-MuJoCo: the same scene rendered with every geom group hidden). Sites are not drawn by either, so
-a model without geoms draws (close to) nothing but its labels in the viewer, and nothing at all in
-MuJoCo.
+MuJoCo: the same scene rendered with every geom group hidden). Sites are not drawn by either.
+Measured here: seed-line 0.21 in the viewer (the default eye), 0.093 in MuJoCo (free camera, home
+pose); planar-1dof-sweep 0.13 / 0.12; the seed with its geoms deleted 0.018 in the viewer (the
+markers of the hand, CoM and line, and their labels) and exactly 0 in MuJoCo. So a "robot is
+drawn" test asks ``model_screenshot(...) > 0`` of the model, or in the viewer a fraction well
+above its geomless copy's.
 """
 
 from __future__ import annotations
@@ -42,6 +45,11 @@ VIEW_SIZE = (1600, 1000)  # [logical points] the viewer's window: the default la
 # (layout.VIEW_ASPECT), the 3-D view its left half
 STARTUP_TIMEOUT = 60.0  # [s] wall: until the headless viewer answers
 RENDER_TIMEOUT = 120.0  # [s] wall: MuJoCo's subprocess render (EGL start-up included)
+
+
+class RendererUnavailable(RuntimeError):
+    """The machine cannot render this way (no Vulkan adapter for the viewer, no EGL for MuJoCo):
+    an environment's limit, which a test may skip on, not a failure of what is drawn."""
 
 
 def drawn_fraction(image: np.ndarray, background: np.ndarray | tuple[int, int, int]) -> float:
@@ -77,17 +85,23 @@ def recording_screenshot(rrd: Path, png: Path, *, size: tuple[int, int] = VIEW_S
 
     The view is the recording's own (its eye and overrides, the time cursor at the end of the
     run, so the trails are complete) in the recording's layout, on a solid background, grid off.
-    The viewer runs in a process group of its own, ended before this returns.
+    The viewer runs in a process group of its own, ended before this returns; its output goes
+    to ``<png stem>.viewer.log`` beside the picture. Raises :class:`RendererUnavailable` if
+    the viewer is not installed or finds no graphics adapter.
     """
     from rerun.experimental import ViewerClient
 
+    exe = viewer_executable()
+    if exe is None:
+        raise RendererUnavailable("no Rerun viewer installed (rerun-sdk's rerun_cli)")
     port = free_port()
-    proc = subprocess.Popen([viewer_executable(), "--headless", "--port", str(port), "--bind",
-                             "127.0.0.1", "--window-size", f"{size[0]}x{size[1]}"],
-                            start_new_session=True, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+    log = png.with_name(f"{png.stem}.viewer.log")
+    with log.open("wb") as out:
+        proc = subprocess.Popen([exe, "--headless", "--port", str(port), "--bind", "127.0.0.1",
+                                 "--window-size", f"{size[0]}x{size[1]}"],
+                                start_new_session=True, stdout=out, stderr=subprocess.STDOUT)
     try:
-        client = _connect(ViewerClient, f"rerun+http://127.0.0.1:{port}/proxy", proc)
+        client = _connect(ViewerClient, f"rerun+http://127.0.0.1:{port}/proxy", proc, log)
         client.open(str(rrd))
         state = client.get_state()
         (recording,) = state.recordings
@@ -102,8 +116,9 @@ def recording_screenshot(rrd: Path, png: Path, *, size: tuple[int, int] = VIEW_S
     return drawn_fraction(read_png(png), BACKGROUND)
 
 
-def _connect(client_cls: type, url: str, proc: subprocess.Popen):
-    """A ViewerClient on ``url`` once the viewer answers (it starts in ~0.2 s)."""
+def _connect(client_cls: type, url: str, proc: subprocess.Popen, log: Path):
+    """A ViewerClient on ``url`` once the viewer answers (it starts in ~0.2 s). A viewer that
+    exits first without a graphics adapter raises :class:`RendererUnavailable`."""
     deadline = time.monotonic() + STARTUP_TIMEOUT
     while True:
         try:
@@ -111,7 +126,15 @@ def _connect(client_cls: type, url: str, proc: subprocess.Popen):
             client.get_state()
             return client
         except Exception:
-            if proc.poll() is not None or time.monotonic() > deadline:
+            if proc.poll() is not None:
+                text = log.read_text(errors="replace")
+                if "adapter" in text.lower():  # "No graphics adapter was found"
+                    raise RendererUnavailable(f"the headless viewer found no graphics adapter "
+                                              f"(install mesa-vulkan-drivers): {text[-500:]}"
+                                              ) from None
+                raise RuntimeError(f"the headless viewer exited with code {proc.returncode}: "
+                                   f"{text[-2000:]}") from None
+            if time.monotonic() > deadline:
                 raise
             time.sleep(0.1)
 
@@ -146,7 +169,8 @@ def model_screenshot(model: Path, png: Path, *, keyframe: str | None = None,
     """Render model file ``model`` (at ``qpos``, else keyframe ``keyframe``, else qpos0) with
     MuJoCo's offscreen renderer (EGL) to ``png``; return its drawn fraction against the same
     scene with every geom group hidden (``<png stem>.empty.png`` beside it). Geoms of every
-    visible group (0-2, MuJoCo's default) are drawn; sites are not."""
+    visible group (0-2, MuJoCo's default) are drawn; sites are not. Raises
+    :class:`RendererUnavailable` if MuJoCo cannot render with EGL here."""
     empty = png.with_name(f"{png.stem}.empty.png")
     args = {"model": str(model), "keyframe": keyframe, "size": list(size), "png": str(png),
             "empty": str(empty), "qpos": None if qpos is None else np.asarray(qpos).tolist()}
@@ -154,5 +178,23 @@ def model_screenshot(model: Path, png: Path, *, keyframe: str | None = None,
     p = subprocess.run([sys.executable, "-c", _RENDER, json.dumps(args)], env=env,
                        capture_output=True, text=True, timeout=RENDER_TIMEOUT)
     if p.returncode != 0:
+        if not egl_works():
+            raise RendererUnavailable(f"MuJoCo cannot render with EGL here: {_EGL_PROBE[0]}")
         raise RuntimeError(f"MuJoCo's offscreen render (MUJOCO_GL=egl) failed:\n{p.stderr[-2000:]}")
     return drawn_fraction(read_png(png), read_png(empty))
+
+
+_EGL_PROBE: list[str] = []  # the probe's error ("" if EGL works), once per process
+_PROBE = ("import mujoco; m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom "
+          "size=\"1\"/></worldbody></mujoco>'); r = mujoco.Renderer(m, 8, 8); r.render()")
+
+
+def egl_works() -> bool:
+    """Whether MuJoCo renders offscreen with ``MUJOCO_GL=egl`` here (probed once: a one-geom
+    model in a subprocess)."""
+    if not _EGL_PROBE:
+        env = {**os.environ, "MUJOCO_GL": "egl", "PYOPENGL_PLATFORM": "egl"}
+        p = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True,
+                           text=True, timeout=RENDER_TIMEOUT)
+        _EGL_PROBE.append("" if p.returncode == 0 else p.stderr.strip().splitlines()[-1])
+    return not _EGL_PROBE[0]

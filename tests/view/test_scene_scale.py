@@ -12,14 +12,20 @@ the seed's picture, against 4e-6 now.
 
 from __future__ import annotations
 
-import ctypes.util
 from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
 from conftest import scaled_model
-from screenshot import DRAWN_TOL, model_screenshot, read_png, recording_screenshot
+from screenshot import (
+    DRAWN_TOL,
+    RendererUnavailable,
+    egl_works,
+    model_screenshot,
+    read_png,
+    recording_screenshot,
+)
 
 from freefloat import models
 from freefloat.validation.run.runner import run_scenario
@@ -28,7 +34,6 @@ from freefloat.validation.view.rerun import layout, scene
 from freefloat.validation.view.rerun.geometry import LABEL_RADIUS, model_extent
 from freefloat.validation.view.rerun.readback import read_static, read_views
 from freefloat.validation.view.rerun.recorder import RunRecorder
-from freefloat.validation.view.rerun.viewer import viewer_executable
 
 SCALE = 0.1  # the small arm: 1.01 m across, the seed 10.13 m
 OFFSET = np.array([-0.5, 0.3, 0.25])  # [m] the seed's hand line (x SCALE for the small arm)
@@ -51,9 +56,6 @@ MARKERS = {  # entity -> (component, size in model extents)
     "world/base/label": ("Points3D:radii", LABEL_RADIUS),
     "world/link3/label": ("Points3D:radii", LABEL_RADIUS),
 }
-needs_viewer = pytest.mark.skipif(viewer_executable() is None, reason="no Rerun viewer")
-needs_egl = pytest.mark.skipif(ctypes.util.find_library("EGL") is None,
-                               reason="no libEGL: MuJoCo's offscreen renderer needs MUJOCO_GL=egl")
 
 
 @pytest.fixture(scope="module")
@@ -148,13 +150,16 @@ def test_a_robot_without_geoms_gets_an_eye_on_its_frames(tmp_path):
         1 - F32_RTOL)
 
 
-@needs_viewer
 def test_a_small_arm_looks_like_the_seed_in_the_viewer(runs, tmp_path):
     """The real Rerun viewer (headless) draws both scenes alike: the same picture up to a few
-    edge pixels, and the robot covers a good part of the 3-D view."""
+    edge pixels, and the robot covers a good part of the 3-D view. Skipped only where the
+    viewer finds no graphics adapter (CI installs mesa-vulkan-drivers: .ci/run)."""
     shots = {}
     for name, run in runs.items():
-        drawn = recording_screenshot(run[0], tmp_path / f"{name}.png")
+        try:
+            drawn = recording_screenshot(run[0], tmp_path / f"{name}.png")
+        except RendererUnavailable as e:
+            pytest.skip(str(e))
         assert drawn > MIN_DRAWN, (name, drawn)
         shots[name] = read_png(tmp_path / f"{name}.png").astype(int)
     assert shots["seed"].shape == shots["small"].shape
@@ -162,10 +167,12 @@ def test_a_small_arm_looks_like_the_seed_in_the_viewer(runs, tmp_path):
     assert differ < PICTURE_DIFF_MAX, differ
 
 
-@needs_egl
 def test_mujoco_offscreen_picture_tells_a_drawn_robot_from_an_invisible_one(runs, tmp_path):
     """MuJoCo's renderer (EGL): the seed draws a good part of the picture, its 1/10 copy the same
-    picture (MuJoCo's free camera is placed by stat.extent too), a model without geoms nothing."""
+    picture (MuJoCo's free camera is placed by stat.extent too), a model without geoms nothing.
+    Skipped only where MuJoCo cannot render with EGL (no Mesa EGL driver)."""
+    if not egl_works():
+        pytest.skip("MuJoCo cannot render with MUJOCO_GL=egl here")
     seed = model_screenshot(models.model_path("seed_3dof"), tmp_path / "seed.png",
                             keyframe="home")
     geomless = tmp_path / "geomless.xml"
