@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from conftest import FREEFLOAT, assert_refused, shipped_scenario_text
+from conftest import FREEFLOAT, assert_refused, line_of, shipped_scenario_text
 
 from freefloat.validation.model.loader import load_model
 from freefloat.validation.scenario import load_scenario, resolve_scenario, shipped_scenarios
@@ -130,6 +130,22 @@ def test_a_scenario_key_the_schema_refuses_is_bad_input_not_refused_rows(tmp_pat
                  "key = 'trajectory.duratoin'\nvalues = [1.0]\n", encoding="utf-8")
     proc = freefloat("campaign", str(p), "--out", str(tmp_path / "o"))
     assert_refused(proc, "duratoin")
+
+
+def test_a_misspelt_model_of_the_base_scenario_is_bad_input(tmp_path, freefloat):
+    """Issue 25: refused before any run (exit 2) with the scenario's key, line and did-you-mean,
+    not as one refused row per sample (a sweep-only campaign never opened the model first)."""
+    s = tmp_path / "s.toml"
+    text = shipped_scenario_text("seed-line")
+    s.write_text(text.replace('model = "seed_3dof"', 'model = "seed_3dfo"'))
+    line = line_of(text, 'model = "seed_3dof"')
+    p = tmp_path / "c.toml"
+    p.write_text("name = 'x'\ndescription = 'x'\nscenario = 's.toml'\n[[sweep]]\n"
+                 "key = 'duration'\nvalues = [1.0, 2.0]\n", encoding="utf-8")
+    proc = freefloat("campaign", str(p), "--out", str(tmp_path / "o"))
+    assert_refused(proc, re.escape(f"{s}: [model (line {line})] 'seed_3dfo' is not a shipped "
+                                   "model. Did you mean 'seed_3dof'?"))
+    assert not (tmp_path / "o").exists()
 
 
 # ------------------------------------------------------------------ physical inertia

@@ -202,6 +202,9 @@ def run_campaign(c: Campaign, out: Path | None = None, workers: int | None = Non
     out = Path(out) if out is not None else default_dir(c)
     seed_as_written(c)
     base = base_scenario(c)
+    base.model_file()  # a model key that names no file is bad input (exit 2), with did-you-mean
+    if base.controller_model is not None:
+        base.model_file("controller_model")
     all_samples = samples(c, base)
     # The first sample's scenario is validated here: a key the schema refuses is bad input
     # (exit 2), not 200 refused rows.
