@@ -21,6 +21,7 @@ import pytest
 import test_cross_engine
 from conftest import run_outputs
 from rerun.chunk import RrdReader
+from screenshot import RendererUnavailable, model_screenshot, recording_screenshot
 
 from freefloat.validation.model.loader import load_model
 
@@ -63,7 +64,7 @@ def scenario_text(name: str, kind: str, model: str) -> str:
     return (f'name = "{name}-{kind}"\ndescription = "corpus line"\nmodel = "{model}"\n'
             f"duration = 7.0\n{head[0]}[initial]\njoints = {q0}\n[controller]{head[1]}"
             f"[trajectory]\nstart_time = 0.5\nduration = 6.0\noffset = {offset}\n"
-            'profile = "quintic"\n')
+            'profile = "quintic"\n[record]\nrate = 100.0\n')
 
 
 @pytest.fixture(scope="module")
@@ -150,6 +151,13 @@ def test_the_hand_moves_along_a_line_on_default_tolerances(imported, tmp_path, f
         shapes = recorded_geoms(tmp_path / "run" / "recording.rrd")
         assert len(shapes) == m.ngeom, sorted(shapes)
         assert sum("Mesh3D" in k for k in shapes.values()) == CORPUS[name][6]
+        # and the real viewer shows it (headless Rerun viewer, its own eye on the scene)
+        try:
+            frac = recording_screenshot(tmp_path / "run" / "recording.rrd", tmp_path / "v.png")
+        except RendererUnavailable as exc:
+            pytest.skip(str(exc))
+        # measured 0.11-0.2; a run whose model has no geom shows its markers only: 0.018
+        assert frac > 0.05, frac
 
 
 def recorded_geoms(rrd: Path) -> dict[str, str]:
@@ -222,6 +230,12 @@ def test_the_report_draws_the_robot(imported, tmp_path, name):
     bare = np.asarray(canvas.buffer_rgba())[..., :3].astype(int)
     covered = float(np.mean(np.any(np.abs(img - bare) > 8, axis=-1)))
     assert covered > 0.02, covered  # measured 3.7-5.5 % of the figure per corpus robot
+    # MuJoCo's own renderer on the written file (EGL), against the scene with no geom drawn
+    try:
+        frac = model_screenshot(path, tmp_path / "mj.png")
+    except RendererUnavailable as exc:
+        pytest.skip(str(exc))
+    assert frac > 0.01, frac
     # every drawable geom became triangles, inside the robot's extent (meshes as compiled)
     pts = np.vstack([T.reshape(-1, 3) for g in range(m.ngeom)
                      if (T := geom_triangles(m, d, g)) is not None])
