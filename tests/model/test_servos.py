@@ -103,3 +103,12 @@ def test_default_integrator_tolerances_scale_with_the_fastest_servo_mode(case):
         assert np.isclose(t, max(spec.servo * w_soft ** spec.power * r ** 2,
                                  spec.floor * EPS * np.sqrt(n)))
     assert t_stiff > t_soft
+
+
+def test_the_warning_never_reads_a_damping_ratio_equal_to_its_bound():
+    """A gain just above 4x the slowest mode: zeta 0.2497 is written with the digits that make
+    it differ from the bound 0.25 (it read "0.25 < 0.25")."""
+    from freefloat.validation.run.prepare import _below
+
+    zeta = 1.0 / (2.0 * np.sqrt(4.01))
+    assert _below(zeta, 0.25) == "0.2497" and _below(0.171, 0.25) == "0.171"

@@ -240,3 +240,20 @@ def test_the_report_draws_the_robot(imported, tmp_path, name):
     pts = np.vstack([T.reshape(-1, 3) for g in range(m.ngeom)
                      if (T := geom_triangles(m, d, g)) is not None])
     assert len(pts) > 0 and np.ptp(pts, axis=0).max() < 3.0  # these arms are < 3 m
+
+
+def test_a_degree_slip_on_spart_s_unlimited_joints_is_warned(imported, tmp_path, freefloat):
+    """SC_3DoF's joints have no <limit>: the import says so, and [initial] joints given in
+    degrees (30, 60) pass no range check; the run warns before it starts."""
+    path, stdout = imported["sc_3dof"]
+    assert "joint 'Joint_2' (revolute, line 93): no <limit lower upper>, imported unlimited" \
+        in stdout
+    text = scenario_text("sc_3dof", "rate", str(path)).replace("[0.0, 0.6, 1.2]",
+                                                               "[0.0, 30.0, 60.0]")
+    (tmp_path / "s.toml").write_text(text)
+    p = freefloat("run", str(tmp_path / "s.toml"), "--quiet", "--duration", "0.05", "--out",
+                  str(tmp_path / "run"))
+    warn = [ln for ln in p.stderr.splitlines() if "more than a full turn" in ln]
+    assert len(warn) == 2, p.stderr
+    assert "joint 'Joint_2' (no limits) starts at 30 rad = 1719 deg" in warn[0], warn
+    assert "a value in degrees? 0.5236 rad" in warn[0], warn

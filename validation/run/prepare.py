@@ -247,7 +247,7 @@ def _servo_modes(setup: RunSetup) -> None:
             f"warning: [controller] {said} {'is' if len(over) == 1 else 'are'} above 4x the "
             f"slowest servo mode ({lam:.3g} 1/s, time constant {1 / lam:.3g} s, from the "
             f"model's kv and its joint-space inertia): the loop would ring (damping ratio "
-            f"{zeta:.3g}, below {servo.MIN_DAMPING:g}). Fix: set "
+            f"{_below(zeta, servo.MIN_DAMPING)}, below {servo.MIN_DAMPING:g}). Fix: set "
             f"{' and '.join(g for g, _ in over)} <= {servo.SLOW_RATIO * lam:.3g} 1/s, or "
             "stiffen the servos (an imported URDF: import-urdf --bandwidth "
             f"{K / servo.SLOW_RATIO:.3g} or more; by hand: larger kv, within lambda_max dt "
@@ -267,3 +267,13 @@ def _turns_warnings(lm, joints: np.ndarray, key: str) -> list[str]:
                        "are in radians. Fix: give it in radians (a value in degrees? "
                        f"{np.radians(joints[j]):.4g} rad).")
     return out
+
+
+def _below(x: float, bound: float) -> str:
+    """``x`` with the digits it takes to read as different from ``bound`` (3 at least): a
+    damping ratio of 0.2498 is "0.2498, below 0.25", never "0.25, below 0.25"."""
+    for digits in range(3, 17):
+        text = f"{x:.{digits}g}"
+        if float(text) != bound:
+            return text
+    return repr(x)
