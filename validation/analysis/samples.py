@@ -62,8 +62,13 @@ class Analysis:
         self.body_names = [mujoco.mj_id2name(self.m, mujoco.mjtObj.mjOBJ_BODY, b) or f"body{b}"
                            for b in range(1, self.m.nbody)]
         p0, q0 = mj_base_pose(raw.qpos[0])
+        # the robot's momentum and CoM: of the whole model (body 0), or, in a scene with
+        # targets (validation/model/targets.py), of the robot's tree alone (its base body);
+        # the robot's state is the first nq / nv entries of the scene's
+        self._root = 0 if setup.scene is None else int(self.m.jnt_bodyid[0])
+        self._nq, self._nv = self.robot.model.nq, self.robot.model.nv
         self._set(0)
-        self.com0 = self.d.subtree_com[0].copy()
+        self.com0 = self.d.subtree_com[self._root].copy()
         self.pred = BasePrediction(self.robot, p0, q0, setup.h0, self.com0)
         self._exchanged = np.zeros(2)  # max |A_m qd| linear, angular
         self.tolerances = registry.planned(setup.scenario, setup)
@@ -127,7 +132,8 @@ class Analysis:
         # views into the MjData buffers, rows included (fixed for its lifetime): no attribute
         # look-up or indexing per sample
         qpos, qvel = d.qpos, d.qvel
-        lin0, ang0, com0 = d.subtree_linvel[0], d.subtree_angmom[0], d.subtree_com[0]
+        root = self._root
+        lin0, ang0, com0 = d.subtree_linvel[root], d.subtree_angmom[root], d.subtree_com[root]
         d_site, d_xpos, d_xquat, xipos_b = d.site_xpos, d.xpos, d.xquat, d.xipos[bid]
         ee_mat_v = d.site_xmat[sid]
         raw_qpos, raw_qvel = raw.qpos, raw.qvel
@@ -150,7 +156,7 @@ class Analysis:
         w_base = res_body[:, :3]
         # body_twist: MuJoCo reports a body's linear velocity at its CoM: moved to the origin
         v_base = res_body[:, 3:] + np.cross(w_base, xpos[:, bid] - xipos)
-        return {"mom": np.hstack([m.body_subtreemass[0] * lin, ang]), "com": com,
+        return {"mom": np.hstack([m.body_subtreemass[root] * lin, ang]), "com": com,
                 "ee": site_pos[:, sid], "site_pos": site_pos, "ee_mat": ee_mat,
                 "ee_tw": np.hstack([res_site[:, 3:], res_site[:, :3]]),
                 "base_tw": np.hstack([v_base, w_base]), "xpos": xpos[:, 1:],
@@ -172,7 +178,7 @@ class Analysis:
         rows = TASK_ROWS[s.scenario.controller.task]
         several = len(s.hands) > 1  # a multi-hand run: every hand's columns, stacked J*
         for i, k in enumerate(rec):
-            st = state_from_mj(raw.qpos[k], raw.qvel[k])
+            st = state_from_mj(raw.qpos[k, :self._nq], raw.qvel[k, :self._nv])
             kin = self.robot.kinematics(st, s.h0)
             ee_pred[i] = kin.J_star @ st.qd + kin.ee_drift
             base_pred[i] = kin.J_base @ st.qd + kin.base_drift
@@ -205,7 +211,8 @@ class Analysis:
         rows = TASK_ROWS[s.scenario.controller.task]
         hands = ([kern.frame_id(nm) for nm in s.hand_sites] if len(s.hands) > 1 else [])
         ee_pred, base_pred, sig, am, spin, hg = kern.analysis_samples(
-            np.ascontiguousarray(raw.qpos[rec]), np.ascontiguousarray(raw.qvel[rec]),
+            np.ascontiguousarray(raw.qpos[rec, :self._nq]),
+            np.ascontiguousarray(raw.qvel[rec, :self._nv]),
             np.asarray(s.h0, dtype=float), rows, hands)
         self._exchanged = np.maximum(self._exchanged,
                                      [np.linalg.norm(am[:, :3], axis=1).max(),

@@ -12,6 +12,7 @@ from __future__ import annotations
 from freefloat.validation.checks import (
     bookkeeping,
     conservation,
+    contact,
     controller,
     dynamics,
     energy,
@@ -32,7 +33,7 @@ from freefloat.validation.checks.base import (
 )
 
 _FAMILIES = (conservation, prediction, tracking, planar, motion, dynamics, bookkeeping,
-             flexible, energy, controller, provenance)
+             flexible, energy, controller, provenance, contact)
 
 #: name -> declaration, in family order
 CHECKS: dict[str, CheckSpec] = {s.name: s for f in _FAMILIES for s in f.SPECS}
@@ -50,6 +51,10 @@ def why_not(name: str, scenario, setup=None) -> str | None:
     if getattr(scenario, "allow_contacts", False) and NO_EXTERNAL_FORCE in spec.assumes:
         return ("allow_contacts = true: contacts are external/impulsive forces, so "
                 "momentum-based checks cannot hold.")
+    if getattr(scenario, "target", ()) and NO_EXTERNAL_FORCE in spec.assumes:
+        return ("the scenario has targets: their contacts exchange momentum with the robot, "
+                "so the robot's own momentum is not conserved (the contact checks judge the "
+                "system's, robot + targets).")
     return spec.why_not(scenario, setup)
 
 

@@ -119,6 +119,12 @@ def expected_plant(d: RunData) -> mujoco.MjModel:
     joints' stiffness and damping (validation/model/flexible.py says why both)."""
     lm = d.setup.lm
     m = mujoco.MjModel.from_xml_path(str(lm.path))
+    if getattr(d.setup, "scene", None) is not None:  # the robot file + each target file
+        spec = mujoco.MjSpec.from_file(str(lm.path))
+        for t in d.scenario.target:
+            spec.attach(mujoco.MjSpec.from_file(str(t.model_path(d.scenario.path))),
+                        prefix=f"{t.label}/", frame=spec.worldbody.add_frame())
+        m = spec.compile()
     scale = float(d.scenario.physics.stiffness_scale)
     if lm.elastic.any() and scale != 1.0:
         jid = 1 + np.flatnonzero(lm.elastic)

@@ -91,6 +91,10 @@ _KEY = "_energy_balance"
 
 
 def _why_not(scenario, setup) -> str | None:
+    if getattr(scenario, "target", ()):
+        return ("the scenario has targets: the robot's energy changes by the work of the "
+                "contact forces, which MuJoCo's soft contact partly dissipates (the contact "
+                "checks judge the impact by its impulse instead).")
     if setup is None:
         return None
     if setup.integrator != "RK4":

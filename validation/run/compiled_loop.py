@@ -60,6 +60,9 @@ def unavailable(tick) -> str | None:
     if kernel._kernel.LOOP_MUJOCO_VERSION != mujoco.mj_version():
         return (f"the kernel was built against MuJoCo {kernel._kernel.LOOP_MUJOCO_VERSION}, this "
                 f"is {mujoco.mj_version()}: reinstall freefloat to rebuild it")
+    if tick.setup.scene is not None:
+        return ("the scene has targets (validation/model/targets.py): the kernel's loop reads "
+                "one robot tree's qpos; the Python loop runs it")
     if tick.joints is not None:
         return "the controller knows only some of the joints (a flexible arm's quasi-rigid one)"
     if libmujoco() is None:

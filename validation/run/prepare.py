@@ -183,7 +183,24 @@ def prepare(scenario: Scenario, controller: Any = None) -> RunSetup:
 
         setup.controller_robot = controller_model(setup)
     setup.controller = build_controller(setup, controller)
+    if s.target:  # the targets join the plant last: everything above is the robot's alone
+        _add_targets(setup)
     return setup
+
+
+def _add_targets(setup: RunSetup) -> None:
+    """The plant becomes the scene (validation/model/targets.py): the robot's model with its
+    targets after it, the robot's initial state copied, each target at its declared pose."""
+    import dataclasses
+
+    from freefloat.validation.model import targets
+
+    lm = setup.lm
+    scene = targets.build_scene(lm.path, lm.mj, setup.scenario)
+    d = mujoco.MjData(scene.mj)
+    targets.place(scene, d, setup.d, setup.scenario, lm.mj_ee_site_id)
+    setup.scene, setup.d = scene, d
+    setup.lm = dataclasses.replace(lm, mj=scene.mj)
 
 
 def _motors_for_torques(setup: RunSetup, controller: Any) -> None:

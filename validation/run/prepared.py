@@ -66,6 +66,9 @@ class RunSetup:
     orientations: tuple[OrientationPath | None, ...] = ()
     hand_sites: tuple[str, ...] = ()
     hand_site_ids: tuple[int, ...] = ()
+    # the robot and its targets in one MuJoCo model (validation/model/targets.py): then lm.mj
+    # and d are the scene's, robot first (its indices unchanged); None: the robot alone
+    scene: Any = None
 
     @property
     def ctrl_dt(self) -> float:
@@ -86,6 +89,8 @@ class RunSetup:
             out["line_end"] = self.hand.line.end.tolist()
         if s.prescribed is not None:
             out["prescribed"] = vars(s.prescribed)
+        if self.scene is not None:
+            out["scene"] = self.scene.summary()
         if self.lm.elastic.any():
             out["stiffness_scale"] = s.physics.stiffness_scale
         return out

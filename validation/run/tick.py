@@ -46,7 +46,8 @@ class _Tick:
         lm = setup.lm
         self.n = len(lm.actuated)
         # the joints the controller knows (a flexible arm's elastic joints are not among them)
-        self.joints = None if self.n == lm.n else lm.actuated
+        # (a scene with targets: the robot's joints are the first of qpos, the targets' follow)
+        self.joints = None if self.n == lm.n and setup.scene is None else lm.actuated
         # a built-in controller whose whole tick runs in the compiled kernel takes MuJoCo's
         # state directly (controller/kernel.py); None: the protocol's command(t, state). Both
         # kernel routes read MuJoCo's full qpos, so they serve only a controller that knows

@@ -38,6 +38,7 @@ from freefloat.validation.scenario.sections import (
     Record,
     Trajectory,
 )
+from freefloat.validation.scenario.targets import Contact, Target, parse_targets
 
 #: the timing quantities whose typed values are recorded (:attr:`Scenario.requested`): name ->
 #: where the value lives in ``Scenario.replace`` (table, key); rates may be ``"physics"``
@@ -81,6 +82,12 @@ class Scenario:
     #: ...)``, keys of :data:`REQUESTED_KEYS`; the check ``run_as_requested`` compares the run
     #: with these, not with the scenario they produced (a dropped override would agree with it)
     requested: tuple[tuple[str, float | str], ...] = ()
+    #: free-floating targets beside the robot and the contacts declared with them
+    #: (validation/scenario/targets.py, validation/model/targets.py)
+    target: tuple[Target, ...] = key((), types=list, doc="[[target]]: free-floating rigid "
+                                     "bodies beside the robot (model, pos, velocity, ...)")
+    contact: Contact | None = key(None, types=dict, doc="[contact]: the geom pairs that may "
+                                  "touch and MuJoCo's contact parameters")
 
     def __post_init__(self) -> None:
         # dataclass defaults of the table fields (a field() default cannot carry the metadata
@@ -246,13 +253,15 @@ def parse_table(raw: dict[str, Any], path: str | Path = "<string>", text: str = 
     record = Record(**_section(sp, text, "record", raw.get("record", {})))
     checks, checks_off = _checks(sp, text, raw.get("checks", {}))
     allow_contacts = raw.get("allow_contacts", False)
+    targets, contact = parse_targets(sp, text, raw)
     sc = Scenario(name=raw["name"], description=raw["description"], model=raw["model"],
                   duration=duration, controller=controller, ee_site=ee_site,
                   physics=physics, initial=initial, trajectory=trajectory,
                   prescribed=prescribed, record=record, checks=checks,
                   path=Path(path) if sp != "<string>" else None,
                   allow_contacts=allow_contacts, checks_off=frozenset(checks_off),
-                  trajectories=trajectories, controller_model=raw.get("controller_model"))
+                  trajectories=trajectories, controller_model=raw.get("controller_model"),
+                  target=targets, contact=contact)
     for k in checks:
         if (why := why_not(k, sc)) is not None:
             fix = (f"remove {', '.join(c for c in checks if c in MOMENTUM_CHECKS)} or set "

@@ -13,6 +13,7 @@ from freefloat.validation.errors import ScenarioError
 from freefloat.validation.scenario.keys import convert, section_schema
 from freefloat.validation.scenario.schema import REQUESTED_KEYS, TOP, Scenario, parse_table
 from freefloat.validation.scenario.sections import SECTIONS, Physics, Record
+from freefloat.validation.scenario.targets import to_tables
 
 
 def to_dict(self: Scenario) -> dict[str, Any]:
@@ -44,6 +45,7 @@ def to_dict(self: Scenario) -> dict[str, Any]:
             raw[name] = table(getattr(self, name))
     if len(self.trajectories) > 1:  # [[trajectory]]: one table per hand
         raw["trajectory"] = [table(t) for t in self.trajectories]
+    raw.update(to_tables(self.target, self.contact))
     raw["checks"] = {**self.checks, **{k: False for k in self.checks_off}}
     return raw
 

@@ -1,0 +1,199 @@
+"""The first impact of a run with targets, measured on the physics-rate buffers, and the
+models it is judged against.
+
+Measured (MuJoCo): the impact window, from the last contact-free step ``k0`` before the first
+contact to the first contact-free step ``k1`` after it (contacts exist only between the
+scenario's declared geoms, so any contact is the impact); the impulse ``P`` as the target's
+momentum change over the window (exact: the target feels no other force, under any
+integrator); the sum of ``mj_contactForce`` x dt over the window's steps (exact only for
+one-stage integrators: under RK4 each of the four stages sees its own contact force and the
+step end shows the last, shared notes api-facts section 7); every degree of freedom's
+velocity jump ``qvel[k1] - qvel[k0]``; the contact point ``c`` and normal ``n`` (MuJoCo's
+contact frame, first contact step); the relative normal velocity before and after.
+
+Predicted: the velocity jump ``M^-1 J_c^T P`` (M the scene's mass matrix at k0, J_c the
+target's point Jacobian at c minus the hand's), exact as the contact time tends to zero; the
+normal impulse by the effective-mass model ``(1 + e) v_n / (n^T (G_robot + G_target) n)``, G
+the inverse inertia each body presents at c: the target's from its mass and inertia, the
+robot's from its free-floating mass matrix with the joints free (Yoshida's extended inversed
+inertia tensor, ``J M^-1 J^T``) or locked (its 6 x 6 base block, the composite rigid robot).
+World frame, SI units.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from freefloat.controller.conventions import FREE_NV, quat_wxyz_to_matrix
+
+_CACHE: list[tuple[tuple, object, object]] = []  # (key, the arrays it was built on, result)
+
+
+@dataclass(frozen=True)
+class Impact:
+    """The first impact (see the module docstring); None fields where it did not end."""
+
+    k0: int  # last contact-free step before the first contact
+    k1: int | None  # first contact-free step after it (None: contact to the end)
+    duration: float  # [s] contact time, (k1 - k0) dt
+    P: np.ndarray  # (3,) [N s] impulse on the target (its momentum change k0 -> k1)
+    contact_force_sum: np.ndarray  # (3,) [N s] sum of mj_contactForce dt (world) over the window
+    point: np.ndarray  # (3,) [m] contact point, first contact step
+    normal: np.ndarray  # (3,) unit normal from the robot geom into the target (world)
+    dqvel: np.ndarray  # (nv,) measured velocity jump
+    dqvel_pred: np.ndarray  # (nv,) M^-1 J_c^T P at k0
+    M: np.ndarray  # (nv, nv) mass matrix at k0
+    v_n_pre: float  # [m/s] relative normal velocity (target - hand) at c, at k0 (< 0: closing)
+    v_n_post: float  # [m/s] the same at k1
+    G_free: np.ndarray  # (3, 3) [1/kg] the robot's inverse inertia at c, joints free
+    G_locked: np.ndarray  # (3, 3) [1/kg] the same, joints locked (rigid robot)
+    G_target: np.ndarray  # (3, 3) [1/kg] the target's at c
+    contact_steps: np.ndarray  # (steps + 1,) bool, a contact at that step's state
+
+
+def _state(m, d, raw, k: int, forward: bool = True) -> None:
+    d.qpos[:], d.qvel[:] = raw.qpos[k], raw.qvel[k]
+    if forward:
+        mujoco.mj_forward(m, d)
+
+
+def target_momentum(scene, qpos: np.ndarray, qvel: np.ndarray, i: int = 0
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Target i's linear momentum [kg m/s] and angular momentum about the world origin
+    [N m s], world, from the scene's qpos/qvel rows (k, nq) / (k, nv) (its free joint: origin
+    velocity world, angular velocity body)."""
+    t = scene.targets[i]
+    a, b = t.qpos_adr, t.dof_adr
+    qpos, qvel = np.atleast_2d(qpos), np.atleast_2d(qvel)
+    R = np.stack([quat_wxyz_to_matrix(q) for q in qpos[:, a + 3:a + 7]])
+    w_b = qvel[:, b + 3:b + FREE_NV]
+    c_w = qpos[:, a:a + 3] + R @ t.com_body
+    v_com = qvel[:, b:b + 3] + np.einsum("kij,kj->ki", R, np.cross(w_b, t.com_body))
+    L_c = np.einsum("kij,kj->ki", R, w_b @ t.inertia_body.T)
+    p = t.mass * v_com
+    return p, L_c + np.cross(c_w, p)
+
+
+def system_momentum(scene, raw, upto: int) -> np.ndarray:
+    """(upto + 1, 6) the whole scene's [p; L about the world origin] at every step [kg m/s,
+    N m s] (MuJoCo's subtree momentum of the world body)."""
+    m = scene.mj
+    d = mujoco.MjData(m)
+    out = np.empty((upto + 1, 6))
+    for k in range(upto + 1):
+        d.qpos[:], d.qvel[:] = raw.qpos[k], raw.qvel[k]
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_comVel(m, d)
+        mujoco.mj_subtreeVel(m, d)
+        p = m.body_subtreemass[0] * d.subtree_linvel[0]
+        out[k] = np.r_[p, d.subtree_angmom[0] + np.cross(d.subtree_com[0], p)]
+    return out
+
+
+def robot_momentum(scene, raw, ks) -> np.ndarray:
+    """(len(ks), 6) the robot tree's [p; L about the world origin] at steps ``ks``."""
+    m = scene.mj
+    d = mujoco.MjData(m)
+    root = int(m.jnt_bodyid[0])
+    out = np.empty((len(ks), 6))
+    for i, k in enumerate(ks):
+        d.qpos[:], d.qvel[:] = raw.qpos[k], raw.qvel[k]
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_comVel(m, d)
+        mujoco.mj_subtreeVel(m, d)
+        p = m.body_subtreemass[root] * d.subtree_linvel[root]
+        out[i] = np.r_[p, d.subtree_angmom[root] + np.cross(d.subtree_com[root], p)]
+    return out
+
+
+def point_jacobian(m, d, body: int, point: np.ndarray) -> np.ndarray:
+    """(3, nv) Jacobian of the velocity of the point of ``body`` at ``point`` (world)."""
+    J = np.zeros((3, m.nv))
+    mujoco.mj_jac(m, d, J, None, np.asarray(point, dtype=float), body)
+    return J
+
+
+def first_impact(setup, raw) -> Impact | None:
+    """The run's first impact (None: no contact happened in the samples)."""
+    key = (id(raw.qpos), id(raw.qvel), id(setup.lm.mj), int(raw.steps))
+    for k, _, res in _CACHE:
+        if k == key:
+            return res
+    res = _first_impact(setup, raw)
+    _CACHE.append((key, (raw.qpos, raw.qvel, setup.lm.mj), res))
+    del _CACHE[:-6]
+    return res
+
+
+def _first_impact(setup, raw) -> Impact | None:
+    scene = setup.scene
+    m = setup.lm.mj
+    d = mujoco.MjData(m)
+    n = int(raw.steps)
+    on = np.zeros(n + 1, dtype=bool)
+    for k in range(n + 1):
+        _state(m, d, raw, k, forward=False)
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_collision(m, d)
+        on[k] = d.ncon > 0
+    hits = np.flatnonzero(on)
+    if not len(hits) or hits[0] == 0:
+        return None
+    k_first = int(hits[0])
+    k0 = k_first - 1
+    after = np.flatnonzero(~on[k_first:])
+    k1 = int(k_first + after[0]) if len(after) else None
+    kend = n if k1 is None else k1
+    # contact frame and the step-end contact forces over the window
+    f6 = np.zeros(6)
+    fsum = np.zeros(3)
+    point = normal = None
+    for k in range(k_first, kend):
+        _state(m, d, raw, k)
+        for i in range(d.ncon):
+            con = d.contact[i]
+            frame = con.frame.reshape(3, 3)
+            mujoco.mj_contactForce(m, d, i, f6)
+            # the force on geom2 (the target geom of the declared pair) is +frame^T f
+            fsum += (frame.T @ f6[:3]) * setup.dt
+            if point is None:
+                point, normal = con.pos.copy(), frame[0].copy()
+    tgt = scene.targets[0]
+    hand_body = int(m.geom_bodyid[scene.pairs[0].robot_geom])
+    p_pre, _ = target_momentum(scene, raw.qpos[k0], raw.qvel[k0])
+    p_post, _ = target_momentum(scene, raw.qpos[kend], raw.qvel[kend])
+    P = (p_post - p_pre)[0]
+    _state(m, d, raw, k0)
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, M)
+    J_t = point_jacobian(m, d, tgt.root, point)
+    J_h = point_jacobian(m, d, hand_body, point)
+    J_c = J_t - J_h
+    v_pre = float(normal @ (J_c @ raw.qvel[k0]))
+    nr, nv = scene.nv_robot, m.nv
+    Mr = M[:nr, :nr]
+    Jh = J_h[:, :nr]
+    G_free = Jh @ np.linalg.solve(Mr, Jh.T)
+    G_locked = Jh[:, :FREE_NV] @ np.linalg.solve(Mr[:FREE_NV, :FREE_NV], Jh[:, :FREE_NV].T)
+    Jt = J_t[:, tgt.dof_adr:tgt.dof_adr + FREE_NV]
+    Mt = M[tgt.dof_adr:tgt.dof_adr + FREE_NV, tgt.dof_adr:tgt.dof_adr + FREE_NV]
+    G_target = Jt @ np.linalg.solve(Mt, Jt.T)
+    pred = np.linalg.solve(M, J_c.T @ P)
+    dq = raw.qvel[kend] - raw.qvel[k0]
+    _state(m, d, raw, kend)
+    J_c1 = point_jacobian(m, d, tgt.root, point) - point_jacobian(m, d, hand_body, point)
+    v_post = float(normal @ (J_c1 @ raw.qvel[kend]))
+    del nv
+    return Impact(k0, k1, (kend - k0) * setup.dt, P, fsum, point, normal, dq, pred, M, v_pre,
+                  v_post, G_free, G_locked, G_target, on)
+
+
+def m_norm(M: np.ndarray, x: np.ndarray) -> float:
+    """sqrt(x^T M x): a velocity's size in the mass matrix's metric (twice its kinetic
+    energy's root), which weighs every degree of freedom by the inertia it moves."""
+    return float(np.sqrt(max(x @ M @ x, 0.0)))

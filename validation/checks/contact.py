@@ -1,0 +1,247 @@
+"""Contact checks: an impact between the robot's hand and a free target, judged against the
+impulse it exchanged (validation/analysis/impact.py measures it and builds the models).
+
+Only for scenarios with targets and declared contacts. Each reads the physics-rate buffers
+(every step), so the impact's few steps are all there. Tolerances: the system's momentum is
+conserved to RK4's error in the stiff contact mode (the contact's rate 1/timeconst, so a bound
+(dt / timeconst)^4 of the impulse); the impulse models are exact as the contact time T_c tends
+to zero, and the velocity servos (the joints' dampers, force kv (ctrl - qd)) take back part of
+the joints' jump while the contact lasts: the jump rises over T_c, so the servos' impulse is
+about half of kv dqd T_c, a relative residual ~ lambda T_c / 2 for a servo mode of rate lambda
+[1/s]. The values are given in units of lambda_max T_c (the fastest servo mode,
+validation/model/servo.py), whose bound is 1 (twice the half-law); the residual-versus-contact-
+time table of the shipped impact is in the issue's note.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from freefloat.controller.conventions import FREE_NV, quat_angle, quat_wxyz_to_matrix
+from freefloat.validation.analysis import impact as imp
+from freefloat.validation.analysis.torque_free import predict
+from freefloat.validation.checks.base import Bound, CheckSpec, Corruption, RunData
+
+TARGETS = "a target and declared contacts ([[target]], [contact])"
+EPS = float(np.finfo(float).eps)
+
+
+def _why_not(scenario, setup) -> str | None:
+    if not getattr(scenario, "target", ()) or getattr(scenario, "contact", None) is None:
+        return "needs a target and declared contacts ([[target]] and [contact] pairs)."
+    return None
+
+
+def _law(d: RunData, i: imp.Impact) -> float:
+    """lambda_max T_c: the servos' share of a velocity jump over the contact time (module)."""
+    return float(d.setup.servo_modes["lambda_max"]) * i.duration
+
+
+def _impact(d: RunData) -> imp.Impact | None:
+    i = imp.first_impact(d.setup, d.raw)
+    if i is None or i.k1 is None or not np.all(np.isfinite(i.dqvel)):
+        return None
+    return i
+
+
+# ------------------------------------------------------------------ system momentum
+def _system_momentum(d: RunData) -> float:
+    """max over the run of |p(t) - p(0)| / |P| and |L(t) - L(0)| / (|P| l), l the lever of the
+    impulse about the system's CoM: in units of the impulse it exchanged."""
+    i = _impact(d)
+    if i is None:
+        return float("nan")
+    h = imp.system_momentum(d.setup.scene, d.raw, int(d.raw.steps))
+    if not np.all(np.isfinite(h)):
+        return float("nan")
+    lever = max(float(np.linalg.norm(i.point)), 1e-3)  # about the world origin: |c x P|
+    P = float(np.linalg.norm(i.P))
+    dh = h - h[0]
+    return float(max(np.abs(dh[:, :3]).max() / P, np.abs(dh[:, 3:]).max() / (P * lever)))
+
+
+def _target_state_stale(d: RunData, tol: float) -> RunData:
+    """The target's velocity after the impact read from before it (a stale read-out)."""
+    i = imp.first_impact(d.setup, d.raw)
+    t = d.setup.scene.targets[0]
+    qv = d.raw.qvel.copy()
+    sl = slice(t.dof_adr, t.dof_adr + FREE_NV)
+    qv[i.k0 + 1:, sl] = qv[i.k0, sl]
+    return replace(d, raw=replace(d.raw, qvel=qv), references={})
+
+
+# ------------------------------------------------------------------ exchange per body
+def _exchange(d: RunData) -> float:
+    """|dh_robot + dh_target| over the impact window, linear / |P| and angular (about the
+    world origin) / (|P| l): the robot's momentum change is minus the target's, the impulse."""
+    i = _impact(d)
+    if i is None:
+        return float("nan")
+    s = d.setup.scene
+    hr = imp.robot_momentum(s, d.raw, [i.k0, i.k1])
+    p_t, L_t = imp.target_momentum(s, d.raw.qpos[[i.k0, i.k1]], d.raw.qvel[[i.k0, i.k1]])
+    dr, dp, dL = hr[1] - hr[0], p_t[1] - p_t[0], L_t[1] - L_t[0]
+    P = float(np.linalg.norm(i.P))
+    lever = max(float(np.linalg.norm(i.point)), 1e-3)
+    v = max(np.abs(dr[:3] + dp).max() / P, np.abs(dr[3:] + dL).max() / (P * lever))
+    d.references["impulse"] = P
+    d.references["impulse_contact_force_sum"] = float(np.linalg.norm(i.contact_force_sum))
+    return float(v) if np.isfinite(v) else float("nan")
+
+
+def _base_stale(d: RunData, tol: float) -> RunData:
+    """The base's velocity over and after the impact read from before it (a stale read-out of
+    the robot's root): the robot's momentum change misses the base's share."""
+    i = imp.first_impact(d.setup, d.raw)
+    qv = d.raw.qvel.copy()
+    qv[i.k0 + 1:, :FREE_NV] = qv[i.k0, :FREE_NV]
+    return replace(d, raw=replace(d.raw, qvel=qv), references={})
+
+
+# ------------------------------------------------------------------ free flight
+def _free_flight(d: RunData) -> float:
+    """Before the impact: max over the steps of the angle between MuJoCo's target attitude
+    and the torque-free prediction (Euler's equations integrated independently), and of
+    |w_MuJoCo - w_pred| t, the attitude that angular-velocity error amounts to [rad]."""
+    i = imp.first_impact(d.setup, d.raw)
+    if i is None:
+        return float("nan")
+    t = d.setup.scene.targets[0]
+    k = np.arange(i.k0 + 1)
+    qp, qv = d.raw.qpos[k], d.raw.qvel[k]
+    a, b = t.qpos_adr, t.dof_adr
+    q_mj, w_mj = qp[:, a + 3:a + 7], qv[:, b + 3:b + FREE_NV]
+    if not (np.all(np.isfinite(q_mj)) and np.all(np.isfinite(w_mj))):
+        return float("nan")
+    tt = d.raw.t[k] - d.raw.t[0]
+    q_p, w_p = predict(t.inertia_body, q_mj[0], w_mj[0], tt)
+    ang = quat_angle(q_mj, q_p)
+    werr = np.linalg.norm(w_mj - w_p, axis=1) * np.maximum(tt, d.setup.dt)
+    return float(max(ang.max(), werr.max()))
+
+
+def _w_world(d: RunData, tol: float) -> RunData:
+    """The target's angular velocity given in world axes where MuJoCo's free joint gives body
+    axes (a convention slip in the read-out)."""
+    t = d.setup.scene.targets[0]
+    qv = d.raw.qvel.copy()
+    a, b = t.qpos_adr, t.dof_adr
+    for k in range(len(qv)):
+        R = quat_wxyz_to_matrix(d.raw.qpos[k, a + 3:a + 7])
+        qv[k, b + 3:b + FREE_NV] = R @ qv[k, b + 3:b + FREE_NV]
+    return replace(d, raw=replace(d.raw, qvel=qv), references={})
+
+
+def _free_flight_tolerance(setup) -> float:
+    """RK4's global attitude error of a torque-free tumble, ~ w T (w dt)^4, with 100x margin,
+    and never below the round-off of the steps, 100 eps N."""
+    w = max((float(np.linalg.norm(t.angular_velocity)) for t in setup.scenario.target),
+            default=0.0)
+    T = setup.scenario.duration
+    return max(100.0 * w * T * (w * setup.dt) ** 4, 100.0 * EPS * setup.n_steps)
+
+
+# ------------------------------------------------------------------ velocity jump
+def _velocity_jump(d: RunData) -> float:
+    """|dqvel - M^-1 J_c^T P|_M / |M^-1 J_c^T P|_M over every degree of freedom (robot and
+    target), in units of lambda_max T_c."""
+    i = _impact(d)
+    if i is None:
+        return float("nan")
+    r = imp.m_norm(i.M, i.dqvel - i.dqvel_pred) / imp.m_norm(i.M, i.dqvel_pred)
+    d.references["velocity_jump_residual"] = r
+    d.references["contact_time"] = i.duration
+    d.references["lambda_max_contact_time"] = _law(d, i)
+    return r / _law(d, i)
+
+
+def _robot_sign_slip(d: RunData, tol: float) -> RunData:
+    """The robot's velocity change booked with the target's sign (Newton's third law lost in
+    a read-out): every robot dof's qvel after k0 mirrored about its pre-impact value."""
+    i = imp.first_impact(d.setup, d.raw)
+    nr = d.setup.scene.nv_robot
+    qv = d.raw.qvel.copy()
+    qv[i.k0 + 1:, :nr] = 2.0 * qv[i.k0, :nr] - qv[i.k0 + 1:, :nr]
+    return replace(d, raw=replace(d.raw, qvel=qv), references={})
+
+
+# ------------------------------------------------------------------ effective mass
+def effective_mass_impulses(i: imp.Impact) -> dict[str, float]:
+    """The normal impulse measured and by the effective-mass model, joints free and locked
+    [N s], with the restitution e measured from the normal velocities."""
+    n = i.normal
+    e = -i.v_n_post / i.v_n_pre
+    out = {"restitution": e, "normal_impulse": float(n @ i.P)}
+    for name, G in (("free", i.G_free), ("locked", i.G_locked)):
+        out[f"model_{name}"] = float((1.0 + e) * (-i.v_n_pre) / (n @ (G + i.G_target) @ n))
+    return out
+
+
+def _effective_mass(d: RunData) -> float:
+    """|P_n - P_model| / P_model, the model with the joints free, in units of lambda_max T_c."""
+    i = _impact(d)
+    if i is None:
+        return float("nan")
+    f = effective_mass_impulses(i)
+    d.references.update({f"effective_mass_{k}": v for k, v in f.items()})
+    return abs(f["normal_impulse"] - f["model_free"]) / f["model_free"] / _law(d, i)
+
+
+def _joints_locked(d: RunData, tol: float) -> RunData:
+    """The model the prediction reads with the robot's joints locked (armature 1e9 kg m^2 on
+    every joint: the composite rigid robot instead of Yoshida's free-joint inverse inertia)."""
+    import copy
+
+    m = copy.copy(d.setup.lm.mj)
+    nr = d.setup.scene.nv_robot
+    m.dof_armature[FREE_NV:nr] = 1e9
+    return replace(d, setup=replace(d.setup, lm=replace(d.setup.lm, mj=m)), references={})
+
+
+SPECS = (
+    CheckSpec(
+        "system_momentum_through_contact", "1", Bound.MAX,
+        "max |h(t) - h(0)| of robot + targets (linear; angular about the world origin over "
+        "the impulse's lever |c|) over the impulse the impact exchanged",
+        _system_momentum,
+        Corruption("stale read-out", "the target's velocity after the impact read from before "
+                   "it", _target_state_stale),
+        inputs=("raw qpos", "raw qvel"), assumes=(TARGETS,), why_not=_why_not),
+    CheckSpec(
+        "impulse_exchange", "1", Bound.MAX,
+        "|robot's momentum change + target's| over the impact, over the impulse (the target's "
+        "momentum change: exact, it feels no other force)",
+        _exchange,
+        Corruption("stale read-out", "the base's velocity over and after the impact read from "
+                   "before it", _base_stale),
+        inputs=("raw qpos", "raw qvel"), assumes=(TARGETS,), why_not=_why_not),
+    CheckSpec(
+        "target_free_flight", "rad", Bound.MAX,
+        "before the impact: target attitude (and angular velocity x t) vs the torque-free "
+        "prediction, Euler's equations integrated independently",
+        _free_flight,
+        Corruption("wrong quantity", "the target's angular velocity read in world axes (MuJoCo's "
+                   "free joint gives body axes)", _w_world),
+        inputs=("raw qpos", "raw qvel"), assumes=(TARGETS,), why_not=_why_not,
+        default=_free_flight_tolerance,
+        default_reason="RK4's global error of a torque-free tumble, w T (w dt)^4, x100, or "
+        "100 eps N of round-off, whichever is larger"),
+    CheckSpec(
+        "velocity_jump_contact", "lambda_max T_c", Bound.MAX,
+        "|dqvel - M^-1 J_c^T P|_M / |M^-1 J_c^T P|_M over every dof at the impact, in units of "
+        "the fastest servo mode x the contact time (the law: ~1/2)",
+        _velocity_jump,
+        Corruption("wrong quantity", "the robot's velocity change booked with the target's sign",
+                   _robot_sign_slip),
+        inputs=("raw qpos", "raw qvel"), assumes=(TARGETS,), why_not=_why_not),
+    CheckSpec(
+        "impulse_effective_mass", "lambda_max T_c", Bound.MAX,
+        "|P_n - (1 + e) v_n / n^T (G_robot + G_target) n| / model, the robot's G with the "
+        "joints free (Yoshida's extended inversed inertia), in units of lambda_max T_c",
+        _effective_mass,
+        Corruption("perturbed model", "the robot's joints locked in the model the prediction "
+                   "reads (armature 1e9)", _joints_locked),
+        inputs=("raw qpos", "raw qvel"), assumes=(TARGETS,), why_not=_why_not),
+)

@@ -1,0 +1,301 @@
+"""Targets in the scene: free-floating rigid bodies beside the robot, and the contacts declared
+between them.
+
+:func:`load_target` compiles one target's MJCF file and refuses, by name (file, element, line,
+fix), what a target cannot be: no free joint at its root, joints inside it (the torque-free
+prediction is a rigid body's), actuators, a body without mass or with an unphysical inertia,
+geoms that could collide on their own (contacts are declared by the scenario), gravity, non-finite
+numbers. Its mass properties get the robot's cross-engine proof: Pinocchio builds the same file
+and every body group's mass, CoM and inertia must agree (``validation/model/identity.py``).
+
+:func:`build_scene` adds the targets to the robot's model with ``MjSpec.attach`` (each under the
+prefix ``<name>/``, after the robot: the robot's qpos / qvel / body / geom / site / actuator
+indices are unchanged, so every robot read-out of the run stays as it is) and one explicit
+``<pair>`` per declared contact (all other geoms keep contype = conaffinity = 0: no other pair
+can touch). It refuses a declared geom that does not exist, a pair of two robot geoms, a robot
+geom on the base (the base must not touch a target), and a target intersecting the robot at
+t = 0. Masses [kg], inertias [kg m^2] about the CoM, lengths [m], velocities world [m/s, rad/s].
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+
+from freefloat.controller.conventions import FREE_NQ, FREE_NV, quat_wxyz_to_matrix
+from freefloat.validation.errors import ModelError, ScenarioError
+from freefloat.validation.model import identity
+from freefloat.validation.model.refusals import (
+    _check_contacts,
+    _check_finite,
+    _check_gravity,
+    _check_inertia,
+    _line_of,
+    _name,
+)
+
+_FREE = int(mujoco.mjtJoint.mjJNT_FREE)
+QUAT_NORM_RTOL = 1e-6  # a target quat given with 6 digits is unit to this; beyond: a typo
+
+
+@dataclass(frozen=True)
+class TargetModel:
+    """One target file, loaded and proven: its own MuJoCo model and the cross-engine figures."""
+
+    path: Path
+    sha256: str
+    mj: mujoco.MjModel
+    identity: dict  # {element: {quantity: rel gap}} across engines (identity.figures)
+
+
+@dataclass(frozen=True)
+class SceneTarget:
+    """A target inside the scene model: its ids there and its initial state."""
+
+    label: str
+    root: int  # scene body id of its free body
+    bodies: tuple[int, ...]  # scene body ids of all its bodies
+    qpos_adr: int  # scene qpos address of its free joint (7 entries)
+    dof_adr: int  # scene qvel address of its free joint (6 entries)
+    mass: float  # [kg] total
+    inertia_body: np.ndarray  # (3, 3) [kg m^2] about its CoM, in its root body frame
+    com_body: np.ndarray  # (3,) [m] its CoM in its root body frame
+    model: TargetModel
+
+
+@dataclass(frozen=True)
+class ContactPair:
+    """One declared contact pair (scene geom ids and names) with MuJoCo's parameters."""
+
+    robot_geom: int
+    target_geom: int
+    robot_name: str
+    target_name: str
+    target: str  # the target's label
+
+
+@dataclass
+class Scene:
+    """The robot and its targets in one MuJoCo model (``mj``), robot first."""
+
+    mj: mujoco.MjModel
+    nq_robot: int
+    nv_robot: int
+    nbody_robot: int
+    targets: tuple[SceneTarget, ...]
+    pairs: tuple[ContactPair, ...]
+    contact: object  # the scenario's Contact (solref, solimp, friction, condim)
+
+    def summary(self) -> dict:
+        """What the summary records of the scene: targets, files and the contact parameters."""
+        c = self.contact
+        return {"targets": [{"name": t.label, "model_file": str(t.model.path),
+                             "model_sha256": t.model.sha256, "mass": t.mass,
+                             "cross_engine": t.model.identity} for t in self.targets],
+                "contact": None if c is None else {
+                    "pairs": [[p.robot_name, p.target_name] for p in self.pairs],
+                    "solref": list(c.solref), "solimp": list(c.solimp),
+                    "friction": list(c.friction), "condim": c.condim}}
+
+
+def load_target(path: Path) -> TargetModel:
+    """Compile and prove one target file (see the module docstring for the refusals)."""
+    from freefloat.validation.model.loader import _compile
+
+    m, text = _compile(path)
+    sp = str(path)
+    _check_finite(m, sp, text)
+    _check_gravity(m, sp, text)
+    if m.njnt == 0 or m.jnt_type[0] != _FREE or m.body_parentid[m.jnt_bodyid[0]] != 0:
+        raise ModelError(sp, "root joint", "a target's root body has no free joint; a target "
+                         "floats free.", "give its first body of <worldbody> a <freejoint/>.")
+    if m.njnt > 1:
+        j = 1
+        nm = _name(m, mujoco.mjtObj.mjOBJ_JOINT, j)
+        raise ModelError(sp, f"joint '{nm}'{_line_of(text, 'joint', nm)}", "a target with "
+                         "joints is not supported: the torque-free prediction is a rigid "
+                         "body's.", "weld its parts (bodies without joints), or remove the "
+                         "joint.")
+    if m.nu > 0:
+        nm = _name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, 0)
+        raise ModelError(sp, f"actuator '{nm}'{_line_of(text, 'actuator')}", "a target has no "
+                         "actuators: it is a defunct satellite, debris or a payload, moved only "
+                         "by the contacts.", "remove the <actuator> section.")
+    roots = {int(m.body_rootid[b]) for b in range(1, m.nbody)}
+    if len(roots) > 1:
+        raise ModelError(sp, "worldbody", f"holds {len(roots)} trees; one file is one target.",
+                         "give each target its own file and [[target]] entry.")
+    _check_contacts(m, sp, text)
+    _check_inertia(m, sp, text)
+    pm = pin.buildModelFromMJCF(str(path))
+    diffs = identity.compare(m, pm)
+    bad = identity.worst(diffs)
+    if bad is not None:
+        from freefloat.validation.model.refusals import _refuse_difference
+
+        _refuse_difference(sp, text, bad, identity.culprit(path, bad, pm))
+    return TargetModel(path.resolve(), hashlib.sha256(path.read_bytes()).hexdigest(), m,
+                       identity.figures(diffs))
+
+
+def _scene_target(m: mujoco.MjModel, label: str, tm: TargetModel) -> SceneTarget:
+    root = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY,
+                             f"{label}/{_name(tm.mj, mujoco.mjtObj.mjOBJ_BODY, 1)}")
+    bodies = tuple(b for b in range(m.nbody) if m.body_rootid[b] == root)
+    jnt = int(m.body_jntadr[root])
+    # mass properties of the rigid target about its CoM, in its root frame (its own model at
+    # qpos0: its root at the origin with identity attitude, so world = root frame)
+    t = tm.mj
+    d = mujoco.MjData(t)
+    d.qpos[3:7] = [1.0, 0.0, 0.0, 0.0]
+    d.qpos[:3] = 0.0
+    mujoco.mj_forward(t, d)
+    mass = float(t.body_subtreemass[1])
+    com = d.subtree_com[1].copy()
+    inertia = np.zeros((3, 3))
+    for b in range(1, t.nbody):
+        R = d.ximat[b].reshape(3, 3)
+        r = d.xipos[b] - com
+        inertia += R @ np.diag(t.body_inertia[b]) @ R.T + t.body_mass[b] * (
+            (r @ r) * np.eye(3) - np.outer(r, r))
+    return SceneTarget(label, root, bodies, int(m.jnt_qposadr[jnt]), int(m.jnt_dofadr[jnt]),
+                       mass, inertia, com, tm)
+
+
+def build_scene(robot_path: Path, robot_mj: mujoco.MjModel, scenario) -> Scene:
+    """The robot's model with the scenario's targets and declared contacts (see the module).
+
+    ``robot_mj`` is the run's robot model (its timestep, integrator and actuator parameters,
+    as prepared, are copied to the scene)."""
+    s = scenario
+    sp = str(s.path or s.name)
+    spec = mujoco.MjSpec.from_file(str(robot_path))
+    loaded = []
+    for i, t in enumerate(s.target):
+        path = t.model_path(s.path)
+        try:
+            tm = load_target(path)
+        except ModelError as exc:
+            raise ScenarioError(sp, f"target[{i}].model", f"names {t.model!r}: {exc}") from exc
+        child = mujoco.MjSpec.from_file(str(path))
+        spec.attach(child, prefix=f"{t.label}/", frame=spec.worldbody.add_frame())
+        loaded.append((t, tm))
+    c = s.contact
+    for k, (g_robot, g_target) in enumerate(c.pairs if c is not None else ()):
+        p = spec.add_pair()
+        p.name = f"contact{k}"
+        p.geomname1, p.geomname2 = g_robot, _target_geom_name(g_target, s)
+        p.condim = int(c.condim)
+        p.solref, p.solimp, p.friction = list(c.solref), list(c.solimp), list(c.friction)
+    try:
+        m = spec.compile()
+    except ValueError as exc:  # a pair naming a geom that does not exist
+        raise ScenarioError(sp, s.where("contact.pairs"), f"MuJoCo cannot build the scene: "
+                            f"{' '.join(str(exc).split())}", "name existing geoms: the robot "
+                            "model's and the target file's (optionally '<target>/<geom>').") \
+            from exc
+    _copy_run_options(robot_mj, m)
+    scene_targets = tuple(_scene_target(m, t.label, tm) for t, tm in loaded)
+    pairs = tuple(_pair(m, k, robot_mj, s, scene_targets) for k in range(m.npair))
+    return Scene(m, robot_mj.nq, robot_mj.nv, robot_mj.nbody, scene_targets, pairs, c)
+
+
+def _target_geom_name(name: str, s) -> str:
+    """A target geom as the scene names it: ``<target>/<geom>`` (a bare name: the first
+    target's)."""
+    labels = [t.label for t in s.target]
+    if "/" in name and name.split("/", 1)[0] in labels:
+        return name
+    return f"{labels[0]}/{name}" if labels else name
+
+
+def _pair(m: mujoco.MjModel, k: int, robot_mj: mujoco.MjModel, s,
+          targets: tuple[SceneTarget, ...]) -> ContactPair:
+    """Pair k of the scene, refused when it is not between a robot geom and a target geom, or
+    when the robot geom is on the base."""
+    sp = str(s.path or s.name)
+    g1, g2 = int(m.pair_geom1[k]), int(m.pair_geom2[k])
+    n1, n2 = (_name(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in (g1, g2))
+    robot = lambda g: m.geom_bodyid[g] < robot_mj.nbody  # noqa: E731 - robot bodies come first
+    where = s.where("contact.pairs") + f"[{k}]"
+    if robot(g1) and robot(g2):
+        raise ScenarioError(sp, where, f"pairs two robot geoms ({n1!r}, {n2!r}): the robot "
+                            "touching itself is an internal collision the analytic model "
+                            "does not have.", "pair a hand geom with a target geom.")
+    if not robot(g1):
+        raise ScenarioError(sp, where, f"its first geom {n1!r} is not a robot geom.",
+                            "write [robot geom, target geom].")
+    if m.body_weldid[m.geom_bodyid[g1]] == m.body_weldid[robot_mj.jnt_bodyid[0]]:
+        raise ScenarioError(sp, where, f"{n1!r} is a geom of the base: the base touching a "
+                            "target is refused (the arm's hand makes the contact).",
+                            "declare a hand geom (e.g. the last link's).")
+    owner = next(t for t in targets if m.geom_bodyid[g2] in t.bodies)
+    return ContactPair(g1, g2, n1, n2, owner.label)
+
+
+def _copy_run_options(robot: mujoco.MjModel, m: mujoco.MjModel) -> None:
+    """The prepared robot model's run options and actuator parameters onto the scene (the
+    robot's actuators keep their ids: the targets have none)."""
+    m.opt.timestep, m.opt.integrator = robot.opt.timestep, robot.opt.integrator
+    m.opt.enableflags, m.opt.disableflags = robot.opt.enableflags, robot.opt.disableflags
+    for f in ("actuator_gainprm", "actuator_biasprm", "actuator_ctrlrange",
+              "actuator_ctrllimited", "actuator_forcerange"):
+        getattr(m, f)[:] = getattr(robot, f)
+    for f in ("jnt_stiffness",):
+        getattr(m, f)[: robot.njnt] = getattr(robot, f)
+    for f in ("dof_damping",):
+        getattr(m, f)[: robot.nv] = getattr(robot, f)
+
+
+def place(scene: Scene, d: mujoco.MjData, robot_d: mujoco.MjData, scenario, hand_site: int
+          ) -> None:
+    """The scene's initial state in ``d``: the robot's from ``robot_d``, each target at its
+    declared pose and twist; refused when a target intersects the robot at t = 0."""
+    s = scenario
+    sp = str(s.path or s.name)
+    nq, nv = scene.nq_robot, scene.nv_robot
+    d.qpos[:nq], d.qvel[:nv] = robot_d.qpos, robot_d.qvel
+    d.ctrl[:] = robot_d.ctrl
+    hand = robot_d.site_xpos[hand_site].copy()
+    for i, (t, st) in enumerate(zip(s.target, scene.targets, strict=True)):
+        q = np.array(t.quat)
+        nrm = np.linalg.norm(q)
+        if abs(nrm - 1.0) > QUAT_NORM_RTOL:
+            raise ScenarioError(sp, s.where(f"target[{i}].quat"), f"|quat| = {nrm:.9g}; an "
+                                "attitude is a unit quaternion (w, x, y, z).",
+                                "give a unit quaternion, e.g. [1, 0, 0, 0].")
+        q = q / nrm
+        R = quat_wxyz_to_matrix(q)
+        pos = np.array(t.pos) + (hand if t.relative_to == "hand" else 0.0)
+        w = np.array(t.angular_velocity)
+        v_origin = np.array(t.velocity) - np.cross(w, R @ st.com_body)  # CoM velocity given
+        a, b = st.qpos_adr, st.dof_adr
+        d.qpos[a:a + 3], d.qpos[a + 3:a + FREE_NQ] = pos, q
+        d.qvel[b:b + 3], d.qvel[b + 3:b + FREE_NV] = v_origin, R.T @ w  # body-frame angular
+    mujoco.mj_forward(scene.mj, d)
+    _refuse_intersection(scene, d, s)
+
+
+def _refuse_intersection(scene: Scene, d: mujoco.MjData, s) -> None:
+    """Any robot geom intersecting any target geom at the initial state (every geom pair
+    tested, declared or not: the declared pairs' contact parameters do not matter here)."""
+    m = scene.mj
+    tgeoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] >= scene.nbody_robot]
+    rgeoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] < scene.nbody_robot
+              and m.geom_bodyid[g] > 0]
+    fromto = np.zeros(6)
+    for gt in tgeoms:
+        for gr in rgeoms:
+            dist = mujoco.mj_geomDistance(m, d, gr, gt, 0.0, fromto)
+            if dist < 0.0:
+                sp = str(s.path or s.name)
+                nr, nt = (_name(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in (gr, gt))
+                raise ScenarioError(sp, s.where("target.pos"), f"at t = 0 the target geom "
+                                    f"{nt!r} intersects the robot geom {nr!r} (penetration "
+                                    f"{-dist:.4g} m).", "place the target clear of the robot "
+                                    "(pos, relative_to) and let its velocity bring it in.")
