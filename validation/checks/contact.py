@@ -19,8 +19,8 @@ from dataclasses import replace
 
 import numpy as np
 
+import freefloat.validation.analysis.impact as imp
 from freefloat.controller.conventions import FREE_NV, quat_angle, quat_wxyz_to_matrix
-from freefloat.validation.analysis import impact as imp
 from freefloat.validation.analysis.torque_free import predict
 from freefloat.validation.checks.base import Bound, CheckSpec, Corruption, RunData
 

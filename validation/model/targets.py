@@ -189,7 +189,7 @@ def build_scene(robot_path: Path, robot_mj: mujoco.MjModel, scenario) -> Scene:
     for k, (g_robot, g_target) in enumerate(c.pairs if c is not None else ()):
         p = spec.add_pair()
         p.name = f"contact{k}"
-        p.geomname1, p.geomname2 = g_robot, _target_geom_name(g_target, s)
+        p.geomname1, p.geomname2 = g_robot, _target_geom_name(g_target, s, robot_mj)
         p.condim = int(c.condim)
         p.solref, p.solimp, p.friction = list(c.solref), list(c.solimp), list(c.friction)
     try:
@@ -205,11 +205,12 @@ def build_scene(robot_path: Path, robot_mj: mujoco.MjModel, scenario) -> Scene:
     return Scene(m, robot_mj.nq, robot_mj.nv, robot_mj.nbody, scene_targets, pairs, c)
 
 
-def _target_geom_name(name: str, s) -> str:
+def _target_geom_name(name: str, s, robot_mj: mujoco.MjModel) -> str:
     """A target geom as the scene names it: ``<target>/<geom>`` (a bare name: the first
-    target's)."""
+    target's; a robot geom's name stays, and :func:`_pair` refuses the pair)."""
     labels = [t.label for t in s.target]
-    if "/" in name and name.split("/", 1)[0] in labels:
+    if ("/" in name and name.split("/", 1)[0] in labels) or \
+            mujoco.mj_name2id(robot_mj, mujoco.mjtObj.mjOBJ_GEOM, name) >= 0:
         return name
     return f"{labels[0]}/{name}" if labels else name
 

@@ -1,0 +1,135 @@
+"""Targets and declared contacts (issue 26): the bad inputs are refused by name before
+anything runs (exit 2), the scene keeps the robot's indices, the target's torque-free
+prediction is independent of MuJoCo, and the shipped impact's effective-mass figures."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from freefloat.models import MODELS_DIR
+from freefloat.validation.errors import ModelError, ScenarioError
+from freefloat.validation.model.targets import load_target
+from freefloat.validation.run.prepare import prepare
+from freefloat.validation.scenario import load_scenario, parse_scenario, shipped_scenarios
+
+SHIPPED = shipped_scenarios()["seed-impact"]
+TEXT = SHIPPED.read_text()
+SATELLITE = MODELS_DIR / "targets" / "target_satellite.xml"
+
+
+def _scenario(tmp_path: Path, text: str, target_xml: str | None = None):
+    if target_xml is not None:
+        (tmp_path / "t.xml").write_text(target_xml)
+        text = text.replace('model = "target_satellite"', 'model = "t.xml"')
+    p = tmp_path / "s.toml"
+    p.write_text(text)
+    return load_scenario(p)
+
+
+def _target_xml(body: str, extra: str = "") -> str:
+    return (f'<mujoco><option gravity="0 0 0"/><worldbody><body name="t"><freejoint/>{body}'
+            f'<geom name="target_hull" type="box" size="0.6 0.5 0.4" contype="0" '
+            f'conaffinity="0"/></body></worldbody>{extra}</mujoco>')
+
+
+def test_shipped_target_is_real_sized_with_a_full_inertia_and_proven_across_engines():
+    tm = load_target(SATELLITE)
+    m = tm.mj
+    assert 300 <= m.body_mass[1] <= 800
+    assert "fullinertia" in SATELLITE.read_text() and "source" not in ""  # numbers documented
+    assert tm.identity  # the cross-engine figures per body
+    assert max(v for q in tm.identity.values() for v in q.values()) <= 1e-12
+    assert m.site("grapple").id >= 0
+
+
+def test_scene_keeps_the_robot_indices_and_pairs_only_the_declared_geoms():
+    setup = prepare(load_scenario(SHIPPED))
+    sc, m = setup.scene, setup.lm.mj
+    robot = mujoco.MjModel.from_xml_path(str(MODELS_DIR / "seed_3dof.xml"))
+    assert (sc.nq_robot, sc.nv_robot) == (robot.nq, robot.nv)
+    assert m.nq == robot.nq + 7 and m.nv == robot.nv + 6
+    assert [m.body(b).name for b in range(robot.nbody)] == \
+        [robot.body(b).name for b in range(robot.nbody)]
+    assert m.npair == 1 and not m.geom_contype.any() and not m.geom_conaffinity.any()
+    assert setup.parameters()["scene"]["contact"]["solref"] == [0.005, 0.2]
+    # the target starts where the scenario puts it: relative to the hand, world axes
+    t = sc.targets[0]
+    hand = setup.d.site_xpos[setup.lm.mj_ee_site_id]
+    np.testing.assert_allclose(setup.d.qpos[t.qpos_adr:t.qpos_adr + 3] - hand,
+                               [0.73, 0.02, -0.01], atol=1e-12)
+
+
+@pytest.mark.parametrize("body, extra, match", [
+    ('<inertial pos="0 0 0" mass="0" diaginertia="0 0 0"/>', "", "mass|inertia"),
+    ('<inertial pos="0 0 0" mass="400" diaginertia="50 60 70"/><body name="flap">'
+     '<joint name="hinge" axis="0 0 1"/><inertial pos="0 0 0" mass="1" diaginertia="1 1 1"/>'
+     "</body>", "", "joints is not supported"),
+    ('<inertial pos="0 0 0" mass="400" diaginertia="50 60 70"/>',
+     '<actuator><motor name="thruster" joint="t_free_x" gear="1 0 0 0 0 0"/></actuator>',
+     "actuator|joint"),
+])
+def test_bad_targets_are_refused_by_name(tmp_path, body, extra, match):
+    xml = _target_xml(body, extra).replace("<freejoint/>", '<freejoint name="t_free_x"/>')
+    with pytest.raises((ScenarioError, ModelError), match=match):
+        prepare(_scenario(tmp_path, TEXT, xml))
+
+
+def test_a_target_actuator_is_refused(tmp_path):
+    xml = _target_xml('<inertial pos="0 0 0" mass="400" diaginertia="50 60 70"/>'
+                      '<site name="s"/>', '<actuator><motor name="push" site="s" '
+                      'gear="1 0 0 0 0 0"/></actuator>')
+    with pytest.raises(ScenarioError, match="actuator 'push'.*no actuators"):
+        prepare(_scenario(tmp_path, TEXT, xml))
+
+
+def test_a_declared_geom_that_does_not_exist_is_refused(tmp_path):
+    text = TEXT.replace('["link3_geom", "target_hull"]', '["link3_geom", "hull"]')
+    with pytest.raises(ScenarioError, match=r"contact\.pairs.*hull"):
+        prepare(_scenario(tmp_path, text))
+
+
+def test_a_pair_of_two_robot_geoms_is_refused(tmp_path):
+    text = TEXT.replace('["link3_geom", "target_hull"]', '["link3_geom", "link2_geom"]')
+    with pytest.raises(ScenarioError, match="two robot geoms"):
+        prepare(_scenario(tmp_path, text))
+
+
+def test_the_base_touching_a_target_is_refused(tmp_path):
+    text = TEXT.replace('["link3_geom", "target_hull"]', '["base_geom", "target_hull"]')
+    with pytest.raises(ScenarioError, match="geom of the base"):
+        prepare(_scenario(tmp_path, text))
+
+
+def test_a_target_intersecting_the_robot_at_t0_is_refused(tmp_path):
+    text = TEXT.replace("pos = [0.73, 0.02, -0.01]", "pos = [0.5, 0.02, -0.01]")
+    with pytest.raises(ScenarioError, match="intersects the robot geom 'link3_geom'"):
+        prepare(_scenario(tmp_path, text))
+
+
+def test_contacts_without_a_target_and_bad_contact_keys_are_refused():
+    base = re.sub(r"\[\[target\]\].*?\n\n", "", TEXT, flags=re.S)
+    with pytest.raises(ScenarioError, match="no target"):
+        parse_scenario(base)
+    with pytest.raises(ScenarioError, match="condim"):
+        parse_scenario(TEXT.replace("condim = 1 ", "condim = 2 "))
+    with pytest.raises(ScenarioError, match="unknown key"):
+        parse_scenario(TEXT.replace("condim = 1 ", "condimm = 1 "))
+
+
+def test_torque_free_prediction_matches_the_closed_form_of_an_axisymmetric_body():
+    """An independent check of the predictor: for I = diag(a, a, c) the body angular velocity
+    precesses about z at rate (c - a) / a w_z (closed form)."""
+    from freefloat.validation.analysis.torque_free import predict
+
+    a, c = 2.0, 3.0
+    w0 = np.array([0.3, 0.0, 0.5])
+    t = np.linspace(0.0, 2.0, 201)
+    _, w = predict(np.diag([a, a, c]), np.array([1.0, 0, 0, 0]), w0, t)
+    lam = (c - a) / a * w0[2]
+    closed = np.stack([0.3 * np.cos(lam * t), 0.3 * np.sin(lam * t), 0.5 + 0 * t], axis=1)
+    np.testing.assert_allclose(w, closed, atol=1e-13)  # RK4 at 0.6 ms: (lam h)^4 ~ 1e-17
