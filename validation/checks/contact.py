@@ -39,7 +39,16 @@ def _law(d: RunData, i: imp.Impact) -> float:
     return float(d.setup.servo_modes["lambda_max"]) * i.duration
 
 
+def _finite(d: RunData) -> bool:
+    """Every recorded state finite (a NaN anywhere in the run fails every contact check, also
+    where the impact's window would not read it)."""
+    n = int(d.raw.steps) + 1
+    return bool(np.all(np.isfinite(d.raw.qpos[:n])) and np.all(np.isfinite(d.raw.qvel[:n])))
+
+
 def _impact(d: RunData) -> imp.Impact | None:
+    if not _finite(d):
+        return None
     i = imp.first_impact(d.setup, d.raw)
     if i is None or i.k1 is None or not np.all(np.isfinite(i.dqvel)):
         return None
@@ -105,7 +114,7 @@ def _free_flight(d: RunData) -> float:
     """Before the impact: max over the steps of the angle between MuJoCo's target attitude
     and the torque-free prediction (Euler's equations integrated independently), and of
     |w_MuJoCo - w_pred| t, the attitude that angular-velocity error amounts to [rad]."""
-    i = imp.first_impact(d.setup, d.raw)
+    i = _impact(d)
     if i is None:
         return float("nan")
     t = d.setup.scene.targets[0]
