@@ -41,7 +41,8 @@ def test_shipped_target_is_real_sized_with_a_full_inertia_and_proven_across_engi
     tm = load_target(SATELLITE)
     m = tm.mj
     assert 300 <= m.body_mass[1] <= 800
-    assert "fullinertia" in SATELLITE.read_text() and "source" not in ""  # numbers documented
+    text = SATELLITE.read_text()
+    assert "fullinertia" in text and "ETS-VII" in text  # the numbers and their source
     assert tm.identity  # the cross-engine figures per body
     assert max(v for q in tm.identity.values() for v in q.values()) <= 1e-12
     assert m.site("grapple").id >= 0
@@ -83,7 +84,7 @@ def test_a_target_actuator_is_refused(tmp_path):
     xml = _target_xml('<inertial pos="0 0 0" mass="400" diaginertia="50 60 70"/>'
                       '<site name="s"/>', '<actuator><motor name="push" site="s" '
                       'gear="1 0 0 0 0 0"/></actuator>')
-    with pytest.raises(ScenarioError, match="actuator 'push'.*no actuators"):
+    with pytest.raises(ScenarioError, match=r"actuator 'push'.*no actuators"):
         prepare(_scenario(tmp_path, TEXT, xml))
 
 
