@@ -20,7 +20,7 @@ from dataclasses import replace
 import numpy as np
 
 import freefloat.validation.analysis.impact as imp
-from freefloat.controller.conventions import FREE_NV, quat_angle, quat_wxyz_to_matrix
+from freefloat.controller.conventions import FREE_NQ, FREE_NV, quat_angle, quat_wxyz_to_matrix
 from freefloat.validation.analysis.torque_free import predict
 from freefloat.validation.checks.base import Bound, CheckSpec, Corruption, RunData
 
@@ -209,6 +209,75 @@ def _joints_locked(d: RunData, tol: float) -> RunData:
     return replace(d, setup=replace(d.setup, lm=replace(d.setup.lm, mj=m)), references={})
 
 
+# ------------------------------------------------------------------ reaction null space
+def base_jumps(d: RunData, i: imp.Impact) -> dict[str, np.ndarray]:
+    """The base's angular velocity jump [rad/s], world: measured over the impact, predicted
+    here (M^-1 J_c^T P), and predicted for the same impulse at the ``[contact]
+    compare_keyframe`` configuration (the plain one: same base pose, the keyframe's joints,
+    the contact at the same offset from the hand site)."""
+    import mujoco
+
+    s, m = d.setup.scene, d.setup.lm.mj
+    raw = d.raw
+    a = m.jnt_qposadr[0]
+    R = [quat_wxyz_to_matrix(raw.qpos[k, a + 3:a + 7]) for k in (i.k0, i.k1)]
+    w = [R[j] @ raw.qvel[k, 3:6] for j, k in enumerate((i.k0, i.k1))]
+    out = {"measured": w[1] - w[0], "predicted": R[0] @ i.dqvel_pred[3:6]}
+    robot = mujoco.MjModel.from_xml_path(str(d.setup.lm.path))
+    key = robot.key(d.scenario.contact.compare_keyframe)
+    dd = mujoco.MjData(m)
+    dd.qpos[:] = raw.qpos[i.k0]
+    dd.qpos[FREE_NQ:s.nq_robot] = key.qpos[FREE_NQ:]
+    sid = d.setup.lm.mj_ee_site_id
+    d0 = mujoco.MjData(m)
+    d0.qpos[:] = raw.qpos[i.k0]
+    mujoco.mj_kinematics(m, d0)
+    mujoco.mj_forward(m, dd)
+    c = dd.site_xpos[sid] + (i.point - d0.site_xpos[sid])
+    hand = int(m.geom_bodyid[s.pairs[0].robot_geom])
+    J = imp.point_jacobian(m, dd, hand, c)[:, :s.nv_robot]
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, dd, M)
+    dq = np.linalg.solve(M[:s.nv_robot, :s.nv_robot], -J.T @ i.P)
+    out["plain_predicted"] = R[0] @ dq[3:6]
+    return out
+
+
+def _reactionless(d: RunData) -> float:
+    """|dw_base| of this run's impact over |dw_base| the same impulse gives at the plain
+    configuration (``[contact] compare_keyframe``), in units of lambda_max T_c: the
+    reactionless pose's model jump is zero, what is left is the servos' reaction while the
+    contact lasts (they take back ~lambda T_c / 2 of the joints' jump, whose reaction on the
+    base is of the plain jump's size), bound 1."""
+    i = _impact(d)
+    if i is None:
+        return float("nan")
+    j = base_jumps(d, i)
+    d.references.update({f"base_angular_jump_{k}": float(np.linalg.norm(v))
+                         for k, v in j.items()})
+    ratio = float(np.linalg.norm(j["measured"]) / np.linalg.norm(j["plain_predicted"]))
+    d.references["reactionless_ratio"] = ratio
+    return ratio / _law(d, i)
+
+
+def _reactionless_why_not(scenario, setup) -> str | None:
+    why = _why_not(scenario, setup)
+    if why is None and scenario.contact.compare_keyframe is None:
+        return ("needs [contact] compare_keyframe: the plain configuration the base's angular "
+                "velocity jump is compared with.")
+    return why
+
+
+def _base_from_arm(d: RunData, tol: float) -> RunData:
+    """The base's angular velocity read from the hand's body after the impact (a wrong
+    body index in the read-out): the base then 'jumps' with the arm."""
+    i = imp.first_impact(d.setup, d.raw)
+    nr = d.setup.scene.nv_robot
+    qv = d.raw.qvel.copy()
+    qv[i.k0 + 1:, 3:6] += qv[i.k0 + 1:, nr - 3:nr] - qv[i.k0, nr - 3:nr]
+    return replace(d, raw=replace(d.raw, qvel=qv), references={})
+
+
 SPECS = (
     CheckSpec(
         "system_momentum_through_contact", "1", Bound.MAX,
@@ -253,4 +322,12 @@ SPECS = (
         Corruption("perturbed model", "the robot's joints locked in the model the prediction "
                    "reads (armature 1e9)", _joints_locked),
         inputs=("raw qpos", "raw qvel"), assumes=(TARGETS,), why_not=_why_not),
+    CheckSpec(
+        "reactionless_impact_ratio", "lambda_max T_c", Bound.MAX,
+        "|base angular velocity jump| of this impact over the one the same impulse gives at "
+        "the plain configuration ([contact] compare_keyframe), in units of lambda_max T_c",
+        _reactionless,
+        Corruption("wrong quantity", "the base's angular velocity read with the wrist's joint "
+                   "rates added after the impact (a wrong index)", _base_from_arm),
+        inputs=("raw qpos", "raw qvel"), assumes=(TARGETS,), why_not=_reactionless_why_not),
 )
