@@ -30,6 +30,7 @@ import numpy as np
 from freefloat.controller.conventions import RobotState
 from freefloat.controller.references import HandLine, JointPath
 from freefloat.controller.robot import FreeFloatingRobot
+from freefloat.controller.target_motion import TargetMotion
 from freefloat.controller.trajectory import OrientationPath
 
 
@@ -55,6 +56,11 @@ class Reference:
         sites: the site each hand line moves, in the order of ``hands`` (``sites[0]`` is the
             description's ``ee_frame``). J* of all of them at once:
             ``robot.multi_site_kinematics(state, sites, momentum)``.
+        targets: the scene's free targets by name (:class:`~freefloat.controller.
+            target_motion.TargetMotion`): their torque-free motion predicted from the state at
+            t = 0, ``targets[name].pose(t) -> (p_com, quat, v_com, w)`` and
+            ``.point(t, "grapple") -> (p, v)``, world; empty without targets. A hand line
+            may end at a target's point (``[trajectory] target``, ``grapple``).
     """
 
     hand: HandLine | None = None
@@ -63,6 +69,7 @@ class Reference:
     hands: tuple[HandLine, ...] = ()
     orientations: tuple[OrientationPath | None, ...] = ()
     sites: tuple[str, ...] = ()
+    targets: Mapping[str, TargetMotion] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

@@ -51,8 +51,9 @@ def why_not(name: str, scenario, setup=None) -> str | None:
     if getattr(scenario, "allow_contacts", False) and NO_EXTERNAL_FORCE in spec.assumes:
         return ("allow_contacts = true: contacts are external/impulsive forces, so "
                 "momentum-based checks cannot hold.")
-    if getattr(scenario, "target", ()) and NO_EXTERNAL_FORCE in spec.assumes:
-        return ("the scenario has targets: their contacts exchange momentum with the robot, "
+    if getattr(scenario, "contact", None) is not None and NO_EXTERNAL_FORCE in spec.assumes:
+        return ("the scenario declares contacts with its targets: they exchange momentum with "
+                "the robot, "
                 "so the robot's own momentum is not conserved (the contact checks judge the "
                 "system's, robot + targets).")
     return spec.why_not(scenario, setup)

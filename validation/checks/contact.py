@@ -34,6 +34,12 @@ def _why_not(scenario, setup) -> str | None:
     return None
 
 
+def _target_why_not(scenario, setup) -> str | None:
+    if not getattr(scenario, "target", ()):
+        return "needs a target ([[target]])."
+    return None
+
+
 def _law(d: RunData, i: imp.Impact) -> float:
     """lambda_max T_c: the servos' share of a velocity jump over the contact time (module)."""
     return float(d.setup.servo_modes["lambda_max"]) * i.duration
@@ -111,21 +117,29 @@ def _base_stale(d: RunData, tol: float) -> RunData:
 
 # ------------------------------------------------------------------ free flight
 def _free_flight(d: RunData) -> float:
-    """Before the impact: max over the steps of the angle between MuJoCo's target attitude
-    and the torque-free prediction (Euler's equations integrated independently), and of
-    |w_MuJoCo - w_pred| t, the attitude that angular-velocity error amounts to [rad]."""
-    i = _impact(d)
-    if i is None:
-        return float("nan")
+    """Before the impact (the whole run where no contact is declared): max over the steps of
+    the angle between MuJoCo's target attitude and the torque-free prediction (Euler's
+    equations integrated independently, 2 RK4 steps per physics step: 2^4 = 16x below
+    MuJoCo's own error), and of |w_MuJoCo - w_pred| t, the attitude that angular-velocity
+    error amounts to [rad]."""
+    if d.scenario.contact is None:  # nothing can touch it: free over the whole run
+        if not _finite(d):
+            return float("nan")
+        k_end = int(d.raw.steps)
+    else:
+        i = _impact(d)
+        if i is None:
+            return float("nan")
+        k_end = i.k0
     t = d.setup.scene.targets[0]
-    k = np.arange(i.k0 + 1)
+    k = np.arange(k_end + 1)
     qp, qv = d.raw.qpos[k], d.raw.qvel[k]
     a, b = t.qpos_adr, t.dof_adr
     q_mj, w_mj = qp[:, a + 3:a + 7], qv[:, b + 3:b + FREE_NV]
     if not (np.all(np.isfinite(q_mj)) and np.all(np.isfinite(w_mj))):
         return float("nan")
     tt = d.raw.t[k] - d.raw.t[0]
-    q_p, w_p = predict(t.inertia_body, q_mj[0], w_mj[0], tt)
+    q_p, w_p = predict(t.inertia_body, q_mj[0], w_mj[0], tt, substeps=2)
     ang = quat_angle(q_mj, q_p)
     werr = np.linalg.norm(w_mj - w_p, axis=1) * np.maximum(tt, d.setup.dt)
     return float(max(ang.max(), werr.max()))
@@ -145,11 +159,12 @@ def _w_world(d: RunData, tol: float) -> RunData:
 
 def _free_flight_tolerance(setup) -> float:
     """RK4's global attitude error of a torque-free tumble, ~ w T (w dt)^4, with 100x margin,
-    and never below the round-off of the steps, 100 eps N."""
+    and never below the round-off of the steps, a random walk of N roundings: 100 eps
+    sqrt(N) (measured 2e-14 rad after 280 steps, 4e-14 after 7000)."""
     w = max((float(np.linalg.norm(t.angular_velocity)) for t in setup.scenario.target),
             default=0.0)
     T = setup.scenario.duration
-    return max(100.0 * w * T * (w * setup.dt) ** 4, 100.0 * EPS * setup.n_steps)
+    return max(100.0 * w * T * (w * setup.dt) ** 4, 100.0 * EPS * np.sqrt(setup.n_steps))
 
 
 # ------------------------------------------------------------------ velocity jump
@@ -278,6 +293,46 @@ def _base_from_arm(d: RunData, tol: float) -> RunData:
     return replace(d, raw=replace(d.raw, qvel=qv), references={})
 
 
+# ------------------------------------------------------------------ moving target
+def _grapple_line(scenario):
+    return next((t for t in (scenario.trajectories or (scenario.trajectory,))
+                 if t is not None and t.target is not None), None)
+
+
+def _grapple_why_not(scenario, setup) -> str | None:
+    if _grapple_line(scenario) is None:
+        return "needs a moving-target hand line ([trajectory] target and grapple)."
+    return None
+
+
+def _grapple(d: RunData) -> float:
+    """|hand site - the target's grapple site| [m], both MuJoCo's, at the line's end time:
+    the controller tracked a line to where the torque-free prediction put the grapple."""
+    import mujoco
+
+    tr = _grapple_line(d.scenario)
+    m = d.setup.lm.mj
+    k = round((tr.start_time + tr.duration) / d.setup.dt)
+    if k > d.raw.steps or not _finite(d):
+        return float("nan")
+    dd = mujoco.MjData(m)
+    dd.qpos[:] = d.raw.qpos[k]
+    mujoco.mj_kinematics(m, dd)
+    site = d.setup.hand_site_ids[0] if not tr.site else m.site(tr.site).id
+    grapple = m.site(f"{tr.target}/{tr.grapple}").id
+    return float(np.linalg.norm(dd.site_xpos[site] - dd.site_xpos[grapple]))
+
+
+def _static_target(d: RunData, tol: float) -> RunData:
+    """The target's recorded state frozen at t = 0 (a stale read-out: where the grapple was,
+    not where it went)."""
+    t = d.setup.scene.targets[0]
+    qp, qv = d.raw.qpos.copy(), d.raw.qvel.copy()
+    qp[:, t.qpos_adr:t.qpos_adr + 7] = qp[0, t.qpos_adr:t.qpos_adr + 7]
+    qv[:, t.dof_adr:t.dof_adr + FREE_NV] = 0.0
+    return replace(d, raw=replace(d.raw, qpos=qp, qvel=qv), references={})
+
+
 SPECS = (
     CheckSpec(
         "system_momentum_through_contact", "1", Bound.MAX,
@@ -302,10 +357,10 @@ SPECS = (
         _free_flight,
         Corruption("wrong quantity", "the target's angular velocity read in world axes (MuJoCo's "
                    "free joint gives body axes)", _w_world),
-        inputs=("raw qpos", "raw qvel"), assumes=(TARGETS,), why_not=_why_not,
+        inputs=("raw qpos", "raw qvel"), why_not=_target_why_not,
         default=_free_flight_tolerance,
         default_reason="RK4's global error of a torque-free tumble, w T (w dt)^4, x100, or "
-        "100 eps N of round-off, whichever is larger"),
+        "100 eps sqrt(N) of round-off (a random walk of N steps), whichever is larger"),
     CheckSpec(
         "velocity_jump_contact", "lambda_max T_c", Bound.MAX,
         "|dqvel - M^-1 J_c^T P|_M / |M^-1 J_c^T P|_M over every dof at the impact, in units of "
@@ -330,4 +385,11 @@ SPECS = (
         Corruption("wrong quantity", "the base's angular velocity read with the wrist's joint "
                    "rates added after the impact (a wrong index)", _base_from_arm),
         inputs=("raw qpos", "raw qvel"), assumes=(TARGETS,), why_not=_reactionless_why_not),
+    CheckSpec(
+        "grapple_reached", "m", Bound.MAX,
+        "|hand - the target's grapple point| (MuJoCo's) at the end of a moving-target line",
+        _grapple,
+        Corruption("stale read-out", "the target's state frozen at t = 0 (where the grapple "
+                   "was)", _static_target),
+        inputs=("raw qpos", "raw qvel"), why_not=_grapple_why_not),
 )

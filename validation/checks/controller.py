@@ -44,6 +44,8 @@ def _reference_model(d: RunData) -> mujoco.MjModel:
     s, lm = d.scenario, d.setup.lm
     if s.controller_model is not None:
         return mujoco.MjModel.from_xml_path(str(s.model_path(s.controller_model)))
+    if getattr(d.setup, "scene", None) is not None:  # the robot alone, not the scene's targets
+        return mujoco.MjModel.from_xml_path(str(lm.path))
     return lm.mj
 
 
@@ -70,7 +72,7 @@ def jstar_errors(d: RunData, robot: FreeFloatingRobot | None = None) -> tuple[fl
     robot = robot if robot is not None else desc.robot
     h = np.asarray(desc.momentum, dtype=float)
     lm = setup.lm
-    joints = None if len(lm.actuated) == lm.n else lm.actuated
+    joints = None if len(lm.actuated) == lm.n and setup.scene is None else lm.actuated
     ref = _reference_model(d)
     rd = mujoco.MjData(ref)
     sid = mujoco.mj_name2id(ref, mujoco.mjtObj.mjOBJ_SITE, robot.ee_frame)

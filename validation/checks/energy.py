@@ -92,9 +92,11 @@ _KEY = "_energy_balance"
 
 def _why_not(scenario, setup) -> str | None:
     if getattr(scenario, "target", ()):
-        return ("the scenario has targets: the robot's energy changes by the work of the "
-                "contact forces, which MuJoCo's soft contact partly dissipates (the contact "
-                "checks judge the impact by its impulse instead).")
+        return ("the scenario has targets: with declared contacts the robot's energy changes "
+                "by the contact forces' work, which MuJoCo's soft contact partly dissipates; "
+                "without, the balance would still read the scene's model (robot + targets) "
+                "where its bookkeeping is the robot's (not adapted yet). The contact checks "
+                "judge an impact by its impulse instead.")
     if setup is None:
         return None
     if setup.integrator != "RK4":

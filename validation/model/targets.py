@@ -143,13 +143,10 @@ def load_target(path: Path) -> TargetModel:
                        identity.figures(diffs))
 
 
-def _scene_target(m: mujoco.MjModel, label: str, tm: TargetModel) -> SceneTarget:
-    root = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY,
-                             f"{label}/{_name(tm.mj, mujoco.mjtObj.mjOBJ_BODY, 1)}")
-    bodies = tuple(b for b in range(m.nbody) if m.body_rootid[b] == root)
-    jnt = int(m.body_jntadr[root])
-    # mass properties of the rigid target about its CoM, in its root frame (its own model at
-    # qpos0: its root at the origin with identity attitude, so world = root frame)
+def mass_properties(tm: TargetModel) -> tuple[float, np.ndarray, np.ndarray, dict]:
+    """The rigid target's mass [kg], CoM [m] and inertia about it [kg m^2] in its root body
+    frame, and its sites' positions [m] in that frame (its own model with its root at the
+    origin and identity attitude: world = root frame)."""
     t = tm.mj
     d = mujoco.MjData(t)
     d.qpos[3:7] = [1.0, 0.0, 0.0, 0.0]
@@ -163,8 +160,57 @@ def _scene_target(m: mujoco.MjModel, label: str, tm: TargetModel) -> SceneTarget
         r = d.xipos[b] - com
         inertia += R @ np.diag(t.body_inertia[b]) @ R.T + t.body_mass[b] * (
             (r @ r) * np.eye(3) - np.outer(r, r))
+    sites = {_name(t, mujoco.mjtObj.mjOBJ_SITE, i): d.site_xpos[i].copy() for i in range(t.nsite)}
+    return mass, com, inertia, sites
+
+
+def _scene_target(m: mujoco.MjModel, label: str, tm: TargetModel) -> SceneTarget:
+    root = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY,
+                             f"{label}/{_name(tm.mj, mujoco.mjtObj.mjOBJ_BODY, 1)}")
+    bodies = tuple(b for b in range(m.nbody) if m.body_rootid[b] == root)
+    jnt = int(m.body_jntadr[root])
+    mass, com, inertia, _ = mass_properties(tm)
     return SceneTarget(label, root, bodies, int(m.jnt_qposadr[jnt]), int(m.jnt_dofadr[jnt]),
                        mass, inertia, com, tm)
+
+
+def _load(s, i: int, t) -> TargetModel:
+    try:
+        return load_target(t.model_path(s.path))
+    except ModelError as exc:
+        raise ScenarioError(str(s.path or s.name), f"target[{i}].model",
+                            f"names {t.model!r}: {exc}") from exc
+
+
+def initial_state(s, i: int, t, com_body: np.ndarray, hand: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Target i's declared initial state: body origin [m], unit quat (w, x, y, z), CoM
+    velocity [m/s] and angular velocity [rad/s] world; ``hand`` the hand site [m] (for
+    ``relative_to = "hand"``)."""
+    q = np.array(t.quat)
+    nrm = np.linalg.norm(q)
+    if abs(nrm - 1.0) > QUAT_NORM_RTOL:
+        raise ScenarioError(str(s.path or s.name), s.where(f"target[{i}].quat"),
+                            f"|quat| = {nrm:.9g}; an attitude is a unit quaternion "
+                            "(w, x, y, z).", "give a unit quaternion, e.g. [1, 0, 0, 0].")
+    pos = np.array(t.pos) + (hand if t.relative_to == "hand" else 0.0)
+    return pos, q / nrm, np.array(t.velocity), np.array(t.angular_velocity)
+
+
+def motions(s, robot_d: mujoco.MjData, hand_site: int) -> dict:
+    """Each target's predicted torque-free motion (controller/target_motion.py) from its
+    declared initial state, by name."""
+    from freefloat.controller.target_motion import TargetMotion
+
+    hand = robot_d.site_xpos[hand_site].copy()
+    out = {}
+    for i, t in enumerate(s.target):
+        _, com, inertia, sites = mass_properties(_load(s, i, t))
+        pos, q, v, w = initial_state(s, i, t, com, hand)
+        R = quat_wxyz_to_matrix(q)
+        out[t.label] = TargetMotion(t.label, inertia, com, pos + R @ com, v, q, R.T @ w,
+                                    sites)
+    return out
 
 
 def build_scene(robot_path: Path, robot_mj: mujoco.MjModel, scenario) -> Scene:
@@ -177,12 +223,8 @@ def build_scene(robot_path: Path, robot_mj: mujoco.MjModel, scenario) -> Scene:
     spec = mujoco.MjSpec.from_file(str(robot_path))
     loaded = []
     for i, t in enumerate(s.target):
-        path = t.model_path(s.path)
-        try:
-            tm = load_target(path)
-        except ModelError as exc:
-            raise ScenarioError(sp, f"target[{i}].model", f"names {t.model!r}: {exc}") from exc
-        child = mujoco.MjSpec.from_file(str(path))
+        tm = _load(s, i, t)
+        child = mujoco.MjSpec.from_file(str(tm.path))
         spec.attach(child, prefix=f"{t.label}/", frame=spec.worldbody.add_frame())
         loaded.append((t, tm))
     c = s.contact
@@ -258,23 +300,14 @@ def place(scene: Scene, d: mujoco.MjData, robot_d: mujoco.MjData, scenario, hand
     """The scene's initial state in ``d``: the robot's from ``robot_d``, each target at its
     declared pose and twist; refused when a target intersects the robot at t = 0."""
     s = scenario
-    sp = str(s.path or s.name)
     nq, nv = scene.nq_robot, scene.nv_robot
     d.qpos[:nq], d.qvel[:nv] = robot_d.qpos, robot_d.qvel
     d.ctrl[:] = robot_d.ctrl
     hand = robot_d.site_xpos[hand_site].copy()
     for i, (t, st) in enumerate(zip(s.target, scene.targets, strict=True)):
-        q = np.array(t.quat)
-        nrm = np.linalg.norm(q)
-        if abs(nrm - 1.0) > QUAT_NORM_RTOL:
-            raise ScenarioError(sp, s.where(f"target[{i}].quat"), f"|quat| = {nrm:.9g}; an "
-                                "attitude is a unit quaternion (w, x, y, z).",
-                                "give a unit quaternion, e.g. [1, 0, 0, 0].")
-        q = q / nrm
+        pos, q, v, w = initial_state(s, i, t, st.com_body, hand)
         R = quat_wxyz_to_matrix(q)
-        pos = np.array(t.pos) + (hand if t.relative_to == "hand" else 0.0)
-        w = np.array(t.angular_velocity)
-        v_origin = np.array(t.velocity) - np.cross(w, R @ st.com_body)  # CoM velocity given
+        v_origin = v - np.cross(w, R @ st.com_body)  # the CoM velocity is the declared one
         a, b = st.qpos_adr, st.dof_adr
         d.qpos[a:a + 3], d.qpos[a + 3:a + FREE_NQ] = pos, q
         d.qvel[b:b + 3], d.qvel[b + 3:b + FREE_NV] = v_origin, R.T @ w  # body-frame angular

@@ -95,7 +95,8 @@ def build_controller(setup: Any, controller: Any = None) -> Any:
     desc = RobotDescription(lm.actuated_names, lo, hi, qd_max, setup.ctrl_dt, robot,
                             setup.h0.copy(), Reference(setup.hand, setup.orientation,
                                                        setup.joint_path, setup.hands,
-                                                       setup.orientations, setup.hand_sites),
+                                                       setup.orientations, setup.hand_sites,
+                                                       setup.target_motions),
                             s.ee_site,
                             tau_max=setup.actuation.tau_max)
     setup.description = desc

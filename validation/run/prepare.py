@@ -169,6 +169,10 @@ def prepare(scenario: Scenario, controller: Any = None) -> RunSetup:
                                      SpeedProfile(pr.profile, pr.accel_fraction))
         _reference_fits(setup, setup.joint_path.end_time, "joint path", "prescribed."
                         "segment_duration")
+    if s.target:  # predicted from the initial state, before a line may aim at one
+        from freefloat.validation.model import targets
+
+        setup.target_motions = targets.motions(s, d, lm.mj_ee_site_id)
     if s.trajectory is not None:
         _hand_line(setup)
     _servo_modes(setup)

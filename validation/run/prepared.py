@@ -69,6 +69,9 @@ class RunSetup:
     # the robot and its targets in one MuJoCo model (validation/model/targets.py): then lm.mj
     # and d are the scene's, robot first (its indices unchanged); None: the robot alone
     scene: Any = None
+    # the targets' predicted torque-free motion by name (controller/target_motion.py), for the
+    # controller's Reference and moving-target lines; empty without targets
+    target_motions: dict = field(default_factory=dict)
 
     @property
     def ctrl_dt(self) -> float:

@@ -61,7 +61,11 @@ def _hand_line(setup: RunSetup) -> None:
                                 f"{', '.join(map(str, sites))}.", "name an existing site.")
         key = "trajectory.end" if tr.end else "trajectory.offset"
         p_ee = d.site_xpos[sid].copy()
-        end = np.array(tr.end) if tr.end is not None else p_ee + np.array(tr.offset)
+        if tr.target is not None:  # where the target's point will be at the line's end
+            key = "trajectory.target"
+            end = _grapple_end(setup, tr)
+        else:
+            end = np.array(tr.end) if tr.end is not None else p_ee + np.array(tr.offset)
         anchor, reach = _reach(lm, d, sid)
         if np.linalg.norm(end - anchor) > reach:
             raise ScenarioError(sp, s.where(key),
@@ -122,3 +126,22 @@ def _reference_fits(setup: RunSetup, end_time: float, what: str, key: str) -> No
     raise ScenarioError(str(s.path or s.name), s.where("duration"), msg + ".",
                         f"set duration >= {end_time:g} s (the motion and a settle), or make "
                         f"the {what} shorter.")
+
+
+def _grapple_end(setup: RunSetup, tr) -> np.ndarray:
+    """The predicted position [m] (world) of the target's point ``tr.grapple`` at the line's
+    end time (controller/target_motion.py: torque-free, independent of MuJoCo); refused when
+    the target or the point does not exist."""
+    s = setup.scenario
+    sp = str(s.path or s.name)
+    motion = setup.target_motions.get(tr.target)
+    if motion is None:
+        raise ScenarioError(sp, s.where("trajectory.target"), f"names target {tr.target!r}; "
+                            f"the scenario's targets: {', '.join(setup.target_motions) or 'none'}.",
+                            "name a [[target]] (its `name`, default its model's stem).")
+    if tr.grapple not in motion.points:
+        raise ScenarioError(sp, s.where("trajectory.grapple"), f"names {tr.grapple!r}, which "
+                            f"is not a site on target {tr.target!r}; its sites: "
+                            f"{', '.join(motion.points) or 'none'}.",
+                            "name a site of the target's model file (e.g. \"grapple\").")
+    return motion.point(tr.start_time + tr.duration, tr.grapple)[0]

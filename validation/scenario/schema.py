@@ -291,9 +291,13 @@ def _trajectory(sp: str, text: str, t: dict[str, Any], several: bool) -> Traject
     """One hand line's table, validated (``several``: one of several, so it names its site)."""
     check_table(sp, text, "trajectory", t, section_schema(Trajectory))
     tv = _section(sp, text, "trajectory", t)
-    if ("end" in t) == ("offset" in t):
+    if ("target" in t) != ("grapple" in t):
+        raise ScenarioError(sp, "trajectory.grapple", "a moving-target line names both "
+                            "`target` (a [[target]] name) and `grapple` (a site of its file).")
+    if ("end" in t) + ("offset" in t) + ("target" in t) != 1:
         raise ScenarioError(sp, "trajectory.end", "give exactly one of `end` or `offset` "
-                            "[m, world].")
+                            "[m, world], or `target` and `grapple` (a point of a moving "
+                            "target).")
     if t.get("start_time", 0) < 0:
         raise ScenarioError(sp, "trajectory.start_time", "must be >= 0 [s].")
     if several and "site" not in t:

@@ -100,6 +100,10 @@ class Trajectory:
                                                                 rule="floats", length=3)
     site: str | None = key(None, types=str, doc="the hand's site (None: the scenario's "
                            "ee_site); several hands: one [[trajectory]] entry per site")
+    target: str | None = key(None, types=str, doc="a moving-target line: the [[target]] whose "
+                             "point `grapple` the line ends at, where its torque-free motion "
+                             "puts it at the line's end (instead of end / offset)")
+    grapple: str | None = key(None, types=str, doc="with `target`: a site of the target's file")
 
 
 @dataclass(frozen=True)
