@@ -134,3 +134,35 @@ def test_torque_free_prediction_matches_the_closed_form_of_an_axisymmetric_body(
     lam = (c - a) / a * w0[2]
     closed = np.stack([0.3 * np.cos(lam * t), 0.3 * np.sin(lam * t), 0.5 + 0 * t], axis=1)
     np.testing.assert_allclose(w, closed, atol=1e-13)  # RK4 at 0.6 ms: (lam h)^4 ~ 1e-17
+
+
+def test_a_target_line_whose_grapple_is_not_on_the_target_is_refused(tmp_path):
+    text = shipped_scenarios()["seed-target-line"].read_text()
+    with pytest.raises(ScenarioError, match=r"trajectory\.grapple.*'handle'.*not a site on "
+                       r"target 'satellite'; its sites: grapple"):
+        prepare(_scenario(tmp_path, text.replace('grapple = "grapple"', 'grapple = "handle"')))
+    with pytest.raises(ScenarioError, match="names target 'sat'"):
+        prepare(_scenario(tmp_path, text.replace('target = "satellite"', 'target = "sat"')))
+    with pytest.raises(ScenarioError, match="names both"):
+        parse_scenario(text.replace('grapple = "grapple"', ""))
+
+
+def test_the_reference_predicts_where_mujoco_takes_the_target():
+    """RobotDescription.reference.targets: the torque-free prediction a controller gets agrees
+    with MuJoCo's target (grapple site) along the whole run, to RK4's round-off."""
+    from freefloat.validation.run.runner import run_scenario
+
+    res = run_scenario(load_scenario(shipped_scenarios()["seed-target-line"])
+                       .replace(duration=2.0, trajectory={"duration": 1.0}), None, write=False)
+    setup, raw = res.data.setup, res.data.raw
+    motion = setup.description.reference.targets["satellite"]
+    m = setup.lm.mj
+    d = mujoco.MjData(m)
+    gid = m.site("satellite/grapple").id
+    worst = 0.0
+    for k in range(0, raw.steps + 1, 100):
+        d.qpos[:] = raw.qpos[k]
+        mujoco.mj_kinematics(m, d)
+        worst = max(worst, np.linalg.norm(motion.point(raw.t[k], "grapple")[0]
+                                          - d.site_xpos[gid]))
+    assert worst < 1e-12  # [m] measured ~1e-15: RK4 on both sides at (w h)^4 ~ 1e-17

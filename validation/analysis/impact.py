@@ -197,3 +197,62 @@ def m_norm(M: np.ndarray, x: np.ndarray) -> float:
     """sqrt(x^T M x): a velocity's size in the mass matrix's metric (twice its kinetic
     energy's root), which weighs every degree of freedom by the inertia it moves."""
     return float(np.sqrt(max(x @ M @ x, 0.0)))
+
+
+def dof_names(setup) -> list[str]:
+    """A name per degree of freedom of the scene: the base's free joint, the robot's joints,
+    each target's free joint (linear origin velocity world, angular body)."""
+    free = ["vx", "vy", "vz", "wx", "wy", "wz"]
+    out = [f"base {a}" for a in free] + list(setup.lm.joint_names)
+    for t in setup.scene.targets:
+        out += [f"{t.label} {a}" for a in free]
+    return out
+
+
+def summary(setup, raw) -> dict | None:
+    """The first impact for summary.json (what the run report shows): the window, the
+    impulse (exact, and the contact-force sum), the normal-impulse models, every dof's velocity
+    jump measured and predicted. None: no impact."""
+    i = first_impact(setup, raw)
+    if i is None:
+        return None
+    n = i.normal
+    out = {"t_before": float(raw.t[i.k0]),
+           "t_after": None if i.k1 is None else float(raw.t[i.k1]),
+           "contact_time": i.duration, "impulse": i.P.tolist(),
+           "impulse_contact_force_sum": i.contact_force_sum.tolist(),
+           "contact_point": i.point.tolist(), "normal": n.tolist(),
+           "dof": dof_names(setup), "dqvel": i.dqvel.tolist(),
+           "dqvel_predicted": i.dqvel_pred.tolist()}
+    if i.k1 is not None:
+        e = -i.v_n_post / i.v_n_pre
+        out.update({"restitution": e, "normal_impulse": float(n @ i.P)})
+        for name, G in (("free", i.G_free), ("locked", i.G_locked)):
+            out[f"normal_impulse_model_joints_{name}"] = float(
+                (1.0 + e) * (-i.v_n_pre) / (n @ (G + i.G_target) @ n))
+    return out
+
+
+def contact_samples(setup, raw) -> list[tuple[float, np.ndarray, np.ndarray]]:
+    """(t [s], contact points (c, 3) [m], forces on the target (c, 3) [N], world) at every
+    recorded physics step with a contact, and an empty entry at the first step after each
+    contact phase (so a viewer clears the arrows)."""
+    m = setup.lm.mj
+    d = mujoco.MjData(m)
+    f6 = np.zeros(6)
+    out, was = [], False
+    for k in range(int(raw.steps) + 1):
+        _state(m, d, raw, k)
+        if d.ncon == 0:
+            if was:
+                out.append((float(raw.t[k]), np.zeros((0, 3)), np.zeros((0, 3))))
+            was = False
+            continue
+        pts, fs = np.empty((d.ncon, 3)), np.empty((d.ncon, 3))
+        for c in range(d.ncon):
+            mujoco.mj_contactForce(m, d, c, f6)
+            pts[c] = d.contact[c].pos
+            fs[c] = d.contact[c].frame.reshape(3, 3).T @ f6[:3]
+        out.append((float(raw.t[k]), pts, fs))
+        was = True
+    return out

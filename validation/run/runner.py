@@ -189,6 +189,10 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
         raw.reason = f"{raw.reason} by {stop.signal}"
     if recorder is not None:
         recorder.log_samples(new if live else analysis.columns())
+        if setup.scene is not None:  # the contact points and force arrows of the targets
+            from freefloat.validation.analysis.impact import contact_samples
+
+            recorder.log_contacts(contact_samples(setup, raw))
         recorder.close()
     # the recording read back (the file as a viewer will see it), for its bookkeeping check
     readback = _read_back(rrd_tmp, setup.lm.mj) if rrd_tmp is not None else None
@@ -345,6 +349,10 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
         out["diverged"] = {"t": raw.t_stop, "cause": raw.reason}
     if analysis.reference_values:
         out["reference_values"] = analysis.reference_values
+    if setup.scene is not None and setup.scene.pairs:  # the impact against its models
+        from freefloat.validation.analysis.impact import summary as impact_summary
+
+        out["impact"] = impact_summary(setup, raw)
     if raw.diagnostics and "sigma_min" in raw.diagnostics.names():
         out["singular_intervals"] = intervals.singular(
             raw.diagnostics, s.controller.sigma_threshold, analysis.columns(), setup.ctrl_dt)

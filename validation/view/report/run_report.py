@@ -17,6 +17,7 @@ from freefloat.validation.errors import UsageError
 from freefloat.validation.results.outputs import SUMMARY, TIMESERIES
 from freefloat.validation.view.plotting import new_figure, readable_ticks, unit_panel
 from freefloat.validation.view.report.html import Page
+from freefloat.validation.view.report.impact import impact_section
 
 RAD2DEG = 180.0 / np.pi
 EULER_ORDER = ("intrinsic z-y-x (yaw about z, then pitch about the new y, then roll about the "
@@ -265,6 +266,7 @@ def run_report(run_dir: Path, title_prefix: str = "") -> Path:
         classes.append("pass" if c["passed"] and complete else "fail")
     page.table(["check", "value", "bound", "tolerance", "unit", "result", "what"], rows,
                classes)
+    impact_section(page, summary)
     if empty or len(cols.get("t", [])) < 2:
         return page.write()
     t = cols["t"]

@@ -8,6 +8,7 @@
 ``world/<body>/geom_<geom>``       static shape of each visible geom, in its body frame
 ``world/predicted_base``           analytic prediction of the base pose, wireframe ghost
 ``world/plan``                     static planned straight line (``plan_start -> plan_end``)
+``world/contacts/points``, ``force`` contact points and force arrows (targets, impacts)
 ``world/ee_path``, ``base_path``   trails: one 2-point segment per sample, shown from the
                                    start up to the time cursor (blueprint visible time range)
 ``world/ee``, ``world/ee_ref``,    current actual / planned end-effector point, system CoM
@@ -48,6 +49,7 @@ from freefloat.validation.view.rerun.viewer import (
     viewer_executable,
 )
 
+CONTACT_ARROW = 1e-3  # [m/N] contact force arrows: the shipped impacts' ~700 N peak -> 0.7 m
 MIN_SEND = 1000  # samples per send: 7 us/sample at 1000, 50 us/sample at 100 (4-body model)
 MAX_HOLD = 0.2  # [s] wall time: a live viewer never lags more than this behind the run
 FLUSH_TIMEOUT = 5.0  # [s] close() waits at most this long for a viewer to take the data
@@ -247,6 +249,18 @@ class RunRecorder:
                     lo, hi = self._extent.get(panel.key, (np.inf, -np.inf))
                     self._extent[panel.key] = (min(lo, finite.min()), max(hi, finite.max()))
                 rec.send_columns(panel.entity(s), idx, rr.Scalars.columns(scalars=values))
+
+    def log_contacts(self, samples: list[tuple[float, np.ndarray, np.ndarray]]) -> None:
+        """Contact points and the contact force on the target as arrows, at each step with a
+        contact (validation/analysis/impact.py contact_samples; an empty entry clears them):
+        ``world/contacts/points`` and ``world/contacts/force`` (CONTACT_ARROW m per N)."""
+        rec = self._rec
+        for t, pts, f in samples:
+            rec.set_time(TIMELINE, duration=t)
+            rec.log("world/contacts/points", rr.Points3D(pts, radii=0.02,
+                                                          colors=[255, 60, 60]))
+            rec.log("world/contacts/force", rr.Arrows3D(origins=pts, vectors=CONTACT_ARROW * f,
+                                                         colors=[255, 140, 0]))
 
     def _segments(self, trail: str, p: np.ndarray) -> np.ndarray:
         """(n, 2, 3) segments from each sample's predecessor (previous batch too) to it."""
