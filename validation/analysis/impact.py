@@ -153,14 +153,14 @@ def _first_impact(setup, raw) -> Impact | None:
     f6 = np.zeros(6)
     fsum = np.zeros(3)
     point = normal = None
-    for k in range(k_first, kend):
+    for k in range(k_first, max(kend, k_first + 1)):  # (a run ending in contact: its last)
         _state(m, d, raw, k)
         for i in range(d.ncon):
             con = d.contact[i]
             frame = con.frame.reshape(3, 3)
             mujoco.mj_contactForce(m, d, i, f6)
             # the force on geom2 (the target geom of the declared pair) is +frame^T f
-            fsum += (frame.T @ f6[:3]) * setup.dt
+            fsum += (frame.T @ f6[:3]) * setup.dt * (k < kend)
             if point is None:
                 point, normal = con.pos.copy(), frame[0].copy()
     tgt = scene.targets[0]

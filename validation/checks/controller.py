@@ -219,7 +219,8 @@ def _handed_at_all(scenario, setup) -> str | None:
         return None
     lm = setup.lm
     lean = getattr(setup.controller, "command_mj", None) is not None
-    if lean and len(lm.actuated) == lm.n:
+    # (in a scene with targets the Python tick hands it the robot's state: validation/run/tick.py)
+    if lean and len(lm.actuated) == lm.n and getattr(setup, "scene", None) is None:
         return ("the built-in's kernel tick reads MuJoCo's qpos itself: no state is handed "
                 "(the J* it computes from it is checked by controller_jstar)")
     return None
