@@ -166,3 +166,23 @@ def test_the_reference_predicts_where_mujoco_takes_the_target():
         worst = max(worst, np.linalg.norm(motion.point(raw.t[k], "grapple")[0]
                                           - d.site_xpos[gid]))
     assert worst < 1e-12  # [m] measured ~1e-15: RK4 on both sides at (w h)^4 ~ 1e-17
+
+
+def test_the_velocity_jump_residual_scales_with_the_contact_time():
+    """The law the contact checks' tolerances come from: M^-1 J_c^T P is exact as the contact
+    time T_c -> 0; the velocity servos take back ~lambda T_c / 2 of the joints' jump while it
+    lasts. Measured on seed-impact (solref time constant 5 and 20 ms): residual / (lambda_max
+    T_c) = 0.54 and 0.51, the residual x3.3 for T_c x3.5."""
+    from freefloat.validation.analysis import impact as imp_mod
+    from freefloat.validation.run.runner import run_scenario
+
+    base = load_scenario(SHIPPED)
+    out = []
+    for tc in (0.005, 0.02):
+        res = run_scenario(base.replace(contact={"solref": [tc, 0.2]}), None, write=False)
+        i = imp_mod.first_impact(res.data.setup, res.data.raw)
+        r = imp_mod.m_norm(i.M, i.dqvel - i.dqvel_pred) / imp_mod.m_norm(i.M, i.dqvel_pred)
+        out.append((i.duration, r, r / (res.data.setup.servo_modes["lambda_max"] * i.duration)))
+    (t1, r1, k1), (t2, r2, k2) = out
+    assert 0.3 < k1 < 1.0 and 0.3 < k2 < 1.0  # the half-law, inside the checks' bound 1
+    assert 0.5 < (r2 / r1) / (t2 / t1) < 2.0  # first order in T_c
