@@ -186,3 +186,11 @@ def test_the_velocity_jump_residual_scales_with_the_contact_time():
     (t1, r1, k1), (t2, r2, k2) = out
     assert 0.3 < k1 < 1.0 and 0.3 < k2 < 1.0  # the half-law, inside the checks' bound 1
     assert 0.5 < (r2 / r1) / (t2 / t1) < 2.0  # first order in T_c
+
+
+def test_bad_target_input_exits_2_and_runs_nothing(tmp_path, freefloat_inprocess):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(TEXT.replace("pos = [0.73, 0.02, -0.01]", "pos = [0.5, 0.02, -0.01]"))
+    p = freefloat_inprocess("run", str(bad), "--out", str(tmp_path / "out"))
+    assert p.returncode == 2 and "intersects the robot geom" in p.stderr
+    assert not (tmp_path / "out").exists()
