@@ -175,7 +175,7 @@ def _first_impact(setup, raw) -> Impact | None:
     J_h = point_jacobian(m, d, hand_body, point)
     J_c = J_t - J_h
     v_pre = float(normal @ (J_c @ raw.qvel[k0]))
-    nr, nv = scene.nv_robot, m.nv
+    nr = scene.nv_robot
     Mr = M[:nr, :nr]
     Jh = J_h[:, :nr]
     G_free = Jh @ np.linalg.solve(Mr, Jh.T)
@@ -188,7 +188,6 @@ def _first_impact(setup, raw) -> Impact | None:
     _state(m, d, raw, kend)
     J_c1 = point_jacobian(m, d, tgt.root, point) - point_jacobian(m, d, hand_body, point)
     v_post = float(normal @ (J_c1 @ raw.qvel[kend]))
-    del nv
     return Impact(k0, k1, (kend - k0) * setup.dt, P, fsum, point, normal, dq, pred, M, v_pre,
                   v_post, G_free, G_locked, G_target, on)
 
