@@ -17,7 +17,9 @@ normal impulse by the effective-mass model ``(1 + e) v_n / (n^T (G_robot + G_tar
 the inverse inertia each body presents at c: the target's from its mass and inertia, the
 robot's from its free-floating mass matrix with the joints free (Yoshida's extended inversed
 inertia tensor, ``J M^-1 J^T``) or locked (its 6 x 6 base block, the composite rigid robot).
-World frame, SI units.
+World frame, SI units. The impact is the first target's through the first declared pair (the
+shipped scenarios have one of each; several targets are integrated and drawn, and the system
+momentum covers them all, but the per-body exchange reads the first).
 """
 
 from __future__ import annotations
