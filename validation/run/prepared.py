@@ -66,6 +66,12 @@ class RunSetup:
     orientations: tuple[OrientationPath | None, ...] = ()
     hand_sites: tuple[str, ...] = ()
     hand_site_ids: tuple[int, ...] = ()
+    # the robot and its targets in one MuJoCo model (validation/model/targets.py): then lm.mj
+    # and d are the scene's, robot first (its indices unchanged); None: the robot alone
+    scene: Any = None
+    # the targets' predicted torque-free motion by name (controller/target_motion.py), for the
+    # controller's Reference and moving-target lines; empty without targets
+    target_motions: dict = field(default_factory=dict)
 
     @property
     def ctrl_dt(self) -> float:
@@ -86,6 +92,8 @@ class RunSetup:
             out["line_end"] = self.hand.line.end.tolist()
         if s.prescribed is not None:
             out["prescribed"] = vars(s.prescribed)
+        if self.scene is not None:
+            out["scene"] = self.scene.summary()
         if self.lm.elastic.any():
             out["stiffness_scale"] = s.physics.stiffness_scale
         return out
