@@ -148,7 +148,8 @@ def _cases() -> list[Bad]:
             (rf"body 'link2' \(line {link2}\): has 2 joints; at most one joint per body",)),
         Bad("second-free-body", debris,
             (rf"body 'debris' \(line {line_of(debris, 'debris')}\): is not part of the base's "
-             r"kinematic tree",)),
+             r"kinematic tree", r"goes in its own MJCF file, named by the scenario's "
+             r"\[\[target\]\] model")),
         Bad("second-static-tree", post,
             (rf"body 'post' \(line {line_of(post, 'post')}\): is not part of the base's "
              r"kinematic tree",)),

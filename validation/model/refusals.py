@@ -111,9 +111,15 @@ def _check_tree(m: mujoco.MjModel, path: str, text: str) -> None:
     for b in range(1, m.nbody):
         if m.body_rootid[b] != base:
             nm = _name(m, mujoco.mjtObj.mjOBJ_BODY, b)
+            root = int(m.body_rootid[b])
+            floats = m.body_jntnum[root] > 0 and m.jnt_type[m.body_jntadr[root]] == _FREE
+            fix = ("a second free body (a target to capture or strike) goes in its own MJCF "
+                   "file, named by the scenario's [[target]] model = \"...\" "
+                   "(models/README.md, Targets); a part of the robot goes under the base body."
+                   if floats else "attach it under the base body.")
             raise ModelError(path, f"body '{nm}'{_line_of(text, 'body', nm)}",
-                             "is not part of the base's kinematic tree; only one tree is "
-                             "supported.", "attach it under the base body.")
+                             "is not part of the base's kinematic tree; the robot's file holds "
+                             "one tree.", fix)
         if m.body_jntnum[b] > 1:
             nm = _name(m, mujoco.mjtObj.mjOBJ_BODY, b)
             raise ModelError(path, f"body '{nm}'{_line_of(text, 'body', nm)}",
