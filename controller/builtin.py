@@ -302,5 +302,14 @@ BUILTIN: dict[str, tuple[type, tuple[str, ...]]] = {
     ControllerType.COMPUTED_TORQUE: (ComputedTorque, ("kp", "kv")),
 }
 
+# composite control of a flexible arm (controller/composite.py subclasses GjmRacTorque, so it is
+# imported once the class above exists)
+from freefloat.controller.composite import CompositeTorque  # noqa: E402
+
+BUILTIN[ControllerType.COMPOSITE_TORQUE] = (CompositeTorque, ("task", "sigma_threshold",
+                                                              "damping_max", "kp", "kv",
+                                                              "fast_damping", "fast_gain"))
+
 #: the built-in controllers that return joint torques (they drive the motors)
-TORQUE_CONTROLLERS = (ControllerType.GJM_RAC_TORQUE, ControllerType.COMPUTED_TORQUE)
+TORQUE_CONTROLLERS = (ControllerType.GJM_RAC_TORQUE, ControllerType.COMPUTED_TORQUE,
+                      ControllerType.COMPOSITE_TORQUE)

@@ -28,6 +28,7 @@ class ControllerType(enum.StrEnum):
     PRESCRIBED = "prescribed"
     GJM_RAC_TORQUE = "gjm_rac_torque"  # seed eq. 1 with J*, joint torques by inverse dynamics
     COMPUTED_TORQUE = "computed_torque"  # prescribed joint path, torques by inverse dynamics
+    COMPOSITE_TORQUE = "composite_torque"  # gjm_rac_torque + fast elastic-rate feedback
     PYTHON = "python"  # the user's own class: [controller] entry = "module:Class"
 
 

@@ -82,6 +82,8 @@ class RobotDescription:
         ee_frame: the end-effector frame of ``robot`` (the scenario's ``ee_site``).
         tau_max: joint torque limits [N m] of the model's ``<motor>`` actuators (from their
             ctrlrange x gear and forcerange; +inf where none).
+        elastic: a flexible arm's elastic joints
+            (:class:`~freefloat.controller.elastic.ElasticDescription`), or None.
     """
 
     joint_names: tuple[str, ...]
@@ -94,6 +96,7 @@ class RobotDescription:
     reference: Reference = field(default_factory=Reference)
     ee_frame: str = "ee"
     tau_max: np.ndarray | None = None
+    elastic: object | None = None  # controller/elastic.py: ElasticDescription
 
     def __post_init__(self) -> None:
         if self.tau_max is None:

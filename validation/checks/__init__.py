@@ -21,6 +21,7 @@ from freefloat.validation.checks import (
     prediction,
     provenance,
     tracking,
+    vibration,
 )
 from freefloat.validation.checks.base import (
     NO_EXTERNAL_FORCE,
@@ -32,7 +33,7 @@ from freefloat.validation.checks.base import (
 )
 
 _FAMILIES = (conservation, prediction, tracking, planar, motion, dynamics, bookkeeping,
-             flexible, energy, controller, provenance)
+             flexible, energy, controller, provenance, vibration)
 
 #: name -> declaration, in family order
 CHECKS: dict[str, CheckSpec] = {s.name: s for f in _FAMILIES for s in f.SPECS}

@@ -97,10 +97,25 @@ def build_controller(setup: Any, controller: Any = None) -> Any:
                                                        setup.joint_path, setup.hands,
                                                        setup.orientations, setup.hand_sites),
                             s.ee_site,
-                            tau_max=setup.actuation.tau_max)
+                            tau_max=setup.actuation.tau_max, elastic=_elastic(setup))
     setup.description = desc
     src = str(s.path or s.name)
     return _motors_present(setup, _build(setup, controller, desc, src))
+
+
+def _elastic(setup: Any) -> Any:
+    """A flexible arm's elastic joints as a controller may know them (their springs as run,
+    the full model), or None (controller/elastic.py)."""
+    from freefloat.controller.elastic import ElasticDescription
+
+    lm = setup.lm
+    if not lm.elastic.any():
+        return None
+    m = lm.mj
+    jid = 1 + np.flatnonzero(lm.elastic)
+    return ElasticDescription(tuple(lm.joint_names[j - 1] for j in jid),
+                              m.jnt_stiffness[jid].copy(), m.dof_damping[m.jnt_dofadr[jid]].copy(),
+                              lm.robot, np.flatnonzero(lm.elastic), np.asarray(lm.actuated))
 
 
 def _build(setup: Any, controller: Any, desc: RobotDescription, src: str) -> Any:

@@ -24,6 +24,7 @@ from freefloat.validation.errors import MissingSiteError, ScenarioError
 from freefloat.validation.model import flexible, mj_adapter, servo
 from freefloat.validation.model.actuation import Actuation
 from freefloat.validation.model.loader import load_model
+from freefloat.validation.run import vibration
 from freefloat.validation.run.budget import MAX_RUN_BYTES, memory_estimate, steps_per_period
 from freefloat.validation.run.controllers import build_controller
 from freefloat.validation.run.prepared import _INTEGRATOR, _INTEGRATOR_NAME, RK4_STABLE, RunSetup
@@ -171,6 +172,7 @@ def prepare(scenario: Scenario, controller: Any = None) -> RunSetup:
                         "segment_duration")
     if s.trajectory is not None:
         _hand_line(setup)
+    vibration.apply_shaping(setup)  # [shaping]: the hand line convolved with its shaper
     _servo_modes(setup)
     setup.motion = planned_motion(setup)  # before the controller moves d (the defaults' sizes)
     if isinstance(c.qd_max, tuple) and len(c.qd_max) != n:
@@ -183,6 +185,7 @@ def prepare(scenario: Scenario, controller: Any = None) -> RunSetup:
 
         setup.controller_robot = controller_model(setup)
     setup.controller = build_controller(setup, controller)
+    vibration.check_composite(setup)  # the composite controller's fast gain, proven stable
     return setup
 
 

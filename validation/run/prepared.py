@@ -60,6 +60,7 @@ class RunSetup:
     # predictions and checks always use): e.g. a rigid reduced model of a flexible arm, or the
     # nominal model of a campaign whose plant is dispersed. None: the controller gets lm.robot.
     controller_robot: Any = None
+    shaper: Any = None  # [shaping]'s Shaper (controller/shaping.py), or None
     # every hand line, in the scenario's order (the first is ``hand``/``orientation``, the
     # ee_site's); one entry per ``[[trajectory]]`` table, MuJoCo site ids and names with them
     hands: tuple[HandLine, ...] = ()

@@ -15,6 +15,7 @@ import time
 import numpy as np
 
 from freefloat.controller.conventions import state_from_mj
+from freefloat.controller.elastic import ElasticState
 from freefloat.controller.kernel import state_converter
 from freefloat.controller.protocol import Command
 from freefloat.validation.run.buffers import RawRun
@@ -57,6 +58,10 @@ class _Tick:
         # the kernel's conversion where it built (bitwise equal to state_from_mj)
         self.state_from_mj = state_converter() if self.joints is None else \
             (lambda qpos, qvel, _j=self.joints: state_from_mj(qpos, qvel, _j))
+        # a controller that reads the elastic joints (strain gauges, controller/elastic.py)
+        self.elastic = None
+        if getattr(setup.controller, "reads_elastic", False) and lm.elastic.any():
+            self.elastic = (lm.mj_qpos_adr[lm.elastic], lm.mj_dof_adr[lm.elastic])
         self.raw = raw
         self.diag = raw.diagnostics
         self.costs = raw.tick_costs
@@ -93,7 +98,11 @@ class _Tick:
             state = self.state_from_mj(qpos, qvel)
             np.concatenate(state, out=self.handed[self.tick])  # what this call is handed
             c0 = self.clock()
-            out = self.command(t, state)
+            if self.elastic is None:
+                out = self.command(t, state)
+            else:
+                out = self.command(t, state, elastic=ElasticState(qpos[self.elastic[0]].copy(),
+                                                                  qvel[self.elastic[1]].copy()))
         self.costs.append(self.clock() - c0)
         return self.check(t, out)
 

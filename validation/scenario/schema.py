@@ -36,6 +36,7 @@ from freefloat.validation.scenario.sections import (
     Physics,
     Prescribed,
     Record,
+    Shaping,
     Trajectory,
 )
 
@@ -71,6 +72,8 @@ class Scenario:
                                        "controller's analytic model is built from (shipped name "
                                        "or a path relative to the scenario file), when it is not "
                                        "the plant's; predictions and checks keep the plant's")
+    shaping: Shaping | None = key(None, types=dict, doc="input shaping of the reference "
+                                  "(issue 28)")
     checks_off: frozenset[str] = frozenset()  # default checks switched off (`name = false`)
     # every hand line: ``[[trajectory]]`` entries in file order (the first is ``trajectory``);
     # a single ``[trajectory]`` table gives one entry
@@ -244,6 +247,8 @@ def parse_table(raw: dict[str, Any], path: str | Path = "<string>", text: str = 
                             "every hand) or your own (type = \"python\"; "
                             "RobotDescription.reference.hands).")
     record = Record(**_section(sp, text, "record", raw.get("record", {})))
+    shaping = Shaping(**_section(sp, text, "shaping", raw["shaping"])) \
+        if "shaping" in raw else None
     checks, checks_off = _checks(sp, text, raw.get("checks", {}))
     allow_contacts = raw.get("allow_contacts", False)
     sc = Scenario(name=raw["name"], description=raw["description"], model=raw["model"],
@@ -252,7 +257,8 @@ def parse_table(raw: dict[str, Any], path: str | Path = "<string>", text: str = 
                   prescribed=prescribed, record=record, checks=checks,
                   path=Path(path) if sp != "<string>" else None,
                   allow_contacts=allow_contacts, checks_off=frozenset(checks_off),
-                  trajectories=trajectories, controller_model=raw.get("controller_model"))
+                  trajectories=trajectories, controller_model=raw.get("controller_model"),
+                  shaping=shaping)
     for k in checks:
         if (why := why_not(k, sc)) is not None:
             fix = (f"remove {', '.join(c for c in checks if c in MOMENTUM_CHECKS)} or set "

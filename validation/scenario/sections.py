@@ -77,6 +77,12 @@ class Controller:
                                "the base attitude error in the constraint rows (0: pure)")
     joint_gain: float = key(5.0, types=NUMBER, unit="[1/s]", rule="nonneg",
                             doc="prescribed path: feedback on the joint error")
+    fast_damping: float = key(0.1, types=NUMBER, unit="[1]", rule="nonneg",
+                              doc="composite_torque: the first elastic mode's damping ratio "
+                              "its fast gain is designed for (controller/composite.py)")
+    fast_gain: float | None = key(None, types=NUMBER, unit="[N m s/rad]",
+                                  doc="composite_torque: the fast gain itself (wins over "
+                                  "fast_damping)")
     entry: str | None = key(None, types=str, doc="type = \"python\": \"package.module:Class\" "
                             "or \"path/to/file.py:Class\" (relative to the scenario file)")
     params: dict | None = key(None, types=dict, doc="type = \"python\": keyword arguments of "
@@ -122,7 +128,21 @@ class Record:
     rate: float | None = key(None, types=NUMBER, unit="[Hz]", rule="positive")
 
 
+@dataclass(frozen=True)
+class Shaping:
+    """Input shaping of the reference (controller/shaping.py, Singer & Seering 1990), designed
+    from a mode of the linearised closed loop at the start pose (validation/model/closed_loop.py):
+    ``type`` zv / zvd / ei, ``mode`` its 1-based index among the oscillatory modes (ascending
+    in damped frequency), ``stiffness_scale`` the springs the design assumes (relative to the
+    model file's; None: the plant as run)."""
+
+    type: str = key(types=str, required=True, rule="choice", choices=("zv", "zvd", "ei"))
+    mode: int = key(1, types=int, doc="1-based index of the oscillatory mode shaped")
+    stiffness_scale: float | None = key(None, types=NUMBER, unit="[1]", rule="positive",
+                                        doc="design plant's springs (None: as run)")
+
+
 #: table name -> its section dataclass
 SECTIONS: dict[str, type] = {"physics": Physics, "initial": Initial, "controller": Controller,
                              "trajectory": Trajectory, "prescribed": Prescribed,
-                             "record": Record}
+                             "record": Record, "shaping": Shaping}

@@ -39,7 +39,7 @@ def to_dict(self: Scenario) -> dict[str, Any]:
         raw["controller_model"] = self.controller_model
     if self.initial.keyframe is None:
         raw["initial"].pop("keyframe", None)
-    for name in ("trajectory", "prescribed"):
+    for name in ("trajectory", "prescribed", "shaping"):
         if getattr(self, name) is not None:
             raw[name] = table(getattr(self, name))
     if len(self.trajectories) > 1:  # [[trajectory]]: one table per hand
