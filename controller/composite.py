@@ -70,16 +70,22 @@ def collocated_map(elastic: np.ndarray) -> np.ndarray:
 
 
 def closed_loop(H: np.ndarray, K: np.ndarray, D: np.ndarray, elastic: np.ndarray, kp: float,
-                kv: float, gain: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                kv: float, gain: float, seen: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(M, D_cl, K_cl) of the linearised closed loop M zdd + D_cl zd + K_cl z = 0 about rest:
     the plant (H* ``H``, springs ``K``, dampers ``D``, n x n, joint order), the slow loop's
     joint-space PD (the task-space RAC on a square J*: tau = H*_aa (-kp z_a - kv zd_a)) and
-    the fast term tau_f = -gain C zd_e (:func:`collocated_map`)."""
+    the fast term tau_f = -gain C zd_e (:func:`collocated_map`). ``seen`` (n_a x n_e): what
+    the slow loop's position error reads of the elastic deflection as actuated-joint error (the
+    base's reaction to it moves the rigid model's hand on the measured base pose: J*_a^-1 of
+    it), None: nothing; its velocity error is J* qd of the actuated rates alone, blind to it."""
     a, e = ~elastic, elastic
     Kc, Dc = K.copy(), D.copy()
     Haa = H[np.ix_(a, a)]
     Kc[np.ix_(a, a)] += kp * Haa
     Dc[np.ix_(a, a)] += kv * Haa
+    if seen is not None:
+        Kc[np.ix_(a, e)] += kp * Haa @ seen
     Dc[np.ix_(a, e)] += gain * collocated_map(elastic)
     return H, Dc, Kc
 

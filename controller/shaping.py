@@ -53,7 +53,7 @@ class Shaper:
         return float(self.times[-1])
 
     def ratio(self, omega_n: float | np.ndarray, zeta: float) -> float | np.ndarray:
-        """Residual vibration ratio V at the mode (omega_n [rad/s], zeta), :func:`residual_ratio`."""
+        """Residual vibration ratio V at the mode (omega_n [rad/s], zeta) [1]."""
         return residual_ratio(self.amplitudes, self.times, omega_n, zeta)
 
 

@@ -16,7 +16,9 @@ import numpy as np
 from freefloat.validation.model import flexible as fx
 
 FIT_RATE = 200.0  # [Hz] samples fed to the pencil: the lightly damped modes are <= 11 Hz here
-WINDOW = 1.5  # [s] fitted after the motion ends (the 62 rad/s mode at zeta 0.09 decays 6e3x)
+WINDOW = 1.5  # [s] fitted after the motion ends, at least (the 62 rad/s mode at zeta 0.09 decays
+# 6e3x in it)
+PERIODS = 4.0  # and at least this many periods of the mode asked for
 ORDER = 16  # exponentials fitted: 2 per joint of the 7-joint flexible arm, and 2 spare
 MATCH = 0.25  # the measured pole must lie within 25 % of the frequency asked for
 
@@ -35,10 +37,13 @@ NAN = fx.Mode(float("nan"), float("nan"), float("nan"))
 
 
 def residual(lm, t: np.ndarray, qpos: np.ndarray, dt: float, t0: float, near: float,
-             window: float = WINDOW) -> Residual:
+             window: float | None = None) -> Residual:
     """The mode nearest ``near`` [rad/s] (natural frequency) in the elastic joints' angles of
     MuJoCo's ``qpos`` rows (spacing ``dt`` [s], times ``t``) from ``t0`` [s] for ``window``
-    seconds (or to the end of the run)."""
+    seconds (default: :data:`WINDOW` or :data:`PERIODS` periods of ``near``, the longer; cut
+    at the end of the run)."""
+    if window is None:
+        window = max(WINDOW, PERIODS * 2 * np.pi / near)
     step = max(1, round(1.0 / (FIT_RATE * dt)))
     k0 = int(np.ceil((t0 - t[0]) / dt - 1e-9))
     k1 = min(len(t), k0 + round(window / dt) + 1)

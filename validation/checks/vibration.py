@@ -162,48 +162,82 @@ def _ring_tol(d: RunData, tol: float) -> RunData:
 
 
 # ---------------------------------------------------------------- unshaped vs linearised loop
-def predicted_residual(d: RunData, mode: fx.Mode) -> float:
-    """The residual amplitude [rad] of ``mode`` the linearised closed loop predicts when the
-    motion ends: the loop frozen at the end pose (M, D, K), driven by the reference's joint
-    accelerations (the rigid model's J*^-1 of the hand line's, along MuJoCo's actuated path),
-    integrated from rest by RK4 at the control period; the predicted elastic angles measured
-    by the same pencil as MuJoCo's."""
+def predicted_series(d: RunData) -> tuple[np.ndarray, np.ndarray, float]:
+    """(t [s], qpos rows, spacing [s]) of the elastic angles the linearised closed loop predicts
+    (every other coordinate 0): the loop (M, D, K) linearised along MuJoCo's actuated path (frozen over each
+    :data:`POSE_DT`, the end pose after the motion), driven by the reference's joint
+    accelerations (the rigid model's J*^-1 of the hand line's), integrated from rest exactly for
+    an input linear between samples (cached on ``d``)."""
+    if "_predicted" in d.__dict__:
+        return d.__dict__["_predicted"]
     s, setup, lm = d.scenario, d.setup, d.setup.lm
-    q_end = end_pose(d)
-    loop = closed_loop.controller_loop(lm, s, q_end, 1.0, getattr(setup.controller, "gain", 0.0)
-                                       or 0.0)
+    gain = getattr(setup.controller, "gain", 0.0) or 0.0
     qdd_ref, t = reference_joint_accel(d)
-    e = loop.elastic
-    a = ~e
-    torque = s.controller.type in closed_loop.TORQUE
-    F = loop.M[:, a].copy()  # forcing -F qdd_ref: the joints' inertia the command does not carry
-    if torque:
-        F[a] = 0.0  # the rigid inverse dynamics carries the actuated rows' feedforward
-    Mi = np.linalg.inv(loop.M)
-    n = len(loop.M)
-    A = np.block([[np.zeros((n, n)), np.eye(n)], [-Mi @ loop.K, -Mi @ loop.D]])
-    B = np.vstack([np.zeros((n, a.sum())), -Mi @ F])
     h = t[1] - t[0]
-    x = np.zeros(2 * n)
-    out = np.empty((len(t), n))
+    t_all, qpos_all = _series(d)
+    t_end = setup.hand.end_time
+    every = max(1, round(POSE_DT / h))
+    x = np.zeros(2 * len(lm.joint_names))
+    out = np.empty((len(t), len(x) // 2))
+    du = np.diff(qdd_ref, axis=0) / h
+    step = None
     for i in range(len(t)):
-        out[i] = x[:n]
-        if i + 1 == len(t):
-            break
-        u0, u1 = qdd_ref[i], qdd_ref[i + 1]
-        um = 0.5 * (u0 + u1)
-        k1 = A @ x + B @ u0
-        k2 = A @ (x + 0.5 * h * k1) + B @ um
-        k3 = A @ (x + 0.5 * h * k2) + B @ um
-        k4 = A @ (x + h * k3) + B @ u1
-        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        if step is None or (i % every == 0 and t[i] <= t_end + POSE_DT):
+            k = int(round(min(t[i], t_end) / setup.dt))
+            step = _discrete(lm, s, qpos_all[min(k, len(qpos_all) - 1)], gain, h)
+        out[i] = x[:len(out[0])]
+        if i + 1 < len(t):
+            Phi, G0, G1 = step
+            x = Phi @ x + G0 @ qdd_ref[i] + G1 @ du[i]
     qpos = np.zeros((len(t), lm.mj.nq))
     qpos[:, lm.mj_qpos_adr] = out
-    res = modal_fit.residual(lm, t, qpos, h, setup.hand.end_time, mode.omega_n)
-    return res.amplitude
+    d.__dict__["_predicted"] = (t, qpos, h)
+    return t, qpos, h
 
 
-PREDICT_DT = 1e-3  # [s] step of the linear prediction (RK4; the loop's fastest pole ~700 1/s)
+MAX_ZETA = 0.5  # modes damped more than this leave no residual worth the name
+
+
+POSE_DT = 0.05  # [s] the linearisation follows the path at this spacing
+
+
+def _discrete(lm, s, qpos: np.ndarray, gain: float, h: float
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(Phi, G0, G1): the closed loop at ``qpos`` over one step ``h`` [s], x' = Phi x + G0 u +
+    G1 du/dt for the reference acceleration u linear over the step."""
+    loop = closed_loop.controller_loop(lm, s, qpos, 1.0, gain)
+    e = loop.elastic
+    a = ~e
+    F = loop.M[:, a].copy()  # forcing -F qdd_ref: the joints' inertia the command does not carry
+    if s.controller.type in closed_loop.TORQUE:
+        F[a] = 0.0  # the rigid inverse dynamics carries the actuated rows' feedforward
+    Mi = np.linalg.inv(loop.M)
+    n, m = len(loop.M), int(a.sum())
+    aug = np.zeros((2 * n + 2 * m, 2 * n + 2 * m))
+    aug[:n, n:2 * n] = np.eye(n)
+    aug[n:2 * n, :n] = -Mi @ loop.K
+    aug[n:2 * n, n:2 * n] = -Mi @ loop.D
+    aug[n:2 * n, 2 * n:2 * n + m] = -Mi @ F
+    aug[2 * n:2 * n + m, 2 * n + m:] = np.eye(m)
+    E = expm(aug * h)
+    return E[:2 * n, :2 * n], E[:2 * n, 2 * n:2 * n + m], E[:2 * n, 2 * n + m:]
+
+
+PREDICT_DT = 1e-3  # [s] step of the linear prediction (exact discretisation, any pole speed)
+
+
+def expm(X: np.ndarray) -> np.ndarray:
+    """exp(X) by scaling and squaring of a 24-term Taylor series (||X / 2^s|| <= 0.5: the
+    series' remainder below 1e-30 of it; float64-exact)."""
+    s = max(0, int(np.ceil(np.log2(max(np.linalg.norm(X, 1), 1e-300) / 0.5))))
+    Y = X / 2.0**s
+    E, term = np.eye(len(X)), np.eye(len(X))
+    for k in range(1, 25):
+        term = term @ Y / k
+        E = E + term
+    for _ in range(s):
+        E = E @ E
+    return E
 
 
 def reference_joint_accel(d: RunData) -> tuple[np.ndarray, np.ndarray]:
@@ -231,17 +265,27 @@ def reference_joint_accel(d: RunData) -> tuple[np.ndarray, np.ndarray]:
 
 
 def unshaped_residual(d: RunData) -> dict[str, float]:
-    """Measured vs predicted residual of the lightly damped mode of an unshaped run."""
+    """Measured vs predicted residual of an unshaped run, in the closed-loop mode (zeta <
+    :data:`MAX_ZETA`, linearised at the end pose) the prediction leaves the largest residual in
+    (cached on ``d``)."""
     if "_unshaped_residual" in d.__dict__:
         return d.__dict__["_unshaped_residual"]
-    q_end = end_pose(d)
-    modes = closed_loop.controller_loop(d.setup.lm, d.scenario, q_end, 1.0,
-                                        getattr(d.setup.controller, "gain", 0.0) or 0.0).modes()
-    mode = min(modes, key=lambda m: m.zeta)
-    meas = measure(d, d.setup.hand.end_time, mode.omega_n)
-    pred = predicted_residual(d, mode)
+    lm = d.setup.lm
+    modes = [m for m in closed_loop.controller_loop(
+        lm, d.scenario, end_pose(d), 1.0, getattr(d.setup.controller, "gain", 0.0) or 0.0
+    ).modes() if m.zeta < MAX_ZETA]
+    t, qpos, h = predicted_series(d)
+    t_end = d.setup.hand.end_time
+    preds = [modal_fit.residual(lm, t, qpos, h, t_end, m.omega_n) for m in modes]
+    amps = [p.amplitude if np.isfinite(p.amplitude) else -1.0 for p in preds]
+    i = int(np.argmax(amps)) if amps else 0
+    mode = modes[i] if modes else fx.Mode(np.nan, np.nan, np.nan)
+    pred = preds[i].amplitude if modes else float("nan")
+    meas = measure(d, t_end, mode.omega_n)
     out = dict(residual_amplitude_measured=meas.amplitude, residual_amplitude_linear=pred,
-               residual_mode_omega_n=mode.omega_n, residual_mode_zeta=mode.zeta)
+               residual_mode_omega_n=mode.omega_n, residual_mode_zeta=mode.zeta,
+               residual_mode_measured_omega_n=meas.mode.omega_n,
+               residual_mode_measured_zeta=meas.mode.zeta)
     d.__dict__["_unshaped_residual"] = out
     d.references.update(out)
     return out

@@ -12,6 +12,8 @@ composite controller's elastic mode is predicted.
   J* is the joint-space PD qdd = -kp z_a - kv zd_a, the rigid inverse dynamics makes it the torque
   H*_aa (-kp z_a - kv zd_a); the composite's fast term adds -g C zd_e
   (controller/composite.py, the same algebra).
+- Both loops read the hand through the rigid model on the measured base pose, and the elastic
+  deflection moves the base: the error they see is z_a + S z_e (:func:`seen_deflection`).
 
 Measured on ``seed_3dof_flexible`` at home, torque level, kp = kv = 4: the first "joints free"
 elastic mode (26 rad/s, zeta 0.003) is overdamped by the slow loop's own kv H*_aa (the joints
@@ -71,13 +73,30 @@ def controller_loop(lm, scenario, qpos: np.ndarray, stiffness: float = 1.0,
     e = p.elastic
     D[np.ix_(e, e)] *= stiffness  # stiffness-proportional damping (flexible.apply_stiffness_scale)
     a = ~e
+    seen = seen_deflection(lm, q)
     if torque:
-        M, D, K = composite.closed_loop(p.H, K, D, e, c.kp, c.kv, fast_gain)
+        M, D, K = composite.closed_loop(p.H, K, D, e, c.kp, c.kv, fast_gain, seen)
         return Loop(M, D, K, e)
     kv = fx.linear_plant(lm, q, kv_scale=1.0).D - fx.linear_plant(lm, q, kv_scale=0.0).D
     K = K.copy()
     K[np.ix_(a, a)] += kv[np.ix_(a, a)] * c.gain_position
+    K[np.ix_(a, e)] += kv[np.ix_(a, a)] @ seen * c.gain_position
     return Loop(p.H, D, K, e)
+
+
+def seen_deflection(lm, qpos: np.ndarray) -> np.ndarray:
+    """(n_a x n_e) the actuated-joint error the quasi-rigid controller reads per unit elastic
+    deflection: the deflection turns and moves the base (momentum conservation of the whole
+    arm), which moves the rigid model's hand (its forward kinematics on the measured base pose
+    and actuated joints) by the elastic columns of the full J* less their fixed-base part (the
+    rigid model does not see the links bend); J*_a^-1 of that (position rows, a square J*)."""
+    from freefloat.controller.conventions import state_from_mj
+
+    st = state_from_mj(qpos, np.zeros(lm.mj.nv))
+    Js = lm.robot.generalized_jacobian(st)[:3]
+    Jf = lm.robot.fixed_base_jacobian(st)[:3]
+    e = lm.elastic
+    return np.linalg.solve(Js[:, ~e], Js[:, e] - Jf[:, e])
 
 
 def with_stiffness(loop: Loop, scale: float) -> Loop:
