@@ -85,8 +85,11 @@ def _series(d: RunData) -> tuple[np.ndarray, np.ndarray]:
 
 
 def measure(d: RunData, t0: float, near: float) -> modal_fit.Residual:
-    """The mode nearest ``near`` [rad/s] of the elastic angles after ``t0`` [s]."""
+    """The mode nearest ``near`` [rad/s] of the elastic angles after ``t0`` [s]; NaN when any
+    sample of the run is not finite (a run that cannot be trusted anywhere is not judged)."""
     t, qpos = _series(d)
+    if not np.all(np.isfinite(qpos)):
+        return modal_fit.Residual(modal_fit.NAN, float("nan"), t0)
     return modal_fit.residual(d.setup.lm, t, qpos, d.setup.dt, t0, near)
 
 
@@ -270,6 +273,9 @@ def unshaped_residual(d: RunData) -> dict[str, float]:
     (cached on ``d``)."""
     if "_unshaped_residual" in d.__dict__:
         return d.__dict__["_unshaped_residual"]
+    if not np.all(np.isfinite(_series(d)[1])):  # no linearisation along a broken path
+        return dict(residual_amplitude_measured=float("nan"),
+                    residual_amplitude_linear=float("nan"))
     lm = d.setup.lm
     modes = [m for m in closed_loop.controller_loop(
         lm, d.scenario, end_pose(d), 1.0, getattr(d.setup.controller, "gain", 0.0) or 0.0
