@@ -121,7 +121,7 @@ def shaped_ratio(d: RunData) -> dict[str, float]:
 
     sh = d.setup.shaper
     u = _unshaped_run(d)
-    mode = actual_mode(d, sh.omega_n, 1.0 / design_plant_scale(d.setup))
+    mode = actual_mode(d, sh.omega_n, design_plant_scale(d.setup))
     res_s = measure(d, d.setup.hand.end_time, mode.omega_n)
     res_u = measure(u, u.setup.hand.end_time, mode.omega_n)
     ratio = res_s.amplitude / res_u.amplitude
@@ -130,7 +130,8 @@ def shaped_ratio(d: RunData) -> dict[str, float]:
                residual_amplitude_shaped=res_s.amplitude,
                residual_amplitude_unshaped=res_u.amplitude,
                residual_mode_omega_n=mode.omega_n, residual_mode_zeta=mode.zeta,
-               residual_mode_design_omega_n=sh.omega_n, shaper_added_s=sh.duration)
+               residual_mode_design_omega_n=sh.omega_n, residual_mode_design_zeta=sh.zeta,
+               shaper_added_s=sh.duration)
     d.__dict__["_shaped_ratio"] = out
     d.references.update(out)
     return out

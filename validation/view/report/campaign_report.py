@@ -376,6 +376,10 @@ def campaign_report(d: Path) -> Path:
            f"gives p, which must be below {ALPHA:g} divided by the number of parameters tried "
            "for that check (Bonferroni). Values spanning more than "
            f"{LOG_SPAN:g}x (tolerance included) are on log axes.")
+    # input shaping campaigns (issue 28): measured residual ratios over the shaper's curve
+    from freefloat.validation.view.report.vibration_figure import residual_section
+
+    residual_section(page, d, rows)
     # worst runs by margin (value / tolerance of their worst check)
     page.h2(f"Worst runs (largest value / tolerance over the checks; at most {WORST_RUNS})")
     margin = np.full(n, -np.inf)
