@@ -81,8 +81,8 @@ def test_a_damped_oscillator_driven_by_the_shaped_reference_leaves_v_times_the_r
     acc = prof(t / T)[2] / T**2
     shaped = sum(a * np.interp(t - tj, t, acc, left=0.0, right=0.0)
                  for a, tj in zip(sh.amplitudes, sh.times, strict=True))
-    r_u = _residual(w, Z0, acc, dt, int(round(T / dt)))
-    r_s = _residual(w, Z0, shaped, dt, int(round((T + sh.duration) / dt)))
+    r_u = _residual(w, Z0, acc, dt, round(T / dt))
+    r_s = _residual(w, Z0, shaped, dt, round((T + sh.duration) / dt))
     assert abs(r_s / r_u - sh.ratio(w, Z0)) < 5e-3
 
 
@@ -93,7 +93,7 @@ def test_the_shaped_hand_line_stays_on_the_segment_and_ends_later():
     s = shaping.shape_line(hand, sh)
     assert abs(s.end_time - (hand.end_time + sh.duration)) < EXACT
     t = np.linspace(0.0, s.end_time + 1.0, 500)
-    p, v, a = s(t)
+    p, v, _ = s(t)
     assert np.max(line.distance_to(p)) < 1e-12  # a convex combination of the segment's points
     assert np.allclose(s(float(s.end_time))[0], line.end)
     assert np.allclose(s.scalar_batch(t[:20])[0], p[:20])

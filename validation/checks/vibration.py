@@ -168,17 +168,18 @@ def _ring_tol(d: RunData, tol: float) -> RunData:
 # ---------------------------------------------------------------- unshaped vs linearised loop
 def predicted_series(d: RunData) -> tuple[np.ndarray, np.ndarray, float]:
     """(t [s], qpos rows, spacing [s]) of the elastic angles the linearised closed loop predicts
-    (every other coordinate 0): the loop (M, D, K) linearised along MuJoCo's actuated path (frozen over each
-    :data:`POSE_DT`, the end pose after the motion), driven by the reference's joint
-    accelerations (the rigid model's J*^-1 of the hand line's), integrated from rest exactly for
-    an input linear between samples (cached on ``d``)."""
+    (every other coordinate 0): the loop (M, D, K) linearised along MuJoCo's actuated path
+    (frozen over each :data:`POSE_DT`, the end pose after the motion), driven by the reference's
+    joint
+    accelerations (the rigid model's J*^-1 of the hand line's), integrated from rest exactly
+    for an input linear between samples (cached on ``d``)."""
     if "_predicted" in d.__dict__:
         return d.__dict__["_predicted"]
     s, setup, lm = d.scenario, d.setup, d.setup.lm
     gain = getattr(setup.controller, "gain", 0.0) or 0.0
     qdd_ref, t = reference_joint_accel(d)
     h = t[1] - t[0]
-    t_all, qpos_all = _series(d)
+    _, qpos_all = _series(d)
     t_end = setup.hand.end_time
     every = max(1, round(POSE_DT / h))
     x = np.zeros(2 * len(lm.joint_names))
@@ -187,7 +188,7 @@ def predicted_series(d: RunData) -> tuple[np.ndarray, np.ndarray, float]:
     step = None
     for i in range(len(t)):
         if step is None or (i % every == 0 and t[i] <= t_end + POSE_DT):
-            k = int(round(min(t[i], t_end) / setup.dt))
+            k = round(min(t[i], t_end) / setup.dt)
             step = _discrete(lm, s, qpos_all[min(k, len(qpos_all) - 1)], gain, h)
         out[i] = x[:len(out[0])]
         if i + 1 < len(t):
