@@ -20,7 +20,8 @@ WINDOW = 1.5  # [s] fitted after the motion ends, at least (the 62 rad/s mode at
 # 6e3x in it)
 PERIODS = 4.0  # and at least this many periods of the mode asked for
 ORDER = 16  # exponentials fitted: 2 per joint of the 7-joint flexible arm, and 2 spare
-MATCH = 0.25  # the measured pole must lie within 25 % of the frequency asked for
+MATCH = 0.25  # the measured pole must lie within 25 % of the frequency asked for (the shipped
+# arm's next modes are 3-20x away)
 
 
 @dataclass(frozen=True)
@@ -38,10 +39,10 @@ NAN = fx.Mode(float("nan"), float("nan"), float("nan"))
 
 def residual(lm, t: np.ndarray, qpos: np.ndarray, dt: float, t0: float, near: float,
              window: float | None = None) -> Residual:
-    """The mode nearest ``near`` [rad/s] (natural frequency) in the elastic joints' angles of
-    MuJoCo's ``qpos`` rows (spacing ``dt`` [s], times ``t``) from ``t0`` [s] for ``window``
-    seconds (default: :data:`WINDOW` or :data:`PERIODS` periods of ``near``, the longer; cut
-    at the end of the run)."""
+    """The largest mode within :data:`MATCH` of ``near`` [rad/s] (natural frequency) in the
+    elastic joints' angles of MuJoCo's ``qpos`` rows (spacing ``dt`` [s], times ``t``) from
+    ``t0`` [s] for ``window`` seconds (default: :data:`WINDOW` or :data:`PERIODS` periods of
+    ``near``, the longer; cut at the end of the run)."""
     if window is None:
         window = max(WINDOW, PERIODS * 2 * np.pi / near)
     step = max(1, round(1.0 / (FIT_RATE * dt)))
@@ -54,12 +55,13 @@ def residual(lm, t: np.ndarray, qpos: np.ndarray, dt: float, t0: float, near: fl
     if not np.all(np.isfinite(y)):
         return Residual(NAN, float("nan"), t0)
     lam, amp = fx.matrix_pencil(y, step * dt, order=ORDER)
-    cand = [(x, a) for x, a in zip(lam, amp, strict=True) if x.imag > 0]
+    # the poles within MATCH of the frequency asked for; of those the largest (a fit of order
+    # ORDER may put a small spurious pole nearer than the mode itself)
+    cand = [(x, a) for x, a in zip(lam, amp, strict=True)
+            if x.imag > 0 and abs(abs(x) / near - 1.0) <= MATCH]
     if not cand:
         return Residual(NAN, float("nan"), t0)
-    x, a = min(cand, key=lambda c: abs(np.log(abs(c[0]) / near)))
-    if abs(abs(x) / near - 1.0) > MATCH:
-        return Residual(NAN, float("nan"), t0)
+    x, a = max(cand, key=lambda c: c[1])
     # the amplitude at t0 exactly (the first sample may lie up to one step after it)
     back = np.exp(-x.real * (t[ks[0]] - t0))
     return Residual(fx.Mode.of_pole(complex(x)), float(2.0 * a * back), t0)
