@@ -10,15 +10,19 @@ tree: the strain gauges at that link's root). Measured on the shipped arm, this 
 lightly damped elastic mode the slow loop leaves (the second "joints free" mode, ~62 rad/s at
 kp = kv = 4; the first one is overdamped by the slow loop's own kv H*_aa, see
 validation/model/closed_loop.py); the fast subsystem's own direction G^T = (H*_ea H*_aa^-1)^T
-(:func:`fast_map`) barely moves it (zeta 0.093 -> 0.095 before the loop goes unstable).
+(tau_f = -g G^T qd_e) barely moves it (zeta 0.093 -> 0.095 before the loop goes unstable).
 
 H* is the free-floating joint-space inertia of the full flexible model (base free under momentum
 conservation), a the actuated and e the elastic joints.
 
 The gain g [N m s/rad] is chosen from the linearised closed loop at the start pose
 (:func:`closed_loop`: the plant H* qdd + D qd + K q = B tau about rest, the slow loop's joint-space
-PD kp H*_aa, kv H*_aa, the fast term), as the smallest g giving the first elastic mode the damping
-ratio ``fast_damping`` (:func:`design_gain`), or given directly (``fast_gain``).
+PD kp H*_aa, kv H*_aa, the fast term), as the g of smallest |g| giving the least damped oscillatory
+mode the damping ratio ``fast_damping`` with the loop stable (:func:`design_gain`), or given
+directly (``fast_gain``). The controller's loop leaves out what the harness's adds
+(validation/model/closed_loop.py: the slow loop reading the deflection through the base pose),
+so the damping reached differs slightly from the one asked for (0.153 for 0.12 at the end pose
+of seed-line-flexible-composite; the check judges the harness's prediction, not the request).
 
 Everything here is numpy on matrices the caller provides (the controller's own Pinocchio model
 and the springs the description declares); no MuJoCo.
@@ -49,12 +53,6 @@ def joint_inertia(full, q_joints: np.ndarray, data=None) -> np.ndarray:
     M = np.triu(M) + np.triu(M, 1).T
     b, j = slice(0, FREE_NV), slice(FREE_NV, None)
     return M[j, j] - M[j, b] @ np.linalg.solve(M[b, b], M[b, j])
-
-
-def fast_map(H: np.ndarray, elastic: np.ndarray) -> np.ndarray:
-    """G = H*_ea H*_aa^-1 (n_e x n_a) of ``H`` (n x n), ``elastic`` (n,) bool."""
-    a, e = ~elastic, elastic
-    return np.linalg.solve(H[np.ix_(a, a)], H[np.ix_(a, e)]).T
 
 
 def collocated_map(elastic: np.ndarray) -> np.ndarray:
