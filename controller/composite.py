@@ -19,10 +19,11 @@ The gain g [N m s/rad] is chosen from the linearised closed loop at the start po
 (:func:`closed_loop`: the plant H* qdd + D qd + K q = B tau about rest, the slow loop's joint-space
 PD kp H*_aa, kv H*_aa, the fast term), as the g of smallest |g| giving the least damped oscillatory
 mode the damping ratio ``fast_damping`` with the loop stable (:func:`design_gain`), or given
-directly (``fast_gain``). The controller's loop leaves out what the harness's adds
-(validation/model/closed_loop.py: the slow loop reading the deflection through the base pose),
-so the damping reached differs slightly from the one asked for (0.153 for 0.12 at the end pose
-of seed-line-flexible-composite; the check judges the harness's prediction, not the request).
+directly (``fast_gain``). The design holds at the start pose; elsewhere the same gain gives
+another damping (seed-line-flexible-composite: 0.093 -> 0.12 at home, 0.123 -> 0.153 at the
+line's end), and the controller's loop leaves out the slow loop reading the deflection through
+the base pose (validation/model/closed_loop.py adds it): the checks judge the harness's
+prediction at the end pose, not the request.
 
 Everything here is numpy on matrices the caller provides (the controller's own Pinocchio model
 and the springs the description declares); no MuJoCo.
