@@ -28,17 +28,16 @@ def shaping_points(d: Path, rows: dict) -> list[dict]:
         ref = summary.get("reference_values", {})
         if "residual_ratio_measured" not in ref:
             continue
-        sc = summary.get("scenario", {})
         kind = None
-        if isinstance(sc, dict):
-            import tomllib
+        import tomllib
 
-            text = sc.get("text") or ""
-            try:
-                kind = tomllib.loads(text).get("shaping", {}).get("type")
-            except tomllib.TOMLDecodeError:
-                kind = None
-        out.append({**ref, "shaper": kind or "zv", "run": rd})
+        try:  # the shaper's type: the scenario text the run recorded
+            kind = tomllib.loads(summary.get("scenario_text") or "").get("shaping", {}).get("type")
+        except tomllib.TOMLDecodeError:
+            kind = None
+        if kind is None:
+            continue
+        out.append({**ref, "shaper": kind, "run": rd})
     return out
 
 
