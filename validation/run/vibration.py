@@ -65,12 +65,16 @@ def apply_shaping(setup: RunSetup) -> None:
         raise ScenarioError(sp, s.where("shaping.type"), f"{exc}.") from None
     hand = shape_line(setup.hand, shaper)
     if hand.end_time > s.duration + 0.5 * setup.dt:
-        raise ScenarioError(sp, s.where("duration"), f"the {sh.type.upper()} shaper adds "
-                            f"{shaper.duration:.4g} s to the hand line (mode {sh.mode}: "
-                            f"{m.omega_d:.4g} rad/s): it now ends at t = {hand.end_time:.4g} s, "
-                            f"{hand.end_time - s.duration:.4g} s past the run's end "
-                            f"({s.duration:g} s).", f"set duration >= {hand.end_time:.4g} s, "
-                            "or shorten [trajectory] duration.")
+        past = (f"the {sh.type.upper()} shaper adds {shaper.duration:.4g} s to the hand line "
+                f"(mode {sh.mode}: {m.omega_d:.4g} rad/s): it now ends at t = "
+                f"{hand.end_time:.4g} s, {hand.end_time - s.duration:.4g} s past the run's end "
+                f"({s.duration:g} s)")
+        if "duration" not in s.overrides:  # the file's own duration: refused
+            raise ScenarioError(sp, s.where("duration"), past + ".", f"set duration >= "
+                                f"{hand.end_time:.4g} s, or shorten [trajectory] duration.")
+        # a command-line --duration cuts the run, as for any reference (references.py)
+        setup.notes.append(f"{past} (--duration): its last {hand.end_time - s.duration:.4g} s "
+                           "are cut; the checks cover the part that ran.")
     setup.hand = hand
     setup.hands = (hand, *tuple(setup.hands[1:]))
     setup.shaper = shaper
