@@ -22,6 +22,7 @@ from freefloat.validation.checks import (
     prediction,
     provenance,
     tracking,
+    vibration,
 )
 from freefloat.validation.checks.base import (
     NO_EXTERNAL_FORCE,
@@ -33,7 +34,7 @@ from freefloat.validation.checks.base import (
 )
 
 _FAMILIES = (conservation, prediction, tracking, planar, motion, dynamics, bookkeeping,
-             flexible, energy, controller, provenance, contact)
+             flexible, energy, controller, provenance, contact, vibration)
 
 #: name -> declaration, in family order
 CHECKS: dict[str, CheckSpec] = {s.name: s for f in _FAMILIES for s in f.SPECS}
