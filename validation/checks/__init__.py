@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from freefloat.validation.checks import (
     bookkeeping,
+    capture,
     conservation,
     contact,
     controller,
@@ -24,6 +25,7 @@ from freefloat.validation.checks import (
     tracking,
 )
 from freefloat.validation.checks.base import (
+    HAND_LINE,
     NO_EXTERNAL_FORCE,
     Bound,
     Check,
@@ -33,7 +35,7 @@ from freefloat.validation.checks.base import (
 )
 
 _FAMILIES = (conservation, prediction, tracking, planar, motion, dynamics, bookkeeping,
-             flexible, energy, controller, provenance, contact)
+             flexible, energy, controller, provenance, contact, capture)
 
 #: name -> declaration, in family order
 CHECKS: dict[str, CheckSpec] = {s.name: s for f in _FAMILIES for s in f.SPECS}
@@ -56,6 +58,11 @@ def why_not(name: str, scenario, setup=None) -> str | None:
                 "the robot, "
                 "so the robot's own momentum is not conserved (the contact checks judge the "
                 "system's, robot + targets).")
+    if getattr(scenario, "capture", None) is not None and (
+            NO_EXTERNAL_FORCE in spec.assumes or HAND_LINE in spec.assumes):
+        return ("the scenario captures a target ([capture]): the weld exchanges momentum with "
+                "the robot and the hand follows the target after the grasp, not its line (the "
+                "capture checks judge the system, robot + target, and the combined robot).")
     return spec.why_not(scenario, setup)
 
 

@@ -126,6 +126,9 @@ def _free_flight(d: RunData) -> float:
         if not _finite(d):
             return float("nan")
         k_end = int(d.raw.steps)
+        cap = getattr(d.raw, "capture", None)
+        if cap and "step" in cap:  # free until the weld engages
+            k_end = int(cap["step"])
     else:
         i = _impact(d)
         if i is None:

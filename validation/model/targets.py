@@ -90,6 +90,8 @@ class Scene:
     targets: tuple[SceneTarget, ...]
     pairs: tuple[ContactPair, ...]
     contact: object  # the scenario's Contact (solref, solimp, friction, condim)
+    #: the capture's weld (validation/model/capture_weld.py), None without [capture]
+    weld: object = None
 
     def summary(self) -> dict:
         """What the summary records of the scene: targets, files and the contact parameters."""
@@ -234,6 +236,10 @@ def build_scene(robot_path: Path, robot_mj: mujoco.MjModel, scenario) -> Scene:
         p.geomname1, p.geomname2 = g_robot, _target_geom_name(g_target, s, robot_mj)
         p.condim = int(c.condim)
         p.solref, p.solimp, p.friction = list(c.solref), list(c.solimp), list(c.friction)
+    if s.capture is not None:
+        from freefloat.validation.model import capture_weld
+
+        capture_weld.add_weld(spec, s, robot_mj, loaded)
     try:
         m = spec.compile()
     except ValueError as exc:  # a pair naming a geom that does not exist
@@ -244,7 +250,12 @@ def build_scene(robot_path: Path, robot_mj: mujoco.MjModel, scenario) -> Scene:
     _copy_run_options(robot_mj, m)
     scene_targets = tuple(_scene_target(m, t.label, tm) for t, tm in loaded)
     pairs = tuple(_pair(m, k, robot_mj, s, scene_targets) for k in range(m.npair))
-    return Scene(m, robot_mj.nq, robot_mj.nv, robot_mj.nbody, scene_targets, pairs, c)
+    scene = Scene(m, robot_mj.nq, robot_mj.nv, robot_mj.nbody, scene_targets, pairs, c)
+    if s.capture is not None:
+        from freefloat.validation.model import capture_weld
+
+        scene.weld = capture_weld.weld_of(scene, s, robot_mj)
+    return scene
 
 
 def _target_geom_name(name: str, s, robot_mj: mujoco.MjModel) -> str:

@@ -108,4 +108,7 @@ class RawRun:
     #: built-in whose kernel tick reads MuJoCo's qpos itself). Checked by ``state_handed``.
     handed: np.ndarray | None = None
     drive: str = ""  # the actuator set the controller drove
+    #: the grasp (validation/run/capture.py): step, t, distance, angle, relative_speed; or
+    #: the closest approach of a missed capture; None without [capture]
+    capture: dict | None = None
 

@@ -72,6 +72,8 @@ class RunSetup:
     # the targets' predicted torque-free motion by name (controller/target_motion.py), for the
     # controller's Reference and moving-target lines; empty without targets
     target_motions: dict = field(default_factory=dict)
+    # the built-in post-capture controller once it took over (controller/detumble.py)
+    post_controller: Any = None
 
     @property
     def ctrl_dt(self) -> float:

@@ -353,6 +353,10 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
         from freefloat.validation.analysis.impact import summary as impact_summary
 
         out["impact"] = impact_summary(setup, raw)
+    if getattr(setup.scene, "weld", None) is not None:  # the grasp, or the closest approach
+        from freefloat.validation.analysis.capture import summary as capture_summary
+
+        out["capture"] = {**(raw.capture or {}), **capture_summary(setup, raw)}
     if raw.diagnostics and "sigma_min" in raw.diagnostics.names():
         out["singular_intervals"] = intervals.singular(
             raw.diagnostics, s.controller.sigma_threshold, analysis.columns(), setup.ctrl_dt)

@@ -50,6 +50,11 @@ class Simulation:
         raw.expect = np.full((N // setup.ctrl_every + 1, m.nv), np.nan)
         raw.handed = np.full((len(raw.expect), 13 + 2 * len(setup.lm.actuated)), np.nan)
         self._command = _Tick(setup, self.raw)
+        self._capture = None
+        if setup.scene is not None and getattr(setup.scene, "weld", None) is not None:
+            from freefloat.validation.run.capture import CaptureMonitor
+
+            self._capture = CaptureMonitor(setup, self.raw)
         self._compiled = None
         #: why the Python loop runs (None: the compiled one does)
         self.loop_fallback = "not asked for" if compiled is False else \
@@ -96,9 +101,12 @@ class Simulation:
         qpos, qvel, ctrl = d.qpos, d.qvel, d.ctrl
         T, QP, QV, CT = raw.t, raw.qpos, raw.qvel, raw.ctrl
         step = mujoco.mj_step
+        capture = self._capture
         for k in range(N):
             if k % ctrl_every == 0:
                 try:
+                    if capture is not None:
+                        capture(k, d, command)
                     out = command(d.time, qpos, qvel)
                     ctrl[command.sel] = out  # the set the first command picked
                 except MotorError:  # bad input (the model), not a controller fault
@@ -126,6 +134,8 @@ class Simulation:
                 self._stop("interrupted", k + 1, f"interrupted at t = {d.time:.6g} s")
                 return
         self._stop("completed", N, "")
+        if capture is not None:
+            capture.finish()
 
     def _batches_compiled(self, stop: Callable[[], bool] | None, every: int) -> Iterator[int]:
         """:meth:`batches` through the compiled loop: the same steps, stops and messages (the

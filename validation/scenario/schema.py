@@ -18,6 +18,7 @@ from typing import Any
 from freefloat.controller.choices import ControllerType, Nullspace
 from freefloat.validation.checks import CHECKS, MOMENTUM_CHECKS, why_not
 from freefloat.validation.errors import ScenarioError
+from freefloat.validation.scenario.capture import Capture, PostCapture, parse_capture
 from freefloat.validation.scenario.keys import (
     NUMBER,
     Key,
@@ -89,6 +90,12 @@ class Scenario:
                                      "bodies beside the robot (model, pos, velocity, ...)")
     contact: Contact | None = key(None, types=dict, doc="[contact]: the geom pairs that may "
                                   "touch and MuJoCo's contact parameters")
+    #: the grasp of a target (a weld switched on when the condition holds) and the built-in
+    #: controller after it (validation/scenario/capture.py)
+    capture: Capture | None = key(None, types=dict, doc="[capture]: the capture condition "
+                                  "(target, grapple, distance, angle, speed) and the weld")
+    post_capture: PostCapture | None = key(None, types=dict, doc="[post_capture]: the "
+                                           "built-in controller after the grasp")
 
     def __post_init__(self) -> None:
         # dataclass defaults of the table fields (a field() default cannot carry the metadata
@@ -261,6 +268,7 @@ def parse_table(raw: dict[str, Any], path: str | Path = "<string>", text: str = 
     checks, checks_off = _checks(sp, text, raw.get("checks", {}))
     allow_contacts = raw.get("allow_contacts", False)
     targets, contact = parse_targets(sp, text, raw)
+    capture, post_capture = parse_capture(sp, text, raw, [t.label for t in targets])
     sc = Scenario(name=raw["name"], description=raw["description"], model=raw["model"],
                   duration=duration, controller=controller, ee_site=ee_site,
                   physics=physics, initial=initial, trajectory=trajectory,
@@ -268,7 +276,8 @@ def parse_table(raw: dict[str, Any], path: str | Path = "<string>", text: str = 
                   path=Path(path) if sp != "<string>" else None,
                   allow_contacts=allow_contacts, checks_off=frozenset(checks_off),
                   trajectories=trajectories, controller_model=raw.get("controller_model"),
-                  target=targets, contact=contact)
+                  target=targets, contact=contact, capture=capture,
+                  post_capture=post_capture)
     for k in checks:
         if (why := why_not(k, sc)) is not None:
             fix = (f"remove {', '.join(c for c in checks if c in MOMENTUM_CHECKS)} or set "

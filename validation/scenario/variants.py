@@ -10,6 +10,7 @@ from typing import Any
 
 from freefloat.controller.choices import ControllerType
 from freefloat.validation.errors import ScenarioError
+from freefloat.validation.scenario import capture as _capture
 from freefloat.validation.scenario.keys import convert, section_schema
 from freefloat.validation.scenario.schema import REQUESTED_KEYS, TOP, Scenario, parse_table
 from freefloat.validation.scenario.sections import SECTIONS, Physics, Record
@@ -46,6 +47,7 @@ def to_dict(self: Scenario) -> dict[str, Any]:
     if len(self.trajectories) > 1:  # [[trajectory]]: one table per hand
         raw["trajectory"] = [table(t) for t in self.trajectories]
     raw.update(to_tables(self.target, self.contact))
+    raw.update(_capture.to_tables(self.capture, self.post_capture))
     raw["checks"] = {**self.checks, **{k: False for k in self.checks_off}}
     return raw
 

@@ -1,0 +1,202 @@
+"""The grasp of a capture run, measured on the physics-rate buffers, and the models it is
+judged against (validation/checks/capture.py).
+
+Measured (MuJoCo): the engagement window, from the step ``k0`` the weld engaged to the first
+step ``k1`` where the grapple's relative twist (target body minus hand body, at the grapple)
+has fallen below ``SETTLED`` of its value at k0; the target's momentum change over it (the
+impulse the weld gave it: exact, the target feels no other force).
+
+Predicted: the perfectly plastic impulse, the one that takes the relative twist J_w qvel to
+zero in an instant: Lambda = -(J_w M^-1 J_w^T)^-1 J_w qvel, dqvel = M^-1 J_w^T Lambda (M the
+scene's mass matrix at k0, J_w (6, nv) the target body's Jacobian at the grapple minus the
+hand body's): J_w M^-1 J_w^T is the sum of the two bodies' inverse inertias at the grapple,
+the robot's with its joints free (the effective-mass model of the impact checks, now in all
+six directions and with restitution 0). World frame, SI units.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from freefloat.validation.analysis.impact import target_momentum
+
+SETTLED = 1e-2  # [1] the engagement ends when the relative twist is 1 % of its initial value
+
+
+@dataclass(frozen=True)
+class Grasp:
+    """The grasp (see the module)."""
+
+    k0: int
+    k1: int | None  # None: the relative twist never settled in the run
+    duration: float  # [s] (k1 - k0) dt
+    dp: np.ndarray  # (3,) [N s] target's linear momentum change k0 -> k1 (the impulse)
+    dL: np.ndarray  # (3,) [N m s] target's angular momentum change about its CoM at k0
+    dp_pred: np.ndarray  # (3,) the plastic prediction
+    dL_pred: np.ndarray  # (3,)
+    lever: float  # [m] |grapple - target CoM| at k0
+    v_rel0: np.ndarray  # (6,) relative twist at k0 [m/s, rad/s]
+
+
+def _jw(m, d, w) -> np.ndarray:
+    """(6, nv) relative twist Jacobian at the grapple: target body minus hand body."""
+    g = d.site_xpos[w.grapple_site]
+    Jt, Jh = np.zeros((6, m.nv)), np.zeros((6, m.nv))
+    mujoco.mj_jac(m, d, Jt[:3], Jt[3:], g, w.target_body)
+    mujoco.mj_jac(m, d, Jh[:3], Jh[3:], g, w.hand_body)
+    return Jt - Jh
+
+
+def _target_h_about(scene, qpos, qvel, i, c) -> tuple[np.ndarray, np.ndarray]:
+    """Target i's (p, L about the fixed point c) from rows."""
+    p, L0 = target_momentum(scene, qpos, qvel, i)
+    return p, L0 - np.cross(c, p)
+
+
+def grasp(setup, raw) -> Grasp | None:
+    """The run's grasp (None: no capture happened)."""
+    cap = getattr(raw, "capture", None)
+    if not cap or "step" not in cap:
+        return None
+    scene, m = setup.scene, setup.lm.mj
+    w = scene.weld
+    d = mujoco.MjData(m)
+    k0 = int(cap["step"])
+    d.qpos[:], d.qvel[:] = raw.qpos[k0], raw.qvel[k0]
+    mujoco.mj_forward(m, d)
+    J = _jw(m, d, w)
+    v0 = J @ raw.qvel[k0]
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, M)
+    MiJt = np.linalg.solve(M, J.T)
+    lam = -np.linalg.solve(J @ MiJt, v0)
+    qv_pred = raw.qvel[k0] + MiJt @ lam
+    t = scene.targets[w.target_index]
+    R = d.xmat[t.root].reshape(3, 3)
+    c = d.xpos[t.root] + R @ t.com_body
+    k1 = None
+    dd = mujoco.MjData(m)
+    for k in range(k0 + 1, int(raw.steps) + 1):
+        dd.qpos[:] = raw.qpos[k]
+        mujoco.mj_kinematics(m, dd)
+        mujoco.mj_comPos(m, dd)
+        if np.linalg.norm(_jw(m, dd, w) @ raw.qvel[k]) <= SETTLED * np.linalg.norm(v0):
+            k1 = k
+            break
+    if k1 is None:
+        return Grasp(k0, None, np.nan, *(np.full(3, np.nan),) * 4, np.nan, v0)
+    ti = w.target_index
+    p0, L0 = _target_h_about(scene, raw.qpos[k0], raw.qvel[k0], ti, c)
+    p1, L1 = _target_h_about(scene, raw.qpos[k1], raw.qvel[k1], ti, c)
+    pp, Lp = _target_h_about(scene, raw.qpos[k0], qv_pred, ti, c)
+    lever = float(np.linalg.norm(d.site_xpos[w.grapple_site] - c))
+    return Grasp(k0, k1, (k1 - k0) * setup.dt, (p1 - p0)[0], (L1 - L0)[0], (pp - p0)[0],
+                 (Lp - L0)[0], lever, v0)
+
+
+def summary(setup, raw) -> dict:
+    """The grasp's figures for summary.json."""
+    g = grasp(setup, raw)
+    if g is None:
+        return {}
+    return {"k0": g.k0, "k1": g.k1, "engagement_time": g.duration,
+            "impulse": g.dp.tolist(), "impulse_plastic_model": g.dp_pred.tolist(),
+            "angular_impulse": g.dL.tolist(), "angular_impulse_plastic_model":
+            g.dL_pred.tolist(), "relative_twist_at_grasp": g.v_rel0.tolist()}
+
+
+def _state(setup, qpos: np.ndarray, qvel: np.ndarray):
+    """The robot's RobotState from a scene row (the robot's joints first)."""
+    from freefloat.controller.conventions import state_from_mj
+
+    nq, nv = setup.scene.nq_robot, setup.scene.nv_robot
+    return state_from_mj(qpos[:nq], qvel[:nv])
+
+
+def combined_true(setup, raw, g: Grasp):
+    """The combined robot with the target's true mass properties, placed as the weld holds
+    it (the relative pose at k0)."""
+    from freefloat.validation.run.capture import combined_robot
+
+    m = setup.lm.mj
+    d = mujoco.MjData(m)
+    d.qpos[:] = raw.qpos[g.k0]
+    mujoco.mj_kinematics(m, d)
+    return combined_robot(setup, d, 1.0)[0]
+
+
+def system_h(m, qpos, qvel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(p [kg m/s], L about the system CoM [N m s], CoM [m]) of the whole scene at one row."""
+    d = mujoco.MjData(m)
+    d.qpos[:], d.qvel[:] = qpos, qvel
+    mujoco.mj_kinematics(m, d)
+    mujoco.mj_comPos(m, d)
+    mujoco.mj_comVel(m, d)
+    mujoco.mj_subtreeVel(m, d)
+    return m.body_subtreemass[0] * d.subtree_linvel[0], d.subtree_angmom[0].copy(), \
+        d.subtree_com[0].copy()
+
+
+def post_grasp_drift(setup, raw, g: Grasp, robot=None) -> tuple[np.ndarray, np.ndarray,
+                                                                np.ndarray, np.ndarray]:
+    """From k1 to the end: the base pose predicted by the combined robot's momentum model
+    along MuJoCo's joint path (validation/analysis/prediction.py, the system momentum of
+    robot + target at k1), and MuJoCo's: (p_pred, quat_pred, p_mj, quat_mj), rows k1..end."""
+    from freefloat.validation.analysis.prediction import BasePrediction
+
+    robot = combined_true(setup, raw, g) if robot is None else robot
+    m = setup.lm.mj
+    k1, n = g.k1, int(raw.steps)
+    nq, nv = setup.scene.nq_robot, setup.scene.nv_robot
+    p, L, c = system_h(m, raw.qpos[k1], raw.qvel[k1])
+    pred = BasePrediction(robot, raw.qpos[k1, :3], raw.qpos[k1, 3:7], np.r_[p, L], c)
+    q = raw.qpos[k1:n + 1, 7:nq]
+    qd = raw.qvel[k1:n + 1, 6:nv]
+    P, Q, _ = pred.advance(raw.t[k1:n + 1], q, qd)
+    return P, Q, raw.qpos[k1:n + 1, :3], raw.qpos[k1:n + 1, 3:7]
+
+
+def final_rotation(setup, raw, g: Grasp, robot=None) -> dict[str, np.ndarray]:
+    """At the last step: the base's angular velocity and origin velocity (world) measured, and
+    the rigid common motion of the combined system, omega = I_c^-1 L_G and v = p / M + omega x
+    (p_base - c) (I_c the combined robot's composite inertia at that configuration)."""
+    import pinocchio as pin
+
+    from freefloat.controller.conventions import state_to_pin
+
+    robot = combined_true(setup, raw, g) if robot is None else robot
+    m = setup.lm.mj
+    n = int(raw.steps)
+    p, L, c = system_h(m, raw.qpos[n], raw.qvel[n])
+    st = _state(setup, raw.qpos[n], raw.qvel[n])
+    qp, _ = state_to_pin(st)
+    pin.ccrba(robot.model, robot.data, qp, np.zeros(robot.model.nv))
+    I_c = robot.data.Ig.inertia.copy()
+    M = robot.total_mass
+    w = np.linalg.solve(I_c, L)
+    v = p / M + np.cross(w, st.p_world_base - c)
+    return {"w_pred": w, "v_pred": v, "w": np.asarray(st.w_world_base),
+            "v": np.asarray(st.v_world_base), "com_model": robot.data.com[0].copy(), "com": c,
+            "v_com": p / M}
+
+
+def combined_servo_rates(setup, robot, qpos: np.ndarray) -> np.ndarray:
+    """(n,) the combined robot's servo mode rates [1/s] (ascending) at the scene row
+    ``qpos``: eigenvalues of H*^-1 K_v, H* the free-floating joint-space inertia of the
+    combined robot (the base eliminated), K_v the servos' kv (validation/model/servo.py)."""
+    import pinocchio as pin
+
+    from freefloat.controller.conventions import FREE_NV as NB
+    from freefloat.controller.conventions import state_to_pin
+
+    m, lm = setup.lm.mj, setup.lm
+    st = _state(setup, qpos, np.zeros(m.nv))
+    qp, _ = state_to_pin(st)
+    H = pin.crba(robot.model, robot.data, qp)
+    H = np.triu(H) + np.triu(H, 1).T
+    Hs = H[NB:, NB:] - H[NB:, :NB] @ np.linalg.solve(H[:NB, :NB], H[:NB, NB:])
+    kv = np.array([-m.actuator_biasprm[a, 2] for a in lm.actuator_of_joint[lm.actuated]])
+    return np.sort(np.linalg.eigvals(np.linalg.solve(Hs, np.diag(kv))).real)

@@ -1,0 +1,212 @@
+"""Capture checks: the grasp of a target by a weld (validation/analysis/capture.py measures it
+and builds the models) and the combined robot after it.
+
+Only for scenarios with ``[capture]`` whose grasp happened. Each reads the physics-rate
+buffers. Tolerances from the integrator and the weld: the weld is internal, so the system's
+momentum is conserved to RK4's error in the weld's stiff mode (rate 1/timeconst): a bound
+(dt / timeconst)^4 of the grasp impulse, as the contact checks bound an impact; the plastic
+impulse is exact as the engagement time T_w tends to zero, and the velocity servos take back
+part of the joints' velocity change while it lasts (~lambda T_w / 2 for a servo mode lambda):
+values in units of lambda_max T_w, bound 1. The post-grasp momentum model and the final common
+rotation hold for a rigid weld; the weld's compliance is the residual (the scenario's bounds
+say how it was sized).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+import freefloat.validation.analysis.capture as cap
+from freefloat.controller.conventions import FREE_NV, quat_angle
+from freefloat.validation.checks.base import Bound, CheckSpec, Corruption, RunData
+
+CAPTURE = "a capture ([capture]) whose grasp happened"
+
+
+def _why_not(scenario, setup) -> str | None:
+    if getattr(scenario, "capture", None) is None:
+        return "needs a capture ([capture]: target, grapple, envelope)."
+    return None
+
+
+def _finite(d: RunData) -> bool:
+    n = int(d.raw.steps) + 1
+    return bool(np.all(np.isfinite(d.raw.qpos[:n])) and np.all(np.isfinite(d.raw.qvel[:n])))
+
+
+def _grasp(d: RunData) -> cap.Grasp | None:
+    if not _finite(d):
+        return None
+    g = cap.grasp(d.setup, d.raw)
+    if g is None or g.k1 is None or not np.all(np.isfinite(g.dp)):
+        return None
+    return g
+
+
+def _law(d: RunData, g: cap.Grasp) -> float:
+    return float(d.setup.servo_modes["lambda_max"]) * g.duration
+
+
+def _weld_tc(setup) -> float:
+    return float(setup.scenario.capture.solref[0])
+
+
+# ------------------------------------------------------------------ system momentum
+def _system_momentum(d: RunData) -> float:
+    """max over the run (approach, grasp, after) of |p(t) - p(0)| / |P| and
+    |L(t) - L(0)| / (|P| l) (L about the world origin, l the grapple's distance from it at
+    the grasp): in units of the grasp impulse."""
+    from freefloat.validation.analysis.impact import system_momentum
+
+    g = _grasp(d)
+    if g is None:
+        return float("nan")
+    h = system_momentum(d.setup.scene, d.raw, int(d.raw.steps))
+    if not np.all(np.isfinite(h)):
+        return float("nan")
+    P = float(np.linalg.norm(g.dp))
+    lever = max(float(np.linalg.norm(d.raw.qpos[g.k0, :3])), 1.0)
+    dh = h - h[0]
+    d.references["grasp_impulse"] = P
+    return float(max(np.abs(dh[:, :3]).max() / P, np.abs(dh[:, 3:]).max() / (P * lever)))
+
+
+def _target_stale(d: RunData, tol: float) -> RunData:
+    """The target's velocity after the grasp read from before it (a stale read-out)."""
+    g = cap.grasp(d.setup, d.raw)
+    t = d.setup.scene.targets[d.setup.scene.weld.target_index]
+    qv = d.raw.qvel.copy()
+    sl = slice(t.dof_adr, t.dof_adr + FREE_NV)
+    qv[g.k0 + 1:, sl] = qv[g.k0, sl]
+    return replace(d, raw=replace(d.raw, qvel=qv), references={})
+
+
+def _momentum_tolerance(setup) -> float:
+    """RK4 in the weld's stiff mode: (dt / timeconst)^4 of the impulse."""
+    return (setup.dt / _weld_tc(setup)) ** 4
+
+
+# ------------------------------------------------------------------ grasp impulse
+def _impulse(d: RunData) -> float:
+    """max(|dp - dp_plastic| / |dp_plastic|, |dL - dL_plastic| / (|dp_plastic| l + |dL_plastic|))
+    over the engagement, l the grapple's lever about the target's CoM, in units of
+    lambda_max T_w."""
+    g = _grasp(d)
+    if g is None:
+        return float("nan")
+    P = float(np.linalg.norm(g.dp_pred))
+    r = max(float(np.linalg.norm(g.dp - g.dp_pred)) / P,
+            float(np.linalg.norm(g.dL - g.dL_pred)) / (P * g.lever +
+                                                       float(np.linalg.norm(g.dL_pred))))
+    d.references.update({"grasp_impulse_measured": float(np.linalg.norm(g.dp)),
+                         "grasp_impulse_plastic": P, "grasp_impulse_residual": r,
+                         "engagement_time": g.duration,
+                         "lambda_max_engagement_time": _law(d, g)})
+    return r / _law(d, g)
+
+
+def _payload_locked(d: RunData, tol: float) -> RunData:
+    """The model the prediction reads with the robot's joints locked (armature 1e9 kg m^2:
+    the composite rigid robot, not the free-joint inverse inertia)."""
+    import copy
+
+    m = copy.copy(d.setup.lm.mj)
+    nr = d.setup.scene.nv_robot
+    m.dof_armature[FREE_NV:nr] = 1e9
+    return replace(d, setup=replace(d.setup, lm=replace(d.setup.lm, mj=m)), references={})
+
+
+# ------------------------------------------------------------------ post-grasp drift
+def _drift(d: RunData) -> float:
+    """After the engagement: max over the steps of |p_base - p_pred| / (the base's travel
+    scale |p/M| T + 1 mm) and of the attitude error [rad], the prediction the combined robot's
+    momentum model integrated along MuJoCo's joint path (its value [1]: the larger)."""
+    g = _grasp(d)
+    if g is None:
+        return float("nan")
+    P, Q, p, q = cap.post_grasp_drift(d.setup, d.raw, g)
+    if not (np.all(np.isfinite(P)) and np.all(np.isfinite(Q))):
+        return float("nan")
+    ep = float(np.linalg.norm(P - p, axis=1).max())
+    ea = float(quat_angle(Q, q).max())
+    d.references.update({"post_grasp_base_position_error": ep,
+                         "post_grasp_base_attitude_error": ea})
+    return max(ep, ea)
+
+
+def _robot_only(d: RunData, tol: float) -> RunData:
+    """The target's velocity zeroed after the grasp in the read-out (the system momentum then
+    misses the target's share: the model predicts a robot that no longer carries it)."""
+    g = cap.grasp(d.setup, d.raw)
+    t = d.setup.scene.targets[d.setup.scene.weld.target_index]
+    qv = d.raw.qvel.copy()
+    qv[g.k1:, t.dof_adr:t.dof_adr + FREE_NV] *= 0.5
+    return replace(d, raw=replace(d.raw, qvel=qv), references={})
+
+
+# ------------------------------------------------------------------ final common rotation
+def _final(d: RunData) -> float:
+    """At the end: max(|w_base - I_c^-1 L| / |I_c^-1 L|, |v_base - v_rigid| / |v_rigid|), the
+    common rigid motion of the combined system from its momentum (module)."""
+    g = _grasp(d)
+    if g is None:
+        return float("nan")
+    f = cap.final_rotation(d.setup, d.raw, g)
+    ew = float(np.linalg.norm(f["w"] - f["w_pred"]) / np.linalg.norm(f["w_pred"]))
+    ev = float(np.linalg.norm(f["v"] - f["v_pred"]) / np.linalg.norm(f["v_pred"]))
+    d.references.update({"final_omega_pred": float(np.linalg.norm(f["w_pred"])),
+                         "final_omega_error_rel": ew, "final_velocity_error_rel": ev,
+                         "final_com_speed": float(np.linalg.norm(f["v_com"]))})
+    return max(ew, ev)
+
+
+def _no_payload(d: RunData, tol: float) -> RunData:
+    """The target's inertia left out of the final-rotation model's momentum (the robot alone:
+    the target's velocity read as zero at the end)."""
+    t = d.setup.scene.targets[d.setup.scene.weld.target_index]
+    qv = d.raw.qvel.copy()
+    n = int(d.raw.steps)
+    qv[n, t.dof_adr:t.dof_adr + FREE_NV] = 0.0
+    return replace(d, raw=replace(d.raw, qvel=qv), references={})
+
+
+SPECS = (
+    CheckSpec(
+        "capture_system_momentum", "1", Bound.MAX,
+        "max |h(t) - h(0)| of robot + target through approach, grasp and after (linear; angular "
+        "about the world origin over the lever) over the grasp impulse",
+        _system_momentum,
+        Corruption("stale read-out", "the target's velocity after the grasp read from before "
+                   "it", _target_stale),
+        inputs=("raw qpos", "raw qvel"), assumes=(CAPTURE,), why_not=_why_not,
+        default=_momentum_tolerance,
+        default_reason="RK4 in the weld's stiff mode: (dt / timeconst)^4 of the impulse"),
+    CheckSpec(
+        "grasp_impulse_plastic", "lambda_max T_w", Bound.MAX,
+        "the target's momentum change over the weld's engagement vs the perfectly plastic "
+        "impulse -(J_w M^-1 J_w^T)^-1 J_w qvel (joints free), in units of lambda_max T_w",
+        _impulse,
+        Corruption("perturbed model", "the robot's joints locked in the model the prediction "
+                   "reads (armature 1e9)", _payload_locked),
+        inputs=("raw qpos", "raw qvel"), assumes=(CAPTURE,), why_not=_why_not,
+        default=1.0, default_reason="the servos take back ~lambda T_w / 2: bound 1 in units "
+        "of lambda_max T_w"),
+    CheckSpec(
+        "capture_base_drift", "m or rad", Bound.MAX,
+        "after the grasp: base position [m] and attitude [rad] vs the combined robot's momentum "
+        "model along MuJoCo's joint path",
+        _drift,
+        Corruption("wrong quantity", "the target's velocity halved after the grasp in the "
+                   "read-out", _robot_only),
+        inputs=("raw qpos", "raw qvel"), assumes=(CAPTURE,), why_not=_why_not),
+    CheckSpec(
+        "capture_final_rotation", "1", Bound.MAX,
+        "at the end: base angular velocity vs I_c^-1 L and base velocity vs p / M + w x (p_b - c) "
+        "of the combined system, relative",
+        _final,
+        Corruption("wrong quantity", "the target's velocity read as zero at the end",
+                   _no_payload),
+        inputs=("raw qpos", "raw qvel"), assumes=(CAPTURE,), why_not=_why_not),
+)
