@@ -1,0 +1,133 @@
+"""Capture (issue 27): the bad capture inputs are refused by name before anything runs (exit 2),
+a capture whose condition never holds ends ``capture_missed`` with the closest approach, and a
+user controller learns of the grasp with the combined robot (the payload's estimate from the
+scenario). The capture checks themselves are judged on the shipped seed-capture scenarios
+(tests/checks/test_check_falsification.py)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from freefloat.controller.protocol import Command
+from freefloat.validation.errors import ScenarioError
+from freefloat.validation.run.prepare import prepare
+from freefloat.validation.run.simulate import simulate
+from freefloat.validation.scenario import load_scenario, parse_scenario, shipped_scenarios
+
+TEXT = shipped_scenarios()["seed-capture"].read_text()
+SATELLITE_MASS = 410.0  # [kg] models/targets/target_satellite.xml
+SEED_MASS = 2640.0  # [kg] models/seed_3dof.xml, base + links
+
+
+def _scenario(tmp_path: Path, text: str):
+    p = tmp_path / "s.toml"
+    p.write_text(text)
+    return load_scenario(p)
+
+
+@pytest.mark.parametrize(("old", "new", "match"), [
+    ("distance = 0.01 ", "distance = 0.0 ", r"capture\.distance.*zero or negative size"),
+    ("speed = 0.05 ", "speed = -0.05 ", r"capture\.speed.*zero or negative size"),
+    ("angle = 3.2 ", "angle = 0 ", r"capture\.angle.*zero or negative size"),
+    ('target = "satellite"\ngrapple = "grapple"        #',
+     'target = "debris"\ngrapple = "grapple"        #', r"capture\.target.*'debris'.*declared: "
+     r"satellite"),
+])
+def test_bad_capture_tables_are_refused_by_name(old, new, match):
+    assert old in TEXT
+    with pytest.raises(ScenarioError, match=match):
+        parse_scenario(TEXT.replace(old, new, 1))
+
+
+def test_a_post_capture_controller_without_a_capture_event_is_refused():
+    start, end = TEXT.index("\n[capture]\n"), TEXT.index("\n[post_capture]\n")
+    with pytest.raises(ScenarioError, match=r"post_capture\.type.*no capture event"):
+        parse_scenario(TEXT[:start] + TEXT[end:])
+
+
+@pytest.mark.parametrize(("line", "match"), [
+    ('grapple = "handle"', r"capture\.grapple.*'handle'.*does not have; its sites: grapple"),
+    ('hand_site = "wrist"', r"capture\.hand_site.*'wrist'.*robot model does not have"),
+    ('weld = ["link2", "satellite/target"]', r"capture\.weld.*'link2', not the hand.*link3"),
+    ('weld = ["link3", "base"]', r"capture\.weld.*'base', which is not a body of the declared "
+     r"target 'satellite'"),
+])
+def test_a_weld_or_site_the_capture_cannot_use_is_refused(tmp_path, line, match):
+    text = TEXT.replace('grapple = "grapple"        # the handle',
+                        ('grapple = "grapple"\n' + line + "  # the handle")
+                        if not line.startswith("grapple") else line + "  #", 1)
+    with pytest.raises(ScenarioError, match=match):
+        prepare(_scenario(tmp_path, text))
+
+
+def test_bad_capture_input_exits_2_and_runs_nothing(tmp_path, freefloat_inprocess):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(TEXT.replace('grapple = "grapple"        #', 'grapple = "nope"  #', 1))
+    p = freefloat_inprocess("run", str(bad), "--out", str(tmp_path / "out"))
+    assert p.returncode == 2, p.stderr
+    assert "capture.grapple" in p.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_capture_never_met_ends_capture_missed_with_the_closest_approach(tmp_path):
+    # an envelope of 0.1 mm: the servo-lagged hand (~mm behind its line) never gets that close
+    text = TEXT.replace("duration = 12.0 ", "duration = 2.5 ", 1).replace(
+        "distance = 0.01 ", "distance = 0.0001 ", 1)
+    setup = prepare(_scenario(tmp_path, text))
+    raw = simulate(setup)
+    assert raw.status == "capture_missed"
+    assert raw.capture["missed"] and raw.capture["closest_distance"] > 0.0001
+    assert np.isfinite(raw.capture["relative_speed_there"])
+    assert f"closest distance {raw.capture['closest_distance']:.4g} m" in raw.reason
+    assert not setup.lm.mj.eq_active0[setup.scene.weld.eq]
+
+
+class _Recorder:
+    """Holds still and records the capture event."""
+
+    def __init__(self, robot) -> None:
+        self.n, self.events = robot.n, []
+
+    def command(self, t, state):
+        return Command(qd=np.zeros(self.n))
+
+    def on_capture(self, event) -> None:
+        self.events.append(event)
+
+
+def test_the_controller_learns_of_the_grasp_with_the_combined_robot_and_its_estimate(tmp_path):
+    # the target placed at the hand's reach, at rest relative to it: captured at the first tick;
+    # no post-capture controller, so the user's controller keeps the robot and gets the event
+    text = TEXT.replace("duration = 12.0 ", "duration = 0.01 ", 1)
+    text = text.replace("[post_capture]\ntype = \"joint_damping\"\n", "")
+    text = text.replace("start_time = 0.2 ", "start_time = 0.0 ", 1).replace(
+        "duration = 2.0 ", "duration = 0.01 ", 1).replace("distance = 0.01 ", "distance = 0.3 ")
+    text = text.replace("pos = [0.3, -1.2, 0.2] ", "pos = [0.0, -0.9, 0.0] ", 1)
+    text = text.replace("velocity = [0.02, 0.01, -0.01] ", "velocity = [0.0, 0.0, 0.0] ", 1)
+    text = text.replace("angular_velocity = [0.01, 0.02, 0.03]",
+                        "angular_velocity = [0.0, 0.0, 0.0]", 1)
+    text = text.replace("speed = 0.05 ", "speed = 0.05\npayload_scale = 1.2 ", 1)
+    sc = _scenario(tmp_path, text)
+    setup = prepare(sc, _Recorder)
+    raw = simulate(setup)
+    assert raw.status == "completed" and raw.capture["step"] == 0
+    (ev,) = setup.controller.events
+    assert ev.target == "satellite" and ev.payload_mass == pytest.approx(1.2 * SATELLITE_MASS)
+    assert ev.robot.total_mass == pytest.approx(SEED_MASS + 1.2 * SATELLITE_MASS)
+    assert ev.robot.n == setup.lm.robot.n and ev.robot.joint_names == setup.lm.robot.joint_names
+    # the combined robot's CoM is MuJoCo's CoM of robot + target at the grasp (true payload)
+    import mujoco
+
+    from freefloat.controller.conventions import state_from_mj
+    from freefloat.validation.run.capture import combined_robot
+
+    m, d = setup.lm.mj, mujoco.MjData(setup.lm.mj)
+    d.qpos[:], d.qvel[:] = raw.qpos[0], raw.qvel[0]
+    mujoco.mj_forward(m, d)
+    true, _ = combined_robot(setup, d, 1.0)
+    nq, nv = setup.scene.nq_robot, setup.scene.nv_robot
+    c = true.com(state_from_mj(raw.qpos[0, :nq], raw.qvel[0, :nv]))
+    assert np.allclose(c, d.subtree_com[0], atol=1e-9)
