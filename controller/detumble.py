@@ -31,7 +31,8 @@ LIMIT_MARGIN = 0.05  # [rad] the reactionless rates stop this far inside a joint
 class JointDamping:
     """Zero joint rates: the servos damp the relative motion (see the module)."""
 
-    def __init__(self, robot: RobotDescription, event: CaptureEvent) -> None:
+    def __init__(self, robot: RobotDescription, event: CaptureEvent, gain: float = 0.0
+                 ) -> None:
         self.zero = np.zeros(robot.n)
 
     def command(self, t: float, state: RobotState) -> Command:
@@ -42,10 +43,12 @@ class JointDamping:
 class Reactionless:
     """Minimum-norm joint rates holding the base attitude on the combined robot (module)."""
 
-    def __init__(self, robot: RobotDescription, event: CaptureEvent) -> None:
+    def __init__(self, robot: RobotDescription, event: CaptureEvent, gain: float = 0.0
+                 ) -> None:
         self.desc = robot
         self.robot = event.robot
         self.h = np.asarray(event.momentum, dtype=float)
+        self.gain = float(gain)  # [1] servo boost: qd_cmd = qd_r + gain (qd_r - qd)
 
     def command(self, t: float, state: RobotState) -> Command:
         """Joint rates [rad/s] with J_base,w qd = -w_drift, clamped at the limits."""
@@ -56,15 +59,18 @@ class Reactionless:
         q = np.asarray(state.q)
         stop = ((q > d.q_upper - LIMIT_MARGIN) & (qd > 0)) | \
             ((q < d.q_lower + LIMIT_MARGIN) & (qd < 0))
-        return Command(qd=np.where(stop, 0.0, qd))
+        qd = np.where(stop, 0.0, qd)
+        return Command(qd=qd + self.gain * (qd - np.asarray(state.qd)))
 
 
 _TYPES = {"joint_damping": JointDamping, "reactionless": Reactionless}
 
 
-def post_capture_controller(kind: str, robot: RobotDescription, event: CaptureEvent):
-    """The built-in post-capture controller ``kind`` (``joint_damping`` or ``reactionless``)."""
-    return _TYPES[kind](robot, event)
+def post_capture_controller(kind: str, robot: RobotDescription, event: CaptureEvent,
+                            gain: float = 0.0):
+    """The built-in post-capture controller ``kind`` (``joint_damping`` or ``reactionless``;
+    ``gain`` [1]: the reactionless rates' servo boost)."""
+    return _TYPES[kind](robot, event, gain)
 
 
 __all__ = ["JointDamping", "Reactionless", "post_capture_controller"]

@@ -200,3 +200,32 @@ def combined_servo_rates(setup, robot, qpos: np.ndarray) -> np.ndarray:
     Hs = H[NB:, NB:] - H[NB:, :NB] @ np.linalg.solve(H[:NB, :NB], H[:NB, NB:])
     kv = np.array([-m.actuator_biasprm[a, 2] for a in lm.actuator_of_joint[lm.actuated]])
     return np.sort(np.linalg.eigvals(np.linalg.solve(Hs, np.diag(kv))).real)
+
+
+def base_rates(setup, raw, ks) -> np.ndarray:
+    """(len(ks), 3) the base's angular velocity [rad/s], world, at steps ``ks``."""
+    return np.array([np.asarray(_state(setup, raw.qpos[k], raw.qvel[k]).w_world_base)
+                     for k in ks])
+
+
+def weld_deflection(setup, raw, k_from: int) -> tuple[float, float]:
+    """max over steps k_from..end of the weld's deflection from the pose it engaged at: the
+    grapple's offset from the hand's weld point [m] and the relative rotation's angle [rad]
+    (MuJoCo's eq_data, validation/model/capture_weld.py)."""
+    m = setup.lm.mj
+    w = setup.scene.weld
+    dat = m.eq_data[w.eq]
+    d = mujoco.MjData(m)
+    ep = ea = 0.0
+    q = np.zeros(4)
+    for k in range(k_from, int(raw.steps) + 1):
+        d.qpos[:] = raw.qpos[k]
+        mujoco.mj_kinematics(m, d)
+        b1, b2 = w.hand_body, w.target_body
+        p1 = d.xpos[b1] + d.xmat[b1].reshape(3, 3) @ dat[3:6]
+        p2 = d.xpos[b2] + d.xmat[b2].reshape(3, 3) @ dat[0:3]
+        mujoco.mju_mulQuat(q, d.xquat[b1], dat[6:10])
+        ep = max(ep, float(np.linalg.norm(p1 - p2)))
+        c = abs(float(q @ d.xquat[b2]))
+        ea = max(ea, 2.0 * float(np.arccos(min(c, 1.0))))
+    return ep, ea

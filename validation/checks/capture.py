@@ -120,9 +120,13 @@ def _payload_locked(d: RunData, tol: float) -> RunData:
 
 # ------------------------------------------------------------------ post-grasp drift
 def _drift(d: RunData) -> float:
-    """After the engagement: max over the steps of |p_base - p_pred| / (the base's travel
-    scale |p/M| T + 1 mm) and of the attitude error [rad], the prediction the combined robot's
-    momentum model integrated along MuJoCo's joint path (its value [1]: the larger)."""
+    """After the engagement: the base pose MuJoCo gives against the combined robot's momentum
+    model integrated along MuJoCo's joint path (a rigid weld), in units of what the weld's
+    measured deflection can explain: max(|p_base - p_pred| / (delta_p + delta_th l),
+    angle(q_base, q_pred) / delta_th), delta_p and delta_th the weld's largest position and
+    angle deflection from its engaged pose, l the grapple's lever about the target's CoM. A
+    target misplaced by delta moves the combined CoM by (m_t / M) delta and turns the combined
+    inertia by a share I_t / I_c < 1 of delta_th: bound 1."""
     g = _grasp(d)
     if g is None:
         return float("nan")
@@ -131,9 +135,11 @@ def _drift(d: RunData) -> float:
         return float("nan")
     ep = float(np.linalg.norm(P - p, axis=1).max())
     ea = float(quat_angle(Q, q).max())
+    dp, dth = cap.weld_deflection(d.setup, d.raw, g.k1)
     d.references.update({"post_grasp_base_position_error": ep,
-                         "post_grasp_base_attitude_error": ea})
-    return max(ep, ea)
+                         "post_grasp_base_attitude_error": ea,
+                         "weld_deflection_position": dp, "weld_deflection_angle": dth})
+    return max(ep / (dp + dth * g.lever), ea / dth)
 
 
 def _robot_only(d: RunData, tol: float) -> RunData:
@@ -172,6 +178,47 @@ def _no_payload(d: RunData, tol: float) -> RunData:
     return replace(d, raw=replace(d.raw, qvel=qv), references={})
 
 
+# ------------------------------------------------------------------ the controller's payload
+def _reactionless_why_not(scenario, setup) -> str | None:
+    pc = getattr(scenario, "post_capture", None)
+    if pc is None or pc.type != "reactionless":
+        return "needs the reactionless post-capture controller ([post_capture] type)."
+    return _why_not(scenario, setup)
+
+
+def _payload_model(d: RunData) -> float:
+    """|w_base(end)| / (|w_base(k1)| e^(-lambda (1 + gain) (t_end - t_k1))): the base's rate
+    left by the reactionless controller, whose rates the combined robot's model (its payload
+    estimate) makes reactionless, over what the boosted servos' slowest combined mode
+    (lambda, validation/analysis/capture.py combined_servo_rates) leaves of the rate at the
+    engagement's end. With the true payload the model's reactionless rates are exact and the
+    servos' lag is all that is left (< 1); a wrong estimate leaves the error's share of the
+    base rate, which no servo takes out."""
+    g = _grasp(d)
+    if g is None:
+        return float("nan")
+    n = int(d.raw.steps)
+    w1, wn = cap.base_rates(d.setup, d.raw, [g.k1, n])
+    robot = cap.combined_true(d.setup, d.raw, g)
+    lam = float(cap.combined_servo_rates(d.setup, robot, d.raw.qpos[g.k1])[0])
+    boost = 1.0 + float(d.scenario.post_capture.gain)
+    decay = np.exp(-lam * boost * (d.raw.t[n] - d.raw.t[g.k1]))
+    f = cap.final_rotation(d.setup, d.raw, g, robot)
+    d.references.update({"reactionless_base_rate_end": float(np.linalg.norm(wn)),
+                         "reactionless_base_rate_k1": float(np.linalg.norm(w1)),
+                         "rigid_common_rate": float(np.linalg.norm(f["w_pred"])),
+                         "combined_slowest_servo_mode": lam, "servo_decay": float(decay)})
+    return float(np.linalg.norm(wn) / (np.linalg.norm(w1) * decay))
+
+
+def _base_end_stale(d: RunData, tol: float) -> RunData:
+    """The base's velocity at the end read from the engagement's end (a stale read-out)."""
+    g = cap.grasp(d.setup, d.raw)
+    qv = d.raw.qvel.copy()
+    qv[int(d.raw.steps), :FREE_NV] = qv[g.k1, :FREE_NV]
+    return replace(d, raw=replace(d.raw, qvel=qv), references={})
+
+
 SPECS = (
     CheckSpec(
         "capture_system_momentum", "1", Bound.MAX,
@@ -194,13 +241,15 @@ SPECS = (
         default=1.0, default_reason="the servos take back ~lambda T_w / 2: bound 1 in units "
         "of lambda_max T_w"),
     CheckSpec(
-        "capture_base_drift", "m or rad", Bound.MAX,
-        "after the grasp: base position [m] and attitude [rad] vs the combined robot's momentum "
-        "model along MuJoCo's joint path",
+        "capture_base_drift", "weld deflection", Bound.MAX,
+        "after the grasp: base position and attitude vs the combined robot's momentum model "
+        "along MuJoCo's joint path, over what the weld's measured deflection explains",
         _drift,
         Corruption("wrong quantity", "the target's velocity halved after the grasp in the "
                    "read-out", _robot_only),
-        inputs=("raw qpos", "raw qvel"), assumes=(CAPTURE,), why_not=_why_not),
+        inputs=("raw qpos", "raw qvel"), assumes=(CAPTURE,), why_not=_why_not,
+        default=1.0, default_reason="a target misplaced by the weld's deflection moves the "
+        "combined CoM and inertia by a share < 1 of it"),
     CheckSpec(
         "capture_final_rotation", "1", Bound.MAX,
         "at the end: base angular velocity vs I_c^-1 L and base velocity vs p / M + w x (p_b - c) "
@@ -209,4 +258,14 @@ SPECS = (
         Corruption("wrong quantity", "the target's velocity read as zero at the end",
                    _no_payload),
         inputs=("raw qpos", "raw qvel"), assumes=(CAPTURE,), why_not=_why_not),
+    CheckSpec(
+        "payload_model_base_rate", "1", Bound.MAX,
+        "reactionless after the grasp: |base rate| at the end over its value at the "
+        "engagement's end times the boosted servos' slowest combined decay",
+        _payload_model,
+        Corruption("stale read-out", "the base's velocity at the end read from the "
+                   "engagement's end", _base_end_stale),
+        inputs=("raw qpos", "raw qvel"), assumes=(CAPTURE,), why_not=_reactionless_why_not,
+        default=1.0, default_reason="the servos' lag decays no slower than their slowest "
+        "combined mode"),
 )

@@ -82,7 +82,7 @@ class CaptureMonitor:
         if post is not None:
             from freefloat.controller.detumble import post_capture_controller
 
-            ctl = post_capture_controller(post.type, setup.description, event)
+            ctl = post_capture_controller(post.type, setup.description, event, post.gain)
             tick.command = ctl.command
             setup.post_controller = ctl
         elif hasattr(setup.controller, "on_capture"):

@@ -56,6 +56,8 @@ class PostCapture:
     commanded to zero: the servos' kv damps the relative motion) or ``reactionless``."""
 
     type: str = key(types=str, required=True, rule="choice", choices=POST_CAPTURE)
+    gain: float = key(0.0, types=NUMBER, unit="[1]", rule="nonneg", doc="reactionless: the "
+                      "servo boost, qd_cmd = qd_r + gain (qd_r - qd)")
 
 
 def parse_capture(sp: str, text: str, raw: dict[str, Any], target_labels: list[str]

@@ -104,7 +104,9 @@ def apply_changes(base: Scenario, changes: dict[str, Any], src: str = "campaign"
     raw = base.to_dict()
     for dotted, v in changes.items():
         sec, _, name = dotted.rpartition(".")
-        if sec:
+        if sec in ("target",) and isinstance(raw.get(sec), list) and raw[sec]:
+            raw[sec] = [{**raw[sec][0], name: v}, *raw[sec][1:]]  # the first [[target]]
+        elif sec:
             if sec not in raw or not isinstance(raw[sec], dict):
                 raw[sec] = {}
             if sec == "trajectory" and name in ("end", "offset"):
