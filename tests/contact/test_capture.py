@@ -131,3 +131,35 @@ def test_the_controller_learns_of_the_grasp_with_the_combined_robot_and_its_esti
     nq, nv = setup.scene.nq_robot, setup.scene.nv_robot
     c = true.com(state_from_mj(raw.qpos[0, :nq], raw.qvel[0, :nv]))
     assert np.allclose(c, d.subtree_com[0], atol=1e-9)
+
+
+def test_the_recording_and_the_summary_show_the_grasp(tmp_path):
+    from rerun.chunk import RrdReader
+
+    from freefloat.validation.results.outputs import RECORDING
+    from freefloat.validation.run.runner import run_scenario
+
+    sc = load_scenario(shipped_scenarios()["seed-capture"]).replace(duration=2.5)
+    res = run_scenario(sc, tmp_path / "run")
+    entities = {c.entity_path for c in RrdReader(str(res.out_dir / RECORDING)).stream()
+                .to_chunks()}
+    assert {"/world/capture/grasp", "/events"} <= entities
+    assert any("satellite" in e for e in entities)  # the target is drawn
+    cap = res.summary["capture"]
+    assert cap["step"] == cap["k0"] and cap["k1"] > cap["k0"]
+    assert len(cap["impulse"]) == 3 and len(cap["impulse_plastic_model"]) == 3
+
+
+def test_the_campaign_sets_the_targets_tumble_and_a_fast_tumble_is_missed():
+    from freefloat.validation.studies.campaign.samples import apply_changes
+    from freefloat.validation.studies.campaign.spec import load_campaign
+
+    c = load_campaign("seed7-capture-tumble-estimate")
+    assert c.size == 30
+    base = load_scenario(shipped_scenarios()["seed7-capture-reactionless"])
+    fast = apply_changes(base, {"target.angular_velocity": [0.0144, -0.0192, 0.032],
+                                "capture.payload_scale": 0.9, "duration": 3.0})
+    assert fast.target[0].angular_velocity == (0.0144, -0.0192, 0.032)
+    assert fast.capture.payload_scale == 0.9
+    raw = simulate(prepare(fast))  # 2.3 deg/s: the handle swings away before it comes in
+    assert raw.status == "capture_missed" and raw.capture["closest_distance"] > 0.12

@@ -237,9 +237,7 @@ SPECS = (
         _impulse,
         Corruption("perturbed model", "the robot's joints locked in the model the prediction "
                    "reads (armature 1e9)", _payload_locked),
-        inputs=("raw qpos", "raw qvel"), assumes=(CAPTURE,), why_not=_why_not,
-        default=1.0, default_reason="the servos take back ~lambda T_w / 2: bound 1 in units "
-        "of lambda_max T_w"),
+        inputs=("raw qpos", "raw qvel"), assumes=(CAPTURE,), why_not=_why_not),
     CheckSpec(
         "capture_base_drift", "weld deflection", Bound.MAX,
         "after the grasp: base position and attitude vs the combined robot's momentum model "
@@ -247,9 +245,7 @@ SPECS = (
         _drift,
         Corruption("wrong quantity", "the target's velocity halved after the grasp in the "
                    "read-out", _robot_only),
-        inputs=("raw qpos", "raw qvel"), assumes=(CAPTURE,), why_not=_why_not,
-        default=1.0, default_reason="a target misplaced by the weld's deflection moves the "
-        "combined CoM and inertia by a share < 1 of it"),
+        inputs=("raw qpos", "raw qvel"), assumes=(CAPTURE,), why_not=_why_not),
     CheckSpec(
         "capture_final_rotation", "1", Bound.MAX,
         "at the end: base angular velocity vs I_c^-1 L and base velocity vs p / M + w x (p_b - c) "
@@ -265,7 +261,5 @@ SPECS = (
         _payload_model,
         Corruption("stale read-out", "the base's velocity at the end read from the "
                    "engagement's end", _base_end_stale),
-        inputs=("raw qpos", "raw qvel"), assumes=(CAPTURE,), why_not=_reactionless_why_not,
-        default=1.0, default_reason="the servos' lag decays no slower than their slowest "
-        "combined mode"),
+        inputs=("raw qpos", "raw qvel"), assumes=(CAPTURE,), why_not=_reactionless_why_not),
 )

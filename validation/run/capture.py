@@ -104,3 +104,16 @@ class CaptureMonitor:
                       f"{c.distance:g} m, angle <= {c.angle:g} rad, relative speed <= "
                       f"{c.speed:g} m/s); closest distance {dist:.4g} m, with angle "
                       f"{ang:.4g} rad and relative speed {speed:.4g} m/s there")
+
+
+def grasp_marker(setup, raw) -> tuple[float, np.ndarray, str]:
+    """(t [s], the grapple's position [m] world, a line of text) of the run's grasp, for the
+    recording."""
+    m, c = setup.lm.mj, raw.capture
+    d = mujoco.MjData(m)
+    d.qpos[:] = raw.qpos[c["step"]]
+    mujoco.mj_kinematics(m, d)
+    text = (f"grasp of {setup.scenario.capture.target!r} at t = {c['t']:.4g} s: distance "
+            f"{c['distance']:.4g} m, angle {c['angle']:.4g} rad, relative speed "
+            f"{c['relative_speed']:.4g} m/s; the weld engages")
+    return float(c["t"]), d.site_xpos[setup.scene.weld.grapple_site].copy(), text

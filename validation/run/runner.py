@@ -193,6 +193,10 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
             from freefloat.validation.analysis.impact import contact_samples
 
             recorder.log_contacts(contact_samples(setup, raw))
+            if (raw.capture or {}).get("step") is not None:  # the grasp moment
+                from freefloat.validation.run.capture import grasp_marker
+
+                recorder.log_capture(*grasp_marker(setup, raw))
         recorder.close()
     # the recording read back (the file as a viewer will see it), for its bookkeeping check
     readback = _read_back(rrd_tmp, setup.lm.mj) if rrd_tmp is not None else None

@@ -274,6 +274,15 @@ class RunRecorder:
             rec.log("world/contacts/force", rr.Arrows3D(origins=pts, vectors=CONTACT_ARROW * f,
                                                          colors=[255, 140, 0]))
 
+    def log_capture(self, t: float, point: np.ndarray, text: str) -> None:
+        """The grasp: ``world/capture/grasp`` (the grapple point [m], world, where the weld
+        engaged) from the grasp's time t [s] on, and its line in ``events`` (a TextLog)."""
+        rec = self._rec
+        rec.set_time(TIMELINE, duration=t)
+        rec.log("world/capture/grasp", rr.Points3D([point], radii=0.06, colors=[40, 220, 90],
+                                                   labels=["grasp"]))
+        rec.log("events", rr.TextLog(text, level="INFO"))
+
     def _segments(self, trail: str, p: np.ndarray) -> np.ndarray:
         """(n, 2, 3) segments from each sample's predecessor (previous batch too) to it."""
         prev = np.empty_like(p)
