@@ -145,6 +145,7 @@ def post_grasp_drift(setup, raw, g: Grasp, robot=None) -> tuple[np.ndarray, np.n
     """From k1 to the end: the base pose predicted by the combined robot's momentum model
     along MuJoCo's joint path (validation/analysis/prediction.py, the system momentum of
     robot + target at k1), and MuJoCo's: (p_pred, quat_pred, p_mj, quat_mj), rows k1..end."""
+    from freefloat.controller.conventions import FREE_NQ, FREE_NV, mj_base_pose
     from freefloat.validation.analysis.prediction import BasePrediction
 
     robot = combined_true(setup, raw, g) if robot is None else robot
@@ -152,11 +153,12 @@ def post_grasp_drift(setup, raw, g: Grasp, robot=None) -> tuple[np.ndarray, np.n
     k1, n = g.k1, int(raw.steps)
     nq, nv = setup.scene.nq_robot, setup.scene.nv_robot
     p, L, c = system_h(m, raw.qpos[k1], raw.qvel[k1])
-    pred = BasePrediction(robot, raw.qpos[k1, :3], raw.qpos[k1, 3:7], np.r_[p, L], c)
-    q = raw.qpos[k1:n + 1, 7:nq]
-    qd = raw.qvel[k1:n + 1, 6:nv]
+    p_base, quat_base = mj_base_pose(raw.qpos[k1:n + 1])
+    pred = BasePrediction(robot, p_base[0], quat_base[0], np.r_[p, L], c)
+    q = raw.qpos[k1:n + 1, FREE_NQ:nq]  # the robot's joints (the targets' follow)
+    qd = raw.qvel[k1:n + 1, FREE_NV:nv]
     P, Q, _ = pred.advance(raw.t[k1:n + 1], q, qd)
-    return P, Q, raw.qpos[k1:n + 1, :3], raw.qpos[k1:n + 1, 3:7]
+    return P, Q, p_base, quat_base
 
 
 def final_rotation(setup, raw, g: Grasp, robot=None) -> dict[str, np.ndarray]:
@@ -229,3 +231,12 @@ def weld_deflection(setup, raw, k_from: int) -> tuple[float, float]:
         c = abs(float(q @ d.xquat[b2]))
         ea = max(ea, 2.0 * float(np.arccos(min(c, 1.0))))
     return ep, ea
+
+
+def grapple_position(setup, raw, k: int) -> np.ndarray:
+    """(3,) the grapple site's position [m], world, at step k."""
+    m = setup.lm.mj
+    d = mujoco.MjData(m)
+    d.qpos[:] = raw.qpos[k]
+    mujoco.mj_kinematics(m, d)
+    return d.site_xpos[setup.scene.weld.grapple_site].copy()

@@ -57,7 +57,7 @@ def _weld_tc(setup) -> float:
 def _system_momentum(d: RunData) -> float:
     """max over the run (approach, grasp, after) of |p(t) - p(0)| / |P| and
     |L(t) - L(0)| / (|P| l) (L about the world origin, l the grapple's distance from it at
-    the grasp): in units of the grasp impulse."""
+    the grasp, at least 1 m): in units of the grasp impulse."""
     from freefloat.validation.analysis.impact import system_momentum
 
     g = _grasp(d)
@@ -67,7 +67,7 @@ def _system_momentum(d: RunData) -> float:
     if not np.all(np.isfinite(h)):
         return float("nan")
     P = float(np.linalg.norm(g.dp))
-    lever = max(float(np.linalg.norm(d.raw.qpos[g.k0, :3])), 1.0)
+    lever = max(float(np.linalg.norm(cap.grapple_position(d.setup, d.raw, g.k0))), 1.0)
     dh = h - h[0]
     d.references["grasp_impulse"] = P
     return float(max(np.abs(dh[:, :3]).max() / P, np.abs(dh[:, 3:]).max() / (P * lever)))
