@@ -148,6 +148,10 @@ def test_the_recording_and_the_summary_show_the_grasp(tmp_path):
     cap = res.summary["capture"]
     assert cap["step"] == cap["k0"] and cap["k1"] > cap["k0"]
     assert len(cap["impulse"]) == 3 and len(cap["impulse_plastic_model"]) == 3
+    from freefloat.validation.view.report.run_report import run_report
+
+    html = run_report(res.out_dir).read_text()
+    assert "<h2>Capture</h2>" in html and "grasp impulse |dp|" in html
 
 
 def test_the_campaign_sets_the_targets_tumble_and_a_fast_tumble_is_missed():

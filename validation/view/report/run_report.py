@@ -16,6 +16,7 @@ from matplotlib.ticker import NullLocator
 from freefloat.validation.errors import UsageError
 from freefloat.validation.results.outputs import SUMMARY, TIMESERIES
 from freefloat.validation.view.plotting import new_figure, readable_ticks, unit_panel
+from freefloat.validation.view.report.capture import capture_section
 from freefloat.validation.view.report.html import Page
 from freefloat.validation.view.report.impact import impact_section
 
@@ -298,6 +299,7 @@ def run_report(run_dir: Path, title_prefix: str = "") -> Path:
     page.table(["check", "value", "bound", "tolerance", "unit", "result", "what"], rows,
                classes)
     impact_section(page, summary)
+    capture_section(page, summary)
     if empty or len(cols.get("t", [])) < 2:
         return page.write()
     t = cols["t"]
