@@ -180,7 +180,9 @@ def final_rotation(setup, raw, g: Grasp, robot=None) -> dict[str, np.ndarray]:
     M = robot.total_mass
     w = np.linalg.solve(I_c, L)
     v = p / M + np.cross(w, st.p_world_base - c)
-    return {"w_pred": w, "v_pred": v, "w": np.asarray(st.w_world_base),
+    # what the joints' residual motion accounts for (exact for a rigid weld): J_base qd
+    jb = robot.kinematics(st, np.r_[p, L]).J_base @ np.asarray(st.qd)
+    return {"w_pred": w, "v_pred": v, "w": np.asarray(st.w_world_base), "Jb_qd": jb,
             "v": np.asarray(st.v_world_base), "com_model": robot.data.com[0].copy(), "com": c,
             "v_com": p / M}
 

@@ -162,6 +162,9 @@ def _final(d: RunData) -> float:
     f = cap.final_rotation(d.setup, d.raw, g)
     ew = float(np.linalg.norm(f["w"] - f["w_pred"]) / np.linalg.norm(f["w_pred"]))
     ev = float(np.linalg.norm(f["v"] - f["v_pred"]) / np.linalg.norm(f["v_pred"]))
+    err = np.r_[f["v"] - f["v_pred"], f["w"] - f["w_pred"]]
+    d.references["final_error_not_from_joint_rates"] = float(
+        np.linalg.norm(err - f["Jb_qd"]) / np.linalg.norm(err))
     d.references.update({"final_omega_pred": float(np.linalg.norm(f["w_pred"])),
                          "final_omega_error_rel": ew, "final_velocity_error_rel": ev,
                          "final_com_speed": float(np.linalg.norm(f["v_com"]))})
