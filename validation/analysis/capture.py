@@ -216,23 +216,30 @@ def weld_deflection(setup, raw, k_from: int) -> tuple[float, float]:
     """max over steps k_from..end of the weld's deflection from the pose it engaged at: the
     grapple's offset from the hand's weld point [m] and the relative rotation's angle [rad]
     (MuJoCo's eq_data, validation/model/capture_weld.py)."""
+    from freefloat.controller.conventions import quat_angle
+
     m = setup.lm.mj
     w = setup.scene.weld
     dat = m.eq_data[w.eq]
     d = mujoco.MjData(m)
-    ep = ea = 0.0
-    q = np.zeros(4)
-    for k in range(k_from, int(raw.steps) + 1):
+    b1, b2 = w.hand_body, w.target_body
+    ks = range(k_from, int(raw.steps) + 1)
+    x1, x2, R1, R2, q1, q2 = (np.empty((len(ks), *sh)) for sh in
+                              ((3,), (3,), (3, 3), (3, 3), (4,), (4,)))
+    for i, k in enumerate(ks):  # the per-step reads only; the arithmetic vectorised below
         d.qpos[:] = raw.qpos[k]
         mujoco.mj_kinematics(m, d)
-        b1, b2 = w.hand_body, w.target_body
-        p1 = d.xpos[b1] + d.xmat[b1].reshape(3, 3) @ dat[3:6]
-        p2 = d.xpos[b2] + d.xmat[b2].reshape(3, 3) @ dat[0:3]
-        mujoco.mju_mulQuat(q, d.xquat[b1], dat[6:10])
-        ep = max(ep, float(np.linalg.norm(p1 - p2)))
-        c = abs(float(q @ d.xquat[b2]))
-        ea = max(ea, 2.0 * float(np.arccos(min(c, 1.0))))
-    return ep, ea
+        x1[i], x2[i], q1[i], q2[i] = d.xpos[b1], d.xpos[b2], d.xquat[b1], d.xquat[b2]
+        R1[i], R2[i] = d.xmat[b1].reshape(3, 3), d.xmat[b2].reshape(3, 3)
+    p1 = x1 + R1 @ dat[3:6]
+    p2 = x2 + R2 @ dat[0:3]
+    # the hand's attitude times the engaged relative attitude: where the target should be
+    rel = dat[6:10]
+    q1r = np.stack([q1[:, 0] * rel[0] - q1[:, 1:] @ rel[1:],
+                    *(q1[:, 0:1] * rel[1:] + rel[0] * q1[:, 1:]
+                      + np.cross(q1[:, 1:], rel[1:])).T], axis=1)
+    return (float(np.linalg.norm(p1 - p2, axis=1).max()),
+            float(np.max(quat_angle(q1r, q2))))
 
 
 def grapple_position(setup, raw, k: int) -> np.ndarray:

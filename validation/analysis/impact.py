@@ -84,16 +84,16 @@ def system_momentum(scene, raw, upto: int) -> np.ndarray:
     N m s] (MuJoCo's subtree momentum of the world body)."""
     m = scene.mj
     d = mujoco.MjData(m)
-    out = np.empty((upto + 1, 6))
-    for k in range(upto + 1):
+    v, L, c = (np.empty((upto + 1, 3)) for _ in range(3))
+    for k in range(upto + 1):  # the per-step reads only; the arithmetic vectorised below
         d.qpos[:], d.qvel[:] = raw.qpos[k], raw.qvel[k]
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
         mujoco.mj_comVel(m, d)
         mujoco.mj_subtreeVel(m, d)
-        p = m.body_subtreemass[0] * d.subtree_linvel[0]
-        out[k] = np.r_[p, d.subtree_angmom[0] + np.cross(d.subtree_com[0], p)]
-    return out
+        v[k], L[k], c[k] = d.subtree_linvel[0], d.subtree_angmom[0], d.subtree_com[0]
+    p = m.body_subtreemass[0] * v
+    return np.concatenate([p, L + np.cross(c, p)], axis=1)
 
 
 def robot_momentum(scene, raw, ks) -> np.ndarray:
