@@ -63,6 +63,19 @@ def test_a_weld_or_site_the_capture_cannot_use_is_refused(tmp_path, line, match)
         prepare(_scenario(tmp_path, text))
 
 
+def test_an_equality_in_a_target_file_is_refused(tmp_path):
+    from freefloat.validation.errors import ModelError
+    from freefloat.validation.model.targets import load_target
+
+    xml = ('<mujoco><option gravity="0 0 0"/><worldbody><body name="t"><freejoint/>'
+           '<geom name="hull" type="box" size="0.6 0.5 0.4" contype="0" conaffinity="0"/>'
+           '</body></worldbody><equality><weld body1="t"/></equality></mujoco>')
+    (tmp_path / "t.xml").write_text(xml)
+    with pytest.raises(ModelError, match=r"equality constraint.*only equality of a scene is "
+                       r"the capture's weld"):
+        load_target(tmp_path / "t.xml")
+
+
 def test_bad_capture_input_exits_2_and_runs_nothing(tmp_path, freefloat_inprocess):
     bad = tmp_path / "bad.toml"
     bad.write_text(TEXT.replace('grapple = "grapple"        #', 'grapple = "nope"  #', 1))

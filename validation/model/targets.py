@@ -128,6 +128,11 @@ def load_target(path: Path) -> TargetModel:
         raise ModelError(sp, f"actuator '{nm}'{_line_of(text, 'actuator')}", "a target has no "
                          "actuators: it is a defunct satellite, debris or a payload, moved only "
                          "by the contacts.", "remove the <actuator> section.")
+    if m.neq > 0:
+        raise ModelError(sp, f"equality constraint{_line_of(text, 'equality')}", f"the target "
+                         f"has {m.neq} equality constraint(s): the only equality of a scene is "
+                         "the capture's weld between the hand and a declared target, which the "
+                         "harness builds ([capture]).", "remove the <equality> section.")
     roots = {int(m.body_rootid[b]) for b in range(1, m.nbody)}
     if len(roots) > 1:
         raise ModelError(sp, "worldbody", f"holds {len(roots)} trees; one file is one target.",
