@@ -23,6 +23,10 @@ from freefloat.controller.conventions import FREE_NV, quat_angle
 from freefloat.validation.checks.base import Bound, CheckSpec, Corruption, RunData
 
 CAPTURE = "a capture ([capture]) whose grasp happened"
+#: the servos' share of the grasp impulse is first order in lambda_max T_w only while that is
+#: below 1; beyond it the servos (and the controller) act through the weld for as long as it
+#: engages, and no impulse model of the two bodies alone applies (NaN: the check fails)
+LAW_VALID = 1.0
 
 
 def _why_not(scenario, setup) -> str | None:
@@ -92,7 +96,7 @@ def _momentum_tolerance(setup) -> float:
 def _impulse(d: RunData) -> float:
     """max(|dp - dp_plastic| / |dp_plastic|, |dL - dL_plastic| / (|dp_plastic| l + |dL_plastic|))
     over the engagement, l the grapple's lever about the target's CoM, in units of
-    lambda_max T_w."""
+    lambda_max T_w; NaN where lambda_max T_w > LAW_VALID (the law does not hold there)."""
     g = _grasp(d)
     if g is None:
         return float("nan")
@@ -104,6 +108,8 @@ def _impulse(d: RunData) -> float:
                          "grasp_impulse_plastic": P, "grasp_impulse_residual": r,
                          "engagement_time": g.duration,
                          "lambda_max_engagement_time": _law(d, g)})
+    if _law(d, g) > LAW_VALID:  # the servos act on the engagement's whole time scale
+        return float("nan")
     return r / _law(d, g)
 
 
