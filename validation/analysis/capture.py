@@ -182,7 +182,31 @@ def final_rotation(setup, raw, g: Grasp, robot=None) -> dict[str, np.ndarray]:
     v = p / M + np.cross(w, st.p_world_base - c)
     # what the joints' residual motion accounts for (exact for a rigid weld): J_base qd
     jb = robot.kinematics(st, np.r_[p, L]).J_base @ np.asarray(st.qd)
+    # what the weld itself still lets move (a soft equality): the target's twist relative to
+    # the hand at the grapple, and the momentum it carries (its mass and inertia)
+    # from the poses of the last two steps (not the velocities: a velocity read-out that is
+    # wrong must not widen its own bound), in the hand's frame
+    w_ = setup.scene.weld
+    d = mujoco.MjData(m)
+    rel_pose = []
+    for k in (n - 1, n):
+        d.qpos[:] = raw.qpos[k]
+        mujoco.mj_kinematics(m, d)
+        R_h = d.xmat[w_.hand_body].reshape(3, 3)
+        rel_pose.append((R_h.T @ (d.site_xpos[w_.grapple_site] - d.xpos[w_.hand_body]),
+                         R_h.T @ d.xmat[w_.target_body].reshape(3, 3)))
+    dt = float(raw.t[n] - raw.t[n - 1])
+    (r0, R0), (r1, R1) = rel_pose
+    A = R0.T @ R1  # small: its angle from the skew part (arccos near 1 loses 8 digits)
+    ang = 0.5 * float(np.linalg.norm([A[2, 1] - A[1, 2], A[0, 2] - A[2, 0], A[1, 0] - A[0, 1]]))
+    rel = np.r_[(r1 - r0) / dt, np.array([ang / dt, 0.0, 0.0])]
+    t = setup.scene.targets[w_.target_index]
     return {"w_pred": w, "v_pred": v, "w": np.asarray(st.w_world_base), "Jb_qd": jb,
+            "v_rel": rel[:3], "w_rel": rel[3:], "m_target": float(t.mass),
+            "I_target": float(np.linalg.norm(t.inertia_body, 2)),
+            "I_c_inv": float(np.linalg.norm(np.linalg.inv(I_c), 2)), "M": float(M),
+            "lever": float(np.linalg.norm(d.site_xpos[w_.grapple_site] - c)),
+            "base_lever": float(np.linalg.norm(st.p_world_base - c)),
             "v": np.asarray(st.v_world_base), "com_model": robot.data.com[0].copy(), "com": c,
             "v_com": p / M}
 

@@ -160,21 +160,37 @@ def _robot_only(d: RunData, tol: float) -> RunData:
 
 # ------------------------------------------------------------------ final common rotation
 def _final(d: RunData) -> float:
-    """At the end: max(|w_base - I_c^-1 L| / |I_c^-1 L|, |v_base - v_rigid| / |v_rigid|), the
-    common rigid motion of the combined system from its momentum (module)."""
+    """At the end, the combined system's common rigid motion from its momentum (omega =
+    I_c^-1 L, v = p / M + omega x (p_base - c)) plus what the joints still move (J_base qd,
+    exact for a rigid weld: the momentum model at that instant), against the base twist
+    MuJoCo gives, in units of what the soft weld's own residual motion can explain: the
+    target's twist relative to the hand at the grapple (v_rel, w_rel) carries momentum
+    m_t v_rel and I_t w_rel + m_t l x v_rel, which the rest of the system balances; the base
+    twist it moves is at most b_w = |I_c^-1| (|I_t| |w_rel| + m_t l |v_rel|) and
+    b_v = m_t |v_rel| / M + b_w |p_base - c| (l: the grapple's distance from the system CoM).
+    Bound 1. How far the motion is from rigid (the joints' residual) is reported beside it."""
     g = _grasp(d)
     if g is None:
         return float("nan")
     f = cap.final_rotation(d.setup, d.raw, g)
-    ew = float(np.linalg.norm(f["w"] - f["w_pred"]) / np.linalg.norm(f["w_pred"]))
-    ev = float(np.linalg.norm(f["v"] - f["v_pred"]) / np.linalg.norm(f["v_pred"]))
+    common = float(np.linalg.norm(np.r_[f["v_pred"], f["w_pred"]]))
     err = np.r_[f["v"] - f["v_pred"], f["w"] - f["w_pred"]]
-    d.references["final_error_not_from_joint_rates"] = float(
-        np.linalg.norm(err - f["Jb_qd"]) / np.linalg.norm(err))
-    d.references.update({"final_omega_pred": float(np.linalg.norm(f["w_pred"])),
-                         "final_omega_error_rel": ew, "final_velocity_error_rel": ev,
-                         "final_com_speed": float(np.linalg.norm(f["v_com"]))})
-    return max(ew, ev)
+    corr = err - f["Jb_qd"]
+    vr, wr = float(np.linalg.norm(f["v_rel"])), float(np.linalg.norm(f["w_rel"]))
+    b_w = f["I_c_inv"] * (f["I_target"] * wr + f["m_target"] * f["lever"] * vr)
+    b_v = f["m_target"] * vr / f["M"] + b_w * f["base_lever"]
+    floor = 64 * np.finfo(float).eps * common  # round-off of the momentum sums
+    d.references.update({
+        "final_omega_pred": float(np.linalg.norm(f["w_pred"])),
+        "final_rigid_omega_error_rel": float(np.linalg.norm(f["w"] - f["w_pred"])
+                                             / np.linalg.norm(f["w_pred"])),
+        "final_rigid_velocity_error_rel": float(np.linalg.norm(f["v"] - f["v_pred"])
+                                                / np.linalg.norm(f["v_pred"])),
+        "final_corrected_error_rel": float(np.linalg.norm(corr) / common),
+        "final_weld_bound_rel": float(np.hypot(b_v, b_w) / common),
+        "final_com_speed": float(np.linalg.norm(f["v_com"]))})
+    return max(float(np.linalg.norm(corr[:3])) / (b_v + floor),
+               float(np.linalg.norm(corr[3:])) / (b_w + floor))
 
 
 def _no_payload(d: RunData, tol: float) -> RunData:
@@ -256,9 +272,10 @@ SPECS = (
                    "read-out", _robot_only),
         inputs=("raw qpos", "raw qvel"), assumes=(CAPTURE,), why_not=_why_not),
     CheckSpec(
-        "capture_final_rotation", "1", Bound.MAX,
-        "at the end: base angular velocity vs I_c^-1 L and base velocity vs p / M + w x (p_b - c) "
-        "of the combined system, relative",
+        "capture_final_rotation", "weld residual", Bound.MAX,
+        "at the end: base twist vs the combined system's common rotation (I_c^-1 L, p / M + "
+        "w x (p_b - c)) plus the joints' residual J_base qd, over what the weld's residual "
+        "motion explains",
         _final,
         Corruption("wrong quantity", "the target's velocity read as zero at the end",
                    _no_payload),
