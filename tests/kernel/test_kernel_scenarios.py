@@ -43,6 +43,12 @@ REL_TO_TOLERANCE = 1e-3  # |value_compiled - value_python| / tolerance (measured
 # the paths' summation orders by round-off too: once defaults were derived from the run
 # (momentum_cross_engine: 2000 eps), 1e-3 of the tolerance fell below that (measured <= 4.5 eps)
 ROUNDOFF_1 = 16 * float(np.finfo(float).eps)
+# Checks whose value is a ratio of a residual that is itself near the trajectories' divergence:
+# capture_final_rotation divides a residual of 1.8e-8 of the common motion by the weld's residual
+# twist (2.4e-8 of it); after 10 s of weld dynamics the two paths' base twists differ by ~1e-10
+# of the common motion (their round-off, amplified by the stiff weld mode), 0.4 % of the value
+# (measured on seed-capture-tumbling). Allowed: 1 % of the value.
+OF_VALUE = {"capture_final_rotation": 1e-2}
 SHIPPED = sorted(shipped_scenarios())
 
 
@@ -103,6 +109,8 @@ def test_both_paths_agree_on_every_shipped_scenario(name, python_path_summaries,
         allowed = REL_TO_TOLERANCE * scale
         if a["unit"] == "1":
             allowed = max(allowed, ROUNDOFF_1)
+        if check in OF_VALUE:
+            allowed = max(allowed, OF_VALUE[check] * abs(va))
         assert abs(va - vb) <= allowed, (check, va, vb, tol)
 
 
