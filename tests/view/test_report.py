@@ -277,3 +277,40 @@ def test_check_panel_of_tiny_values_is_logarithmic_and_titles_fit():
     ax2 = fig2.add_subplot()
     _param_panel(ax2, x, 1.0 + x / 10, np.ones(8, bool), 3.0, "p", "c", "m", False)
     assert ax2.get_yscale() == "linear"
+
+
+CAPTURE_GRID = """
+name = "capture-grid"
+description = "seed-capture with a capture envelope that holds and one that never does"
+scenario = "seed-capture"
+[[sweep]]
+key = "capture.distance"
+values = [0.01, 1e-6]
+[[sweep]]
+key = "capture.payload_scale"
+values = [0.9, 1.0]
+"""
+
+
+def test_campaign_report_never_counts_a_run_that_did_not_complete_as_passed(tmp_path):
+    """A run that ends capture_missed judged its checks on the part that ran: the pass rates
+    count it as not passed, the panels draw it apart, and the outcome grid over the two sweeps
+    names its status where it happened (issue 27: capture success against the parameters)."""
+    from freefloat.validation.view.report import write_report
+
+    (tmp_path / "grid.toml").write_text(CAPTURE_GRID)
+    res = run_campaign(load_campaign(tmp_path / "grid.toml"), tmp_path / "camp", workers=2)
+    assert res.status == "complete"
+    d = tmp_path / "camp"
+    write_report(d)
+    text = html.unescape((d / "report.html").read_text(encoding="utf-8"))
+    grid = text.split("Outcome over the sweeps")[1].split("<h2>")[0]
+    rows = [re.findall(r"<td[^>]*>([^<]*)</td>", r) for r in grid.split("</tr>")]
+    rows = [r for r in rows if r]
+    by = {r[0]: r[1:] for r in rows}
+    assert set(by) == {"0.01", "1e-06"}, rows
+    assert by["1e-06"] == ["capture_missed", "capture_missed"], rows  # the envelope never holds
+    assert "capture_missed" not in by["0.01"], rows
+    # base_wrench_zero is 0 in every run, captured or not: 2 of 4 pass, not 4
+    rates = text.split("Pass rate per check")[1].split("</table>")[0]
+    assert re.search(r"base_wrench_zero</td>\s*<td[^>]*>2/4<", rates), rates

@@ -130,7 +130,8 @@ def param_label(name: str) -> str:
 
 
 def _param_panel(ax, x: np.ndarray, y: np.ndarray, passed: np.ndarray, tol: float,
-                 pname: str, check: str, unit: str, swept: bool) -> None:
+                 pname: str, check: str, unit: str, swept: bool,
+                 incomplete: np.ndarray | None = None) -> None:
     levels = np.unique(x[np.isfinite(x)])
     fin = np.isfinite(y)
     pos = y[fin & (y > 0)]
@@ -141,12 +142,17 @@ def _param_panel(ax, x: np.ndarray, y: np.ndarray, passed: np.ndarray, tol: floa
         ax.set_yscale("log")
     unit_panel(ax, check, unit, param_label(pname), f"{check}-{pname}")
     yp = np.where(zero, np.nan, y) if logy else y
+    part = np.zeros(len(x), bool) if incomplete is None else np.asarray(incomplete, bool)
     if swept and 1 < len(levels) <= BOX_MAX_LEVELS and len(levels) < len(x):
-        groups = [yp[(x == v) & np.isfinite(yp)] for v in levels]
+        groups = [yp[(x == v) & np.isfinite(yp) & ~part] for v in levels]
         width = 0.6 * (np.min(np.diff(levels)) if len(levels) > 1 else 1.0)
         ax.boxplot(groups, positions=levels, widths=width, manage_ticks=False)
     ax.scatter(x[passed], yp[passed], s=14, color="C0", label="passed", zorder=3)
-    ax.scatter(x[~passed], yp[~passed], s=22, color="C3", marker="x", label="failed", zorder=3)
+    failed = ~passed & ~part
+    ax.scatter(x[failed], yp[failed], s=22, color="C3", marker="x", label="failed", zorder=3)
+    if part.any():  # judged on the part that ran: neither a pass nor a value to compare
+        ax.scatter(x[part], yp[part], s=26, facecolors="none", edgecolors="0.4", marker="s",
+                   label=f"did not complete ({int(part.sum())} runs)", zorder=3)
     if np.isfinite(tol) and tol > 0:
         ax.axhline(tol, color="C3", linestyle="--", linewidth=1.2, label=f"tolerance {tol:.2g}")
     if logy and zero.any():  # exact zeros: on the bottom edge, counted
@@ -155,6 +161,43 @@ def _param_panel(ax, x: np.ndarray, y: np.ndarray, passed: np.ndarray, tol: floa
                    transform=ax.get_xaxis_transform())
     readable_ticks(ax)
     ax.legend(fontsize="small", loc="best")
+
+
+def _outcome_grid(page: Page, rows: dict, status, passed_all: np.ndarray,
+                  axes: list[str], px: dict[str, np.ndarray]) -> None:
+    """Each run's outcome (passed, failed a check, or the status it ended with, such as
+    capture_missed) over the campaign's first two sweep axes: where it breaks, at a glance."""
+    # a vector key (target.angular_velocity) is drawn by its first varying component
+    axes = [next((q for q in (a, *(f"{a}[{k}]" for k in range(6))) if q in px), None)
+            for a in axes]
+    axes = [a for a in axes if a is not None]
+    if not axes:
+        return
+    outcome = ["passed" if st == "completed" and ok else "failed a check" if st == "completed"
+               else str(st) for st, ok in zip(status, passed_all, strict=True)]
+    page.h2("Outcome over the sweeps")
+    a = axes[0]
+    la = np.unique(px[a][np.isfinite(px[a])])
+    if len(axes) == 1:
+        body = []
+        for v in la:
+            here = [outcome[i] for i in range(len(outcome)) if px[a][i] == v]
+            body.append([f"{v:.4g}", ", ".join(f"{o} {here.count(o)}" for o in sorted(set(here)))])
+        page.table([param_label(a), "outcomes"], body)
+        return
+    b = axes[1]
+    lb = np.unique(px[b][np.isfinite(px[b])])
+    body = []
+    for va in la:
+        row = [f"{va:.4g}"]
+        for vb in lb:
+            cell = sorted({outcome[i] for i in range(len(outcome))
+                           if px[a][i] == va and px[b][i] == vb})
+            row.append(", ".join(cell) or "-")
+        body.append(row)
+    page.table([f"{param_label(a)} \\ {param_label(b)}"] + [f"{v:.4g}" for v in lb], body)
+    page.p("Each cell: the outcome of the runs at that pair of values (a run that did not "
+           "complete names its status; its checks were judged on the part that ran).")
 
 
 def _models_used(page: Page, meta: dict, rows: dict) -> None:
@@ -281,9 +324,13 @@ def campaign_report(d: Path) -> Path:
     page.h2("Pass rate per check")
     rate_rows = []
     rates = []
+    done = np.array([st == "completed" for st in status])
     for c in checks:
         p = rows[f"pass:{c}"]
-        ok = np.array([bool(v) for v in p if v is not None])
+        # a run that did not complete (capture_missed, diverged, ...) judged its checks on the
+        # part that ran only: PART, never a pass (as the run table says)
+        ok = np.array([bool(v) and bool(dn) for v, dn in zip(p, done, strict=True)
+                       if v is not None])
         rates.append(ok.mean() if len(ok) else np.nan)
         vals = _floats(rows[f"check:{c}"])
         tol = _floats(rows[f"tol:{c}"]) if f"tol:{c}" in rows else np.full(n, np.nan)
@@ -295,8 +342,8 @@ def campaign_report(d: Path) -> Path:
                           f"{np.nanmax(tol):.3e}" if np.any(np.isfinite(tol)) else "-"])
     page.table(["check", "passed", "median", "95th percentile", "max", "tolerance"], rate_rows)
     fig = new_figure(1100, max(320, 26 * len(checks) + 120))
-    fig.suptitle(f"Pass rate per check over {n} runs (runs that were refused or raised count "
-                 "as not passed)")
+    fig.suptitle(f"Pass rate per check over {n} runs (runs that were refused, raised or did "
+                 "not complete count as not passed)")
     ax = fig.add_subplot()
     pct = 100 * np.nan_to_num(np.array(rates))
     ax.barh(checks, pct, color="C0")
@@ -330,7 +377,7 @@ def campaign_report(d: Path) -> Path:
         y = _floats(rows[f"check:{c}"])
         if np.ptp(y[np.isfinite(y)]) == 0 if np.any(np.isfinite(y)) else True:
             continue  # constant (e.g. exactly 0): nothing to show against parameters
-        ok = np.array([bool(v) if v is not None else False for v in rows[f"pass:{c}"]])
+        ok = np.array([bool(v) if v is not None else False for v in rows[f"pass:{c}"]]) & done
         tol = float(np.nanmax(_floats(rows[f"tol:{c}"]))) if f"tol:{c}" in rows else np.nan
         tests = {p: spearman_test(px[p], y) for p in candidates}
         alpha = ALPHA / max(len(candidates), 1)  # Bonferroni over the parameters tried
@@ -357,7 +404,7 @@ def campaign_report(d: Path) -> Path:
         axes = np.atleast_1d(fig.subplots(1, len(ranked)))
         said = []
         for ax, p in zip(axes, ranked, strict=True):
-            _param_panel(ax, px[p], y, ok, tol, p, c, unit, p in swept)
+            _param_panel(ax, px[p], y, ok, tol, p, c, unit, p in swept, ~done)
             rho, pv = tests[p]
             pshow = (f"p <= {pv:.2g}" if pv <= 1.5 / (PERMUTATIONS + 1) else f"p = {pv:.2g}")
             ax.set_title(_wrapped(f"rank correlation {rho:+.2f} ({pshow})" if p in
@@ -376,6 +423,7 @@ def campaign_report(d: Path) -> Path:
            f"gives p, which must be below {ALPHA:g} divided by the number of parameters tried "
            "for that check (Bonferroni). Values spanning more than "
            f"{LOG_SPAN:g}x (tolerance included) are on log axes.")
+    _outcome_grid(page, rows, status, passed_all, sweep_axes, px)
     # input shaping campaigns (issue 28): measured residual ratios over the shaper's curve
     from freefloat.validation.view.report.vibration_figure import residual_section
 
