@@ -84,7 +84,6 @@ def _write(tree: Tree, out: Path, ee_link: str, ee_offset: np.ndarray,
     assets: list[str] = []
     mesh_ids: dict[tuple[str, tuple], str] = {}
     n_geoms = 0
-    moving = {j.name: i for i, j in enumerate(tree.moving)}
     children: dict[str | None, list] = {}
     for b in tree.bodies:
         children.setdefault(b.parent, []).append(b)
@@ -163,7 +162,6 @@ def _write(tree: Tree, out: Path, ee_link: str, ee_offset: np.ndarray,
         qpos = fmt(0, 0, 0, 1, 0, 0, 0, *home)
         key = (f'  <keyframe>\n    <key name="home" qpos="{qpos}" '
                f'ctrl="{fmt(*([0.0] * 2 * len(home)))}"/>\n  </keyframe>\n')
-    del moving
     text = (header + f'<mujoco model="{u.name}">\n'
             '  <compiler angle="radian" autolimits="true" inertiafromgeom="false"/>\n'
             f'  <option timestep="{fmt(timestep)}" integrator="RK4" gravity="0 0 0"/>\n'
