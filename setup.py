@@ -117,7 +117,8 @@ KERNEL = Extension(
     # the headers the units include: all rebuilt when one changes (MANIFEST.in ships them)
     depends=["kernel/common.hpp", "kernel/kernel_model.hpp", "kernel/jstar.hpp",
              "kernel/pybuf.hpp", "kernel/analysis.hpp", "kernel/loop.hpp", "kernel/state.hpp",
-             "kernel/bindings.hpp"],
+             "kernel/bindings.hpp", "kernel/tick_controller.hpp",
+             "controller/include/freefloat_controller.h"],
     define_macros=[*PINOCCHIO_DEFINES, ("NDEBUG", None), ("NB_COMPACT_ASSERTIONS", None)],
     # -O3: 15 % less J* at 50 joints than -O2 (measured); no -march: the wheel runs on any
     # x86-64, Eigen keeps its default alignment, and no FMA contraction changes the rounding

@@ -199,6 +199,13 @@ class Prescribed:
         q_ref, qd_ref = self.path(t)
         return qd_ref + self.gain * (q_ref - state.q)
 
+    @property
+    def kernel_joint_gain(self) -> float | None:
+        """The gain the compiled loop's prescribed tick takes (kernel/tick_controller.hpp,
+        PrescribedTick: the same formula, no Python per tick); None for a subclass that
+        overrides :meth:`command` (its own tick must run)."""
+        return self.gain if type(self).command is Prescribed.command else None
+
 
 class _TorqueLevel:
     """Shared by the torque controllers: the dynamics on its own Pinocchio data (the analytic

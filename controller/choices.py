@@ -30,6 +30,7 @@ class ControllerType(enum.StrEnum):
     COMPUTED_TORQUE = "computed_torque"  # prescribed joint path, torques by inverse dynamics
     COMPOSITE_TORQUE = "composite_torque"  # gjm_rac_torque + fast elastic-rate feedback
     PYTHON = "python"  # the user's own class: [controller] entry = "module:Class"
+    SHARED_LIBRARY = "shared_library"  # flight code through the C ABI: library = "x.so"
 
 
 class Profile(enum.StrEnum):

@@ -14,6 +14,8 @@ void bind_loop(nb::module_ &m) {
       .def(nb::init<uintptr_t, uintptr_t, const std::string &, Buf1, Buf2, Buf2, Buf2, int,
                     double, double, int, Buf2, Buf2, Buf2, Buf1>())
       .def("set_rmrc", &Loop::set_rmrc, nb::keep_alive<1, 2>())
+      .def("set_library", &Loop::set_library)
+      .def("set_prescribed", &Loop::set_prescribed)
       .def("set_reference", &Loop::set_reference)
       .def("set_python", &Loop::set_python)
       .def("set_selection", &Loop::set_selection)

@@ -22,11 +22,7 @@ nb::tuple state_tuple(const double *x, const double *v, size_t nq, size_t nv) {
   for (int i = 0; i < 3; ++i) pp[i] = x[i], pv[i] = v[i];
   for (int i = 0; i < 4; ++i) pq[i] = x[3 + i];
   for (size_t i = 0; i < n; ++i) pj[i] = x[FREE_NQ + i], pd[i] = v[FREE_NV + i];
-  const double w = x[3], qx = x[4], qy = x[5], qz = x[6], a = v[3], b = v[4], c = v[5];
-  const double tx = 2 * (qy * c - qz * b), ty = 2 * (qz * a - qx * c), tz = 2 * (qx * b - qy * a);
-  pw[0] = a + w * tx + qy * tz - qz * ty;
-  pw[1] = b + w * ty + qz * tx - qx * tz;
-  pw[2] = c + w * tz + qx * ty - qy * tx;
+  world_angular_velocity(x, v, pw);
   return nb::make_tuple(p, quat, vb, wb, q, qd);
 }
 

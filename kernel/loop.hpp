@@ -1,6 +1,7 @@
 // The closed loop in C++ (validation/run/simulate.py, Simulation.batches, is the reference and the
 // fallback): per physics step the control tick, the command written into ctrl, mj_step and the
-// copies into the run's buffers, with no Python in between for the built-in RMRC and one Python
+// copies into the run's buffers, with no Python in between for a controller the kernel can call
+// (tick_controller.hpp: the built-in RMRC, a shared library through the C ABI) and one Python
 // call per tick (the user's command) for every other controller.
 //
 // MuJoCo is called through the library the `mujoco` Python package already loaded
@@ -24,6 +25,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <memory>
 #include <stdexcept>
 #include <string>
 #include <utility>
@@ -35,8 +37,9 @@
 #include <nanobind/ndarray.h>
 
 #include "common.hpp"
-#include "kernel_model.hpp"  // Kernel::rmrc_tick, the built-in RMRC's tick
-#include "state.hpp"         // state_tuple, the Python ticks' state
+#include "kernel_model.hpp"     // Kernel::rmrc_tick, the built-in RMRC's tick
+#include "state.hpp"            // state_tuple, the Python ticks' state
+#include "tick_controller.hpp"  // the seam: a controller the kernel can call
 
 namespace ffloop {
 
@@ -127,41 +130,69 @@ class Loop {
       throw std::invalid_argument("integrator " + std::to_string(it) + " not covered");
   }
 
-  // The built-in RMRC (Kernel::rmrc_tick) at every tick; diag (ticks, 3): sigma_min,
-  // damping_sq, scale. finish(tick, t, qd) is called only for a non-finite command (it raises
-  // the Python path's ControllerFault).
+  // The built-in RMRC (Kernel::rmrc_tick, RmrcTick) at every tick; diag (ticks, 3): sigma_min,
+  // damping_sq, scale. finish: see controller_tick.
   void set_rmrc(Kernel &k, Vec momentum, int rows, double gain_position, double gain_orientation,
                 double sigma_threshold, double damping_max, Vec qd_max, Buf2 diag,
                 nb::object finish) {
     need(momentum.shape(0), 6, "momentum");
     if (k.nq() != m_->nq) throw std::invalid_argument("kernel nq != MuJoCo nq");
-    need(diag.shape(0), ticks_, "diag rows");
-    need(diag.shape(1), 3, "diag columns");
-    kernel_ = &k;
-    for (int i = 0; i < 6; ++i) h_[i] = momentum.data()[i];
-    rows_ = rows, gp_ = gain_position, go_ = gain_orientation, sthr_ = sigma_threshold,
-    dmax_ = damping_max;
-    qd_max_.assign(qd_max.data(), qd_max.data() + qd_max.shape(0));
-    diag_ = diag;
-    finish_ = std::move(finish);
-    qd_.resize(k.n());
+    std::vector<double> lim(qd_max.data(), qd_max.data() + qd_max.shape(0));
+    set_controller(std::make_unique<RmrcTick>(k, momentum.data(), rows, gain_position,
+                                              gain_orientation, sigma_threshold, damping_max,
+                                              std::move(lim)),
+                   diag, std::move(finish));
   }
 
-  // The reference of the ticks first_tick.. (p, v (k, 3) [m, m/s]; R (k, 9) row-major and
-  // w (k, 3) or 0 rows: none), evaluated by Python at the times `times` (k,): a tick whose
-  // d->time is not bitwise its table time makes run() return RETABLE (Python re-evaluates).
-  void set_reference(int first_tick, Vec times, Mat p, Mat v, Mat R, Mat w) {
+  // A shared library's freefloat_controller_step (LibraryTick; controller/shared_library.py
+  // called init): step's and the instance's addresses, n joints, diag (ticks, n_diagnostics),
+  // handed (ticks, 13 + 2n): the state each step was handed.
+  void set_library(uintptr_t step, uintptr_t instance, int n, Buf2 diag, Buf2 handed,
+                   nb::object finish) {
+    if (n != m_->nv - FREE_NV) throw std::invalid_argument("library n != the model's joints");
+    need(handed.shape(0), ticks_, "handed rows");
+    need(handed.shape(1), static_cast<size_t>(13 + 2 * n), "handed columns");
+    handed_ = handed;
+    set_controller(std::make_unique<LibraryTick>(step, instance, n,
+                                                 static_cast<int>(diag.shape(1))),
+                   diag, std::move(finish));
+  }
+
+  // The built-in prescribed joint path (PrescribedTick): qd = qd_ref + gain (q_ref - q), the
+  // path from the reference table; handed (ticks, 13 + 2n) as set_library's. finish: see
+  // controller_tick.
+  void set_prescribed(int n, double gain, Buf2 diag, Buf2 handed, nb::object finish) {
+    if (n != m_->nv - FREE_NV) throw std::invalid_argument("n != the model's joints");
+    need(handed.shape(0), ticks_, "handed rows");
+    need(handed.shape(1), static_cast<size_t>(13 + 2 * n), "handed columns");
+    handed_ = handed;
+    set_controller(std::make_unique<PrescribedTick>(n, gain), diag, std::move(finish));
+  }
+
+  // The reference of the ticks first_tick.. (the hand line p, v, a (k, 3) [m, m/s, m/s^2], its
+  // orientation R (k, 9) row-major and w (k, 3), the joint path q, qd, qdd (k, n); each part 0
+  // rows: none), evaluated by Python at the times `times` (k,): a tick whose d->time is not
+  // bitwise its table time makes run() return RETABLE (Python re-evaluates).
+  void set_reference(int first_tick, Vec times, Mat p, Mat v, Mat a, Mat R, Mat w, Mat q, Mat qd,
+                     Mat qdd) {
     const size_t n = times.shape(0);
-    need(p.shape(0), n, "p rows");
-    need(v.shape(0), n, "v rows");
-    ref_first_ = first_tick;
-    ref_t_.assign(times.data(), times.data() + n);
-    ref_p_.assign(p.data(), p.data() + 3 * n);
-    ref_v_.assign(v.data(), v.data() + 3 * n);
-    ref_R_.assign(R.data(), R.data() + R.shape(0) * 9);
-    ref_w_.assign(w.data(), w.data() + w.shape(0) * 3);
-    if (!ref_R_.empty()) need(R.shape(0), n, "R rows");
-    if (!ref_w_.empty()) need(w.shape(0), n, "w rows");
+    ReferenceTable &r = ref_;
+    r.first = first_tick;
+    auto take = [n](std::vector<double> &out, const Mat &x, size_t cols, const char *what) {
+      out.assign(x.data(), x.data() + x.shape(0) * x.shape(1));
+      if (x.shape(0) != 0) {
+        need(x.shape(0), n, what);
+        need(x.shape(1), cols, what);
+      }
+    };
+    r.t.assign(times.data(), times.data() + n);
+    r.nj = q.shape(0) ? static_cast<int>(q.shape(1)) : 0;
+    take(r.p, p, 3, "p"), take(r.v, v, 3, "v"), take(r.a, a, 3, "a");
+    take(r.R, R, 9, "R"), take(r.w, w, 3, "w");
+    take(r.q, q, r.nj, "q"), take(r.qd, qd, r.nj, "qd"), take(r.qdd, qdd, r.nj, "qdd");
+    if (r.p.size() != r.v.size() || (!r.a.empty() && r.a.size() != r.p.size()) ||
+        r.R.size() / 3 != r.w.size() || r.q.size() != r.qd.size() || r.q.size() != r.qdd.size())
+      throw std::invalid_argument("reference parts of different lengths");
   }
 
   // Any controller through the protocol: command(t, make_state(state tuple)) per tick; a
@@ -184,7 +215,7 @@ class Loop {
       if (a < 0 || a >= m_->nu) throw std::invalid_argument("actuator index out of range");
       s.push_back(static_cast<int>(a));
     }
-    const size_t n = kernel_ ? static_cast<size_t>(kernel_->n()) : static_cast<size_t>(n_py_);
+    const size_t n = ctl_ ? static_cast<size_t>(ctl_->n()) : static_cast<size_t>(n_py_);
     if (s.size() != n) throw std::invalid_argument("actuator set size != the joints commanded");
     sel_ = std::move(s);
     rates_ = rates;
@@ -194,9 +225,8 @@ class Loop {
   // Steps k0..k1-1 (polling stop() after each step but the last, as Simulation.batches does).
   int run(int k0, int k1, nb::object stop) {
     if (k0 < 0 || k1 > steps_ || k0 > k1) throw std::invalid_argument("step range");
-    if (!kernel_ && !py_command_.is_valid())
-      throw std::invalid_argument("no controller set (set_rmrc or set_python)");
-    if (kernel_ && !picked_) throw std::invalid_argument("set_selection first");
+    if (!ctl_ && !py_command_.is_valid())
+      throw std::invalid_argument("no controller set (set_rmrc, set_library or set_python)");
     const bool poll = !stop.is_none();
     const int nq = m_->nq, nv = m_->nv, nu = m_->nu;
     double *T = T_.data(), *QP = QP_.data(), *QV = QV_.data(), *CT = CT_.data();
@@ -205,8 +235,8 @@ class Loop {
       const bool tick = k % ce_ == 0;
       if (tick) {
         const int i = k / ce_;
-        if (kernel_) {
-          if (!rmrc(i)) return ffloop::RETABLE;
+        if (ctl_) {
+          if (!controller_tick(i)) return ffloop::RETABLE;
         } else {
           python_tick(i);
         }
@@ -262,30 +292,50 @@ class Loop {
     }
   }
 
-  // One tick of the built-in RMRC; false: the reference table does not hold this tick's time.
-  bool rmrc(int i) {
-    const int j = i - ref_first_;
+  void set_controller(std::unique_ptr<TickController> c, Buf2 diag, nb::object finish) {
+    need(diag.shape(0), ticks_, "diag rows");
+    need(diag.shape(1), static_cast<size_t>(c->n_diagnostics()), "diag columns");
+    diag_ = diag;
+    finish_ = std::move(finish);
+    cmd_.assign(c->n(), 0.0);
+    ctl_ = std::move(c);
+  }
+
+  // One tick of the controller the kernel calls; false: the reference table does not hold this
+  // tick's time. Anything but a finite command of the kind already picked (the first command, a
+  // non-zero status, a non-finite value, the other kind) goes through
+  // finish(tick, t, status, message, kind, command), which raises where the Python loop raises
+  // or, for the first command, picks the actuator set and returns the checked command.
+  bool controller_tick(int i) {
     const double t = d_->time;
-    if (j < 0 || j >= static_cast<int>(ref_t_.size()) || ref_t_[j] != t) return false;
+    const int j = ref_.row(i, t);
+    if (j < 0) return false;
+    double *dg = diag_.data() + static_cast<size_t>(i) * diag_.shape(1);
+    int kind = FF_COMMAND_RATES;
+    std::string message;
+    const TickIn in{i, t, d_->qpos, d_->qvel, &ref_, j};
     const auto c0 = std::chrono::steady_clock::now();
-    double sigma, lam2, scale;
-    kernel_->rmrc_tick(d_->qpos, &ref_p_[3 * j], &ref_v_[3 * j],
-                       ref_R_.empty() ? nullptr : &ref_R_[9 * j],
-                       ref_w_.empty() ? nullptr : &ref_w_[3 * j], h_, rows_, gp_, go_, sthr_,
-                       dmax_, qd_max_, qd_.data(), sigma, lam2, scale);
+    const int status = ctl_->command(in, cmd_.data(), kind, dg, message);
     costs_.data()[i] = std::chrono::duration<double>(std::chrono::steady_clock::now() - c0)
                            .count();
-    double *dg = diag_.data() + 3 * static_cast<size_t>(i);
-    dg[0] = sigma, dg[1] = lam2, dg[2] = scale;
-    for (double x : qd_)
-      if (!std::isfinite(x)) {  // the Python path's refusal, raised by Python
-        double *p;
-        Out1 a = out1(qd_.size(), p);
-        std::copy(qd_.begin(), qd_.end(), p);
-        finish_(i, t, a);
-        throw std::runtime_error("finish() accepted a non-finite command");
-      }
-    for (size_t a = 0; a < sel_.size(); ++a) d_->ctrl[sel_[a]] = qd_[a];
+    if (handed_.is_valid()) ctl_->handed(handed_.data() + static_cast<size_t>(i) * handed_.shape(1));
+    const int n = static_cast<int>(cmd_.size());
+    const bool torques = kind == FF_COMMAND_TORQUES;
+    if (status == FF_OK && picked_ && torques != rates_ && all_finite(cmd_.data(), n)) {
+      write(cmd_.data());
+      return true;
+    }
+    const bool first = !picked_;
+    double *p;
+    Out1 a = out1(cmd_.size(), p);
+    std::copy(cmd_.begin(), cmd_.end(), p);
+    nb::object checked = finish_(i, t, status, message, kind, a);  // raises where Python raises
+    if (status != FF_OK || !first)
+      throw std::runtime_error("finish() accepted a command the loop refuses");
+    if (!picked_) throw std::runtime_error("finish() did not set the actuator set");
+    Vec b = nb::cast<Vec>(checked);
+    need(b.shape(0), cmd_.size(), "finish() result");
+    write(b.data());
     return true;
   }
 
@@ -332,15 +382,11 @@ class Loop {
   int steps_ = 0;
   std::vector<int> sel_;
   int k_ = 0, ticks_done_ = 0;
-  // built-in RMRC
-  Kernel *kernel_ = nullptr;
-  double h_[6] = {0, 0, 0, 0, 0, 0};
-  int rows_ = 3;
-  double gp_ = 0, go_ = 0, sthr_ = 0, dmax_ = 0;
-  std::vector<double> qd_max_, qd_;
-  Buf2 diag_;
-  int ref_first_ = 0;
-  std::vector<double> ref_t_, ref_p_, ref_v_, ref_R_, ref_w_;
+  // a controller the kernel calls (tick_controller.hpp) and its reference
+  std::unique_ptr<TickController> ctl_;
+  std::vector<double> cmd_;
+  Buf2 diag_, handed_;
+  ReferenceTable ref_;
   // a controller through the protocol
   nb::object py_command_, make_state_, finish_;
   int n_py_ = 0;

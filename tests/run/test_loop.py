@@ -68,7 +68,7 @@ def _same(a, b) -> None:
 
 
 @pytest.mark.parametrize(("name", "duration"), [
-    ("seed-momentum", 2.0),  # nonzero momentum, a user-style controller path
+    ("seed-line-rac", 2.0),  # a controller with its own state (RAC's integrated rates)
     ("planar-2dof-loop-torque", 1.0),  # torques: the motors picked by the first command
     ("dual-arm-lines", 1.5),  # two hands, the stacked Python controller
     ("seed-line-fixed-base", 1.5),  # a subclass whose _state override must run
@@ -100,6 +100,31 @@ def test_builtin_rmrc_without_python_is_bitwise_the_python_loop(name):
     assert a.diagnostics.names() == b.diagnostics.names() == ["sigma_min", "damping_sq", "scale"]
     for nm in a.diagnostics.names():
         assert np.array_equal(a.diagnostics.column(nm), b.diagnostics.column(nm))
+
+
+@pytest.mark.parametrize("name", ["planar-2dof-loop", "planar-1dof-sweep", "seed-momentum"])
+def test_builtin_prescribed_path_without_python_is_bitwise_the_python_loop(name):
+    """The prescribed joint path's tick in the kernel (PrescribedTick, the same three
+    operations per joint as Prescribed.command): the run, and the states it was handed."""
+    sc = resolve_scenario(name).with_overrides(duration=2.5)
+    (a, _, _), (b, _, simb) = _pair(sc)
+    assert simb.loop_path == "compiled (prescribed)"
+    _same(a, b)
+    assert np.array_equal(a.handed, b.handed, equal_nan=True)
+    assert not np.isnan(b.handed[:-1]).any()  # the last row: the tick after the last step
+
+
+def test_a_prescribed_subclass_runs_its_own_tick():
+    """A subclass that overrides command() is not replaced by the kernel's formula."""
+    from freefloat.controller.builtin import Prescribed
+
+    class Slower(Prescribed):
+        def command(self, t, state):
+            return 0.5 * super().command(t, state)
+
+    sc = resolve_scenario("planar-2dof-loop").with_overrides(duration=1.0)
+    sim = Simulation(prepare(sc, Slower), compiled=True)
+    assert sim.loop_path == "compiled (python)"
 
 
 @pytest.mark.parametrize("kind", ["quintic", "cycloidal", "trapezoidal"])
@@ -140,8 +165,10 @@ def test_a_reference_table_off_the_clock_is_rebuilt():
                     ce = setup.ctrl_every
                     ks = np.arange(0, k1, ce)
                     t = np.asarray([float(x) for x in ks * setup.dt]) + 1e-9
-                    p, v, _ = loop.ref.hand(t)
-                    loop.loop.set_reference(0, t, p, v, np.zeros((0, 9)), np.zeros((0, 3)))
+                    p, v, a = loop.hand(t)
+                    none = np.zeros((0, 3))
+                    loop.loop.set_reference(0, t, p, v, a, np.zeros((0, 9)), none, none, none,
+                                            none)
             loop._table = shifted
         runs.append(sim.run())
         if corrupt:

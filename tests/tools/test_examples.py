@@ -14,7 +14,7 @@ import pytest
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 SCRIPTS = sorted(EXAMPLES.glob("*.py"))
 # imported by the scripts, not run on their own
-LIBRARIES = {"damped_jstar.py", "stacked_reactionless.py"}
+LIBRARIES = {"damped_jstar.py", "stacked_reactionless.py", "joint_pd.py"}
 TIMEOUT = 300  # [s] wall: each script runs one or two 12 s scenarios (~2 s each)
 
 

@@ -36,7 +36,7 @@ TORQUE_CONTROLLER = "a controller that returns joint torques with its expected a
 
 def _needs_torque(scenario, setup) -> str | None:
     t = scenario.controller.type
-    if t in TORQUE_CONTROLLERS or t == ControllerType.PYTHON:
+    if t in TORQUE_CONTROLLERS or t in (ControllerType.PYTHON, ControllerType.SHARED_LIBRARY):
         return None
     return (f"controller type {t!r} commands joint rates (velocity servos): there is no "
             "torque-level expectation to compare with; use a torque controller "

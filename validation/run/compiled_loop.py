@@ -2,7 +2,7 @@
 :meth:`Simulation.batches <freefloat.validation.run.simulate.Simulation.batches>`, with MuJoCo
 called from C++ on the bindings' own ``mjModel``/``mjData``.
 
-Two modes, picked per run:
+Four modes, picked per run:
 
 - **built-in RMRC** (a controller whose lean tick the kernel covers, ``GjmRmrc.kernel_tick``):
   no Python per tick. The hand reference is evaluated by Python once per batch at the exact
@@ -10,6 +10,18 @@ Two modes, picked per run:
   call gives (``HandLine.scalar_batch``); a tick whose ``d.time`` is not bitwise its table
   time makes the loop hand back and the table is rebuilt from there. The run is then bitwise
   the Python loop's with the kernel's tick (tests/run/test_loop.py).
+- **a shared library** (``[controller] type = "shared_library"``, the C ABI of
+  ``freefloat_controller.h``; :attr:`SharedLibraryController.kernel_library
+  <freefloat.controller.shared_library.SharedLibraryController.kernel_library>`): the loop calls
+  its ``freefloat_controller_step`` itself, no Python per tick, with the references from the
+  same table (the hand line, its orientation, the joint path); bitwise the Python loop's run of
+  the same library (tests/run/test_shared_library.py).
+
+- **the prescribed joint path** (the built-in ``prescribed``, ``Prescribed.kernel_joint_gain``):
+  qd = qd_ref + k (q_ref - q) in the kernel, the path from the same table.
+
+All three go through the kernel's one seam for a controller it can call
+(``kernel/tick_controller.hpp``); a further built-in joins there.
 - **any controller through the protocol**: one Python call per tick, ``command(t, state)``,
   with the state built by the kernel (bitwise :func:`~freefloat.controller.conventions.
   state_from_mj`); a float64 array of the right length and finite is written directly, anything
@@ -97,19 +109,37 @@ class CompiledLoop:
         # that the garbage collector could not see into (nanobind reports such leaks at exit)
         me = weakref.ref(self)
 
-        def finish(i: int, t: float, out) -> np.ndarray:
-            return me()._finish(i, t, out)
+        def finish(i: int, t: float, *out) -> np.ndarray:
+            return me()._finish(i, t, *out)
 
         self.diag = None
+        self.diag_names: tuple[str, ...] = ()
+        library = getattr(ctl, "kernel_library", None) if tick.joints is None else None
+        gain = getattr(ctl, "kernel_joint_gain", None) if tick.joints is None else None
         if rate is not None:
             self.mode = "rmrc"
-            self.ref = ctl.reference
+            self.hand, self.orientation, self.joints = ctl.reference.hand, \
+                ctl.reference.orientation, None
             self.diag = np.zeros((n_ticks, 3))
+            self.diag_names = ("sigma_min", "damping_sq", "scale")
             h, rows, gp, go, sthr, dmax, qd_max = rate.args
             self.loop.set_rmrc(rate.kernel, h, rows, gp, go, sthr, dmax, qd_max, self.diag,
                                finish)
             tick._pick(False)  # joint rates: the velocity servos
             self.loop.set_selection(_indices(tick.sel), True)
+        elif gain is not None:
+            self.mode = "prescribed"
+            self.hand, self.orientation, self.joints = None, None, ctl.path
+            self.diag = np.zeros((n_ticks, 0))
+            self.loop.set_prescribed(tick.n, float(gain), self.diag, raw.handed, finish)
+            tick._pick(False)  # joint rates: the velocity servos
+            self.loop.set_selection(_indices(tick.sel), True)
+        elif library is not None:
+            self.mode = "library"
+            step, instance, n, self.diag_names = library
+            self.hand, self.orientation, self.joints = ctl.hand, ctl.orientation, ctl.joints
+            self.diag = np.zeros((n_ticks, len(self.diag_names)))
+            self.loop.set_library(step, instance, n, self.diag, raw.handed, finish)
         else:
             self.mode = "python"
             handed, calls = raw.handed, iter(range(len(raw.handed)))
@@ -123,13 +153,24 @@ class CompiledLoop:
 
             self.loop.set_python(ctl.command, make_state, finish, tick.n)
 
-    def _finish(self, i: int, t: float, out) -> np.ndarray:
+    def _finish(self, i: int, t: float, *out) -> np.ndarray:
         """Tick i's command through the Python checks (``_Tick.check``); tells the loop the
-        actuator set once the first command picked it."""
+        actuator set once the first command picked it. ``out``: the command (a protocol
+        controller's, or the built-in RMRC's non-finite one), or (status, message, kind,
+        command) of a controller the kernel calls (a library's status raises here)."""
         tick = self.tick
         picked = tick.torque is not None
         tick.tick = i
-        x = tick.check(t, out)
+        if len(out) == 4:
+            status, message, kind, cmd = out
+            if self.mode == "library":
+                from freefloat.controller import shared_library as sl
+
+                if status != sl.FF_OK:
+                    raise sl.step_fault(status, i, t, message)
+                cmd = sl.as_command(kind, cmd, (), np.zeros(0))  # diagnostics: from the table
+            out = (cmd,)
+        x = tick.check(t, out[0])
         if not picked:
             self.loop.set_selection(_indices(tick.sel), not tick.torque)
         return x
@@ -137,7 +178,7 @@ class CompiledLoop:
     def run(self, k0: int, k1: int, stop) -> int:
         """Steps k0..k1-1 (the reference tables rebuilt as the loop asks); a code above."""
         while True:
-            if self.mode == "rmrc" and self._table_from != k0:
+            if self.mode != "python" and self._table_from != k0:
                 self._table(k0, k1)
             code = self.loop.run(k0, k1, stop)
             if code != RETABLE:
@@ -158,18 +199,24 @@ class CompiledLoop:
         clock = np.full(max(k1 - k0, 1), float(self.setup.lm.mj.opt.timestep))
         clock[0] = float(self.d.time)
         times = np.add.accumulate(clock)[ks - k0]
-        hand, orient = self.ref.hand, self.ref.orientation
-        if len(times):  # bit for bit what hand(t) gives per tick on the Python loop
-            p, v, _ = hand.scalar_batch(times)
-        else:
-            p = v = np.zeros((0, 3))
+        hand, orient, joints = self.hand, self.orientation, self.joints
+        p = v = a = np.zeros((0, 3))  # 0 rows: no hand line
+        if hand is not None and len(times):  # bit for bit what hand(t) gives per tick
+            p, v, a = hand.scalar_batch(times)
         R, w = np.zeros((0, 9)), np.zeros((0, 3))  # no orientation reference
-        if orient is not None and len(times):  # per tick: OrientationPath is scalar-only
+        if hand is not None and orient is not None and len(times):  # OrientationPath: scalar
             Rw = [orient(float(x) - hand.start_time)[:2] for x in times]
             R = np.array([np.ascontiguousarray(r).ravel() for r, _ in Rw])
             w = np.array([x for _, x in Rw], dtype=float)
-        self.loop.set_reference(first, times, np.ascontiguousarray(p, dtype=float),
-                                np.ascontiguousarray(v, dtype=float), R, w)
+        n = self.tick.n
+        q = qd = qdd = np.zeros((0, n))  # no joint path
+        if joints is not None and len(times):  # per tick: JointPath is scalar-only
+            q, qd, qdd = (np.array(x) for x in zip(*(joints.with_acceleration(float(x))
+                                                      for x in times), strict=True))
+        f = np.ascontiguousarray
+        self.loop.set_reference(first, times, f(p, dtype=float), f(v, dtype=float),
+                                f(a, dtype=float), f(R, dtype=float), f(w, dtype=float),
+                                f(q, dtype=float), f(qd, dtype=float), f(qdd, dtype=float))
         self._table_from = k0
 
     def finish(self) -> None:
@@ -180,10 +227,9 @@ class CompiledLoop:
         self.tick.tick = done
         raw.tick_costs = self.costs[:done].copy()
         ce = self.setup.ctrl_every
-        if self.diag is not None:
+        if self.diag is not None and self.diag_names:
             raw.diagnostics.set_columns(raw.t[: done * ce: ce][:done], {
-                "sigma_min": self.diag[:done, 0], "damping_sq": self.diag[:done, 1],
-                "scale": self.diag[:done, 2]})
+                nm: self.diag[:done, i] for i, nm in enumerate(self.diag_names)})
         taken = len(range(0, raw.steps, ce))
         raw.ticks = {"qacc": self.qacc[:taken], "qfrc_actuator": self.qfrc[:taken],
                      "R_base": self.R[:taken].reshape(-1, 3, 3)}

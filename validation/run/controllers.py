@@ -24,6 +24,7 @@ import numpy as np
 
 from freefloat.controller.builtin import BUILTIN
 from freefloat.controller.choices import ControllerType
+from freefloat.controller.errors import ControllerError
 from freefloat.controller.protocol import Reference, RobotDescription
 from freefloat.validation.errors import MotorError, ScenarioError
 
@@ -148,6 +149,8 @@ def _build(setup: Any, controller: Any, desc: RobotDescription, src: str) -> Any
     if controller is not None:
         return _construct(controller, desc, dict(c.params or {}), controller.__qualname__,
                           src, "controller")
+    if c.type == ControllerType.SHARED_LIBRARY:
+        return _shared_library(s, desc, src)
     if c.type != ControllerType.PYTHON:
         cls, keys = BUILTIN[c.type]
         return cls(desc, **{k: getattr(c, k) for k in keys})
@@ -160,6 +163,25 @@ def _build(setup: Any, controller: Any, desc: RobotDescription, src: str) -> Any
         key, base, base_is = "controller.entry", Path.cwd(), "the working directory"
     cls = load_class(c.entry, base, src, key, base_is)
     return _construct(cls, desc, dict(c.params or {}), c.entry, src, key)
+
+
+def _shared_library(s: Any, desc: RobotDescription, src: str) -> Any:
+    """The scenario's ``[controller] library`` (C ABI, controller/shared_library.py), loaded and
+    initialised; a relative path is taken in the scenario file's folder (an override typed on
+    the command line was made absolute where it was typed)."""
+    from freefloat.controller.shared_library import SharedLibraryController, SharedLibraryError
+
+    c = s.controller
+    path = Path(c.library)
+    if not path.is_absolute():
+        path = (s.path.parent if s.path is not None else Path.cwd()) / path
+    key = "--controller" if "controller.library" in s.overrides else s.where("controller.library")
+    try:
+        return SharedLibraryController(desc, path, dict(c.params or {}))
+    except (SharedLibraryError, ControllerError) as exc:
+        where = "the scenario file's folder" if s.path is not None else "the working directory"
+        raise ScenarioError(src, key, f"{exc}", f"a relative library path is taken in {where}"
+                            f" ({path.parent}).") from None
 
 
 def motor_error(setup: Any, problem: str) -> MotorError:

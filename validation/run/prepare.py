@@ -259,7 +259,7 @@ def _servo_modes(setup: RunSetup) -> None:
     if c.type in TORQUE_CONTROLLERS:  # the servos are switched off in a torque run
         return
     gains = {"prescribed": ("joint_gain",)}.get(
-        c.type, () if c.type == "python" else ("gain_position",) +
+        c.type, () if c.type in ("python", "shared_library") else ("gain_position",) +
         (("gain_orientation",) if c.task == "pose" else ()))
     over = [(g, float(getattr(c, g))) for g in gains
             if float(getattr(c, g)) > servo.SLOW_RATIO * lam]

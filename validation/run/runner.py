@@ -395,6 +395,13 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
         # > 1: slower than real time (reported, not a failure)
         "mean_tick_per_control_period": float(costs.mean() / setup.ctrl_dt) if len(costs)
         else None}
+    if s.controller.type == "shared_library":  # the flight code's identity, as loaded
+        from freefloat.controller.shared_library import ABI_VERSION
+
+        ctl = setup.controller
+        out["controller"].update({"library": getattr(ctl, "library", s.controller.library),
+                                  "abi_version": ABI_VERSION,
+                                  "diagnostics": list(getattr(ctl, "diagnostic_names", ()))})
     return out
 
 

@@ -336,12 +336,30 @@ def _cross_checks(sp: str, text: str, controller: Controller, trajectory: Trajec
         raise ScenarioError(sp, "controller.entry", "type = \"python\" needs the controller "
                             "class.", "add entry = \"my_pkg.ctl:MyController\" or "
                             "entry = \"controllers/my_ctl.py:MyController\".")
-    if ctype != ControllerType.PYTHON and (controller.entry or controller.params):
+    lib = ControllerType.SHARED_LIBRARY
+    if ctype == lib and not controller.library:
+        raise ScenarioError(sp, "controller.library", "type = \"shared_library\" needs the "
+                            "library.", "add library = \"build/libmy_controller.so\" (relative "
+                            "to the scenario file's folder; README: Flight code in the loop).")
+    if ctype != lib and controller.library:
+        raise ScenarioError(sp, at(text, "controller", "library"), "only type = "
+                            "\"shared_library\" takes `library`.", "remove it, or set type = "
+                            "\"shared_library\".")
+    if ctype not in (ControllerType.PYTHON, lib) and (controller.entry or controller.params):
         bad = "entry" if controller.entry else "params"
         raise ScenarioError(sp, at(text, "controller", bad), f"only type = \"python\" takes "
                             f"`{bad}` (a built-in controller is configured by the [controller] "
                             "keys).", "remove it, or set type = \"python\".")
+    if ctype == lib and controller.entry:
+        raise ScenarioError(sp, at(text, "controller", "entry"), "type = \"shared_library\" "
+                            "takes `library`, not `entry`.", "remove entry.")
     if ctype == ControllerType.PYTHON:
+        return
+    if ctype == lib:
+        if trajectory is None and prescribed is None:
+            raise ScenarioError(sp, "trajectory", "a shared-library controller needs a "
+                                "reference: a [trajectory] (the hand line) or a [prescribed] "
+                                "table (the joint path).")
         return
     if ctype == ControllerType.GJM_RAC and controller.nullspace != Nullspace.NONE:
         raise ScenarioError(sp, at(text, "controller", "nullspace"),

@@ -85,8 +85,12 @@ class Controller:
                                   "fast_damping)")
     entry: str | None = key(None, types=str, doc="type = \"python\": \"package.module:Class\" "
                             "or \"path/to/file.py:Class\" (relative to the scenario file)")
+    library: str | None = key(None, types=str, doc="type = \"shared_library\": the controller's "
+                              ".so (C ABI of freefloat_controller.h; relative to the scenario "
+                              "file)")
     params: dict | None = key(None, types=dict, doc="type = \"python\": keyword arguments of "
-                              "the controller's constructor")
+                              "the controller's constructor; type = \"shared_library\": handed "
+                              "to its init (typed scalars and the table as JSON)")
 
 
 @dataclass(frozen=True)

@@ -141,7 +141,13 @@ def _apply_overrides(self: Scenario, timestep: float | None, integrator: str | N
     if record_rate is not None:
         out = replace(out, record=Record(rate=_rate(src, "record", record_rate)))
         done.add("record")
-    if controller is not None:
+    if controller is not None and controller.endswith((".so", ".dylib", ".dll")):
+        out = replace(out, controller=replace(out.controller,
+                                              type=ControllerType.SHARED_LIBRARY, entry=None,
+                                              library=str(Path(controller).resolve()),
+                                              params=None))
+        done.add("controller.library")
+    elif controller is not None:
         mod, sep, cls = controller.rpartition(":")
         if mod.endswith(".py") and sep:
             controller = f"{Path(mod).resolve()}:{cls}"  # relative to where it was typed

@@ -136,6 +136,13 @@ def _cmd_import_urdf(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_include_dir(args: argparse.Namespace) -> int:
+    from freefloat.controller.shared_library import include_dir
+
+    print(include_dir())
+    return EXIT_OK
+
+
 def _cmd_campaign(args: argparse.Namespace) -> int:
     from freefloat.validation.studies.campaign.cli import run_campaign_command
 
@@ -202,9 +209,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--spawn", action="store_true", help="stream live to a spawned viewer")
     p.add_argument("--connect", metavar="URL", help="stream live to a running viewer (gRPC URL)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or check table")
-    p.add_argument("--controller", metavar="FILE.py:CLASS|MODULE:CLASS",
+    p.add_argument("--controller", metavar="FILE.py:CLASS|MODULE:CLASS|LIB.so",
                    help="run your own controller (the protocol of freefloat.controller."
-                   "protocol) instead of the scenario's")
+                   "protocol, or a shared library through the C ABI of freefloat_controller.h) "
+                   "instead of the scenario's")
     _prove_flag(p)
     _overrides(p)
     p.set_defaults(func=_cmd_run)
@@ -265,6 +273,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "follows from the fastest mode")
     p.add_argument("--force", action="store_true", help="overwrite -o if it exists")
     p.set_defaults(func=_cmd_import_urdf)
+    p = sub.add_parser("include-dir", help="print the folder of freefloat_controller.h (the C "
+                       "ABI of shared-library controllers): cc -I\"$(freefloat include-dir)\"")
+    p.set_defaults(func=_cmd_include_dir)
     p = sub.add_parser("bench", help="benchmark the harness against the raw engines")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--short", action="store_true", help="few repetitions (CI smoke run)")

@@ -27,6 +27,7 @@ from freefloat.controller.conventions import FREE_NV, pin_q_from_state_into, sta
 from freefloat.models import model_path
 from freefloat.validation.model.loader import load_model
 from freefloat.validation.scenario import resolve_scenario
+from freefloat.validation.tools.bench.library import library_ticks
 from freefloat.validation.tools.bench.loops import (
     FIXED_COST_DURATION_S,
     _timed_run,
@@ -151,6 +152,8 @@ def measure(short: bool = False) -> dict:
                                                             walls[label])
     res["real_time_factor"] = r.summary["steps"] * r.summary["parameters"]["timestep"] / \
         res["scenario_wall_recording_on_s"]
+    # flight code in the loop: a C controller's tick beside the built-in's (bench/library.py)
+    res.update(library_ticks(sc, 1 if short else 5))
     res["startup_s"] = _startup(1 if short else 3)
     res["cli_run_seed_line_s"] = _cli_run(1 if short else 3)
     res["cli_refusal_s"] = _cli_refusal(1 if short else 3)
@@ -229,5 +232,8 @@ def run_bench(args: argparse.Namespace) -> int:
         if f"loop_path_{p}" in res:
             print(f"{'loop with kernel ' + p:40s} {res[f'loop_path_{p}']}")
     print(f"{'torque_rac_tick_ratio (per tick / RK4)':40s} {res['torque_rac_tick_ratio']:10.2f} x")
+    for k in ("loop_path_c_library", "loop_path_builtin_rmrc", "c_library"):
+        if k in res:  # which loop ran the C controller (no Python per tick: compiled (library))
+            print(f"{k:40s} {res[k]}")
     _print_paths(res)
     return 0
