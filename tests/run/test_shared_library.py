@@ -72,7 +72,7 @@ def library_scenario(name: str, lib: Path, params: dict[str, float], drop: tuple
             continue
         out.append(ln)
     out.append("[controller.params]")
-    out += [f"{k} = {v!r}" for k, v in params.items()]
+    out += [f"{k} = {json.dumps(v)}" for k, v in params.items()]  # TOML for these types
     return "\n".join(out) + "\n"
 
 
@@ -276,3 +276,72 @@ def test_a_failing_step_ends_the_run_at_its_tick_on_both_loops(faulty, tmp_path,
     assert raw.status == "controller_error"
     assert raw.controller_error["tick"] == 5
     assert message in raw.controller_error["error"], raw.controller_error
+
+
+def test_the_ctypes_mirror_has_the_header_s_layout(tmp_path):
+    """Every field of the four structs at the offset and of the size the C compiler gives the
+    header (the ABI the Python loop speaks is the one the library was compiled against)."""
+    from freefloat.controller import shared_library as sl
+
+    structs = {"ff_description": sl.Description, "ff_input": sl.Input, "ff_output": sl.Output,
+               "ff_diagnostic_names": sl.DiagnosticNames}
+    lines = ['#include <stdio.h>', '#include "freefloat_controller.h"', "int main(void) {"]
+    for cname, py in structs.items():
+        lines.append(f'  printf("{cname} size %zu\\n", sizeof({cname}));')
+        for field, _ in py._fields_:
+            lines.append(f'  printf("{cname} {field} %zu %zu\\n", offsetof({cname}, {field}), '
+                         f'sizeof((({cname} *)0)->{field}));')
+    lines.append('  printf("abi %u\\n", FREEFLOAT_CONTROLLER_ABI_VERSION);\n  return 0;\n}')
+    src = tmp_path / "layout.c"
+    src.write_text("\n".join(lines) + "\n")
+    exe = tmp_path / "layout"
+    p = subprocess.run([CC, "-std=c99", "-Wall", "-Werror", f"-I{include_dir()}", str(src), "-o",
+                        str(exe)], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    out = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split("\n")
+    seen = 0
+    for ln in filter(None, out):
+        parts = ln.split()
+        if parts[0] == "abi":
+            assert int(parts[1]) == sl.ABI_VERSION
+            continue
+        py = structs[parts[0]]
+        if parts[1] == "size":
+            assert int(parts[2]) == __import__("ctypes").sizeof(py), parts[0]
+            continue
+        f = getattr(py, parts[1])
+        assert (f.offset, f.size) == (int(parts[2]), int(parts[3])), (parts[0], parts[1])
+        seen += 1
+    assert seen == sum(len(py._fields_) for py in structs.values())
+
+
+def test_params_reach_init_typed_and_as_json(tmp_path):
+    """[controller.params] as typed scalars (ff_param) and the whole table as JSON, strings and
+    arrays included; a library can refuse what it does not understand, by name."""
+    src = tmp_path / "echo.c"
+    src.write_text(textwrap.dedent('''
+        #include <stdio.h>
+        #include <string.h>
+        #include "freefloat_controller.h"
+        uint32_t freefloat_controller_abi_version(void) { return FREEFLOAT_CONTROLLER_ABI_VERSION; }
+        int32_t freefloat_controller_init(const ff_description *d, void **inst,
+                                          ff_diagnostic_names *names, char *msg, size_t size) {
+          (void)inst; (void)names;
+          snprintf(msg, size, "gain=%g has_x=%d flag=%g json=%s", ff_param(d, "gain", -1),
+                   ff_has_param(d, "x"), ff_param(d, "flag", -1), d->params_json);
+          return 1;  /* refuse, to show what init saw */
+        }
+        int32_t freefloat_controller_step(void *i, const ff_input *in, ff_output *o) {
+          (void)i; (void)in; (void)o; return 0; }
+        void freefloat_controller_terminate(void *i) { (void)i; }
+    '''))
+    lib = build(src, tmp_path / "libecho.so")
+    text = library_scenario("seed-line", lib, {"gain": 2.5, "flag": True, "mode": "fast",
+                                               "weights": [1.0, 2.0]}, ("gain_position", "task"))
+    from freefloat.validation.errors import ScenarioError
+
+    with pytest.raises(ScenarioError) as exc:
+        prepare(parse_scenario(text, tmp_path / "echo.toml"))
+    msg = str(exc.value)
+    assert "init returned status 1: gain=2.5 has_x=0 flag=1 json=" in msg
+    assert '{"flag": true, "gain": 2.5, "mode": "fast", "weights": [1.0, 2.0]}' in msg
