@@ -112,12 +112,13 @@ KERNEL = Extension(
     # one unit per part (kernel/bindings.hpp: which binds what), compiled in parallel: the
     # longest first (kernel_model, bind_analysis: Pinocchio's algorithms; nanobind's own sources)
     sources=["kernel/kernel_model.cpp", "kernel/bind_analysis.cpp", "kernel/nanobind_core.cpp",
+             "kernel/dynamics.cpp",
              "kernel/bind_loop.cpp", "kernel/bind_model.cpp", "kernel/bind_state.cpp",
              "kernel/module.cpp"],
     # the headers the units include: all rebuilt when one changes (MANIFEST.in ships them)
     depends=["kernel/common.hpp", "kernel/kernel_model.hpp", "kernel/jstar.hpp",
              "kernel/pybuf.hpp", "kernel/analysis.hpp", "kernel/loop.hpp", "kernel/state.hpp",
-             "kernel/bindings.hpp", "kernel/tick_controller.hpp",
+             "kernel/bindings.hpp", "kernel/tick_controller.hpp", "kernel/dynamics.hpp",
              "controller/include/freefloat_controller.h"],
     define_macros=[*PINOCCHIO_DEFINES, ("NDEBUG", None), ("NB_COMPACT_ASSERTIONS", None)],
     # -O3: 15 % less J* at 50 joints than -O2 (measured); no -march: the wheel runs on any

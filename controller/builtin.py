@@ -168,6 +168,22 @@ class GjmRac:
         self.acc = ResolvedAccelerationController(rate, kp=kp, kv=kv)
         self._qd_cmd: np.ndarray | None = None
 
+    @property
+    def kernel_builtin(self) -> tuple[str, tuple] | None:
+        """("rac_rate", the arguments of the compiled loop's RacRateTick) where the kernel
+        covers this controller (kernel/tick_controller.hpp: a position task, the kernel attached
+        to its robot, :meth:`command` not overridden), else None."""
+        r = self.acc.rate
+        kern = getattr(r.robot, "kernel", None)
+        if (kern is None or r.rows != 3 or r.momentum is None
+                or type(self).command is not GjmRac.command):
+            return None
+        qd_max = np.empty(0) if r.qd_max is None else np.asarray(r.qd_max, dtype=float)
+        return "rac_rate", (kern, np.asarray(r.momentum, dtype=float), float(self.acc.kp),
+                            float(self.acc.kv), float(r.dls.sigma_threshold),
+                            float(r.dls.damping_max), float(self.acc.fd_step), float(self.dt),
+                            qd_max)
+
     def command(self, t: float, state: RobotState) -> Command:
         """Integrated joint-rate command [rad/s] at t [s]."""
         hand, orient = self.ref.hand, self.ref.orientation
@@ -248,6 +264,20 @@ class GjmRacTorque(_TorqueLevel):
         self.acc = ResolvedAccelerationController(rate, kp=kp, kv=kv)
         self._init_dynamics(robot)
 
+    @property
+    def kernel_builtin(self) -> tuple[str, tuple] | None:
+        """("rac_torque", the arguments of the compiled loop's RacTorqueTick) where the kernel
+        covers this controller (kernel/tick_controller.hpp: a position task, no null-space
+        term, the kernel attached to its robot, :meth:`command` not overridden), else None."""
+        r = self.acc.rate
+        kern = getattr(r.robot, "kernel", None)
+        if (kern is None or self.reactionless or r.rows != 3 or r.momentum is None
+                or type(self).command is not GjmRacTorque.command):
+            return None
+        return "rac_torque", (kern, np.asarray(r.momentum, dtype=float), float(self.acc.kp),
+                              float(self.acc.kv), float(r.dls.sigma_threshold),
+                              float(r.dls.damping_max), float(self.acc.fd_step), self.tau_max)
+
     def command(self, t: float, state: RobotState) -> Command:
         """Joint torques [N m] at t [s], with the accelerations they produce."""
         hand, orient = self.ref.hand, self.ref.orientation
@@ -284,6 +314,15 @@ class ComputedTorque(_TorqueLevel):
         self.path = robot.reference.joints
         self.kp, self.kv = float(kp), float(kv)
         self._init_dynamics(robot)
+        self._kernel = getattr(robot.robot, "kernel", None)
+
+    @property
+    def kernel_builtin(self) -> tuple[str, tuple] | None:
+        """("computed_torque", the arguments of the compiled loop's ComputedTorqueTick) where
+        the kernel is attached and :meth:`command` is not overridden, else None."""
+        if self._kernel is None or type(self).command is not ComputedTorque.command:
+            return None
+        return "computed_torque", (self._kernel, self.kp, self.kv, self.tau_max)
 
     def command(self, t: float, state: RobotState) -> Command:
         """Joint torques [N m] at t [s], with the accelerations they produce."""

@@ -262,17 +262,7 @@ void Kernel::rmrc_tick(const double *qpos, const double *p_des, const double *v_
   const auto J = Jstar_.topRows(rows);
   Eigen::Map<Eigen::VectorXd> qdv(pq, n_);
   if (rows == 3) {
-    // the closed-form 3x3 algebra of DampedInverse.solve, same operation order
-    const Eigen::Matrix3d A = J * J.transpose();
-    double lo, mid, hi;
-    sym3_eigs(A, lo, mid, hi);
-    if (mid < TRIG_RELIABLE * hi)
-      lo = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(A, Eigen::EigenvaluesOnly)
-               .eigenvalues()[0];
-    sigma_min = std::sqrt(std::max(lo, 0.0));
-    lam2 = damping_sq(sigma_min, sigma_threshold, damping_max);
-    const Eigen::Vector3d y = solve3(A, lam2, u.head<3>());
-    qdv.noalias() = J.transpose() * y;
+    dls3(Jstar_, u.head<3>(), sigma_threshold, damping_max, pq, sigma_min, lam2);
   } else {
     // J = U S V^T  =>  J^T (J J^T + l^2 I)^-1 u = V diag(s / (s^2 + l^2)) U^T u
     Eigen::JacobiSVD<Eigen::MatrixXd> svd(J, Eigen::ComputeThinU | Eigen::ComputeThinV);
@@ -293,6 +283,22 @@ void Kernel::rmrc_tick(const double *qpos, const double *p_des, const double *v_
       scale = 1.0 / ratio;
     }
   }
+}
+
+// the closed-form 3x3 algebra of DampedInverse.solve, same operation order (J3: J*'s top rows)
+void Kernel::dls3(const Eigen::MatrixXd &J3, const Eigen::Vector3d &u, double sigma_threshold,
+                  double damping_max, double *out, double &sigma_min, double &lam2) {
+  const auto J = J3.topRows(3);
+  const Eigen::Matrix3d A = J * J.transpose();
+  double lo, mid, hi;
+  sym3_eigs(A, lo, mid, hi);
+  if (mid < TRIG_RELIABLE * hi)
+    lo = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(A, Eigen::EigenvaluesOnly)
+             .eigenvalues()[0];
+  sigma_min = std::sqrt(std::max(lo, 0.0));
+  lam2 = damping_sq(sigma_min, sigma_threshold, damping_max);
+  const Eigen::Vector3d y = solve3(A, lam2, u);
+  Eigen::Map<Eigen::VectorXd>(out, J.cols()).noalias() = J.transpose() * y;
 }
 
 // FreeFloatingRobot.base_frame_maps_batch at k joint configurations Q (k, n), base at the

@@ -101,6 +101,15 @@ class Kernel {
   // For the equivalence test: (A_G (6, nv), com (3,)) at a Pinocchio q (nq,).
   nb::tuple centroidal(Vec q);
 
+  // what j_star() left: J* (6, n) and the momentum -> ee twist map Me (the drift is Me h)
+  const Eigen::MatrixXd &jstar() const { return Jstar_; }
+  const Mat6 &ee_momentum_map() const { return Me_; }
+
+  // DampedInverse.solve of a position task (rows 3), as rmrc_tick does it: qd = J^T (J J^T +
+  // lambda^2 I)^-1 u with lambda^2 from sigma_min (the closed-form 3x3 algebra).
+  static void dls3(const Eigen::MatrixXd &J3, const Eigen::Vector3d &u, double sigma_threshold,
+                   double damping_max, double *out, double &sigma_min, double &lam2);
+
  private:
   static double damping_sq(double sigma_min, double sigma_threshold, double damping_max);
 

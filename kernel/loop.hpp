@@ -158,6 +158,43 @@ class Loop {
                    diag, std::move(finish));
   }
 
+  // The built-in torque controllers at the tick (tick_controller.hpp): computed torque on the
+  // joint path (gains kp [1/s^2], kv [1/s]) or, with a hand line, the torque-level RAC with J*
+  // (position task: momentum (6), kp, kv, sigma_threshold, damping_max, fd_step [s]); tau_max
+  // (n) or empty; diag (ticks, 2 or 4); handed (ticks, 13 + 2n); expect (ticks, nv): what the
+  // torques are to do (RawRun.expect). finish: see controller_tick.
+  void set_computed_torque(Kernel &k, double kp, double kv, Vec tau_max, Buf2 diag, Buf2 handed,
+                           Buf2 expect, nb::object finish) {
+    torque_buffers(k, handed, expect);
+    set_controller(std::make_unique<ComputedTorqueTick>(k, kp, kv, vec(tau_max)), diag,
+                   std::move(finish));
+  }
+  void set_rac_torque(Kernel &k, Vec momentum, double kp, double kv, double sigma_threshold,
+                      double damping_max, double fd_step, Vec tau_max, Buf2 diag, Buf2 handed,
+                      Buf2 expect, nb::object finish) {
+    need(momentum.shape(0), 6, "momentum");
+    torque_buffers(k, handed, expect);
+    set_controller(std::make_unique<RacTorqueTick>(k, momentum.data(), kp, kv, sigma_threshold,
+                                                   damping_max, fd_step, vec(tau_max)),
+                   diag, std::move(finish));
+  }
+
+  // The built-in RAC at rate level (RacRateTick): as set_rac_torque's, with the control period
+  // dt [s] and the joint-rate limits qd_max (n) or empty; diag (ticks, 3); handed (ticks,
+  // 13 + 2n).
+  void set_rac_rate(Kernel &k, Vec momentum, double kp, double kv, double sigma_threshold,
+                    double damping_max, double fd_step, double dt, Vec qd_max, Buf2 diag,
+                    Buf2 handed, nb::object finish) {
+    need(momentum.shape(0), 6, "momentum");
+    if (k.nq() != m_->nq) throw std::invalid_argument("kernel nq != MuJoCo nq");
+    need(handed.shape(0), ticks_, "handed rows");
+    need(handed.shape(1), static_cast<size_t>(13 + 2 * k.n()), "handed columns");
+    handed_ = handed;
+    set_controller(std::make_unique<RacRateTick>(k, momentum.data(), kp, kv, sigma_threshold,
+                                                 damping_max, fd_step, dt, vec(qd_max)),
+                   diag, std::move(finish));
+  }
+
   // The built-in prescribed joint path (PrescribedTick): qd = qd_ref + gain (q_ref - q), the
   // path from the reference table; handed (ticks, 13 + 2n) as set_library's. finish: see
   // controller_tick.
@@ -292,6 +329,20 @@ class Loop {
     }
   }
 
+  static std::vector<double> vec(const Vec &x) {
+    return std::vector<double>(x.data(), x.data() + x.shape(0));
+  }
+
+  void torque_buffers(const Kernel &k, Buf2 handed, Buf2 expect) {
+    if (k.nq() != m_->nq) throw std::invalid_argument("kernel nq != MuJoCo nq");
+    need(handed.shape(0), ticks_, "handed rows");
+    need(handed.shape(1), static_cast<size_t>(13 + 2 * k.n()), "handed columns");
+    need(expect.shape(0), ticks_, "expect rows");
+    need(expect.shape(1), static_cast<size_t>(m_->nv), "expect columns");
+    handed_ = handed;
+    expect_ = expect;
+  }
+
   void set_controller(std::unique_ptr<TickController> c, Buf2 diag, nb::object finish) {
     need(diag.shape(0), ticks_, "diag rows");
     need(diag.shape(1), static_cast<size_t>(c->n_diagnostics()), "diag columns");
@@ -319,6 +370,8 @@ class Loop {
     costs_.data()[i] = std::chrono::duration<double>(std::chrono::steady_clock::now() - c0)
                            .count();
     if (handed_.is_valid()) ctl_->handed(handed_.data() + static_cast<size_t>(i) * handed_.shape(1));
+    if (expect_.is_valid())
+      ctl_->expectation(expect_.data() + static_cast<size_t>(i) * expect_.shape(1));
     const int n = static_cast<int>(cmd_.size());
     const bool torques = kind == FF_COMMAND_TORQUES;
     if (status == FF_OK && picked_ && torques != rates_ && all_finite(cmd_.data(), n)) {
@@ -385,7 +438,7 @@ class Loop {
   // a controller the kernel calls (tick_controller.hpp) and its reference
   std::unique_ptr<TickController> ctl_;
   std::vector<double> cmd_;
-  Buf2 diag_, handed_;
+  Buf2 diag_, handed_, expect_;
   ReferenceTable ref_;
   // a controller through the protocol
   nb::object py_command_, make_state_, finish_;

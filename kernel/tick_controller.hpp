@@ -6,6 +6,10 @@
 //   RmrcTick       the built-in RMRC's lean tick (Kernel::rmrc_tick, controller/rmrc.py)
 //   PrescribedTick the built-in prescribed joint path, qd = qd_ref + k (q_ref - q)
 //                  (controller/builtin.py, Prescribed)
+//   ComputedTorqueTick  the built-in computed torque on the joint path (ComputedTorque)
+//   RacTorqueTick  the built-in resolved-acceleration control with J* at torque level, position
+//                  task (GjmRacTorque without a null-space term)
+//   RacRateTick    the same RAC integrated into a rate command (GjmRac, position task)
 //   LibraryTick    a shared library's freefloat_controller_step (the C ABI of
 //                  controller/include/freefloat_controller.h; controller/shared_library.py
 //                  loads it and calls init, Python hands the loop the step function and instance)
@@ -18,6 +22,7 @@
 // calls give, so both loops hand the controller the same numbers.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -26,6 +31,7 @@
 
 #include "../controller/include/freefloat_controller.h"
 #include "common.hpp"
+#include "dynamics.hpp"
 #include "kernel_model.hpp"
 #include "state.hpp"
 
@@ -66,6 +72,10 @@ class TickController {
   // the state this tick was handed, (13 + 2n): p, quat, v, w, q, qd (RawRun.handed's row);
   // false: none (a controller that reads MuJoCo's qpos itself, as the RMRC's kernel tick)
   virtual bool handed(double *) const { return false; }
+  // what the torques are expected to do, (6 + n): the base acceleration world-aligned
+  // [origin [m/s^2]; angular [rad/s^2]] and the joint accelerations (RawRun.expect's row);
+  // false: no expectation (a rate command)
+  virtual bool expectation(double *) const { return false; }
 };
 
 // A controller that is handed freefloat's state (RobotState's conventions), as the C ABI's
@@ -155,6 +165,168 @@ class RmrcTick : public TickController {
 
 // A shared library's step (C ABI): the input struct filled from MuJoCo's state with the
 // arithmetic of conventions.state_from_mj (state.hpp) and from the reference row.
+// The torque level shared by the built-in torque ticks (builtin._TorqueLevel._torques): the
+// free-floating inverse dynamics of the wanted joint accelerations, clipped to the motors'
+// limits, with what the torques do as the expectation; diagnostics (..., saturated, tau_peak).
+class TorqueTick : public StateTick {
+ public:
+  TorqueTick(const Kernel &k, std::vector<double> tau_max)
+      : StateTick(k.n()), dyn_(k), tau_max_(std::move(tau_max)), qdd_(k.n()), expect_(6 + k.n()) {}
+  bool expectation(double *row) const override {
+    std::memcpy(row, expect_.data(), sizeof(double) * expect_.size());
+    return true;
+  }
+
+ protected:
+  // tau into cmd from the joint accelerations qdd_; diag[0] saturated, diag[1] tau_peak
+  void torques(const TickIn &in, double *cmd, double *diag) {
+    dyn_.torques(in.qpos, in.qvel, qdd_.data(), tau_max_, cmd, expect_.data() + 6,
+                 expect_.data(), diag[0], diag[1]);
+  }
+  FreeDynamics dyn_;
+  std::vector<double> tau_max_, qdd_, expect_;
+};
+
+// ComputedTorque.command: qdd = qdd_ref + kv (qd_ref - qd) + kp (q_ref - q), then the torques.
+class ComputedTorqueTick : public TorqueTick {
+ public:
+  ComputedTorqueTick(const Kernel &k, double kp, double kv, std::vector<double> tau_max)
+      : TorqueTick(k, std::move(tau_max)), kp_(kp), kv_(kv) {}
+  int command(const TickIn &in, double *cmd, int &kind, double *diag, std::string &) override {
+    fill_state(in);
+    const ReferenceTable &r = *in.ref;
+    const size_t o = static_cast<size_t>(r.nj) * static_cast<size_t>(in.row);
+    for (int i = 0; i < n_; ++i)
+      qdd_[i] = r.qdd[o + i] + kv_ * (r.qd[o + i] - qd_[i]) + kp_ * (r.q[o + i] - q_[i]);
+    torques(in, cmd, diag);
+    kind = FF_COMMAND_TORQUES;
+    return FF_OK;
+  }
+  int n_diagnostics() const override { return 2; }  // saturated, tau_peak
+
+ private:
+  double kp_, kv_;
+};
+
+// ResolvedAccelerationController.command, position task (the RAC of GjmRac and GjmRacTorque):
+// qdd = J*^# (a_des + kv (v_des - xd) + kp (p_des - p_ee) - c), xd = J* qd + drift, c its time
+// derivative at qdd = 0 by a central difference along the state's own motion (p + v dt,
+// exp3(w dt) R, q + qd dt; the momentum held).
+class RacAccel {
+ public:
+  RacAccel(Kernel &k, const double *h, double kp, double kv, double sthr, double dmax,
+           double fd_step)
+      : k_(k), kp_(kp), kv_(kv), sthr_(sthr), dmax_(dmax), fd_(fd_step), J_(3, k.n()),
+        qs_(k.n()) {
+    for (int i = 0; i < 6; ++i) h_[i] = h[i];
+  }
+  // qdd (n) at the state `in` (StateTick's ff_input, q, qd) for reference row j
+  void qdd(const ff_input &in, const double *q, const double *qdp, const ReferenceTable &r,
+           size_t j, double *out, double &sigma, double &lam2) {
+    const int n = k_.n();
+    const Eigen::Map<const Eigen::VectorXd> qd(qdp, n);
+    const Eigen::Vector3d xd = task_velocity(in.p_world_base, in.quat_world_base, q, qd);
+    J_ = k_.jstar().topRows(3);
+    const Eigen::Vector3d p_ee = k_.data().oMf[k_.ee_frame()].translation();
+    const Eigen::Matrix3d R = Eigen::Quaterniond(in.quat_world_base[0], in.quat_world_base[1],
+                                                 in.quat_world_base[2], in.quat_world_base[3])
+                                  .toRotationMatrix();
+    const Eigen::Vector3d w(in.w_world_base[0], in.w_world_base[1], in.w_world_base[2]);
+    Eigen::Vector3d x_at[2];
+    for (int s = 0; s < 2; ++s) {
+      const double dt = (s == 0 ? 1.0 : -1.0) * fd_;
+      double p1[3], quat1[4];
+      for (int a = 0; a < 3; ++a) p1[a] = in.p_world_base[a] + in.v_world_base[a] * dt;
+      const Eigen::Quaterniond q1(Eigen::Matrix3d(pin::exp3(Eigen::Vector3d(w * dt)) * R));
+      quat1[0] = q1.w(), quat1[1] = q1.x(), quat1[2] = q1.y(), quat1[3] = q1.z();
+      for (int a = 0; a < n; ++a) qs_[a] = q[a] + qdp[a] * dt;
+      x_at[s] = task_velocity(p1, quat1, qs_.data(), qd);
+    }
+    const Eigen::Vector3d c = (x_at[0] - x_at[1]) / (2 * fd_);
+    Eigen::Vector3d u;
+    for (int a = 0; a < 3; ++a)
+      u[a] = r.a[3 * j + a] + kv_ * (r.v[3 * j + a] - xd[a]) + kp_ * (r.p[3 * j + a] - p_ee[a]) -
+             c[a];
+    Kernel::dls3(J_, u, sthr_, dmax_, out, sigma, lam2);
+  }
+
+ private:
+  // J* qd + drift (3,) at the pose (p, quat (w, x, y, z), q); leaves J* and the hand in k_
+  Eigen::Vector3d task_velocity(const double *p, const double *quat, const double *q,
+                                const Eigen::Map<const Eigen::VectorXd> &qd) {
+    k_.set_q(p, quat, q);
+    k_.j_star();
+    const Eigen::Map<const Vec6> h(h_);
+    Eigen::Vector3d out = k_.jstar().topRows(3) * qd;
+    if (!h.isZero(0)) out += (k_.ee_momentum_map() * h).head<3>();
+    return out;
+  }
+  Kernel &k_;
+  double h_[6];
+  double kp_, kv_, sthr_, dmax_, fd_;
+  Eigen::MatrixXd J_;
+  std::vector<double> qs_;
+};
+
+// GjmRacTorque.command (position task, no null-space term): the RAC's qdd, then the torques.
+// Diagnostics: sigma_min, damping_sq, saturated, tau_peak.
+class RacTorqueTick : public TorqueTick {
+ public:
+  RacTorqueTick(Kernel &k, const double *h, double kp, double kv, double sthr, double dmax,
+                double fd_step, std::vector<double> tau_max)
+      : TorqueTick(k, std::move(tau_max)), rac_(k, h, kp, kv, sthr, dmax, fd_step) {}
+  int command(const TickIn &in, double *cmd, int &kind, double *diag, std::string &) override {
+    fill_state(in);
+    rac_.qdd(in_, q_.data(), qd_.data(), *in.ref, static_cast<size_t>(in.row), qdd_.data(),
+             diag[0], diag[1]);
+    torques(in, cmd, diag + 2);
+    kind = FF_COMMAND_TORQUES;
+    return FF_OK;
+  }
+  int n_diagnostics() const override { return 4; }
+
+ private:
+  RacAccel rac_;
+};
+
+// GjmRac.command (position task): the RAC's qdd integrated over the control period into the
+// rate command (the integrator state starts at the first measured rates), limited as RMRC
+// (rmrc._limit). Diagnostics: sigma_min, damping_sq, scale.
+class RacRateTick : public StateTick {
+ public:
+  RacRateTick(Kernel &k, const double *h, double kp, double kv, double sthr, double dmax,
+              double fd_step, double dt, std::vector<double> qd_max)
+      : StateTick(k.n()), rac_(k, h, kp, kv, sthr, dmax, fd_step), dt_(dt),
+        qd_max_(std::move(qd_max)), qdd_(k.n()), qd_cmd_(k.n()) {}
+  int command(const TickIn &in, double *cmd, int &kind, double *diag, std::string &) override {
+    fill_state(in);
+    if (!started_) qd_cmd_ = qd_, started_ = true;
+    rac_.qdd(in_, q_.data(), qd_.data(), *in.ref, static_cast<size_t>(in.row), qdd_.data(),
+             diag[0], diag[1]);
+    for (int i = 0; i < n_; ++i) cmd[i] = qd_cmd_[i] + qdd_[i] * dt_;
+    double scale = 1.0;
+    if (qd_max_.size() == static_cast<size_t>(n_)) {
+      double ratio = 0.0;
+      for (int i = 0; i < n_; ++i) ratio = std::max(ratio, std::abs(cmd[i]) / qd_max_[i]);
+      if (ratio > 1.0) {
+        for (int i = 0; i < n_; ++i) cmd[i] /= ratio;
+        scale = 1.0 / ratio;
+      }
+    }
+    diag[2] = scale;
+    std::copy(cmd, cmd + n_, qd_cmd_.begin());
+    kind = FF_COMMAND_RATES;
+    return FF_OK;
+  }
+  int n_diagnostics() const override { return 3; }
+
+ private:
+  RacAccel rac_;
+  double dt_;
+  std::vector<double> qd_max_, qdd_, qd_cmd_;
+  bool started_ = false;
+};
+
 class LibraryTick : public StateTick {
  public:
   LibraryTick(uintptr_t step, uintptr_t instance, int n, int n_diag)

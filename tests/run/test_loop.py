@@ -68,8 +68,8 @@ def _same(a, b) -> None:
 
 
 @pytest.mark.parametrize(("name", "duration"), [
-    ("seed-line-rac", 2.0),  # a controller with its own state (RAC's integrated rates)
-    ("planar-2dof-loop-torque", 1.0),  # torques: the motors picked by the first command
+    ("seed7-line-reactionless", 1.5),  # a null-space term (not in the kernel's ticks)
+    ("seed7-line-reactionless-torque", 1.0),  # torques: the motors picked by the first command
     ("dual-arm-lines", 1.5),  # two hands, the stacked Python controller
     ("seed-line-fixed-base", 1.5),  # a subclass whose _state override must run
 ])
@@ -112,6 +112,42 @@ def test_builtin_prescribed_path_without_python_is_bitwise_the_python_loop(name)
     _same(a, b)
     assert np.array_equal(a.handed, b.handed, equal_nan=True)
     assert not np.isnan(b.handed[:-1]).any()  # the last row: the tick after the last step
+
+
+# The kernel's RAC and torque ticks against the Python controllers: the same formulas with
+# Eigen's products (and Pinocchio's crba / nonLinearEffects / ABA called from C++) instead of
+# numpy's, so equal to rounding, not bitwise. Measured over 2.5 s (max over the run):
+# qpos 1e-12 rad, the expected accelerations 1e-9 relative (the RAC's bias is a central
+# difference over 1e-5 s, which divides the J* rounding (~1e-15) by 2e-5). Bounds 1e3 over.
+KERNEL_TICKS = [("seed-computed-torque", "computed_torque"),
+                ("planar-2dof-loop-torque", "computed_torque"),
+                ("seed-line-torque", "rac_torque"),
+                ("seed-line-torque-saturated", "rac_torque"),  # clipped: the ABA route
+                ("seed-line-rac", "rac_rate")]
+
+
+@pytest.mark.parametrize(("name", "mode"), KERNEL_TICKS)
+def test_builtin_rac_and_torque_ticks_in_the_kernel_match_the_python_loop(name, mode):
+    sc = resolve_scenario(name).with_overrides(duration=2.5)
+    (a, sa, _), (b, _, simb) = _pair(sc)
+    assert simb.loop_path == f"compiled ({mode})"
+    assert (a.status, a.steps, a.drive) == (b.status, b.steps, b.drive)
+    n = a.steps + 1
+    assert np.array_equal(a.t[:n], b.t[:n])
+    assert np.max(np.abs(a.qpos[:n] - b.qpos[:n])) < 1e-9
+    scale = np.max(np.abs(a.ctrl[:n])) or 1.0
+    assert np.max(np.abs(a.ctrl[:n] - b.ctrl[:n])) < 1e-9 * scale
+    ticks = len(range(0, a.steps, sa.ctrl_every))
+    if mode != "rac_rate":  # what the torques are to do, tick by tick
+        ea, eb = np.asarray(a.expect)[:ticks], np.asarray(b.expect)[:ticks]
+        assert not np.isnan(eb).any()
+        assert np.max(np.abs(ea - eb)) < 1e-6 * np.max(np.abs(ea))
+    assert a.diagnostics.names() == b.diagnostics.names()
+    for nm in a.diagnostics.names():
+        x, y = a.diagnostics.column(nm), b.diagnostics.column(nm)
+        assert np.allclose(x, y, rtol=1e-6, atol=1e-12), nm
+    ha, hb = a.handed[:ticks], b.handed[:ticks]
+    assert not np.isnan(hb).any() and np.max(np.abs(ha - hb)) < 1e-9
 
 
 def test_a_prescribed_subclass_runs_its_own_tick():

@@ -2,7 +2,7 @@
 :meth:`Simulation.batches <freefloat.validation.run.simulate.Simulation.batches>`, with MuJoCo
 called from C++ on the bindings' own ``mjModel``/``mjData``.
 
-Four modes, picked per run:
+The modes, picked per run:
 
 - **built-in RMRC** (a controller whose lean tick the kernel covers, ``GjmRmrc.kernel_tick``):
   no Python per tick. The hand reference is evaluated by Python once per batch at the exact
@@ -19,8 +19,15 @@ Four modes, picked per run:
 
 - **the prescribed joint path** (the built-in ``prescribed``, ``Prescribed.kernel_joint_gain``):
   qd = qd_ref + k (q_ref - q) in the kernel, the path from the same table.
+- **the built-in RAC and torque controllers** (``gjm_rac`` and ``gjm_rac_torque`` on a position
+  task without a null-space term, ``computed_torque``: ``kernel_builtin``): the RAC's
+  acceleration (its bias by the same central difference) and the free-floating inverse
+  dynamics in the kernel (``kernel/dynamics.cpp``, Pinocchio's crba / nonLinearEffects / ABA
+  on the same model), the expectations (base and joint accelerations) written into
+  ``RawRun.expect``. Not bitwise the Python path (Eigen's products against numpy's): equal to
+  rounding, as the kernel's J* is (tests/kernel/test_kernel_scenarios.py).
 
-All three go through the kernel's one seam for a controller it can call
+All of them go through the kernel's one seam for a controller it can call
 (``kernel/tick_controller.hpp``); a further built-in joins there.
 - **any controller through the protocol**: one Python call per tick, ``command(t, state)``,
   with the state built by the kernel (bitwise :func:`~freefloat.controller.conventions.
@@ -48,6 +55,7 @@ import numpy as np
 
 from freefloat.controller import kernel
 from freefloat.controller.conventions import RobotState
+from freefloat.controller.protocol import Command
 
 DONE, DIVERGED, INTERRUPTED, RETABLE = 0, 1, 2, 3
 
@@ -80,6 +88,12 @@ def unavailable(tick) -> str | None:
     if libmujoco() is None:
         return "libmujoco not found next to the mujoco package"
     return None
+
+
+#: the diagnostics of each built-in the kernel ticks (the Python path's Command.diagnostics keys)
+_DIAGNOSTICS = {"computed_torque": ("saturated", "tau_peak"),
+                "rac_torque": ("sigma_min", "damping_sq", "saturated", "tau_peak"),
+                "rac_rate": ("sigma_min", "damping_sq", "scale")}
 
 
 def _indices(sel: slice | np.ndarray) -> np.ndarray:
@@ -116,6 +130,7 @@ class CompiledLoop:
         self.diag_names: tuple[str, ...] = ()
         library = getattr(ctl, "kernel_library", None) if tick.joints is None else None
         gain = getattr(ctl, "kernel_joint_gain", None) if tick.joints is None else None
+        builtin = getattr(ctl, "kernel_builtin", None) if tick.joints is None else None
         if rate is not None:
             self.mode = "rmrc"
             self.hand, self.orientation, self.joints = ctl.reference.hand, \
@@ -134,6 +149,22 @@ class CompiledLoop:
             self.loop.set_prescribed(tick.n, float(gain), self.diag, raw.handed, finish)
             tick._pick(False)  # joint rates: the velocity servos
             self.loop.set_selection(_indices(tick.sel), True)
+        elif builtin is not None:
+            self.mode, args = builtin
+            self.hand, self.orientation, self.joints = (None, None, ctl.path) \
+                if self.mode == "computed_torque" else (ctl.ref.hand, None, None)
+            self.diag_names = _DIAGNOSTICS[self.mode]
+            self.diag = np.zeros((n_ticks, len(self.diag_names)))
+            setter = getattr(self.loop, f"set_{self.mode}")
+            if self.mode == "rac_rate":
+                setter(*args, self.diag, raw.handed, finish)
+                tick._pick(False)  # joint rates: the velocity servos
+                self.loop.set_selection(_indices(tick.sel), True)
+            else:
+                tick._pick(True)  # joint torques: the motors (refused here if the model has none)
+                setter(*args[:-1], np.ascontiguousarray(args[-1], dtype=float), self.diag,
+                       raw.handed, raw.expect, finish)
+                self.loop.set_selection(_indices(tick.sel), False)
         elif library is not None:
             self.mode = "library"
             step, instance, n, self.diag_names = library
@@ -169,6 +200,8 @@ class CompiledLoop:
                 if status != sl.FF_OK:
                     raise sl.step_fault(status, i, t, message)
                 cmd = sl.as_command(kind, cmd, (), np.zeros(0))  # diagnostics: from the table
+            elif kind == 1:  # a built-in's torques: refused as the Python path refuses them
+                cmd = Command(tau=cmd)
             out = (cmd,)
         x = tick.check(t, out[0])
         if not picked:
