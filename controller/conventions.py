@@ -202,6 +202,50 @@ def mj_base_pose(qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return qpos[..., 0:3], qpos[..., 3:FREE_NQ]
 
 
+#: where the base's parts live in MuJoCo's ``qpos`` / ``qvel`` (the table above): name ->
+#: (vector, slice); the joints' entries are at the model's joint addresses
+MJ_BASE_SLOTS: dict[str, tuple[str, slice]] = {
+    "base_position": ("qpos", slice(0, 3)), "base_attitude": ("qpos", slice(3, FREE_NQ)),
+    "base_velocity": ("qvel", slice(0, 3)), "base_rates": ("qvel", slice(3, FREE_NV))}
+
+
+def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product a (x) b of (..., 4) quaternions, scalar first (w, x, y, z)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    w1, v1, w2, v2 = a[..., :1], a[..., 1:], b[..., :1], b[..., 1:]
+    return np.concatenate([w1 * w2 - np.sum(v1 * v2, axis=-1, keepdims=True),
+                           w1 * v2 + w2 * v1 + np.cross(v1, v2)], axis=-1)
+
+
+def quat_conjugate(q: np.ndarray) -> np.ndarray:
+    """(w, -x, -y, -z) of (..., 4) quaternions (the inverse of a unit one)."""
+    q = np.asarray(q, dtype=float)
+    return np.concatenate([q[..., :1], -q[..., 1:]], axis=-1)
+
+
+def quat_from_rotvec(rotvec: np.ndarray) -> np.ndarray:
+    """Unit quaternions (w, x, y, z) (..., 4) of rotation vectors (..., 3) [rad] (axis times
+    angle); exact at 0 (a series below 1e-8 rad)."""
+    v = np.asarray(rotvec, dtype=float)
+    th = np.linalg.norm(v, axis=-1, keepdims=True)
+    half = 0.5 * th
+    small = th < 1e-8
+    # sin(th/2)/th, its series 1/2 - th^2/48 where th is tiny
+    k = np.where(small, 0.5 - th * th / 48.0, np.sin(half) / np.where(small, 1.0, th))
+    return np.concatenate([np.cos(half), k * v], axis=-1)
+
+
+def rotvec_from_quat(q: np.ndarray) -> np.ndarray:
+    """Rotation vectors (..., 3) [rad] of unit quaternions (..., 4) (w, x, y, z), angle in
+    [0, pi] (q and -q give the same vector)."""
+    q = np.asarray(q, dtype=float)
+    q = np.where(q[..., :1] < 0, -q, q)
+    s = np.linalg.norm(q[..., 1:], axis=-1, keepdims=True)
+    th = 2 * np.arctan2(s, q[..., :1])
+    small = s < 1e-12
+    return np.where(small, 2.0 * q[..., 1:], q[..., 1:] * th / np.where(small, 1.0, s))
+
+
 def planar_yaw(quat_wxyz: np.ndarray) -> np.ndarray:
     """Unwrapped rotation angle [rad] about world z of (k, 4) wxyz quaternions that rotate about
     z only (planar models: x = y = 0), 2 atan2(z, w)."""
@@ -228,6 +272,19 @@ def state_from_mj(qpos: np.ndarray, qvel: np.ndarray, joints: np.ndarray | None 
         q=np.array(q if joints is None else q[joints], dtype=float),
         qd=np.array(qd if joints is None else qd[joints], dtype=float),
     )
+
+
+def handed_to_mj(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """MuJoCo-layout ``(qpos (k, 7 + n), qvel (k, 6 + n))`` of (k, 13 + 2 n) rows that hold
+    RobotStates as their fields concatenated (``RawRun.handed``): :func:`state_to_mj` in a
+    batch (the angular velocity rotated into base axes by each row's own attitude)."""
+    rows = np.asarray(rows, dtype=float)
+    n = (rows.shape[-1] - 13) // 2
+    quat = rows[..., 3:7]
+    w_body = quat_rotate_batch(quat_conjugate(quat), rows[..., 10:13])
+    qpos = np.concatenate([rows[..., 0:3], quat, rows[..., 13:13 + n]], axis=-1)
+    qvel = np.concatenate([rows[..., 7:10], w_body, rows[..., 13 + n:]], axis=-1)
+    return qpos, qvel
 
 
 def state_to_mj(state: RobotState) -> tuple[np.ndarray, np.ndarray]:

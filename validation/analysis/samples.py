@@ -298,6 +298,10 @@ class Analysis:
         out["ang_mom_cross_engine"] = h_cross[:, 1]
         out["sigma_min"] = sig
         out.update(self._diagnostics(t))
+        if s.sensing is not None:  # [sensors]: what the controller was handed, minus the truth
+            from freefloat.validation.run.sensing import residual_columns
+
+            out.update(residual_columns(s, raw, rec))
         if self._spin:
             _put(out, "spin_pred", spin_pred, XYZ)
         out["base_position_momentum_model"] = np.linalg.norm(base_pos - P, axis=1)

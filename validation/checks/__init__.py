@@ -22,6 +22,7 @@ from freefloat.validation.checks import (
     planar,
     prediction,
     provenance,
+    sensing,
     tracking,
     vibration,
 )
@@ -36,7 +37,7 @@ from freefloat.validation.checks.base import (
 )
 
 _FAMILIES = (conservation, prediction, tracking, planar, motion, dynamics, bookkeeping,
-             flexible, energy, controller, provenance, contact, vibration, capture)
+             flexible, energy, controller, provenance, contact, vibration, capture, sensing)
 
 #: name -> declaration, in family order
 CHECKS: dict[str, CheckSpec] = {s.name: s for f in _FAMILIES for s in f.SPECS}

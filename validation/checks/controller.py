@@ -30,6 +30,7 @@ import pinocchio as pin
 
 from freefloat.controller.conventions import FREE_NQ, FREE_NV, state_from_mj
 from freefloat.controller.robot import FreeFloatingRobot
+from freefloat.validation.checks import sensing
 from freefloat.validation.checks.base import Bound, CheckSpec, Corruption, RunData
 from freefloat.validation.model import mj_adapter
 
@@ -215,6 +216,8 @@ def _stale_inertia(d: RunData, tol: float) -> RunData:
 
 
 def _handed_at_all(scenario, setup) -> str | None:
+    if (why := sensing.sensed(scenario)) is not None:
+        return why
     if setup is None:
         return None
     lm = setup.lm

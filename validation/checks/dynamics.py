@@ -28,6 +28,7 @@ import numpy as np
 
 from freefloat.controller.builtin import TORQUE_CONTROLLERS
 from freefloat.controller.choices import ControllerType
+from freefloat.validation.checks import sensing
 from freefloat.validation.checks.base import Bound, CheckSpec, Corruption, RunData
 from freefloat.validation.checks.defaults import RoundOff
 
@@ -41,6 +42,12 @@ def _needs_torque(scenario, setup) -> str | None:
     return (f"controller type {t!r} commands joint rates (velocity servos): there is no "
             "torque-level expectation to compare with; use a torque controller "
             f"({', '.join(TORQUE_CONTROLLERS)}).")
+
+
+def _expectation(scenario, setup) -> str | None:
+    """The controller's expectation is comparable with the plant's response: a torque
+    controller, handed the true state, its torque applied at once."""
+    return _needs_torque(scenario, setup) or sensing.delayed(scenario)
 
 
 def _default_torque(scenario) -> bool:
@@ -142,7 +149,7 @@ SPECS = (
         _joint_accel,
         Corruption("stale read-out", "MuJoCo's qacc of the previous tick", _lagged_qacc),
         inputs=("ticks qacc", "ticks expect"), assumes=(TORQUE_CONTROLLER,),
-        why_not=_needs_torque,
+        why_not=_expectation,
         default=RoundOff(1.6e4), default_if=_default_torque,
         default_reason="free-floating inverse dynamics is exact: round-off, 1.6e4 eps "
         "(the shipped runs measure 5e-15..2.4e-13, 10-1000x below)"),
@@ -153,7 +160,7 @@ SPECS = (
         Corruption("wrong quantity", "the free joint's qacc taken as world-aligned (no rotation)",
                    _unrotated),
         inputs=("ticks a_base", "ticks expect"), assumes=(TORQUE_CONTROLLER,),
-        why_not=_needs_torque,
+        why_not=_expectation,
         default=RoundOff(1.6e4, part="angular"), default_if=_default_torque,
         default_reason="the zero-wrench base row of the same exact dynamics: round-off, "
         "1.6e4 eps, x1000 under a reactionless null space (the base's angular acceleration, "

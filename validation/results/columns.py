@@ -14,7 +14,8 @@ Names are exact (``sigma_min``) or patterns with fields in braces:
 
 A description may use the same fields; :func:`column` fills them in.
 
-Frames: ``world`` = inertial axes (MuJoCo's world); ``joint`` = joint space (one joint's
+Frames: ``world`` = inertial axes (MuJoCo's world); ``base`` = the base body's axes;
+``joint`` = joint space (one joint's
 coordinate); ``-`` = frame-free (time, norms, angles between two attitudes, singular values).
 Units: SI as in the README; ``1`` = dimensionless. Hinge joints are in rad; a slide joint's
 ``q``/``qd``/``ctrl`` are in m and m/s instead (:func:`slide_joint_unit`).
@@ -27,7 +28,7 @@ import math
 import re
 from dataclasses import dataclass
 
-WORLD, JOINT, NONE = "world", "joint", "-"
+WORLD, JOINT, NONE, BASE = "world", "joint", "-", "base"
 XYZ, WXYZ, RPY = "{x,y,z}", "{w,x,y,z}", "{roll,pitch,yaw}"
 
 
@@ -112,6 +113,21 @@ COLUMNS: tuple[Column, ...] = (
     Column("ctl_{name}", "controller-defined", NONE, "controller diagnostic {name} (its unit "
            "is the controller's; built-ins: sigma_min [1], damping_sq [1], scale [1])"),
     Column("sigma_min", "1", NONE, "smallest singular value of J*'s task rows"),
+    # [sensors] (validation/run/sensing.py): what the controller was handed minus MuJoCo's
+    # true value at the same time (noise, bias, walk, quantization, sample hold and latency
+    # together), at the tick in force; only the configured quantities
+    Column(f"sensed_minus_true_base_position_{XYZ}", "m", WORLD,
+           "base position handed minus true, {axis}"),
+    Column(f"sensed_minus_true_base_velocity_{XYZ}", "m/s", WORLD,
+           "base origin velocity handed minus true, {axis}"),
+    Column(f"sensed_minus_true_base_attitude_{XYZ}", "rad", BASE,
+           "base attitude error handed (rotation vector of q_true^-1 q_handed), {axis}"),
+    Column(f"sensed_minus_true_base_rates_{XYZ}", "rad/s", BASE,
+           "base angular velocity handed minus true, base axes, {axis}"),
+    Column("sensed_minus_true_q_{joint}", "rad", JOINT, "angle of joint {joint} handed minus "
+           "true"),
+    Column("sensed_minus_true_qd_{joint}", "rad/s", JOINT, "rate of joint {joint} handed "
+           "minus true"),
     # every body's pose except the free base (that is base_pos / base_quat)
     Column(f"body_{{body}}_pos_{XYZ}", "m", WORLD, "origin of body {body}, {axis}"),
     Column(f"body_{{body}}_quat_{WXYZ}", "1", WORLD,

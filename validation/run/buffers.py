@@ -107,6 +107,10 @@ class RawRun:
     #: qd (n)] (n: the joints the controller knows); NaN rows where none was handed (a
     #: built-in whose kernel tick reads MuJoCo's qpos itself). Checked by ``state_handed``.
     handed: np.ndarray | None = None
+    #: [actuation] only (validation/run/sensing.py): per control tick, the command the
+    #: controller computed (n,) [rad/s or N m], NaN where none was; ``ctrl`` holds what was
+    #: applied (latency and hold); None without [actuation]
+    commanded: np.ndarray | None = None
     drive: str = ""  # the actuator set the controller drove
     #: the grasp (validation/run/capture.py): step, t, distance, angle, relative_speed; or
     #: the closest approach of a missed capture; None without [capture]

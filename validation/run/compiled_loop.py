@@ -51,6 +51,8 @@ def libmujoco() -> Path | None:
 
 def unavailable(tick) -> str | None:
     """Why the compiled loop cannot run this tick's controller (None: it can)."""
+    if tick.setup.sensing is not None or tick.setup.command_timing is not None:
+        return "sensors or actuation delays configured: the Python loop runs them"
     if kernel.mode() == "python":
         return "the Python path is selected"
     if not kernel.available():

@@ -24,7 +24,7 @@ from freefloat.validation.errors import MissingSiteError, ScenarioError
 from freefloat.validation.model import flexible, mj_adapter, servo
 from freefloat.validation.model.actuation import Actuation
 from freefloat.validation.model.loader import load_model
-from freefloat.validation.run import vibration
+from freefloat.validation.run import sensing, vibration
 from freefloat.validation.run.budget import MAX_RUN_BYTES, memory_estimate, steps_per_period
 from freefloat.validation.run.controllers import build_controller
 from freefloat.validation.run.prepared import _INTEGRATOR, _INTEGRATOR_NAME, RK4_STABLE, RunSetup
@@ -190,6 +190,7 @@ def prepare(scenario: Scenario, controller: Any = None) -> RunSetup:
 
         setup.controller_robot = controller_model(setup)
     setup.controller = build_controller(setup, controller)
+    setup.sensing, setup.command_timing = sensing.plan(setup)  # [sensors], [actuation]
     vibration.check_composite(setup)  # the composite controller's fast gain, proven stable
     if s.target:  # the targets join the plant last: everything above is the robot's alone
         _add_targets(setup)

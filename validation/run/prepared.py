@@ -75,6 +75,10 @@ class RunSetup:
     target_motions: dict = field(default_factory=dict)
     # the built-in post-capture controller once it took over (controller/detumble.py)
     post_controller: Any = None
+    # [sensors] / [actuation] (validation/run/sensing.py): the per-tick tables of what the
+    # controller is handed and the command's latency and hold; None: true state, at once
+    sensing: Any = None
+    command_timing: Any = None
 
     @property
     def ctrl_dt(self) -> float:
@@ -99,5 +103,14 @@ class RunSetup:
             out["scene"] = self.scene.summary()
         if self.lm.elastic.any():
             out["stiffness_scale"] = s.physics.stiffness_scale
+        if s.sensors is not None:  # as configured (seed included) and as applied
+            from freefloat.validation.scenario.sensing import to_tables
+
+            out.update(to_tables(s.sensors, None))
+            out["sensing_applied"] = self.sensing.summary() if self.sensing else None
+        if s.actuation is not None:
+            out["actuation"] = vars(s.actuation)
+            out["actuation_applied"] = vars(self.command_timing) if self.command_timing \
+                else None
         return out
 

@@ -50,6 +50,12 @@ class Simulation:
         raw.expect = np.full((N // setup.ctrl_every + 1, m.nv), np.nan)
         raw.handed = np.full((len(raw.expect), 13 + 2 * len(setup.lm.actuated)), np.nan)
         self._command = _Tick(setup, self.raw)
+        self._delay = None  # [actuation]: latency and hold (validation/run/sensing.py)
+        if setup.command_timing is not None:
+            from freefloat.validation.run.sensing import CommandDelay
+
+            self._delay = CommandDelay(setup.command_timing, raw, len(raw.expect),
+                                       self._command.n)
         self._capture = None
         if setup.scene is not None and getattr(setup.scene, "weld", None) is not None:
             from freefloat.validation.run.capture import CaptureMonitor
@@ -102,13 +108,17 @@ class Simulation:
         T, QP, QV, CT = raw.t, raw.qpos, raw.qvel, raw.ctrl
         step = mujoco.mj_step
         capture = self._capture
+        delay = self._delay
         for k in range(N):
             if k % ctrl_every == 0:
                 try:
                     if capture is not None:
                         capture(k, d, command)
                     out = command(d.time, qpos, qvel)
-                    ctrl[command.sel] = out  # the set the first command picked
+                    if delay is None:
+                        ctrl[command.sel] = out  # the set the first command picked
+                    else:  # recorded, applied L ticks later, held between hold ticks
+                        delay(k // ctrl_every, out, ctrl, command.sel)
                 except MotorError:  # bad input (the model), not a controller fault
                     raise
                 except Exception as exc:  # the controller's fault: named, the samples kept

@@ -63,6 +63,13 @@ class _Tick:
         self.elastic = None
         if getattr(setup.controller, "reads_elastic", False) and lm.elastic.any():
             self.elastic = (lm.mj_qpos_adr[lm.elastic], lm.mj_dof_adr[lm.elastic])
+        # [sensors] (validation/run/sensing.py): the state the controller is handed is the
+        # sensed one, built from the buffers' true past states and the run's tables
+        self.sensed = None
+        if setup.sensing is not None:
+            from freefloat.validation.run.sensing import Sensed
+
+            self.sensed = Sensed(setup.sensing, raw, setup.ctrl_every)
         self.raw = raw
         self.diag = raw.diagnostics
         self.costs = raw.tick_costs
@@ -92,6 +99,10 @@ class _Tick:
                                   "picks the actuator set for the whole run; return one kind")
 
     def __call__(self, t: float, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+        if self.sensed is not None:  # what the flight computer sees instead of MuJoCo's state
+            qpos, qvel = self.sensed(self.tick, qpos, qvel)
+            if self.command_mj is not None:  # recorded here: the kernel tick hands no state
+                np.concatenate(self.state_from_mj(qpos, qvel), out=self.handed[self.tick])
         if self.command_mj is not None:
             c0 = self.clock()
             out = self.command_mj(t, qpos, qvel)

@@ -33,14 +33,18 @@ from freefloat.validation.scenario.keys import (
 from freefloat.validation.scenario.model_file import is_shipped_name, model_file
 from freefloat.validation.scenario.sections import (
     SECTIONS,
+    SUBSECTIONS,
+    ActuationTiming,
     Controller,
     Initial,
     Physics,
     Prescribed,
     Record,
+    Sensors,
     Shaping,
     Trajectory,
 )
+from freefloat.validation.scenario.sensing import parse_sensing
 from freefloat.validation.scenario.targets import Contact, Target, parse_targets
 
 #: the timing quantities whose typed values are recorded (:attr:`Scenario.requested`): name ->
@@ -99,6 +103,12 @@ class Scenario:
                                   "(target, grapple, distance, angle, speed) and the weld")
     post_capture: PostCapture | None = key(None, types=dict, doc="[post_capture]: the "
                                            "built-in controller after the grasp")
+    #: what the flight computer senses and how its commands reach the actuators
+    #: (validation/scenario/sensing.py, validation/run/sensing.py); None: true state, at once
+    sensors: Sensors | None = key(None, types=dict, doc="[sensors]: noise, bias, bias walk, "
+                                  "quantization, sample rate and latency per sensed quantity")
+    actuation: ActuationTiming | None = key(None, types=dict, doc="[actuation]: command "
+                                            "latency and zero-order hold rate")
 
     def __post_init__(self) -> None:
         # dataclass defaults of the table fields (a field() default cannot carry the metadata
@@ -274,6 +284,7 @@ def parse_table(raw: dict[str, Any], path: str | Path = "<string>", text: str = 
     allow_contacts = raw.get("allow_contacts", False)
     targets, contact = parse_targets(sp, text, raw)
     capture, post_capture = parse_capture(sp, text, raw, [t.label for t in targets])
+    sensors, actuation = parse_sensing(sp, text, raw)
     sc = Scenario(name=raw["name"], description=raw["description"], model=raw["model"],
                   duration=duration, controller=controller, ee_site=ee_site,
                   physics=physics, initial=initial, trajectory=trajectory,
@@ -282,7 +293,7 @@ def parse_table(raw: dict[str, Any], path: str | Path = "<string>", text: str = 
                   allow_contacts=allow_contacts, checks_off=frozenset(checks_off),
                   trajectories=trajectories, controller_model=raw.get("controller_model"),
                   target=targets, contact=contact, shaping=shaping, capture=capture,
-                  post_capture=post_capture)
+                  post_capture=post_capture, sensors=sensors, actuation=actuation)
     for k in checks:
         if (why := why_not(k, sc)) is not None:
             fix = (f"remove {', '.join(c for c in checks if c in MOMENTUM_CHECKS)} or set "
@@ -398,6 +409,8 @@ def schema_table() -> dict[str, dict[str, tuple[tuple[type, ...], bool]]]:
     """section ('' = top level) -> key -> (types, required): the whole schema, derived."""
     out = {"": {k: (v.types, v.required) for k, v in TOP.items()}}
     for sec, cls in SECTIONS.items():
+        out[sec] = {k: (v.types, v.required) for k, v in section_schema(cls).items()}
+    for sec, cls in SUBSECTIONS.items():  # [sensors.joint_angles] ...
         out[sec] = {k: (v.types, v.required) for k, v in section_schema(cls).items()}
     return out
 

@@ -146,7 +146,104 @@ class Shaping:
                                         doc="design plant's springs (None: as run)")
 
 
+#: the sensed quantities of ``[sensors]``, in their fixed order (each one's random stream is
+#: ``default_rng([seed, index])``: adding a quantity does not change another's draws), with the
+#: unit of its values and the frame its error is expressed in
+SENSED: dict[str, tuple[str, str]] = {
+    "base_position": ("[m]", "world"), "base_velocity": ("[m/s]", "world"),
+    "base_attitude": ("[rad]", "base (rotation vector of the error)"),
+    "base_rates": ("[rad/s]", "base"), "joint_angles": ("[rad]", "joint"),
+    "joint_rates": ("[rad/s]", "joint")}
+_PER = (int, float, list)  # a scalar for every component, or one value per component
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """One sensed quantity (a ``[sensors.<quantity>]`` table), in the quantity's unit (see
+    :data:`SENSED`; ``bias_walk`` in unit/sqrt(s)). The error of the sample taken at control
+    tick s is ``bias + walk(s) + white(s)``: ``noise_std`` the white noise's standard deviation,
+    ``bias`` a constant, ``bias_walk`` the std per sqrt(s) of a random walk added to the bias
+    (0 at t = 0); each a scalar (every component) or one value per component. The sensed value
+    is then quantized, ``round(x / quantization) * quantization`` (0: not quantized; not for
+    base_attitude). ``rate``: the sample rate [Hz] (None: every control tick; it must divide
+    the control rate evenly); ``latency``: whole control ticks between a sample and the tick it
+    reaches the controller (the controller at tick i gets the latest sample taken at or before
+    tick i - latency; before the first one, the sample of tick 0)."""
+
+    noise_std: float | tuple[float, ...] = key(0.0, types=_PER, unit="[unit of the quantity]",
+                                               doc="white noise std, per sample")
+    bias: float | tuple[float, ...] = key(0.0, types=_PER, unit="[unit of the quantity]")
+    bias_walk: float | tuple[float, ...] = key(0.0, types=_PER, unit="[unit / sqrt(s)]",
+                                               doc="bias random walk, std per sqrt(s)")
+    quantization: float = key(0.0, types=NUMBER, unit="[unit of the quantity]", rule="nonneg",
+                              doc="step of the sensed value (0: none)")
+    rate: float | None = key(None, types=NUMBER, unit="[Hz]", rule="positive",
+                             doc="sample rate; None = every control tick")
+    latency: int = key(0, types=NUMBER, unit="[control ticks]", doc="delay of each sample "
+                       "(a whole number >= 0)")
+
+    @property
+    def active(self) -> bool:
+        """Whether the sensed value can differ from the true one at the same tick."""
+        return bool(any(_nonzero(v) for v in (self.noise_std, self.bias, self.bias_walk))
+                    or self.quantization or self.rate is not None or self.latency)
+
+
+def _nonzero(v: float | tuple[float, ...]) -> bool:
+    return any(x != 0 for x in (v if isinstance(v, tuple) else (v,)))
+
+
+@dataclass(frozen=True)
+class Sensors:
+    """What the flight computer's sensors give the controller (validation/run/sensing.py): one
+    optional :class:`SensorModel` table per quantity of :data:`SENSED` (a quantity without a
+    table is handed true, at once), and the ``seed`` of every draw. The plant and every check
+    still see MuJoCo's true state. A flexible arm's elastic joints (strain gauges) and the
+    targets are handed true."""
+
+    seed: int = key(0, types=NUMBER, doc="seed of the noise and walk draws (numpy "
+                    "default_rng; an integer >= 0)")
+    base_position: SensorModel | None = key(None, types=dict, unit="[m], world")
+    base_velocity: SensorModel | None = key(None, types=dict, unit="[m/s], world, base origin")
+    base_attitude: SensorModel | None = key(None, types=dict, unit="[rad], base frame")
+    base_rates: SensorModel | None = key(None, types=dict, unit="[rad/s], base frame")
+    joint_angles: SensorModel | None = key(None, types=dict, unit="[rad]")
+    joint_rates: SensorModel | None = key(None, types=dict, unit="[rad/s]")
+
+    def models(self) -> dict[str, SensorModel]:
+        """quantity -> its model, for the quantities that have a table (in :data:`SENSED`
+        order)."""
+        return {q: m for q in SENSED if (m := getattr(self, q)) is not None}
+
+    @property
+    def active(self) -> bool:
+        """Whether any quantity can be sensed differently from the truth."""
+        return any(m.active for m in self.models().values())
+
+
+@dataclass(frozen=True)
+class ActuationTiming:
+    """How the controller's command reaches the actuators (``[actuation]``): ``latency``
+    whole control ticks after it was computed (before the first one arrives, the actuators keep
+    the initial ``ctrl``: the servos' set points matched to the initial joint rates, zero for a
+    run from rest, or zero torque), held constant between updates at ``rate`` [Hz] (a
+    zero-order hold; None: every control tick; it must divide the control rate evenly)."""
+
+    latency: int = key(0, types=NUMBER, unit="[control ticks]", doc="command delay (a whole "
+                       "number >= 0)")
+    rate: float | None = key(None, types=NUMBER, unit="[Hz]", rule="positive",
+                             doc="zero-order hold rate; None = every control tick")
+
+    @property
+    def active(self) -> bool:
+        """Whether an applied command can differ from the one computed at the same tick."""
+        return bool(self.latency or self.rate is not None)
+
+
 #: table name -> its section dataclass
 SECTIONS: dict[str, type] = {"physics": Physics, "initial": Initial, "controller": Controller,
                              "trajectory": Trajectory, "prescribed": Prescribed,
-                             "record": Record, "shaping": Shaping}
+                             "record": Record, "shaping": Shaping, "sensors": Sensors,
+                             "actuation": ActuationTiming}
+#: sub-table name -> its dataclass (``[sensors.joint_angles]``: the quantities of [sensors])
+SUBSECTIONS: dict[str, type] = {f"sensors.{q}": SensorModel for q in SENSED}

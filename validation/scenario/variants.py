@@ -11,6 +11,7 @@ from typing import Any
 from freefloat.controller.choices import ControllerType
 from freefloat.validation.errors import ScenarioError
 from freefloat.validation.scenario import capture as _capture
+from freefloat.validation.scenario import sensing as _sensing
 from freefloat.validation.scenario.keys import convert, section_schema
 from freefloat.validation.scenario.schema import REQUESTED_KEYS, TOP, Scenario, parse_table
 from freefloat.validation.scenario.sections import SECTIONS, Physics, Record
@@ -48,6 +49,7 @@ def to_dict(self: Scenario) -> dict[str, Any]:
         raw["trajectory"] = [table(t) for t in self.trajectories]
     raw.update(to_tables(self.target, self.contact))
     raw.update(_capture.to_tables(self.capture, self.post_capture))
+    raw.update(_sensing.to_tables(self.sensors, self.actuation))
     raw["checks"] = {**self.checks, **{k: False for k in self.checks_off}}
     return raw
 
