@@ -48,6 +48,10 @@ def run_campaign_command(args: argparse.Namespace) -> int:
           f"resumed), {k['passed']} passed, {k['failed_checks']} failed a check"
           + "".join(f", {n} {s}" for s, n in other.items())
           + f"; {res.wall_s:.1f} s wall on {how}")
+    for check, b in res.meta.get("largest_passing", {}).items():
+        print(f"  {check}: largest {b['key']} passing {b['largest_passing']}, fails from "
+              f"{b['first_failing']}" + (" (passes again at a larger value)"
+                                         if b["passes_again_later"] else ""))
     print(f"  outputs: {res.out_dir}")
     if res.status == "interrupted":
         print(f"freefloat campaign: interrupted ({res.meta.get('interrupted_by', 'stopped')}): "

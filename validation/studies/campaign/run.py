@@ -187,6 +187,36 @@ def write_parquet(path: Path, rows: list[dict[str, Any]], meta: dict) -> None:
         pq.write_table(table, tmp)
 
 
+def largest_passing(c: Campaign, rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Per check that fails somewhere in a one-axis sweep: the largest swept value (of the
+    sweep's first key, ascending) up to which every run at every value passed it, and the first
+    value where one did not (a run that did not complete passes nothing; a value where the
+    check did not apply counts as no failure). Empty for a campaign with no sweep or several
+    (the boundary then depends on the other axes)."""
+    if len(c.sweeps) != 1 or not rows:
+        return {}
+    key = c.sweeps[0].keys[0]
+    values = [v[0] for v in c.sweeps[0].values]
+    if all(isinstance(v, int | float) and not isinstance(v, bool) for v in values):
+        values = sorted(set(values))
+    checks = sorted({k[len("pass:"):] for r in rows for k in r if k.startswith("pass:")})
+    out: dict[str, dict[str, Any]] = {}
+    for check in checks:
+        # the runs at each value that judged the check (a check that does not apply at a
+        # value, e.g. command_latency at latency 0, is left out there), or did not complete
+        at = [[r for r in rows if r.get(f"param:{key}") == v and (
+            r.get(f"pass:{check}") is not None or r["status"] != "completed")] for v in values]
+        ok = [all(r["status"] == "completed" and r[f"pass:{check}"] is True for r in a)
+              for a in at]
+        if all(ok):
+            continue
+        first_bad = ok.index(False)
+        out[check] = {"key": key, "largest_passing": values[first_bad - 1] if first_bad else None,
+                      "first_failing": values[first_bad],
+                      "passes_again_later": any(ok[first_bad:])}
+    return out
+
+
 def run_campaign(c: Campaign, out: Path | None = None, workers: int | None = None,
                  ray_address: str | None = None, log=None) -> CampaignResult:
     """Run (or resume) campaign ``c`` into ``out``; ``log``: a text stream for progress lines
@@ -258,6 +288,8 @@ def run_campaign(c: Campaign, out: Path | None = None, workers: int | None = Non
                 finished_utc=datetime.now(UTC).isoformat(timespec="seconds"))
     if stop():
         meta["interrupted_by"] = stop.signal
+    if status == "complete":  # where a one-axis sweep stops meeting each bound
+        meta["largest_passing"] = largest_passing(c, ordered)
     if status == "complete":
         write_parquet(out / PARQUET, ordered, {k: meta[k] for k in (
             "name", "campaign_sha256", "seed", "scenario", "mismatch")})

@@ -93,9 +93,11 @@ class _Logged:
 
 
 def _get(raw: dict, dotted: str) -> Any:
-    sec, _, name = dotted.rpartition(".")
-    t = raw.get(sec, {}) if sec else raw
-    return t.get(name)
+    *path, name = dotted.split(".")
+    t = raw
+    for p in path:  # a sub-table: "sensors.joint_angles.latency"
+        t = t.get(p, {}) if isinstance(t, dict) else {}
+    return t.get(name) if isinstance(t, dict) else None
 
 
 def apply_changes(base: Scenario, changes: dict[str, Any], src: str = "campaign") -> Scenario:
@@ -104,7 +106,14 @@ def apply_changes(base: Scenario, changes: dict[str, Any], src: str = "campaign"
     raw = base.to_dict()
     for dotted, v in changes.items():
         sec, _, name = dotted.rpartition(".")
-        if sec in ("target",) and isinstance(raw.get(sec), list) and raw[sec]:
+        if "." in sec:  # a key of a sub-table ("sensors.joint_angles.latency")
+            t = raw
+            for p in sec.split("."):
+                if not isinstance(t.get(p), dict):
+                    t[p] = {}
+                t = t[p]
+            t[name] = v
+        elif sec in ("target",) and isinstance(raw.get(sec), list) and raw[sec]:
             raw[sec] = [{**raw[sec][0], name: v}, *raw[sec][1:]]  # the first [[target]]
         elif sec:
             if sec not in raw or not isinstance(raw[sec], dict):
