@@ -39,6 +39,9 @@ EXEMPT: dict[str, str] = {
     "seed-computed-torque; validation/checks/energy.py)",
     "controller_jstar": "declared with the controller checks (1e-10; measured 1e-15..7e-15)",
     "state_handed": "declared with the controller checks (1e-12; measured 1e-17..3e-15)",
+    "sensor_noise": "a statistical bound in standard errors of the run's own sample count: a "
+    "correct sensor's largest deviation over its ~30 statistics is ~2-3 by construction "
+    "(seed-line-sensed: 2.3 of 5; validation/checks/sensing.py)",
 }
 
 #: (scenario, check) -> why its headroom lies outside 10-1000x (it still passes)

@@ -401,3 +401,46 @@ def test_pinocchio_base_twist_is_mujocos_in_base_frame(offset_model, rng):
         np.testing.assert_allclose(pdata.oMi[1].rotation, R, rtol=0, atol=ENGINE_TOL)
         np.testing.assert_allclose(pdata.oMi[1].translation, d.xpos[base], rtol=0,
                                    atol=ENGINE_TOL)
+
+
+def test_rotation_vectors_and_quaternion_products_mean_what_mujoco_means():
+    """quat_from_rotvec against MuJoCo's mju_axisAngle2Quat, its inverse rotvec_from_quat,
+    quat_multiply against mju_mulQuat, handed_to_mj against state_to_mj (the sensing layer's
+    crossings, validation/run/sensing.py)."""
+    from freefloat.controller.conventions import (
+        handed_to_mj,
+        quat_conjugate,
+        quat_from_rotvec,
+        quat_multiply,
+        rotvec_from_quat,
+        state_to_mj,
+    )
+
+    rng = np.random.default_rng(29)
+    for _ in range(20):
+        v = rng.normal(size=3) * rng.choice([1e-12, 1e-6, 0.3, 2.0])
+        q = quat_from_rotvec(v)
+        ref = np.zeros(4)
+        th = np.linalg.norm(v)
+        mujoco.mju_axisAngle2Quat(ref, v / th, th)
+        assert np.allclose(q, ref, atol=1e-15, rtol=0)
+        back = rotvec_from_quat(q)  # angle in [0, pi]: beyond, the same rotation the short way
+        assert np.linalg.norm(back) <= np.pi + 1e-15
+        assert np.allclose(quat_from_rotvec(back), q if q[0] >= 0 else -q, atol=1e-14)
+        if th < np.pi:
+            assert np.allclose(back, v, atol=1e-15, rtol=1e-12)
+        a, b = rng.normal(size=4), rng.normal(size=4)
+        a, b = a / np.linalg.norm(a), b / np.linalg.norm(b)
+        ab = np.zeros(4)
+        mujoco.mju_mulQuat(ab, a, b)
+        assert np.allclose(quat_multiply(a, b), ab, atol=1e-15)
+        assert np.allclose(quat_multiply(a, quat_conjugate(a)), [1, 0, 0, 0], atol=1e-15)
+    assert np.array_equal(quat_from_rotvec(np.zeros(3)), [1.0, 0.0, 0.0, 0.0])
+    n = 3
+    rows = rng.normal(size=(5, 13 + 2 * n))
+    rows[:, 3:7] /= np.linalg.norm(rows[:, 3:7], axis=1, keepdims=True)
+    qpos, qvel = handed_to_mj(rows)
+    for i, r in enumerate(rows):
+        st = RobotState(r[0:3], r[3:7], r[7:10], r[10:13], r[13:13 + n], r[13 + n:])
+        p1, v1 = state_to_mj(st)
+        assert np.array_equal(qpos[i], p1) and np.allclose(qvel[i], v1, atol=1e-15)
