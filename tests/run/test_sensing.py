@@ -123,19 +123,33 @@ def test_the_same_seed_draws_the_same_noise_and_another_does_not(short):
     assert np.array_equal(a, b) and not np.array_equal(a, c)
 
 
-def test_a_wrong_std_fails_sensor_noise(short):
-    """The check recomputes everything from the configuration: the same run judged against a
-    std 10 % off fails (0.1 sqrt(2 N) = 5.5 standard errors at N = 1500)."""
+@pytest.fixture(scope="module")
+def noisy(short):
+    sc = short.replace(sensors={"seed": 1, "joint_angles": {"noise_std": 1e-5, "latency": 2},
+                                "joint_rates": {"noise_std": 1e-4, "rate": 250.0}})
+    res = run_scenario(sc, write=False, record=False)
+    assert res.summary["checks"]["sensor_noise"]["passed"]
+    return sc, res
+
+
+@pytest.mark.parametrize("told", [
+    {"joint_angles": {"noise_std": 1.15e-5, "latency": 2}},  # 15 %: 0.13 sqrt(2N) = 7 s.e.
+    {"joint_angles": {"noise_std": 1e-5, "bias": 1.5e-6, "latency": 2}},  # 1.5e-6 = 5.8 s.e.
+    {"joint_angles": {"noise_std": 1e-5, "latency": 1}},  # the motion of a tick in r
+    {"joint_rates": {"noise_std": 1e-4, "rate": 125.0}},  # held half as long as it was
+    {"joint_rates": {"noise_std": 1e-4, "rate": 500.0}},  # a sample repeated: autocorrelated
+])
+def test_a_wrong_configuration_fails_sensor_noise(noisy, told):
+    """The check recomputes the schedules and the statistics from the configuration: the same
+    run judged against one that differs a little fails."""
     from dataclasses import replace
 
     from freefloat.validation.checks import CHECKS
 
-    sc = short.replace(sensors={"seed": 1, "joint_angles": {"noise_std": 1e-4}})
-    res = run_scenario(sc, write=False, record=False)
-    assert res.summary["checks"]["sensor_noise"]["passed"]
-    told = sc.replace(sensors={"joint_angles": {"noise_std": 1.1e-4}})
-    value = CHECKS["sensor_noise"].evaluate(replace(res.data, scenario=told, references={}))
-    assert value > 5.0
+    sc, res = noisy
+    value = CHECKS["sensor_noise"].evaluate(replace(res.data, scenario=sc.replace(
+        sensors=told), references={}))
+    assert value > 5.0, value
 
 
 @pytest.mark.parametrize(("table", "pattern"), [

@@ -27,7 +27,9 @@ recomputed here from the rates and latencies.
   on the grid (to 1e-6 q); where q <= 2 noise_std the rounding error is ~uniform and independent
   (Sheppard), so the std tested is sqrt(noise_std^2 + q^2 / 12) (q^2 / 6 on the increments); a
   coarser step is tested only as a bound, |r - bias| <= q / 2 + 5 noise_std at every sample
-  (mapped onto the same scale: 5 at the bound). Without noise (a pure bias, no walk) r must be
+  (mapped onto the same scale: 5 at the bound). The sample-and-hold: every tick that got the
+  same sample was handed the same value, to the round-off of the conversions (mapped: 5 at
+  64 eps of the value). Without noise (a pure bias, no walk) r must be
   the bias to the round-off of adding it (64 eps of the value).
 """
 
@@ -99,24 +101,27 @@ def _late_by_one(d: RunData, tol: float) -> RunData:
 
 
 # ------------------------------------------------------------------ sensor_noise
-def residuals(d: RunData) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+def residuals(d: RunData) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, float]]:
     """Per configured quantity: (sensed, sensed - true, true), each (m, dim), once per sample
-    (the first tick that got it), the true value at the sample's own tick; in the quantity's
-    layout (validation/run/sensing.py: world for the base position and velocity, base axes for
-    the rates, the attitude's error as a base-frame rotation vector [rad])."""
+    (the first tick that got it), the true value at the sample's own tick; and the hold: the
+    largest |r - r of the sample's first tick| over the ticks that got the same sample, in
+    units of the round-off of its conversions (<= 1: every tick got the same sample; a sensor
+    sampled every tick instead of held is ~1e10 off). In the quantity's layout
+    (validation/run/sensing.py: world for the base position and velocity, base axes for the
+    rates, the attitude's error as a base-frame rotation vector [rad])."""
     setup, raw, s = d.setup, d.raw, d.scenario
     ce, lm = setup.ctrl_every, setup.lm
     n_t = _ticks_taken(d)
+    qs, vs = handed_to_mj(raw.handed[:n_t])
+    n = len(lm.actuated)
     out = {}
     for q, model in s.sensors.models().items():
         if not model.active:
             continue
         every = _every(model.rate, setup)
         src = np.maximum((np.arange(n_t) - model.latency) // every * every, 0)
-        samples, first = np.unique(src, return_index=True)
-        qs, vs = handed_to_mj(raw.handed[first])
-        QP, QV = raw.qpos[samples * ce], raw.qvel[samples * ce]
-        n = len(lm.actuated)
+        _, first, inverse = np.unique(src, return_index=True, return_inverse=True)
+        QP, QV = raw.qpos[src * ce], raw.qvel[src * ce]
         if q in MJ_BASE_SLOTS:
             vec, sl = MJ_BASE_SLOTS[q]
             sensed, true = ((qs, QP) if vec == "qpos" else (vs, QV))
@@ -129,7 +134,9 @@ def residuals(d: RunData) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]
             r = rotvec_from_quat(quat_multiply(quat_conjugate(true), sensed))
         else:
             r = sensed - true
-        out[q] = (sensed, r, true)
+        scale = ROUND_OFF * max(float(np.max(np.abs(sensed), initial=0.0)), 1e-300)
+        held = float(np.max(np.abs(r - r[first][inverse]), initial=0.0)) / scale
+        out[q] = (sensed[first], r[first], true[first], held)
     return out
 
 
@@ -163,8 +170,9 @@ def sensor_statistics(d: RunData) -> dict[str, float]:
     measured figures ``<quantity>[<c>].measured_mean`` / ``measured_std`` for the summary."""
     out: dict[str, float] = {}
     setup = d.setup
-    for q, (sensed, r, true) in residuals(d).items():
+    for q, (sensed, r, true, held) in residuals(d).items():
         model = d.scenario.sensors.models()[q]
+        out[f"{q}.hold"] = Z_BOUND * held  # 5 at the round-off bound
         dim = r.shape[1]
         per = {k: np.broadcast_to(np.asarray(getattr(model, k), dtype=float), (dim,))
                for k in ("noise_std", "bias", "bias_walk")}
