@@ -17,11 +17,14 @@ from freefloat.validation.scenario.sections import (
     PROFILES,
     SECTIONS,
     TASKS,
+    ActuationTiming,
     Controller,
     Initial,
     Physics,
     Prescribed,
     Record,
+    SensorModel,
+    Sensors,
     Trajectory,
 )
 from freefloat.validation.scenario.shipped import resolve_scenario, shipped_scenarios
@@ -30,6 +33,6 @@ from freefloat.validation.scenario.shipped import resolve_scenario, shipped_scen
 _SCHEMA = schema_table()
 
 __all__ = ["CHECKS", "CONTROLLERS", "INTEGRATORS", "MOMENTUM_CHECKS", "NULLSPACES", "PROFILES",
-           "SECTIONS", "TASKS", "Controller", "Initial", "Physics", "Prescribed", "Record",
-           "Scenario", "Trajectory", "load_scenario", "parse_scenario", "resolve_scenario",
-           "shipped_scenarios"]
+           "SECTIONS", "TASKS", "ActuationTiming", "Controller", "Initial", "Physics",
+           "Prescribed", "Record", "Scenario", "SensorModel", "Sensors", "Trajectory",
+           "load_scenario", "parse_scenario", "resolve_scenario", "shipped_scenarios"]
