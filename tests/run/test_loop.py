@@ -116,9 +116,11 @@ def test_builtin_prescribed_path_without_python_is_bitwise_the_python_loop(name)
 
 # The kernel's RAC and torque ticks against the Python controllers: the same formulas with
 # Eigen's products (and Pinocchio's crba / nonLinearEffects / ABA called from C++) instead of
-# numpy's, so equal to rounding, not bitwise. Measured over 2.5 s (max over the run):
-# qpos 1e-12 rad, the expected accelerations 1e-9 relative (the RAC's bias is a central
-# difference over 1e-5 s, which divides the J* rounding (~1e-15) by 2e-5). Bounds 1e3 over.
+# numpy's, so equal to rounding, not bitwise. Measured over 2.5 s (max over the run): qpos
+# 9e-18..6e-15, the handed states 3e-17..1e-13, the commands and the expected accelerations
+# 3e-15 relative by computed torque, 3e-13 by the rate-level RAC and 5e-11 by the torque RAC
+# (its bias is a central difference over 1e-5 s: the J* rounding, ~1e-15, divided by 2e-5).
+# Bounds: 100x those.
 KERNEL_TICKS = [("seed-computed-torque", "computed_torque"),
                 ("planar-2dof-loop-torque", "computed_torque"),
                 ("seed-line-torque", "rac_torque"),
@@ -134,20 +136,20 @@ def test_builtin_rac_and_torque_ticks_in_the_kernel_match_the_python_loop(name, 
     assert (a.status, a.steps, a.drive) == (b.status, b.steps, b.drive)
     n = a.steps + 1
     assert np.array_equal(a.t[:n], b.t[:n])
-    assert np.max(np.abs(a.qpos[:n] - b.qpos[:n])) < 1e-9
+    assert np.max(np.abs(a.qpos[:n] - b.qpos[:n])) < 1e-12
     scale = np.max(np.abs(a.ctrl[:n])) or 1.0
-    assert np.max(np.abs(a.ctrl[:n] - b.ctrl[:n])) < 1e-9 * scale
+    assert np.max(np.abs(a.ctrl[:n] - b.ctrl[:n])) < 5e-9 * scale
     ticks = len(range(0, a.steps, sa.ctrl_every))
     if mode != "rac_rate":  # what the torques are to do, tick by tick
         ea, eb = np.asarray(a.expect)[:ticks], np.asarray(b.expect)[:ticks]
         assert not np.isnan(eb).any()
-        assert np.max(np.abs(ea - eb)) < 1e-6 * np.max(np.abs(ea))
+        assert np.max(np.abs(ea - eb)) < 5e-9 * np.max(np.abs(ea))
     assert a.diagnostics.names() == b.diagnostics.names()
     for nm in a.diagnostics.names():
         x, y = a.diagnostics.column(nm), b.diagnostics.column(nm)
-        assert np.allclose(x, y, rtol=1e-6, atol=1e-12), nm
+        assert np.allclose(x, y, rtol=5e-9, atol=1e-12), nm
     ha, hb = a.handed[:ticks], b.handed[:ticks]
-    assert not np.isnan(hb).any() and np.max(np.abs(ha - hb)) < 1e-9
+    assert not np.isnan(hb).any() and np.max(np.abs(ha - hb)) < 1e-11
 
 
 def test_a_prescribed_subclass_runs_its_own_tick():
