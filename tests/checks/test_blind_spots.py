@@ -84,22 +84,43 @@ def test_a_lost_stiffness_scale_fails_model_as_run(monkeypatch):
     assert not bad.passed and bad.value == pytest.approx(0.5)  # |k - 2k| / 2k
 
 
+@pytest.mark.parametrize("mode", ["auto", "python"])
 def test_a_torque_controller_ignoring_the_motor_limit_fails_on_the_saturating_scenario(
-        monkeypatch):
+        monkeypatch, mode):
     """No shipped torque scenario saturated, so a controller that ignored the motor limit
     passed: seed-line-torque-saturated asks for 438 N m of 200. The controller's expectation of
-    its unclipped torques then disagrees with what MuJoCo's clamped motors do."""
-    from freefloat.controller import builtin
+    its unclipped torques then disagrees with what MuJoCo's clamped motors do. On both paths:
+    the default one ticks in the kernel (RacTorqueTick clips there), so the mutation is what
+    the kernel is handed (no limit), the Python one's is builtin.saturate."""
+    import numpy as np
 
-    sc = freefloat.load("seed-line-torque-saturated")
-    good = _run(sc)
-    assert good.passed, {n: c for n, c in good.checks.items() if not c.passed}
-    assert good.checks["motor_limit_reached"].value > 0.1  # measured 0.136 of the ticks
-    monkeypatch.setattr(builtin, "saturate", lambda tau, tau_max: (tau, False))
-    bad = _run(sc)
-    c = bad.checks["joint_accel_model"]
-    assert not c.passed and c.value > 1e-3, c
-    assert bad.checks["linear_momentum_rel"].passed  # momentum cannot see it
+    from freefloat.controller import builtin, kernel
+
+    kernel.set_mode(None if mode == "auto" else "python")
+    try:
+        sc = freefloat.load("seed-line-torque-saturated")
+        good = _run(sc)
+        assert good.passed, {n: c for n, c in good.checks.items() if not c.passed}
+        loop = good.summary["provenance"]["kernel"]["loop"]
+        assert loop == ("compiled (rac_torque)" if mode == "auto" else "python")
+        assert good.checks["motor_limit_reached"].value > 0.1  # measured 0.136 of the ticks
+        if mode == "auto":
+            real = builtin.GjmRacTorque.kernel_builtin.fget
+
+            def unlimited(self):
+                name, args = real(self)
+                return name, (*args[:-1], np.full(len(args[-1]), np.inf))
+
+            monkeypatch.setattr(builtin.GjmRacTorque, "kernel_builtin", property(unlimited))
+        else:
+            monkeypatch.setattr(builtin, "saturate", lambda tau, tau_max: (tau, False))
+        bad = _run(sc)
+        assert bad.summary["provenance"]["kernel"]["loop"] == loop
+        c = bad.checks["joint_accel_model"]
+        assert not c.passed and c.value > 1e-3, c
+        assert bad.checks["linear_momentum_rel"].passed  # momentum cannot see it
+    finally:
+        kernel.set_mode(None)
 
 
 def _transposed_attitude(original):
@@ -166,12 +187,14 @@ def _w_in_body_axes(state):
 
 
 def test_a_state_conversion_in_body_axes_fails_state_handed_on_the_compiled_loop(monkeypatch):
-    """seed-line-rac on the default (compiled) loop: the C++ loop builds the RobotState; the
-    mutation wraps the constructor it calls (what a wrong C++ conversion would hand over)."""
+    """seed-line-fixed-base (a Python tick) on the default (compiled) loop: the C++ loop builds
+    the RobotState; the mutation wraps the constructor it calls (what a wrong C++ conversion
+    would hand over). The kernel's own ticks record the state they were handed from the same
+    C++ conversion (tick_controller.hpp, StateTick), judged by the same check."""
     from freefloat.controller.conventions import RobotState
     from freefloat.validation.run import compiled_loop
 
-    sc = resolve_scenario("seed-line-rac").with_overrides(duration=3.0)
+    sc = resolve_scenario("seed-line-fixed-base").with_overrides(duration=3.0)
     good = _run(sc)
     assert good.summary["provenance"]["kernel"]["loop"] == "compiled (python)"
     assert good.checks["state_handed"].passed

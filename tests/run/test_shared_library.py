@@ -345,3 +345,18 @@ def test_params_reach_init_typed_and_as_json(tmp_path):
     msg = str(exc.value)
     assert "init returned status 1: gain=2.5 has_x=0 flag=1 json=" in msg
     assert '{"flag": true, "gain": 2.5, "mode": "fast", "weights": [1.0, 2.0]}' in msg
+
+
+def test_flight_code_under_sensing_and_delays(libs, tmp_path):
+    """The C controller flown on sensed state (seed-line-sensed's noisy, biased, one-tick-late
+    sensors, the command a tick late): the Python loop calls the library with the sensed state
+    (the compiled loop does not run [sensors] yet, and says so), every physics check judges the
+    plant, sensor_noise and command_latency judge the timing; the hand stays within the bound."""
+    text = library_scenario("seed-line-sensed", libs["resolved_rate"], {"gain_position": 10.0},
+                            ("gain_position", "task"))
+    r = run_scenario(parse_scenario(text, tmp_path / "sensed-c.toml"), tmp_path / "o")
+    k = r.summary["provenance"]["kernel"]
+    assert k["loop"] == "python" and "sensors" in k["loop_fallback"]
+    assert r.passed, {n: c for n, c in r.summary["checks"].items() if not c["passed"]}
+    for name in ("sensor_noise", "command_latency", "tracking_error", "angular_momentum_rel"):
+        assert name in r.summary["checks"], name
