@@ -243,6 +243,61 @@ class Loop {
     n_py_ = n;
   }
 
+  // [sensors] (validation/run/sensing.py, Sensed): one sensed quantity's tables. vector 0: in
+  // qpos, 1: in qvel; index (dim,) its entries; src (ticks,) the tick whose sample reaches tick
+  // i; err (ticks, dim) the error of the sample of tick i; dq (ticks, 4) wxyz the attitude's
+  // error quaternion (0 rows: an additive quantity); step: quantization (0: none). The sensed
+  // state at tick i: the TRUE state of tick src[i] (the run's own buffers) plus err[src[i]]
+  // (quantized), or quat_true (x) dq[src[i]]; every other entry MuJoCo's state now.
+  void add_sensor(int vector, IdxVec index, IdxVec src, Mat err, Mat dq, double step) {
+    Sensor c;
+    c.vector = vector;
+    if (vector != 0 && vector != 1) throw std::invalid_argument("vector: 0 (qpos) or 1 (qvel)");
+    const int width = vector == 0 ? m_->nq : m_->nv;
+    for (size_t a = 0; a < index.shape(0); ++a) {
+      const int64_t x = index.data()[a];
+      if (x < 0 || x >= width) throw std::invalid_argument("sensor index out of range");
+      c.index.push_back(static_cast<int>(x));
+    }
+    need(src.shape(0), ticks_, "sensor src rows");
+    for (size_t a = 0; a < src.shape(0); ++a) {
+      const int64_t x = src.data()[a];
+      if (x < 0 || x > static_cast<int64_t>(a)) throw std::invalid_argument("sensor src: 0..i");
+      c.src.push_back(x);
+    }
+    need(err.shape(0), ticks_, "sensor err rows");
+    c.dim = static_cast<int>(err.shape(1));
+    c.err.assign(err.data(), err.data() + err.shape(0) * err.shape(1));
+    if (dq.shape(0)) {
+      need(dq.shape(0), ticks_, "sensor dq rows");
+      need(dq.shape(1), 4, "sensor dq columns");
+      need(c.index.size(), 4, "attitude sensor index");
+      c.dq.assign(dq.data(), dq.data() + dq.shape(0) * 4);
+    } else {
+      need(c.index.size(), static_cast<size_t>(c.dim), "sensor index");
+    }
+    c.step = step;
+    sensors_.push_back(std::move(c));
+    sq_.resize(m_->nq), sv_.resize(m_->nv);
+  }
+
+  // Where the states handed are recorded (ticks, 13 + 2n), for every mode (RawRun.handed).
+  void set_handed(Buf2 handed) {
+    need(handed.shape(0), ticks_, "handed rows");
+    need(handed.shape(1), static_cast<size_t>(13 + 2 * (m_->nv - FREE_NV)), "handed columns");
+    handed_ = handed;
+  }
+
+  // [actuation] (validation/run/sensing.py, CommandDelay): the command computed at tick i is
+  // recorded in commanded (ticks, n) and applied at the hold ticks (i % hold == 0), the one of
+  // tick i - latency (none before it arrives: ctrl keeps its initial value).
+  void set_delay(int latency, int hold, Buf2 commanded) {
+    if (latency < 0 || hold < 1) throw std::invalid_argument("latency >= 0, hold >= 1");
+    need(commanded.shape(0), ticks_, "commanded rows");
+    latency_ = latency, hold_ = hold;
+    commanded_ = commanded;
+  }
+
   // The ctrl entries the commands go to (the actuator set the first command picked) and
   // whether they are joint rates; until it is called every command goes through finish().
   void set_selection(IdxVec sel, bool rates) {
@@ -272,6 +327,8 @@ class Loop {
       const bool tick = k % ce_ == 0;
       if (tick) {
         const int i = k / ce_;
+        cur_tick_ = i;
+        if (!sensors_.empty()) sense(i);
         if (ctl_) {
           if (!controller_tick(i)) return ffloop::RETABLE;
         } else {
@@ -364,12 +421,17 @@ class Loop {
     double *dg = diag_.data() + static_cast<size_t>(i) * diag_.shape(1);
     int kind = FF_COMMAND_RATES;
     std::string message;
-    const TickIn in{i, t, d_->qpos, d_->qvel, &ref_, j};
+    const double *qp = sensors_.empty() ? d_->qpos : sq_.data();
+    const double *qv = sensors_.empty() ? d_->qvel : sv_.data();
+    const TickIn in{i, t, qp, qv, &ref_, j};
     const auto c0 = std::chrono::steady_clock::now();
     const int status = ctl_->command(in, cmd_.data(), kind, dg, message);
     costs_.data()[i] = std::chrono::duration<double>(std::chrono::steady_clock::now() - c0)
                            .count();
-    if (handed_.is_valid()) ctl_->handed(handed_.data() + static_cast<size_t>(i) * handed_.shape(1));
+    if (handed_.is_valid()) {
+      double *row = handed_.data() + static_cast<size_t>(i) * handed_.shape(1);
+      if (!ctl_->handed(row) && !sensors_.empty()) state_row(qp, qv, row);  // the sensed state
+    }
     if (expect_.is_valid())
       ctl_->expectation(expect_.data() + static_cast<size_t>(i) * expect_.shape(1));
     const int n = static_cast<int>(cmd_.size());
@@ -394,7 +456,9 @@ class Loop {
 
   void python_tick(int i) {
     const double t = d_->time;
-    nb::object state = make_state_(state_tuple(d_->qpos, d_->qvel, m_->nq, m_->nv));
+    const double *qp = sensors_.empty() ? d_->qpos : sq_.data();
+    const double *qv = sensors_.empty() ? d_->qvel : sv_.data();
+    nb::object state = make_state_(state_tuple(qp, qv, m_->nq, m_->nv));
     const auto c0 = std::chrono::steady_clock::now();
     nb::object out = py_command_(t, state);
     costs_.data()[i] = std::chrono::duration<double>(std::chrono::steady_clock::now() - c0)
@@ -419,7 +483,58 @@ class Loop {
   }
 
   void write(const double *x) {
-    for (size_t a = 0; a < sel_.size(); ++a) d_->ctrl[sel_[a]] = x[a];
+    if (!commanded_.is_valid()) {
+      for (size_t a = 0; a < sel_.size(); ++a) d_->ctrl[sel_[a]] = x[a];
+      return;
+    }
+    const size_t n = sel_.size(), i = static_cast<size_t>(cur_tick_);
+    std::copy(x, x + n, commanded_.data() + i * n);
+    if (cur_tick_ % hold_) return;
+    const int j = cur_tick_ - latency_;
+    if (j < 0) return;  // nothing has arrived yet: ctrl keeps its initial value
+    const double *c = commanded_.data() + static_cast<size_t>(j) * n;
+    for (size_t a = 0; a < n; ++a) d_->ctrl[sel_[a]] = c[a];
+  }
+
+  // The sensed state of tick i into sq_, sv_ (Sensed.__call__, the same arithmetic:
+  // conventions.quat_multiply's order for the attitude, numpy's round-half-to-even).
+  void sense(int i) {
+    const int nq = m_->nq, nv = m_->nv;
+    std::copy(d_->qpos, d_->qpos + nq, sq_.begin());
+    std::copy(d_->qvel, d_->qvel + nv, sv_.begin());
+    for (const Sensor &c : sensors_) {
+      const int64_t j = c.src[static_cast<size_t>(i)];
+      const size_t row = static_cast<size_t>(j) * ce_;
+      const double *tr = c.vector == 0 ? QP_.data() + row * nq : QV_.data() + row * nv;
+      std::vector<double> &out = c.vector == 0 ? sq_ : sv_;
+      if (!c.dq.empty()) {
+        const double *b = &c.dq[4 * static_cast<size_t>(j)];
+        const double w1 = tr[c.index[0]], x1 = tr[c.index[1]], y1 = tr[c.index[2]],
+                     z1 = tr[c.index[3]], w2 = b[0], x2 = b[1], y2 = b[2], z2 = b[3];
+        out[c.index[0]] = w1 * w2 - (x1 * x2 + y1 * y2 + z1 * z2);
+        out[c.index[1]] = w1 * x2 + w2 * x1 + (y1 * z2 - z1 * y2);
+        out[c.index[2]] = w1 * y2 + w2 * y1 + (z1 * x2 - x1 * z2);
+        out[c.index[3]] = w1 * z2 + w2 * z1 + (x1 * y2 - y1 * x2);
+        continue;
+      }
+      const double *e = &c.err[static_cast<size_t>(j) * c.dim];
+      for (int a = 0; a < c.dim; ++a) {
+        double x = tr[c.index[a]] + e[a];
+        if (c.step > 0) x = std::nearbyint(x / c.step) * c.step;
+        out[c.index[a]] = x;
+      }
+    }
+  }
+
+  // freefloat's state row (13 + 2n: p, quat, v, w, q, qd) of MuJoCo-form qpos/qvel
+  void state_row(const double *x, const double *v, double *row) const {
+    const int n = m_->nv - FREE_NV;
+    std::copy(x, x + 3, row);
+    std::copy(x + 3, x + 7, row + 3);
+    std::copy(v, v + 3, row + 7);
+    world_angular_velocity(x, v, row + 10);
+    std::copy(x + FREE_NQ, x + FREE_NQ + n, row + 13);
+    std::copy(v + FREE_NV, v + FREE_NV + n, row + 13 + n);
   }
 
   ffloop::MjApi api_;
@@ -440,6 +555,18 @@ class Loop {
   std::vector<double> cmd_;
   Buf2 diag_, handed_, expect_;
   ReferenceTable ref_;
+  // [sensors] and [actuation]
+  struct Sensor {
+    int vector = 0, dim = 0;
+    std::vector<int> index;
+    std::vector<int64_t> src;
+    std::vector<double> err, dq;
+    double step = 0;
+  };
+  std::vector<Sensor> sensors_;
+  std::vector<double> sq_, sv_;
+  Buf2 commanded_;
+  int latency_ = 0, hold_ = 1, cur_tick_ = 0;
   // a controller through the protocol
   nb::object py_command_, make_state_, finish_;
   int n_py_ = 0;

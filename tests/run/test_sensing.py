@@ -22,7 +22,6 @@ from freefloat.validation.studies.campaign.run import largest_passing
 from freefloat.validation.studies.campaign.samples import apply_changes
 from freefloat.validation.studies.campaign.spec import parse_campaign
 
-FALLBACK = "sensors or actuation delays configured: the Python loop runs them"
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +54,6 @@ def test_zero_configuration_is_bitwise_the_run_without_the_tables(short):
 
 def test_one_tick_of_command_latency_applies_the_previous_ticks_command(short):
     raw, sim, setup = _run(short.replace(actuation={"latency": 1}))
-    assert (sim.loop_path, sim.loop_fallback) == ("python", FALLBACK)
     ce, sel = setup.ctrl_every, setup.act_ids
     n = len(range(0, raw.steps, ce))
     applied = raw.ctrl[np.arange(n) * ce][:, sel]
@@ -184,14 +182,54 @@ def test_what_needs_the_model_is_refused_at_prepare(short, changes, pattern):
 @pytest.mark.skipif(not kernel.available() or not hasattr(kernel._kernel, "Loop"),
                     reason="kernel or its loop not built")
 @pytest.mark.usefixtures("default_kernel_mode")
-def test_the_compiled_loop_falls_back_with_its_reason(short):
-    from freefloat.controller.kernel import KernelError
+@pytest.mark.parametrize(("name", "mode"), [
+    ("seed-line-sensed", "rmrc"),  # the built-in's kernel tick on the sensed qpos
+    ("planar-2dof-loop", "prescribed"),
+    ("seed-line-rac", "rac_rate"),
+    ("seed-line-torque", "rac_torque"),
+    ("seed7-line-reactionless", "python"),  # a Python tick through the compiled loop
+])
+def test_the_compiled_loop_runs_sensing_and_delays_bitwise_as_the_python_loop(name, mode):
+    """Sensed state and delayed, held commands in C++ (Loop.add_sensor / set_delay: Sensed's
+    and CommandDelay's arithmetic on the same tables): the same run as the Python loop, every
+    buffer bitwise, the states handed and the commands computed included, where the tick itself
+    is the same arithmetic on both loops (the built-in RMRC, the prescribed path, a Python
+    tick); the kernel's RAC ticks agree with their Python twins to rounding only (Eigen vs
+    numpy, tests/run/test_loop.py: 5e-11 relative measured), so there to 1e-8."""
+    sensors = {"seed": 7, "base_attitude": {"noise_std": 2e-5, "latency": 1},
+               "base_rates": {"noise_std": 1e-5, "bias": 1e-6, "latency": 1},
+               "joint_angles": {"noise_std": 1e-5, "quantization": 1e-5, "latency": 2},
+               "joint_rates": {"noise_std": 1e-4, "rate": 500.0, "latency": 1}}
+    sc = resolve_scenario(name).with_overrides(duration=1.5)
+    if name != "seed-line-sensed":
+        sc = sc.replace(sensors=sensors)
+    sc = sc.replace(actuation={"latency": 2, "rate": 500.0})
+    runs = []
+    for compiled in (False, True):
+        setup = prepare(sc)
+        sim = Simulation(setup, compiled=compiled)
+        assert sim.loop_path == (f"compiled ({mode})" if compiled else "python")
+        runs.append(sim.run())
+    a, b = runs
+    assert (a.status, a.steps) == (b.status, b.steps) == ("completed", a.steps)
+    exact = mode in ("rmrc", "prescribed", "python")  # the same tick arithmetic both sides
+    for f in ("t", "qpos", "qvel", "ctrl", "handed", "commanded"):
+        x, y = getattr(a, f), getattr(b, f)
+        if exact:
+            assert np.array_equal(x, y, equal_nan=True), f
+        else:  # the RAC's ticks agree to rounding (tests/run/test_loop.py); the sensing on top
+            ok = ~np.isnan(x)
+            assert np.array_equal(ok, ~np.isnan(y)) and np.allclose(x[ok], y[ok], rtol=1e-8,
+                                                                   atol=1e-12), f
 
-    setup = prepare(short.replace(sensors={"joint_angles": {"latency": 1}}))
-    assert Simulation(setup).loop_fallback == FALLBACK
-    with pytest.raises(KernelError, match="sensors or actuation delays configured"):
-        Simulation(prepare(short.replace(actuation={"latency": 1})), compiled=True)
-    assert Simulation(prepare(short)).loop_fallback is None  # without them: compiled
+
+@pytest.mark.skipif(not (kernel.available() and hasattr(kernel._kernel, "Loop")),
+                    reason="kernel or its loop not built")
+@pytest.mark.usefixtures("default_kernel_mode")
+def test_a_sensed_run_reports_the_compiled_loop(short):
+    raw, sim, _ = _run(short.replace(sensors={"joint_angles": {"latency": 1}},
+                                     actuation={"latency": 1}))
+    assert sim.loop_path == "compiled (rmrc)" and sim.loop_fallback is None
 
 
 def test_campaign_keys_reach_the_sensor_sub_tables(short):

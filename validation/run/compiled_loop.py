@@ -38,6 +38,11 @@ At each tick the loop also copies MuJoCo's ``qacc``, ``qfrc_actuator`` and the b
 computed inside ``mj_step`` at the tick's own state and ctrl (``RawRun.ticks``), which the
 Python path recomputes afterwards on a scratch MjData (``analysis.tick_dynamics``).
 
+``[sensors]`` and ``[actuation]`` (validation/run/sensing.py) run in the loop too, every mode:
+the sensed state of each tick built in C++ from the same tables and the run's own buffers
+(``Loop.add_sensor``), the command recorded and applied ``latency`` ticks later at the hold
+ticks (``Loop.set_delay``); bitwise the Python loop's run (tests/run/test_sensing.py).
+
 Not covered (the Python loop runs, :func:`unavailable` says why): the Python path selected
 (``FREEFLOAT_KERNEL=python``), the kernel built without MuJoCo's headers or against another
 MuJoCo version, a controller that does not know every joint (a flexible arm's quasi-rigid
@@ -71,8 +76,6 @@ def libmujoco() -> Path | None:
 
 def unavailable(tick) -> str | None:
     """Why the compiled loop cannot run this tick's controller (None: it can)."""
-    if tick.setup.sensing is not None or tick.setup.command_timing is not None:
-        return "sensors or actuation delays configured: the Python loop runs them"
     if kernel.mode() == "python":
         return "the Python path is selected"
     if not kernel.available():
@@ -185,6 +188,23 @@ class CompiledLoop:
                 return state
 
             self.loop.set_python(ctl.command, make_state, finish, tick.n)
+        self._sensing(setup, raw)
+
+    def _sensing(self, setup, raw) -> None:
+        """[sensors] and [actuation] into the loop (validation/run/sensing.py's tables, applied
+        in C++ with Sensed's and CommandDelay's arithmetic: bitwise the Python loop's run)."""
+        plan, timing = setup.sensing, setup.command_timing
+        if plan is not None:
+            for c in plan.channels:
+                dq = np.zeros((0, 4)) if c.dq is None else np.ascontiguousarray(c.dq, float)
+                self.loop.add_sensor(0 if c.vector == "qpos" else 1,
+                                     np.ascontiguousarray(c.index, dtype=np.int64),
+                                     np.ascontiguousarray(c.src, dtype=np.int64),
+                                     np.ascontiguousarray(c.err, dtype=float), dq,
+                                     float(c.step))
+            self.loop.set_handed(raw.handed)  # the sensed state, whichever controller
+        if timing is not None:
+            self.loop.set_delay(int(timing.latency), int(timing.hold), raw.commanded)
 
     def _finish(self, i: int, t: float, *out) -> np.ndarray:
         """Tick i's command through the Python checks (``_Tick.check``); tells the loop the
