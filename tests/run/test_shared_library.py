@@ -349,14 +349,20 @@ def test_params_reach_init_typed_and_as_json(tmp_path):
 
 def test_flight_code_under_sensing_and_delays(libs, tmp_path):
     """The C controller flown on sensed state (seed-line-sensed's noisy, biased, one-tick-late
-    sensors, the command a tick late): the Python loop calls the library with the sensed state
-    (the compiled loop does not run [sensors] yet, and says so), every physics check judges the
-    plant, sensor_noise and command_latency judge the timing; the hand stays within the bound."""
+    sensors, the command a tick late): the compiled loop hands the library the sensed state
+    with no Python per tick, bitwise as the Python loop (ctypes) does; every physics check
+    judges the plant, sensor_noise and command_latency the timing; the hand stays within its
+    bound."""
     text = library_scenario("seed-line-sensed", libs["resolved_rate"], {"gain_position": 10.0},
                             ("gain_position", "task"))
-    r = run_scenario(parse_scenario(text, tmp_path / "sensed-c.toml"), tmp_path / "o")
-    k = r.summary["provenance"]["kernel"]
-    assert k["loop"] == "python" and "sensors" in k["loop_fallback"]
+    sc = parse_scenario(text, tmp_path / "sensed-c.toml")
+    r = run_scenario(sc, tmp_path / "o")
+    assert r.summary["provenance"]["kernel"]["loop"] == "compiled (library)"
     assert r.passed, {n: c for n, c in r.summary["checks"].items() if not c["passed"]}
     for name in ("sensor_noise", "command_latency", "tracking_error", "angular_momentum_rel"):
         assert name in r.summary["checks"], name
+    short = sc.with_overrides(duration=1.5)
+    a = Simulation(prepare(short), compiled=False).run()
+    b = Simulation(prepare(short), compiled=True).run()
+    for f in ("qpos", "qvel", "ctrl", "handed", "commanded"):
+        assert np.array_equal(getattr(a, f), getattr(b, f), equal_nan=True), f
