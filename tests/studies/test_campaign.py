@@ -29,7 +29,7 @@ from freefloat.validation.studies.campaign.inertia import (
     principal,
 )
 from freefloat.validation.studies.campaign.plant import body_inertia, write_dispersed_model
-from freefloat.validation.studies.campaign.run import TIMING_COLUMNS, run_campaign
+from freefloat.validation.studies.campaign.run import PLACE_COLUMNS, TIMING_COLUMNS, run_campaign
 from freefloat.validation.studies.campaign.samples import base_scenario, materialize, samples
 from freefloat.validation.studies.campaign.spec import load_campaign, parse_campaign
 from freefloat.validation.studies.campaign.tomlw import dumps
@@ -66,9 +66,11 @@ def small(tmp_path: Path, n: int = 2, name: str = "small.toml") -> Path:
 
 
 def table(d: Path) -> dict:
-    """campaign.parquet as {column: list}, timing columns dropped."""
+    """campaign.parquet as {column: list}, timing columns and where each row was made (host,
+    node, pids, worker directory) dropped."""
     t = pq.read_table(d / "campaign.parquet")
-    return {k: t.column(k).to_pylist() for k in t.column_names if k not in TIMING_COLUMNS}
+    return {k: t.column(k).to_pylist() for k in t.column_names
+            if k not in TIMING_COLUMNS + PLACE_COLUMNS}
 
 
 # ------------------------------------------------------------------ file and samples

@@ -1,56 +1,119 @@
-"""``freefloat campaign FILE --bench``: parallel efficiency of the local pool and the
-campaign's overhead over its runs, measured on the same campaign in one invocation.
+"""``freefloat campaign FILE --bench``: what a campaign costs per run against the same runs
+in-process, and the local pool's parallel efficiency, measured on the same campaign in one
+invocation.
 
-- efficiency = (runs/s with N workers) / (N x runs/s with 1 worker), N = all cores;
-- overhead = 1 - (sum of the runs' times) / (workers x campaign wall time), at one worker: a
-  run's time is its whole ``run_scenario`` call (what ``freefloat run`` would cost, its own
-  summary and timeseries writes included), so the overhead is what the campaign adds: worker
-  start-up (imports), sampling, the MjSpec model files and scenario.toml, scheduling, rows,
-  campaign.parquet/json.
+Three measurements, in this order, each into its own temporary directory (no resume):
 
-Both campaigns run into temporary directories (no resume). Figures on a machine shared with
-other work are noisy: the rates are wall-clock.
+- **in-process**: every sample's run, one after the other in this process: the sample's files
+  written (:func:`samples.materialize`), its scenario loaded, and ``run_scenario`` timed (its
+  own summary and timeseries writes included; no recording, as in a campaign). The model cache
+  is on, as in a campaign worker, so the reference is not slowed by reloading the nominal model;
+- the campaign with **1** local worker, then with **N** (default all cores).
+
+- per-run overhead (N workers) = N x (campaign wall time) / (sum of the in-process run times) - 1:
+  what the campaign adds to each run's core-seconds: worker start-up (imports), sampling, the
+  model files and scenario.toml, job transfer, scheduling, rows, campaign.parquet/json, and the
+  cores' sharing (N workers and the campaign's own process on N cores). Target <= 10 % at 200
+  runs;
+- the same at 1 worker (no sharing of cores: the campaign's own cost);
+- parallel efficiency = (runs/s with N workers) / (N x runs/s with 1 worker).
+
+Figures on a machine shared with other work are noisy: everything is wall-clock.
 """
 
 from __future__ import annotations
 
 import json
 import tempfile
+import time
 from pathlib import Path
 
 from freefloat.validation.studies.campaign.executors import default_workers
 from freefloat.validation.studies.campaign.run import run_campaign
 from freefloat.validation.studies.campaign.spec import Campaign
 
+OVERHEAD_TARGET = 0.10  # per run, N workers against the same runs in-process (issue 30)
+
+
+def in_process(c: Campaign, out: Path) -> dict:
+    """Every sample of ``c`` run in this process, one after the other: the run times [s]."""
+    from freefloat.validation.model import loader
+    from freefloat.validation.run.runner import run_scenario
+    from freefloat.validation.scenario import load_scenario
+    from freefloat.validation.studies.campaign.samples import (
+        CONTROLLER_FILE,
+        PLANT_FILE,
+        SCENARIO_FILE,
+        base_scenario,
+        materialize,
+        samples,
+    )
+
+    base = base_scenario(c)
+    old, loader.MODEL_CACHE = loader.MODEL_CACHE, {}
+    runs, whole = [], []
+    t_all = time.perf_counter()
+    try:
+        for s in samples(c, base):
+            if s.refused is not None:
+                continue
+            t0 = time.perf_counter()
+            rdir = out / s.id
+            materialize(c, base, s, rdir)
+            sc = load_scenario(rdir / SCENARIO_FILE)
+            inputs = tuple(n for n in (SCENARIO_FILE, PLANT_FILE, CONTROLLER_FILE)
+                           if (rdir / n).exists())
+            t1 = time.perf_counter()
+            run_scenario(sc, rdir, record=False, inputs=inputs)
+            t2 = time.perf_counter()
+            runs.append(t2 - t1)
+            whole.append(t2 - t0)
+    finally:
+        loader.MODEL_CACHE = old
+    return {"wall_s": time.perf_counter() - t_all, "runs": len(runs),
+            "sum_run_s": sum(runs), "sum_with_files_s": sum(whole),
+            "min_run_s": min(runs, default=float("nan")),
+            "max_run_s": max(runs, default=float("nan"))}
+
 
 def bench(c: Campaign, workers: int | None = None) -> dict:
-    """Run ``c`` with 1 and with ``workers`` (default all cores) local workers."""
+    """In-process, then ``c`` with 1 and with ``workers`` (default all cores) local workers."""
     n = workers or default_workers()
     out: dict = {"campaign": c.name, "runs": c.size, "workers": n}
     with tempfile.TemporaryDirectory(prefix="freefloat-bench-") as tmp:
-        for w in (1, n):
+        ref = in_process(c, Path(tmp) / "in-process")
+        out["in_process"] = ref
+        for w in sorted({1, n}):
             r = run_campaign(c, Path(tmp) / f"w{w}", workers=w)
             runs = sum(x.get("run_call_s", x["wall_time_s"]) for x in r.rows)
             out[f"w{w}"] = {"wall_s": r.wall_s, "runs_per_s": len(r.rows) / r.wall_s,
-                            "sum_run_wall_s": runs,
-                            "overhead": 1.0 - runs / (w * r.wall_s)}
+                            "sum_run_call_s": runs,
+                            # against the same runs in this process
+                            "overhead": w * r.wall_s / ref["sum_run_s"] - 1.0,
+                            # against the runs' own times inside the workers
+                            "overhead_in_workers": w * r.wall_s / runs - 1.0}
     out["efficiency"] = out[f"w{n}"]["runs_per_s"] / (n * out["w1"]["runs_per_s"])
-    out["overhead"] = out["w1"]["overhead"]
+    out["overhead"] = out[f"w{n}"]["overhead"]
     return out
 
 
 def print_bench(res: dict, as_json: bool = False) -> None:
+    """The bench's figures (a table, or JSON)."""
     if as_json:
         print(json.dumps(res, indent=2))
         return
-    n = res["workers"]
+    n, ref = res["workers"], res["in_process"]
     print(f"campaign {res['campaign']}: {res['runs']} runs")
-    for w in (1, n):
+    print(f"  in-process: {ref['runs']} runs in {ref['wall_s']:.2f} s, run_scenario "
+          f"{ref['sum_run_s']:.2f} s (per run {ref['sum_run_s'] / max(ref['runs'], 1):.3f} s, "
+          f"{ref['min_run_s']:.3f}-{ref['max_run_s']:.3f})")
+    for w in sorted({1, n}):
         r = res[f"w{w}"]
         print(f"  {w} worker{'s' if w > 1 else ' '}: {r['wall_s']:7.2f} s wall, "
-              f"{r['runs_per_s']:.3f} runs/s, runs' own wall {r['sum_run_wall_s']:.2f} s, "
-              f"overhead {100 * r['overhead']:.2f} %")
-    print(f"  parallel efficiency ({n} vs 1 worker): {100 * res['efficiency']:.1f} %  "
-          "(target >= 90 % on 2 cores)")
-    print(f"  campaign overhead over its runs (1 worker): {100 * res['overhead']:.2f} %  "
-          "(target <= 2 %)")
+              f"{r['runs_per_s']:.3f} runs/s, run_scenario in the workers "
+              f"{r['sum_run_call_s']:.2f} s; per-run overhead {100 * r['overhead']:+.2f} % "
+              f"against in-process ({100 * r['overhead_in_workers']:+.2f} % against the "
+              "workers' own run times)")
+    print(f"  parallel efficiency ({n} vs 1 worker): {100 * res['efficiency']:.1f} %")
+    print(f"  per-run overhead, {n} workers, against the same runs in-process: "
+          f"{100 * res['overhead']:+.2f} %  (target <= {100 * OVERHEAD_TARGET:.0f} %)")

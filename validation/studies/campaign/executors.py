@@ -1,8 +1,11 @@
 """Executors: a local process pool (default, all cores) or a Ray cluster (``--ray ADDRESS``).
 
-Both run :func:`worker.run_sample` on :class:`worker.Job` objects and yield ``(job, row)`` as
-runs finish; ``stop()`` (polled) ends them early: pending work is cancelled and the workers are
-ended, so no process outlives the campaign.
+Both run the samples of :class:`worker.Job` objects and yield ``(job, row)`` as runs finish:
+the pool's workers run :func:`worker.run_sample` straight into the campaign directory; on Ray
+(nodes that share no disk) each task gets its sample by content and returns its run directory's
+files, which the campaign's process writes (:mod:`.remote`). The rows are the same.
+``stop()`` (polled) ends them early: pending work is cancelled and the workers are ended, so no
+process outlives the campaign.
 
 The pool survives a killed worker: the runs that were in flight are submitted again in a new
 pool; a run that was in flight when workers died twice is a row ``status = "worker_died"``.
@@ -103,11 +106,18 @@ def pool_map(jobs: list[Job], workers: int, stop: Callable[[], bool]
             pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _ray_task(job: Job) -> dict[str, Any]:
+def _ray_task(job: Job, packed, refs: dict) -> dict[str, Any]:
+    """A Ray task: ``job``'s sample from its packed inputs (``refs``: sha256 -> object
+    reference of each file it reads), in a temporary directory of this node."""
+    import ray
+
+    from freefloat.validation.studies.campaign.remote import run_packed
     from freefloat.validation.studies.campaign.worker import enable_model_cache
 
     enable_model_cache()  # Ray reuses its worker processes: the cache lives across tasks
-    return run_sample(job)
+    out = run_packed(job, packed, {sha: ray.get(r) for sha, r in refs.items()})
+    out["node"] = ray.get_runtime_context().get_node_id()
+    return out
 
 
 def ray_connect(address: str):
@@ -130,25 +140,46 @@ def ray_connect(address: str):
 def ray_map(jobs: list[Job], address: str, stop: Callable[[], bool]
             ) -> Iterator[tuple[Job, dict[str, Any]]]:
     """Run ``jobs`` as Ray tasks (one CPU each) on the cluster at ``address`` (``auto``: the
-    one this machine belongs to). The campaign directory must be on a file system every node
-    sees (the workers write their run directories there)."""
+    one this machine belongs to). No disk is shared: each task gets its sample's inputs by
+    content and returns its run directory's files, which this process writes
+    (:mod:`.remote`, :mod:`.ship`)."""
+    from freefloat.validation.studies.campaign.remote import pack_job, store
+
     ray = ray_connect(address)
+    refs: dict = {}
     try:
-        task = ray.remote(num_cpus=1, max_retries=MAX_WORKER_DEATHS - 1)(_ray_task)
-        refs = {task.remote(j): j for j in jobs}
+        # SPREAD: equal, independent runs go to every node, not the driver's first
+        task = ray.remote(num_cpus=1, max_retries=MAX_WORKER_DEATHS - 1,
+                          scheduling_strategy="SPREAD")(_ray_task)
+        files: dict = {}  # sha256 -> (name, content) of the files the runs read
+        put: dict = {}  # sha256 -> its object reference (each file travels once)
+        for j in jobs:  # packed as they are sent: the first runs start at once
+            if stop():
+                return
+            p = pack_job(j, files)
+            if isinstance(p, str):  # refused on the driver, as a pool worker refuses it
+                yield j, store(j, p, None)
+                continue
+            for sha in p.external.values():
+                if sha not in put:
+                    put[sha] = ray.put(files[sha])
+            refs[task.remote(j, p, {sha: put[sha] for sha in p.external.values()})] = (j, p)
         while refs:
             if stop():
-                for r in refs:
-                    ray.cancel(r, force=True)
                 return
             done, _ = ray.wait(list(refs), num_returns=1, timeout=POLL_S)
             for r in done:
-                j = refs.pop(r)
+                j, p = refs.pop(r)
                 try:
-                    yield j, ray.get(r)
+                    ret = ray.get(r)
                 except (ray.exceptions.WorkerCrashedError,
                         ray.exceptions.TaskCancelledError) as exc:
                     yield j, failed_row(j.sample, run_dir(j.campaign_dir, j.sample),
                                         "worker_died", f"Ray: {type(exc).__name__}")
+                    continue
+                yield j, store(j, p, ret)
     finally:
+        for r in refs:
+            with contextlib.suppress(Exception):
+                ray.cancel(r, force=True)
         ray.shutdown()

@@ -20,7 +20,9 @@ really used (:func:`verify.applied`). ``campaign.json["verified"]`` says how man
 from __future__ import annotations
 
 import json
+import os
 import signal
+import socket
 import sys
 import time
 from dataclasses import dataclass, field
@@ -37,13 +39,14 @@ from freefloat.validation.studies.campaign.verify import (
     seed_as_written,
     stored_draws,
 )
-from freefloat.validation.studies.campaign.worker import Job, completed_row
+from freefloat.validation.studies.campaign.worker import PLACE_COLUMNS, Job, completed_row
 
 PARQUET = "campaign.parquet"
 JSON = "campaign.json"
 # differ between otherwise identical campaigns: the run's own wall time (summary.json) and the
 # whole run_scenario call in the worker (outputs included; absent for resumed rows)
 TIMING_COLUMNS = ("wall_time_s", "run_call_s")
+__all__ = ["PLACE_COLUMNS", "TIMING_COLUMNS", "CampaignResult", "run_campaign"]
 
 
 @dataclass
@@ -209,7 +212,11 @@ def run_campaign(c: Campaign, out: Path | None = None, workers: int | None = Non
     # The first sample's scenario is validated here: a key the schema refuses is bad input
     # (exit 2), not 200 refused rows.
     materialize(c, base, all_samples[0], None)
-    if ray_address:  # a cluster that cannot be reached is said before anything is written
+    if ray_address:  # a file that cannot travel to a node (ship.py) and a cluster that cannot
+        # be reached are said before anything is written
+        from freefloat.validation.studies.campaign.remote import check_packable
+
+        check_packable([Job(c, s, str(out)) for s in all_samples])
         ray = ray_connect(ray_address)
         try:
             _claim(out, c)
@@ -234,7 +241,9 @@ def run_campaign(c: Campaign, out: Path | None = None, workers: int | None = Non
             "campaign_sha256": c.sha256, "campaign_text": c.text, "seed": c.seed,
             "scenario": c.scenario, "mismatch": c.mismatch if c.masses else None,
             "started_utc": started, "executor": executor, "versions": versions(),
-            "provenance": provenance(), "status": "running", "resumed_runs": resumed}
+            "provenance": provenance(), "status": "running", "resumed_runs": resumed,
+            # the process that wrote the run directories on Ray (a row's writer_pid)
+            "driver": {"host": socket.gethostname(), "pid": os.getpid()}}
     write_json(out / JSON, {**meta, "counts": _counts(list(rows.values()), len(jobs))})
     progress = Progress(len(jobs), resumed, log)
     with _Stop() as stop:

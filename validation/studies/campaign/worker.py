@@ -24,7 +24,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import shutil
+import socket
 import time
 import traceback
 from dataclasses import dataclass
@@ -47,7 +49,13 @@ from freefloat.validation.studies.campaign.verify import (
 )
 
 FAILED = "failed.json"  # a run that did not get to write a summary: why
+SUMMARY = "summary.json"  # (validation/results/outputs.py) its presence marks a finished run
 FINAL = ("completed", "diverged", "controller_error")  # statuses a resume keeps
+# where a row was made, which differ between otherwise identical campaigns: the host, the Ray
+# node id ("local": the process pool), the worker's pid, the directory it ran the sample in
+# (the campaign's run directory on the pool, a temporary one of its node on Ray) and the pid of
+# the process that wrote the run's files (the worker on the pool, the campaign's on Ray)
+PLACE_COLUMNS = ("host", "node", "worker_pid", "worker_dir", "writer_pid")
 
 
 @dataclass(frozen=True)
@@ -116,7 +124,7 @@ def completed_row(job: Job) -> dict[str, Any] | None:
     """The row of a run verified complete by its summary (see the module docstring), else
     None."""
     rdir = run_dir(job.campaign_dir, job.sample)
-    path = rdir / "summary.json"
+    path = rdir / SUMMARY
     if not path.is_file():
         return None
     try:
@@ -132,6 +140,7 @@ def completed_row(job: Job) -> dict[str, Any] | None:
 
 
 _BASES: dict[str, Any] = {}
+_NOMINAL: dict[str, str] = {}
 
 
 def _base(job: Job):
@@ -145,8 +154,11 @@ def _base(job: Job):
 
 
 def _nominal_sha256(job: Job) -> str:
-    """sha256 of the base scenario's (nominal) model file."""
-    return hashlib.sha256(_base(job).model_path().read_bytes()).hexdigest()
+    """sha256 of the base scenario's (nominal) model file (read once per process)."""
+    key = job.campaign.sha256
+    if key not in _NOMINAL:
+        _NOMINAL[key] = hashlib.sha256(_base(job).model_path().read_bytes()).hexdigest()
+    return _NOMINAL[key]
 
 
 def _clear(rdir: Path) -> None:
@@ -157,13 +169,20 @@ def _clear(rdir: Path) -> None:
 
 def run_sample(job: Job) -> dict[str, Any]:
     """Run one sample into its directory; return its row (never raises for a bad sample)."""
+    rdir = run_dir(job.campaign_dir, job.sample)
+    row = _run_sample(job, rdir)
+    row.update(host=socket.gethostname(), node="local", worker_pid=os.getpid(),
+               worker_dir=str(rdir), writer_pid=os.getpid())
+    return row
+
+
+def _run_sample(job: Job, rdir: Path) -> dict[str, Any]:
     from freefloat.controller.errors import FreefloatError
     from freefloat.validation.results.outputs import write_json
     from freefloat.validation.run.runner import run_scenario
     from freefloat.validation.scenario import load_scenario
 
     s = job.sample  # (the model cache is the worker's: pool_init / the Ray task switch it on)
-    rdir = run_dir(job.campaign_dir, s)
     t0 = time.perf_counter()
     _clear(rdir)
     rdir.mkdir(parents=True)
