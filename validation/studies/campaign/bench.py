@@ -16,14 +16,20 @@ Three measurements, in this order, each into its own temporary directory (no res
   cores' sharing (N workers and the campaign's own process on N cores). Target <= 10 % at 200
   runs;
 - the same at 1 worker (no sharing of cores: the campaign's own cost);
-- parallel efficiency = (runs/s with N workers) / (N x runs/s with 1 worker).
+- parallel efficiency = (runs/s with N workers) / (N x runs/s with 1 worker);
+- the same overheads in CPU time (this process and every process it waited for: the workers
+  and what they ran, e.g. ``git``), against the in-process runs' CPU time: on a machine shared
+  with other work the wall-clock figures at N workers measure the others' load as much as the
+  campaign (a run that waits for a core is slower in a worker than it was in-process); the CPU
+  time is what the campaign itself spends.
 
-Figures on a machine shared with other work are noisy: everything is wall-clock.
+Figures on a machine shared with other work are noisy.
 """
 
 from __future__ import annotations
 
 import json
+import resource
 import tempfile
 import time
 from pathlib import Path
@@ -33,6 +39,13 @@ from freefloat.validation.studies.campaign.run import run_campaign
 from freefloat.validation.studies.campaign.spec import Campaign
 
 OVERHEAD_TARGET = 0.10  # per run, N workers against the same runs in-process (issue 30)
+
+
+def cpu_s() -> float:
+    """CPU time [s] of this process and of every child it has waited for (user + system)."""
+    me = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def in_process(c: Campaign, out: Path) -> dict:
@@ -51,7 +64,7 @@ def in_process(c: Campaign, out: Path) -> dict:
 
     base = base_scenario(c)
     old, loader.MODEL_CACHE = loader.MODEL_CACHE, {}
-    runs, whole = [], []
+    runs, whole, cpu = [], [], 0.0
     t_all = time.perf_counter()
     try:
         for s in samples(c, base):
@@ -63,15 +76,16 @@ def in_process(c: Campaign, out: Path) -> dict:
             sc = load_scenario(rdir / SCENARIO_FILE)
             inputs = tuple(n for n in (SCENARIO_FILE, PLANT_FILE, CONTROLLER_FILE)
                            if (rdir / n).exists())
-            t1 = time.perf_counter()
+            t1, c1 = time.perf_counter(), cpu_s()
             run_scenario(sc, rdir, record=False, inputs=inputs)
             t2 = time.perf_counter()
+            cpu += cpu_s() - c1
             runs.append(t2 - t1)
             whole.append(t2 - t0)
     finally:
         loader.MODEL_CACHE = old
     return {"wall_s": time.perf_counter() - t_all, "runs": len(runs),
-            "sum_run_s": sum(runs), "sum_with_files_s": sum(whole),
+            "sum_run_s": sum(runs), "sum_with_files_s": sum(whole), "sum_run_cpu_s": cpu,
             "min_run_s": min(runs, default=float("nan")),
             "max_run_s": max(runs, default=float("nan"))}
 
@@ -84,10 +98,13 @@ def bench(c: Campaign, workers: int | None = None) -> dict:
         ref = in_process(c, Path(tmp) / "in-process")
         out["in_process"] = ref
         for w in sorted({1, n}):
+            c0 = cpu_s()
             r = run_campaign(c, Path(tmp) / f"w{w}", workers=w)
+            cpu = cpu_s() - c0  # (the pool's workers are waited for when it ends)
             runs = sum(x.get("run_call_s", x["wall_time_s"]) for x in r.rows)
             out[f"w{w}"] = {"wall_s": r.wall_s, "runs_per_s": len(r.rows) / r.wall_s,
-                            "sum_run_call_s": runs,
+                            "sum_run_call_s": runs, "cpu_s": cpu,
+                            "cpu_overhead": cpu / ref["sum_run_cpu_s"] - 1.0,
                             # against the same runs in this process
                             "overhead": w * r.wall_s / ref["sum_run_s"] - 1.0,
                             # against the runs' own times inside the workers
@@ -113,7 +130,9 @@ def print_bench(res: dict, as_json: bool = False) -> None:
               f"{r['runs_per_s']:.3f} runs/s, run_scenario in the workers "
               f"{r['sum_run_call_s']:.2f} s; per-run overhead {100 * r['overhead']:+.2f} % "
               f"against in-process ({100 * r['overhead_in_workers']:+.2f} % against the "
-              "workers' own run times)")
+              f"workers' own run times); CPU {r['cpu_s']:.2f} s, "
+              f"{100 * r['cpu_overhead']:+.2f} % against in-process")
     print(f"  parallel efficiency ({n} vs 1 worker): {100 * res['efficiency']:.1f} %")
     print(f"  per-run overhead, {n} workers, against the same runs in-process: "
-          f"{100 * res['overhead']:+.2f} %  (target <= {100 * OVERHEAD_TARGET:.0f} %)")
+          f"{100 * res['overhead']:+.2f} % wall, {100 * res[f'w{n}']['cpu_overhead']:+.2f} % "
+          f"CPU  (target <= {100 * OVERHEAD_TARGET:.0f} %)")

@@ -177,6 +177,11 @@ def ray_map(jobs: list[Job], address: str, stop: Callable[[], bool]
                     yield j, failed_row(j.sample, run_dir(j.campaign_dir, j.sample),
                                         "worker_died", f"Ray: {type(exc).__name__}")
                     continue
+                except ray.exceptions.RayTaskError as exc:  # the task itself failed (its
+                    # node's disk, ...): a row, not the campaign's end
+                    yield j, failed_row(j.sample, run_dir(j.campaign_dir, j.sample), "error",
+                                        f"Ray task: {str(exc).strip().splitlines()[-1]}")
+                    continue
                 yield j, store(j, p, ret)
     finally:
         for r in refs:
