@@ -199,3 +199,66 @@ def test_two_ray_nodes_sharing_no_directory_give_the_pool_s_campaign(tmp_path, p
         for d in temps:
             shutil.rmtree(d, ignore_errors=True)
     assert not left, f"Ray processes of this test still alive: {left}"
+
+
+def test_a_user_controller_file_travels_with_the_run(tmp_path, monkeypatch):
+    """A ``file.py:Class`` controller (examples/damped_jstar.py) is shipped by content: the run,
+    with the user's folder gone, imports the node's copy and equals the pool's."""
+    ex = Path(__file__).resolve().parents[2] / "examples"
+    user = tmp_path / "user"
+    user.mkdir()
+    shutil.copy(ex / "damped_jstar.py", user / "my_ctl.py")
+    text = (ex / "user-controller.toml").read_text(encoding="utf-8")
+    assert 'entry = "damped_jstar.py:DampedJStar"' in text
+    (user / "scen.toml").write_text(text.replace("damped_jstar.py", "my_ctl.py"),
+                                    encoding="utf-8")
+    (user / "c.toml").write_text(
+        "name = 'user-ctl'\ndescription = 'a user controller file'\nscenario = 'scen.toml'\n"
+        "[overrides]\nduration = 1.5\n'trajectory.start_time' = 0.2\n"
+        "'trajectory.duration' = 1.0\n", encoding="utf-8")
+    c = load_campaign(user / "c.toml")
+    pool = run_campaign(c, tmp_path / "pool", workers=1)
+    assert pool.status == "complete" and pool.counts.get("completed") == 1, pool.rows
+    out = tmp_path / "ray"
+    job = Job(c, samples(c, base_scenario(c))[0], str(out))
+    files: dict = {}
+    packed = pack_job(job, files)
+    assert sorted(n for n, _ in files.values()) == ["my_ctl.py", "seed_3dof.xml"]
+    user.rename(tmp_path / "elsewhere")
+    node = tmp_path / "node"
+    node.mkdir()
+    monkeypatch.chdir(node)
+    ret = run_packed(job, packed, files, node)
+    (tmp_path / "elsewhere").rename(user)
+    assert "summary.json" in ret["files"], ret["files"].get("failed.json")
+    row = store(job, packed, ret)
+    drop = TIMING_COLUMNS + PLACE_COLUMNS
+    assert {k: v for k, v in row.items() if k not in drop} == \
+        {k: v for k, v in pool.rows[0].items() if k not in drop}
+    summary = json.loads((out / "runs" / "0000" / "summary.json").read_text())
+    assert summary["controller"]["entry"] == f"{(user / 'my_ctl.py').resolve()}:DampedJStar"
+    assert_same_run_dirs(tmp_path / "pool", out)
+
+
+def test_a_model_that_names_other_files_is_refused_on_ray_before_anything_runs(tmp_path):
+    """One file travels per model: an ``<include>`` would be opened on the node from the
+    driver's disk. Refused (exit 2, a :class:`ScenarioError`) before the cluster is reached."""
+    from freefloat.validation.errors import ScenarioError
+
+    user = tmp_path / "user"
+    user.mkdir()
+    seed = resolve_scenario("seed-line")
+    (user / "part.xml").write_text('<mujoco><compiler angle="radian"/></mujoco>\n',
+                                   encoding="utf-8")
+    xml = seed.model_path().read_text(encoding="utf-8")
+    assert xml.count("<worldbody>") == 1
+    (user / "robot.xml").write_text(xml.replace(
+        "<worldbody>", '<include file="part.xml"/>\n  <worldbody>'), encoding="utf-8")
+    (user / "scen.toml").write_text(seed.path.read_text(encoding="utf-8").replace(
+        'model = "seed_3dof"', 'model = "robot.xml"'), encoding="utf-8")
+    (user / "c.toml").write_text("name = 'inc'\ndescription = 'an include'\n"
+                                 "scenario = 'scen.toml'\n", encoding="utf-8")
+    c = load_campaign(user / "c.toml")
+    with pytest.raises(ScenarioError, match=r"names other files.*merge them"):
+        run_campaign(c, tmp_path / "out", ray_address="127.0.0.1:1")
+    assert not (tmp_path / "out").exists()  # said before anything was written
