@@ -48,7 +48,8 @@ def to_dict(self: Scenario) -> dict[str, Any]:
         raw["trajectory"] = [table(t) for t in self.trajectories]
     raw.update(to_tables(self.target, self.contact))
     raw.update(_capture.to_tables(self.capture, self.post_capture))
-    raw["checks"] = {**self.checks, **{k: False for k in self.checks_off}}
+    raw["checks"] = {**self.checks, **{k: False for k in sorted(self.checks_off)}}  # sorted:
+    # a frozenset iterates in a per-process (hash seed) order; the text must not depend on it
     return raw
 
 

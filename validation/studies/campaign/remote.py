@@ -100,7 +100,6 @@ def run_packed(job: Job, packed: Packed, store: Externals, where: Path | None = 
     ``{"files": {name: bytes}, "run_call_s", "wall_s", "host", "worker_pid", "worker_dir"}``.
     The directory is deleted before returning."""
     from freefloat.controller.errors import FreefloatError
-    from freefloat.validation.results.outputs import write_json
     from freefloat.validation.run.runner import run_scenario
     from freefloat.validation.scenario import load_scenario
 
@@ -115,7 +114,7 @@ def run_packed(job: Job, packed: Packed, store: Externals, where: Path | None = 
         rdir.mkdir()
         try:
             local = unpack(packed, store, base, rdir)
-            write_json(rdir / DRAWS_FILE, draws_record(job.campaign, job.sample))
+            (rdir / DRAWS_FILE).write_bytes(json_bytes(draws_record(job.campaign, job.sample)))
             sc = localize(load_scenario(rdir / SCENARIO_FILE), local, base)
             inputs = tuple(n for n in (SCENARIO_FILE, PLANT_FILE, CONTROLLER_FILE, DRAWS_FILE)
                            if (rdir / n).exists())
@@ -123,24 +122,32 @@ def run_packed(job: Job, packed: Packed, store: Externals, where: Path | None = 
             run_scenario(sc, rdir, record=False, inputs=inputs)
             out["run_call_s"] = time.perf_counter() - t_run
         except FreefloatError as exc:
-            write_json(rdir / FAILED, {"status": "refused", "reason": str(exc)})
+            (rdir / FAILED).write_bytes(json_bytes({"status": "refused", "reason": str(exc)}))
         except Exception as exc:  # a bug or a numerical failure: a row, not the campaign's end
-            write_json(rdir / FAILED, {"status": "error",
-                                       "reason": f"{type(exc).__name__}: {exc}",
-                                       "traceback": traceback.format_exc()})
+            (rdir / FAILED).write_bytes(json_bytes({
+                "status": "error", "reason": f"{type(exc).__name__}: {exc}",
+                "traceback": traceback.format_exc()}))
         driver = str(run_dir(job.campaign_dir, job.sample))  # a name only, never opened
         pairs = [(str(rdir), driver)] + [(str(local[r]), packed.driver_paths[r]) for r in local]
         pairs.sort(key=lambda ab: -len(ab[0]))
-        for name in (SUMMARY, FAILED):
-            if (rdir / name).is_file():
-                doc = json.loads((rdir / name).read_text(encoding="utf-8"))
-                write_json(rdir / name, to_driver(doc, pairs))
-        out["files"] = {p.relative_to(rdir).as_posix(): p.read_bytes()
-                        for p in sorted(rdir.rglob("*")) if p.is_file()}
+        files = {p.relative_to(rdir).as_posix(): p.read_bytes()
+                 for p in sorted(rdir.rglob("*")) if p.is_file()}
+        for name in (SUMMARY, FAILED):  # the paths in them: the driver's
+            if name in files:
+                files[name] = json_bytes(to_driver(json.loads(files[name]), pairs))
+        out["files"] = files
     finally:
         shutil.rmtree(task, ignore_errors=True)
     out["wall_s"] = time.perf_counter() - t0
     return out
+
+
+def json_bytes(obj: dict) -> bytes:
+    """``obj`` as :func:`outputs.write_json` writes it (the same bytes), in memory: the node's
+    copies are temporary, so they are not synced to its disk; the driver syncs its own."""
+    from freefloat.validation.results.outputs import _jsonable
+
+    return (json.dumps(_jsonable(obj), indent=2, allow_nan=True) + "\n").encode("utf-8")
 
 
 def _write(path: Path, data: bytes, sync: bool) -> None:

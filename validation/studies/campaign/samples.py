@@ -236,6 +236,20 @@ def _absolute_entry(sc: Scenario, raw: dict) -> None:
             raw["controller"]["entry"] = f"{(sc.path.parent / mod).resolve()}:{cls}"
 
 
+def _absolute_models(sc: Scenario, raw: dict) -> None:
+    """The base scenario's other model files (``controller_model``, the targets') named by
+    absolute path: the run's scenario lives in ``runs/<id>/``, where a path relative to the
+    base scenario names nothing. Shipped names stay names."""
+    from freefloat.validation.scenario.model_file import is_shipped_name
+
+    if sc.controller_model is not None and not is_shipped_name(sc.controller_model):
+        raw["controller_model"] = str(sc.model_path(sc.controller_model).resolve())
+    for t, table in zip(sc.target, raw.get("target") or [], strict=False):
+        p = Path(t.model)
+        if (p.suffix or len(p.parts) > 1) and isinstance(table, dict):
+            table["model"] = str(t.model_path(sc.path).resolve())
+
+
 def materialize(c: Campaign, base: Scenario, s: Sample, run_dir: Path | None
                 ) -> tuple[str, dict[str, str]]:
     """(scenario.toml text, {file name: text} of the dispersed model) of sample ``s``; written
@@ -247,6 +261,7 @@ def materialize(c: Campaign, base: Scenario, s: Sample, run_dir: Path | None
     raw["name"] = f"{c.name}-{s.id}"
     raw["model"] = str(base.model_path().resolve())
     _absolute_entry(base, raw)
+    _absolute_models(sc, raw)
     files: dict[str, str] = {}
     if s.bodies:
         target = CONTROLLER_FILE if c.mismatch == "controller" else PLANT_FILE

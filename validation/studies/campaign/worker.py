@@ -1,5 +1,6 @@
-"""One campaign run, as a worker executes it (process pool or Ray): the same function, the
-same files, the same row.
+"""One campaign run, as a pool worker executes it into the campaign directory; the Ray
+executor runs it on a node that shares no disk and the driver writes the same files and builds
+the same row from them (:mod:`.remote`, :mod:`.ship`).
 
 A run's directory ``runs/<id>/`` holds its inputs (``scenario.toml``, the dispersed model) and
 the normal run outputs (``summary.json``, ``timeseries.parquet``; no Rerun recording). A run is
