@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -80,6 +81,38 @@ def test_scenario_toml_written_reads_back_the_same(name):
     raw = sc.to_dict()
     assert tomllib.loads(dumps(raw)) == raw
     assert parse_table(tomllib.loads(dumps(raw)), sc.path) == parse_table(raw, sc.path)
+
+
+def test_a_run_s_scenario_text_does_not_depend_on_the_process(tmp_path):
+    """The text (so the sha256 a resume compares) of a run's scenario.toml is the same in every
+    process: switched-off checks (a frozenset) were written in hash-seed order, so a resumed
+    campaign, or the Ray driver and the pool's worker, wrote other texts for one sample."""
+    code = ("import hashlib; from freefloat.validation.studies.campaign.spec import "
+            "load_campaign; from freefloat.validation.studies.campaign.samples import "
+            "base_scenario, materialize, samples; c = load_campaign("
+            "'flexible-composite-stiffness'); b = base_scenario(c); "
+            "print(hashlib.sha256(materialize(c, b, samples(c, b)[0], None)[0].encode())"
+            ".hexdigest())")
+    shas = {subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                           env={**os.environ, "PYTHONHASHSEED": str(seed)}, timeout=120,
+                           check=True).stdout for seed in (1, 2, 3, 4)}
+    assert len(shas) == 1, shas
+
+
+def test_the_base_scenario_s_other_model_files_are_named_from_the_run_directory(tmp_path):
+    """A base scenario's ``controller_model`` relative to it names the same file from
+    ``runs/<id>/scenario.toml`` (written absolute: relative, it named nothing there)."""
+    shutil.copy(SEED_MODEL, tmp_path / "est.xml")
+    text = shipped_scenario_text("seed-line").replace(
+        'model = "seed_3dof"', 'model = "seed_3dof"\ncontroller_model = "est.xml"')
+    (tmp_path / "scen.toml").write_text(text, encoding="utf-8")
+    (tmp_path / "c.toml").write_text("name = 'est'\ndescription = 'an estimate'\n"
+                                     "scenario = 'scen.toml'\n", encoding="utf-8")
+    c = load_campaign(tmp_path / "c.toml")
+    b = base_scenario(c)
+    materialize(c, b, samples(c, b)[0], tmp_path / "runs" / "0000")
+    sc = load_scenario(tmp_path / "runs" / "0000" / "scenario.toml")
+    assert sc.model_file("controller_model") == (tmp_path / "est.xml").resolve()
 
 
 def test_shipped_campaigns_parse_with_their_sizes():
