@@ -123,7 +123,7 @@ def print_bench(res: dict, as_json: bool = False) -> None:
     print(f"campaign {res['campaign']}: {res['runs']} runs")
     print(f"  in-process: {ref['runs']} runs in {ref['wall_s']:.2f} s, run_scenario "
           f"{ref['sum_run_s']:.2f} s (per run {ref['sum_run_s'] / max(ref['runs'], 1):.3f} s, "
-          f"{ref['min_run_s']:.3f}-{ref['max_run_s']:.3f})")
+          f"{ref['min_run_s']:.3f}-{ref['max_run_s']:.3f}), CPU {ref['sum_run_cpu_s']:.2f} s")
     for w in sorted({1, n}):
         r = res[f"w{w}"]
         print(f"  {w} worker{'s' if w > 1 else ' '}: {r['wall_s']:7.2f} s wall, "

@@ -91,7 +91,7 @@ def pack(text: str, files: dict[str, str], driver_rdir: Path, store: Externals
          ) -> Packed:
     """The inputs of one sample whose scenario text and run-directory files are ``text`` and
     ``files`` (:func:`samples.materialize`); the content of every other file it reads is added
-    to ``store`` (read once per campaign)."""
+    to ``store`` (by sha256: each content travels once per campaign)."""
     sc = parse_scenario(text, driver_rdir / "scenario.toml")
     external, paths = {}, {}
     for ref, p in references(sc).items():
@@ -109,22 +109,19 @@ def pack(text: str, files: dict[str, str], driver_rdir: Path, store: Externals
     return Packed(text, dict(files), external, paths)
 
 
-_READ: dict[str, bytes] = {}  # a driver's file, read once per campaign process
-
-
 def _read(path: str, ref: str, sc: Scenario) -> bytes:
-    if path not in _READ:
-        try:
-            data = Path(path).read_bytes()
-        except OSError as exc:
-            raise NotShippable(str(sc.path), ref, f"cannot read {path}: {exc.strerror}.",
-                               "give an existing file.") from exc
-        if path.endswith(".xml") and _FILE_ATTR.search(data.decode("utf-8", "replace")):
-            raise NotShippable(path, ref, "the model names other files (<include> or asset "
-                               "files); a Ray campaign ships one file per model.",
-                               "merge them into one MJCF file, or run on the local pool.")
-        _READ[path] = data
-    return _READ[path]
+    """A driver's file for a run (read for every sample: a file edited between two campaigns
+    of one process is sent as it is now)."""
+    try:
+        data = Path(path).read_bytes()
+    except OSError as exc:
+        raise NotShippable(str(sc.path), ref, f"cannot read {path}: {exc.strerror}.",
+                           "give an existing file.") from exc
+    if path.endswith(".xml") and _FILE_ATTR.search(data.decode("utf-8", "replace")):
+        raise NotShippable(path, ref, "the model names other files (<include> or asset "
+                           "files); a Ray campaign ships one file per model.",
+                           "merge them into one MJCF file, or run on the local pool.")
+    return data
 
 
 def unpack(p: Packed, store: Externals, where: Path, run_dir: Path) -> dict[str, Path]:

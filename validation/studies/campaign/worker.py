@@ -141,7 +141,6 @@ def completed_row(job: Job) -> dict[str, Any] | None:
 
 
 _BASES: dict[str, Any] = {}
-_NOMINAL: dict[str, str] = {}
 
 
 def _base(job: Job):
@@ -155,11 +154,8 @@ def _base(job: Job):
 
 
 def _nominal_sha256(job: Job) -> str:
-    """sha256 of the base scenario's (nominal) model file (read once per process)."""
-    key = job.campaign.sha256
-    if key not in _NOMINAL:
-        _NOMINAL[key] = hashlib.sha256(_base(job).model_path().read_bytes()).hexdigest()
-    return _NOMINAL[key]
+    """sha256 of the base scenario's (nominal) model file."""
+    return hashlib.sha256(_base(job).model_path().read_bytes()).hexdigest()
 
 
 def _clear(rdir: Path) -> None:
