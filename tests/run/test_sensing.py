@@ -23,7 +23,6 @@ from freefloat.validation.studies.campaign.samples import apply_changes
 from freefloat.validation.studies.campaign.spec import parse_campaign
 
 
-
 @pytest.fixture(scope="module")
 def short():
     """seed-line shortened: 1.5 s, a 1 s line of 10 cm after 0.2 s."""
@@ -53,7 +52,7 @@ def test_zero_configuration_is_bitwise_the_run_without_the_tables(short):
 
 
 def test_one_tick_of_command_latency_applies_the_previous_ticks_command(short):
-    raw, sim, setup = _run(short.replace(actuation={"latency": 1}))
+    raw, _, setup = _run(short.replace(actuation={"latency": 1}))
     ce, sel = setup.ctrl_every, setup.act_ids
     n = len(range(0, raw.steps, ce))
     applied = raw.ctrl[np.arange(n) * ce][:, sel]
@@ -227,7 +226,7 @@ def test_the_compiled_loop_runs_sensing_and_delays_bitwise_as_the_python_loop(na
                     reason="kernel or its loop not built")
 @pytest.mark.usefixtures("default_kernel_mode")
 def test_a_sensed_run_reports_the_compiled_loop(short):
-    raw, sim, _ = _run(short.replace(sensors={"joint_angles": {"latency": 1}},
+    _, sim, _ = _run(short.replace(sensors={"joint_angles": {"latency": 1}},
                                      actuation={"latency": 1}))
     assert sim.loop_path == "compiled (rmrc)" and sim.loop_fallback is None
 
