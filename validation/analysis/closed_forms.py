@@ -73,34 +73,41 @@ class PlanarChain:
         return len(self.anchors)
 
     def _fk(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(CoMs s_i (n+1, 2), joint anchors P_j (n, 2)) in the base frame at joint angles q."""
-        s = np.zeros((self.n + 1, 2))
-        P = np.zeros((self.n, 2))
-        origin, ang = np.zeros(2), 0.0
-        s[0] = self.coms[0]
+        """(CoMs s_i (..., n+1, 2), joint anchors P_j (..., n, 2)) in the base frame at joint
+        angles q (..., n): one configuration or a batch of them."""
+        q = np.asarray(q, dtype=float)
+        lead = q.shape[:-1]
+        s = np.zeros((*lead, self.n + 1, 2))
+        P = np.zeros((*lead, self.n, 2))
+        origin, ang = np.zeros((*lead, 2)), np.zeros(lead)
+        s[..., 0, :] = self.coms[0]
+
+        def rot(a: np.ndarray, v: np.ndarray) -> np.ndarray:  # R(a) v, batched over a
+            c, sn = np.cos(a), np.sin(a)
+            return np.stack([c * v[0] - sn * v[1], sn * v[0] + c * v[1]], axis=-1)
+
         for j in range(self.n):
-            c, sn = np.cos(ang), np.sin(ang)
-            Rm = np.array([[c, -sn], [sn, c]])
-            origin = origin + Rm @ self.anchors[j]
-            ang += q[j]
-            P[j] = origin
-            c, sn = np.cos(ang), np.sin(ang)
-            s[j + 1] = origin + np.array([[c, -sn], [sn, c]]) @ self.coms[j + 1]
+            origin = origin + rot(ang, self.anchors[j])
+            ang = ang + q[..., j]
+            P[..., j, :] = origin
+            s[..., j + 1, :] = origin + rot(ang, self.coms[j + 1])
         return s - self.coms[0], P - self.coms[0]
 
-    def coefficients(self, q: np.ndarray) -> tuple[float, np.ndarray]:
-        """(a_theta [kg m^2], a_q (n,) [kg m^2]) of L = a_theta theta0' + a_q . q'."""
+    def coefficients(self, q: np.ndarray) -> tuple[float | np.ndarray, np.ndarray]:
+        """(a_theta [kg m^2], a_q (n,) [kg m^2]) of L = a_theta theta0' + a_q . q' at joint
+        angles q (n,); for a batch q (k, n): a_theta (k,), a_q (k, n)."""
         s, P = self._fk(np.asarray(q, dtype=float))
-        sbar = self.masses @ s / self.masses.sum()
-        r = s - sbar
-        a_theta = float(self.izz.sum() + self.masses @ np.einsum("ij,ij->i", r, r))
-        a_q = np.zeros(self.n)
+        sbar = np.einsum("i,...ij->...j", self.masses, s) / self.masses.sum()
+        r = s - sbar[..., None, :]
+        a_theta = self.izz.sum() + np.einsum("i,...i->...", self.masses,
+                                             np.einsum("...ij,...ij->...i", r, r))
+        a_q = np.zeros(s.shape[:-2] + (self.n,))
         for j in range(self.n):
             for i in range(j + 1, self.n + 1):
-                d = s[i] - P[j]
-                ds = np.array([-d[1], d[0]])  # k x d
-                a_q[j] += self.izz[i] + self.masses[i] * (r[i, 0] * ds[1] - r[i, 1] * ds[0])
-        return a_theta, a_q
+                d = s[..., i, :] - P[..., j, :]  # k x d = (-d_y, d_x)
+                a_q[..., j] += self.izz[i] + self.masses[i] * (r[..., i, 0] * d[..., 0]
+                                                               + r[..., i, 1] * d[..., 1])
+        return (float(a_theta) if np.ndim(a_theta) == 0 else a_theta), a_q
 
     def base_angle_1dof(self, q: np.ndarray, q0: float) -> np.ndarray:
         """Closed form theta0(q) - theta0(q0) [rad] for one link and zero angular momentum."""
@@ -130,21 +137,16 @@ class PlanarChain:
         path (t (k,), q (k, n), qd (k, n)); Simpson's rule per interval with the midpoint from
         cubic Hermite interpolation (uses q and qd), O(h^4) per unit time."""
         t, q, qd = np.asarray(t), np.asarray(q), np.asarray(qd)
-        out = np.zeros(len(t))
 
-        def rate(qq: np.ndarray, qqd: np.ndarray) -> float:
+        def rate(qq: np.ndarray, qqd: np.ndarray) -> np.ndarray:  # batched over rows
             a_th, a_q = self.coefficients(qq)
-            return (L - a_q @ qqd) / a_th
+            return (L - np.einsum("kj,kj->k", a_q, qqd)) / a_th
 
-        f0 = rate(q[0], qd[0])
-        for k in range(len(t) - 1):
-            h = t[k + 1] - t[k]
-            # same interpolant as validation.analysis.prediction.hermite_midpoint, written out here
-            # so
-            # that this reference shares no code with what it checks
-            qm = 0.5 * (q[k] + q[k + 1]) + h / 8 * (qd[k] - qd[k + 1])
-            qdm = 1.5 * (q[k + 1] - q[k]) / h - 0.25 * (qd[k] + qd[k + 1])
-            f1 = rate(q[k + 1], qd[k + 1])
-            out[k + 1] = out[k] + h / 6 * (f0 + 4 * rate(qm, qdm) + f1)
-            f0 = f1
-        return out
+        h = np.diff(t)[:, None]
+        # same interpolant as validation.analysis.prediction.hermite_midpoint, written out here
+        # so that this reference shares no code with what it checks
+        qm = 0.5 * (q[:-1] + q[1:]) + h / 8 * (qd[:-1] - qd[1:])
+        qdm = 1.5 * (q[1:] - q[:-1]) / h - 0.25 * (qd[:-1] + qd[1:])
+        f = rate(q, qd)
+        steps = h[:, 0] / 6 * (f[:-1] + 4 * rate(qm, qdm) + f[1:])
+        return np.concatenate([[0.0], np.cumsum(steps)])

@@ -279,6 +279,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="benchmark the harness against the raw engines")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--short", action="store_true", help="few repetitions (CI smoke run)")
+    p.add_argument("--scenarios", nargs="*", metavar="SCENARIO", help="instead: each shipped "
+                   "scenario's (or the named ones') whole run against the raw RK4 steps of its "
+                   "own model, both kernel paths side by side")
+    p.add_argument("--reps", type=int, default=3, help="with --scenarios: repetitions per "
+                   "figure after a warm-up (default %(default)s)")
     p.set_defaults(func=_cmd_bench)
     p = sub.add_parser("campaign", help="run a campaign (sweeps, dispersions, model mismatch) "
                        "on all cores or a Ray cluster; resumes when run again")

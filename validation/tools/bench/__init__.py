@@ -206,6 +206,15 @@ def _print_paths(res: dict) -> None:
 
 def run_bench(args: argparse.Namespace) -> int:
     """CLI entry: print the table (or one JSON object with --json)."""
+    if getattr(args, "scenarios", None) is not None:
+        from freefloat.validation.tools.bench.scenarios import print_ratios, scenario_ratios
+
+        rows = scenario_ratios(args.scenarios or None, max(1, args.reps))
+        if args.json:
+            print(json.dumps(rows))
+        else:
+            print_ratios(rows)
+        return 0
     res = measure(short=args.short)
     if args.json:
         print(json.dumps(res))
