@@ -101,7 +101,7 @@ class PlanarChain:
         r = s - sbar[..., None, :]
         a_theta = self.izz.sum() + np.einsum("i,...i->...", self.masses,
                                              np.einsum("...ij,...ij->...i", r, r))
-        a_q = np.zeros(s.shape[:-2] + (self.n,))
+        a_q = np.zeros((*s.shape[:-2], self.n))
         for j in range(self.n):
             for i in range(j + 1, self.n + 1):
                 d = s[..., i, :] - P[..., j, :]  # k x d = (-d_y, d_x)
