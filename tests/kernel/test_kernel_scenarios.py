@@ -49,6 +49,17 @@ ROUNDOFF_1 = 16 * float(np.finfo(float).eps)
 # of the common motion (their round-off, amplified by the stiff weld mode), 0.4 % of the value
 # (measured on seed-capture-tumbling). Allowed: 1 % of the value.
 OF_VALUE = {"capture_final_rotation": 1e-2}
+# The kernel's RAC ticks (compiled (rac_rate), compiled (rac_torque)) command what the Python
+# controllers command to 5e-11 relative, not 1e-15: their bias is a central difference over
+# 1e-5 s, which divides the two J* routes' rounding (~1e-15) by 2e-5 (tests/run/test_loop.py).
+# The trajectories then differ at ~1e-11 of the motion, and a check whose value is the
+# round-off of a state-wise identity (base_velocity_model, com_drift, ...: <= 10 % of its
+# tolerance) is the round-off of other samples: the same order, not the same digits (measured:
+# base_velocity_model 2.48e-17 vs 4.11e-17 m/s, com_drift 7.2e-16 vs 6.2e-16 m,
+# base_angular_velocity_model 5.34e-15 vs 5.43e-15 rad/s). Those are compared as a ratio, within
+# ROUNDOFF_RATIO (measured <= 1.66); every other value as above.
+RAC_LOOPS = ("compiled (rac_rate)", "compiled (rac_torque)")
+ROUNDOFF_LEVEL, ROUNDOFF_RATIO = 0.1, 4.0
 SHIPPED = sorted(shipped_scenarios())
 
 
@@ -96,14 +107,21 @@ def test_both_paths_agree_on_every_shipped_scenario(name, python_path_summaries,
     assert (py["status"], py["passed"]) == (kc["status"], kc["passed"])
     # state_handed judges the RobotState a controller is handed; the built-in RMRC on the kernel
     # path is handed none (its kernel tick reads MuJoCo's qpos itself), on the Python path it is
+    # (with [sensors] state_handed does not apply on either path: the state handed is sensed)
     lean = kc["provenance"]["kernel"].get("loop") == "compiled (rmrc)"
-    assert py["checks"].keys() - kc["checks"].keys() == ({"state_handed"} if lean else set())
+    handed_only_py = {"state_handed"} & py["checks"].keys() if lean else set()
+    assert py["checks"].keys() - kc["checks"].keys() == handed_only_py
     assert kc["checks"].keys() <= py["checks"].keys()
     for check, b in kc["checks"].items():
         a = py["checks"][check]
         assert a["passed"] == b["passed"], check
         va, vb, tol = a["value"], b["value"], a["tolerance"]
         if va == vb:
+            continue
+        lo, hi = sorted((abs(va), abs(vb)))
+        if kc["provenance"]["kernel"].get("loop") in RAC_LOOPS and tol and lo > 0 \
+                and hi <= ROUNDOFF_LEVEL * tol:
+            assert hi <= ROUNDOFF_RATIO * lo, (check, va, vb, tol)
             continue
         scale = tol if tol else max(abs(va), 1.0)
         allowed = REL_TO_TOLERANCE * scale
