@@ -243,11 +243,12 @@ def _read_back(rrd: Path, m) -> dict[str, np.ndarray]:
     transform (float32 in Rerun; entity ``world/<root body name>``) and the angular momentum
     error's z (float64)."""
     from freefloat.validation.view.rerun.geometry import body_name, free_base_body, part
-    from freefloat.validation.view.rerun.readback import read_scalar_column, read_transform
+    from freefloat.validation.view.rerun.readback import SCALARS, TRANSFORM, read_entities
 
-    t_ns, trans, _ = read_transform(rrd, f"world/{part(body_name(m, free_base_body(m)))}")
-    t2_ns, lz = read_scalar_column(rrd, "plots/momentum/angular/Lz")
-    return {"base_t_ns": t_ns, "base_pos": trans, "lz_t_ns": t2_ns, "ang_mom_err_z": lz}
+    base, lz = f"world/{part(body_name(m, free_base_body(m)))}", "plots/momentum/angular/Lz"
+    got = read_entities(rrd, {base: TRANSFORM[:1], lz: SCALARS})  # one pass over the file
+    (t_ns, (trans,)), (t2_ns, (lz_values,)) = got[base], got[lz]
+    return {"base_t_ns": t_ns, "base_pos": trans, "lz_t_ns": t2_ns, "ang_mom_err_z": lz_values}
 
 
 def _trim_to_finite(raw) -> None:

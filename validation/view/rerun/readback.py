@@ -1,4 +1,5 @@
-"""Reading a recording (.rrd) back: the temporal rows of one entity, for tests and reports.
+"""Reading a recording (.rrd) back: the temporal rows of some entities, for the run's own
+``recording_matches_timeseries`` check, tests and reports.
 
 Needs only rerun-sdk and pyarrow (``rerun.chunk``; the DataFrame API would need datafusion).
 An entity's rows may span several chunks; they come back concatenated and sorted by time.
@@ -18,8 +19,8 @@ from freefloat.validation.view.rerun.layout import TIMELINE
 def read_scalar_column(rrd_path: pathlib.Path | str, entity: str) -> tuple[np.ndarray, np.ndarray]:
     """(t_ns (k,) int64, values (k,) float64) of a Scalars entity, e.g.
     ``plots/momentum/angular/Lz``."""
-    t_ns, (col,) = _read_columns(rrd_path, entity, ["Scalars:scalars"])
-    return t_ns, _one_per_row(col, 1)[:, 0]
+    t_ns, (values,) = read_entities(rrd_path, {entity: SCALARS})[entity]
+    return t_ns, values
 
 
 def read_transform(rrd_path: pathlib.Path | str,
@@ -28,9 +29,53 @@ def read_transform(rrd_path: pathlib.Path | str,
 
     Rerun stores transforms as float32: compare with a float32 tolerance.
     """
-    t_ns, (tr, q) = _read_columns(rrd_path, entity,
-                                  ["Transform3D:translation", "Transform3D:quaternion"])
-    return t_ns, _one_per_row(tr, 3), _one_per_row(q, 4)
+    t_ns, (tr, q) = read_entities(rrd_path, {entity: TRANSFORM})[entity]
+    return t_ns, tr, q
+
+
+#: (component, instance width) of the series :func:`read_entities` reads
+SCALARS = (("Scalars:scalars", 1),)
+TRANSFORM = (("Transform3D:translation", 3), ("Transform3D:quaternion", 4))
+
+
+def read_entities(rrd_path: pathlib.Path | str,
+                  wanted: dict[str, tuple[tuple[str, int], ...]]
+                  ) -> dict[str, tuple[np.ndarray, list[np.ndarray]]]:
+    """The temporal rows of several entities in one pass over the file: entity ->
+    (t_ns (k,) int64 sorted by ``sim_time``, one (k, width) float64 array per component, or
+    (k,) for width 1). ``wanted``: entity -> ((component, width), ...), e.g. :data:`TRANSFORM`.
+
+    An entity's rows may span several chunks; they come back concatenated and sorted by time.
+    Every row must hold exactly one instance of each component (else ValueError); an entity
+    without such rows raises KeyError. Only Rerun's reader and pyarrow's array layer are used
+    (no ``pyarrow.compute``: its import alone cost ~45 ms of a 1.5 s cold run)."""
+    paths = {"/" + e.strip("/"): e for e in wanted}
+    times: dict[str, list[np.ndarray]] = {p: [] for p in paths}
+    data: dict[str, list[list[np.ndarray]]] = {p: [] for p in paths}
+    stream = RrdReader(str(rrd_path)).stream().filter(content=list(paths), is_static=False)
+    for chunk in stream.to_chunks():
+        path = chunk.entity_path
+        if chunk.is_static or path not in paths:
+            continue
+        batch = chunk.to_record_batch()
+        components = wanted[paths[path]]
+        if TIMELINE not in batch.schema.names or not all(
+                c in batch.schema.names for c, _ in components):
+            continue
+        # duration -> timedelta64 -> integer ns (numpy's conversion, no cast kernel)
+        t = np.asarray(batch.column(TIMELINE).to_numpy(zero_copy_only=False))
+        times[path].append(t.astype("timedelta64[ns]", copy=False).view(np.int64))
+        data[path].append([_one_per_row(batch.column(c), w) for c, w in components])
+    out = {}
+    for path, entity in paths.items():
+        if not times[path]:
+            names = [c for c, _ in wanted[entity]]
+            raise KeyError(f"{rrd_path}: no temporal {names} rows for entity {path!r}")
+        t_ns = np.concatenate(times[path])
+        order = np.argsort(t_ns, kind="stable")
+        cols = [np.concatenate(parts)[order] for parts in zip(*data[path], strict=True)]
+        out[entity] = (t_ns[order], cols)
+    return out
 
 
 def read_static(rrd_path: pathlib.Path | str, entity: str) -> dict[str, list]:
@@ -44,38 +89,20 @@ def read_static(rrd_path: pathlib.Path | str, entity: str) -> dict[str, list]:
     return out
 
 
-def _read_columns(rrd_path: pathlib.Path | str, entity: str,
-                  components: list[str]) -> tuple[np.ndarray, list[pa.ChunkedArray]]:
-    """Temporal rows of ``entity`` (all chunks), sorted by ``sim_time``: (t_ns, columns)."""
-    entity = "/" + entity.strip("/")
-    times, data = [], {c: [] for c in components}
-    for chunk in RrdReader(str(rrd_path)).stream().filter(content=entity).to_chunks():
-        if chunk.is_static or chunk.entity_path != entity:
-            continue
-        batch = chunk.to_record_batch()
-        if TIMELINE not in batch.schema.names or not all(
-                c in batch.schema.names for c in components):
-            continue
-        times.append(batch.column(TIMELINE).cast(pa.int64()).to_numpy())
-        for c in components:
-            data[c].append(batch.column(c))
-    if not times:
-        raise KeyError(f"{rrd_path}: no temporal {components} rows for entity {entity!r}")
-    t_ns = np.concatenate(times)
-    order = np.argsort(t_ns, kind="stable")
-    return t_ns[order], [pa.chunked_array(data[c]).take(pa.array(order)) for c in components]
-
-
-def _one_per_row(col: pa.ChunkedArray, width: int) -> np.ndarray:
-    """(k, width) float64 from a list column holding exactly one instance per row."""
-    arr = col.combine_chunks()
-    lengths = arr.value_lengths().to_numpy(zero_copy_only=False)
+def _one_per_row(col: pa.Array, width: int) -> np.ndarray:
+    """(k, width) float64 from a list column holding exactly one instance per row ((k,) for
+    width 1; a width > 1 instance is a fixed-size list). Read through the offsets and the
+    child arrays, slices honoured (``value_lengths()`` and ``flatten()`` would load
+    ``pyarrow.compute``)."""
+    off = col.offsets.to_numpy()  # of this (possibly sliced) array: k + 1 entries
+    lengths = np.diff(off)
     if not np.all(lengths == 1):
         raise ValueError(f"expected one instance per row, got lengths {np.unique(lengths)}")
-    values = arr.flatten()
-    if width > 1:
-        values = values.flatten()
-    return values.to_numpy(zero_copy_only=False).astype(np.float64).reshape(-1, width)
+    values = col.values.slice(int(off[0]), int(off[-1] - off[0]))
+    if width > 1:  # the fixed-size lists' own slice of their flat child
+        values = values.values.slice(values.offset * width, len(values) * width)
+    out = values.to_numpy(zero_copy_only=False).astype(np.float64).reshape(-1, width)
+    return out[:, 0] if width == 1 else out
 
 
 def read_views(rrd_path: pathlib.Path | str) -> dict[str, dict[str, object]]:
