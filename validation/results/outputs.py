@@ -96,10 +96,23 @@ def _versions() -> dict[str, str]:
     out = {"python": platform.python_version()}
     for dist in ("mujoco", "pin", "rerun-sdk", "numpy", "freefloat"):
         try:
-            out[dist] = metadata.version(dist)
+            out[dist] = _version(dist)
         except metadata.PackageNotFoundError:
             out[dist] = "not installed"
     return out
+
+
+def _version(dist: str) -> str:
+    """``importlib.metadata.version(dist)``, read from the ``Version:`` line of the METADATA
+    file's header: the same string without parsing the whole file as e-mail (its long
+    description included; ~3 ms per package of a cold run)."""
+    d = metadata.distribution(dist)
+    for line in (d.read_text("METADATA") or "").splitlines():
+        if not line:  # the end of the header
+            break
+        if line.startswith("Version:"):
+            return line[len("Version:"):].strip()
+    return d.version
 
 
 def provenance() -> dict:
