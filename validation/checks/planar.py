@@ -41,14 +41,21 @@ def _closed_form(d: RunData) -> float:
 
 
 def _loop(d: RunData) -> tuple[float, float]:
-    """(|MuJoCo net rotation - quadrature|, |MuJoCo net rotation|) [rad]."""
+    """(|MuJoCo net rotation - quadrature|, |MuJoCo net rotation|) [rad].
+
+    The quadrature (seconds of Python over a 9000-step loop) is done once per RunData: both
+    loop checks read its two finals from ``d.references`` (every corruption makes a RunData
+    with its own, empty references, so a corrupted run is integrated afresh)."""
     if d.planar is None:
         return float("nan"), float("nan")
-    t, q, qd, yaw = _path(d)
-    ref = d.planar.base_angle_quadrature(t, q, qd, L=float(d.setup.h0[5]))
-    d.references.update(quadrature_net_base_rotation=float(ref[-1]),
-                        mujoco_net_base_rotation=float(yaw[-1]))
-    return abs(float(yaw[-1] - ref[-1])), abs(float(yaw[-1]))
+    r = d.references
+    if "quadrature_net_base_rotation" not in r or "mujoco_net_base_rotation" not in r:
+        t, q, qd, yaw = _path(d)
+        ref = d.planar.base_angle_quadrature(t, q, qd, L=float(d.setup.h0[5]))
+        r.update(quadrature_net_base_rotation=float(ref[-1]),
+                 mujoco_net_base_rotation=float(yaw[-1]))
+    yaw_end, ref_end = r["mujoco_net_base_rotation"], r["quadrature_net_base_rotation"]
+    return abs(yaw_end - ref_end), abs(yaw_end)
 
 
 def _raw_with_qpos(d: RunData, qpos: np.ndarray) -> RunData:
