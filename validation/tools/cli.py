@@ -268,6 +268,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="benchmark the harness against the raw engines")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--short", action="store_true", help="few repetitions (CI smoke run)")
+    p.add_argument("--cold-start", action="store_true", help="only the cold start: a new "
+                   "`freefloat run seed-line` process next to the bare MuJoCo process")
     p.set_defaults(func=_cmd_bench)
     p = sub.add_parser("campaign", help="run a campaign (sweeps, dispersions, model mismatch) "
                        "on all cores or a Ray cluster; resumes when run again")

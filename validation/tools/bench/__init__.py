@@ -7,7 +7,8 @@ drift). No timing is asserted anywhere: CI runs ``--short`` as a smoke test.
 :func:`measure` gathers every figure, :func:`run_bench` prints them; the measurements:
 :mod:`.micro` (J*, the RMRC and torque ticks, compiled and Python side by side),
 :mod:`.loops` (whole runs and the closed loop alone), :mod:`.process` (start-up, the CLI run,
-refusals, interrupt exit, from outside the process), on :mod:`.timing`'s medians and spreads.
+refusals, interrupt exit, from outside the process; the cold start of ``freefloat run`` next to
+the bare MuJoCo process), on :mod:`.timing`'s medians and spreads.
 (``micro``, not ``kernel``: importing a submodule ``kernel`` would rebind this package's
 ``kernel``, :mod:`freefloat.controller.kernel`.)
 """
@@ -39,6 +40,8 @@ from freefloat.validation.tools.bench.process import (
     _interrupt_exit,
     _recorder_refusals,
     _startup,
+    cold_start,
+    print_cold_start,
 )
 from freefloat.validation.tools.bench.timing import (
     PATHS,
@@ -156,6 +159,7 @@ def measure(short: bool = False) -> dict:
     res["cli_refusal_s"] = _cli_refusal(1 if short else 3)
     res["interrupt_exit_s"] = _interrupt_exit(1 if short else 3)
     res["connect_refusal_s"], res["spawn_refusal_s"] = _recorder_refusals(m)
+    res.update(cold_start(1 if short else 5))
     rk4 = res["mj_step_rk4_us"]
     for path in paths:  # the protocol's own cost per tick, on both loops
         kernel.set_mode(path)
@@ -201,8 +205,25 @@ def _print_paths(res: dict) -> None:
         print(f"{name:34s} {cells[0]:>26s} {cells[1]:>26s} {up:>9s}")
 
 
+def measure_cold_start(short: bool = False) -> dict:
+    """Only the cold-start figures (:func:`.process.cold_start`), with their spreads."""
+    SPREAD.clear()
+    res: dict = cold_start(1 if short else 5)
+    res["short"] = short
+    res["spread"] = {k: list(v) for k, v in SPREAD.items()}
+    return res
+
+
 def run_bench(args: argparse.Namespace) -> int:
-    """CLI entry: print the table (or one JSON object with --json)."""
+    """CLI entry: print the table (or one JSON object with --json); ``--cold-start``: only
+    the cold-start table."""
+    if getattr(args, "cold_start", False):
+        res = measure_cold_start(short=args.short)
+        if args.json:
+            print(json.dumps(res))
+        else:
+            print_cold_start(res)
+        return 0
     res = measure(short=args.short)
     if args.json:
         print(json.dumps(res))
@@ -230,4 +251,5 @@ def run_bench(args: argparse.Namespace) -> int:
             print(f"{'loop with kernel ' + p:40s} {res[f'loop_path_{p}']}")
     print(f"{'torque_rac_tick_ratio (per tick / RK4)':40s} {res['torque_rac_tick_ratio']:10.2f} x")
     _print_paths(res)
+    print_cold_start(res)
     return 0
