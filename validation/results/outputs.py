@@ -115,9 +115,38 @@ def _version(dist: str) -> str:
     return d.version
 
 
+#: set by :func:`frozen_provenance`: the one snapshot every run of this process reports
+_FROZEN: dict | None = None
+
+
+@contextlib.contextmanager
+def frozen_provenance(snapshot: dict | None = None) -> Iterator[dict]:
+    """Within the block, :func:`provenance` returns ``snapshot`` (taken now if None) instead
+    of asking git again: the runs of one ``freefloat check`` share the code state it started
+    from (two git processes per run, ~15 ms, spared per scenario)."""
+    global _FROZEN
+    old, _FROZEN = _FROZEN, dict(snapshot) if snapshot is not None else _provenance()
+    try:
+        yield dict(_FROZEN)
+    finally:
+        _FROZEN = old
+
+
+def freeze_provenance(snapshot: dict) -> None:
+    """For the rest of this process (a ``freefloat check`` worker, which lives for one check)
+    :func:`provenance` returns ``snapshot``, the parent's (:func:`frozen_provenance`)."""
+    global _FROZEN
+    _FROZEN = dict(snapshot)
+
+
 def provenance() -> dict:
     """freefloat's version and, where the package runs from a git checkout, its commit (with
-    ``dirty`` when the tracked files differ from it); None outside a checkout."""
+    ``dirty`` when the tracked files differ from it); None outside a checkout. Asked of git on
+    every call (a notebook outlives commits) but inside :func:`frozen_provenance`."""
+    return dict(_FROZEN) if _FROZEN is not None else _provenance()
+
+
+def _provenance() -> dict:
     import subprocess
 
     import freefloat

@@ -20,14 +20,23 @@ def check_one(job: tuple) -> dict:
                         prove=prove).summary
 
 
+def _worker_init(snapshot: dict) -> None:
+    """Each worker reports the parent's provenance snapshot (git asked once per check)."""
+    from freefloat.validation.results.outputs import freeze_provenance
+
+    freeze_provenance(snapshot)
+
+
 class CheckInterrupted(KeyboardInterrupt):
     """Ctrl-C or SIGTERM during a parallel check: the workers were ended."""
 
 
-def run_parallel(jobs: list, workers: int) -> list[dict]:
+def run_parallel(jobs: list, workers: int, snapshot: dict | None = None) -> list[dict]:
     """Run the jobs on ``workers`` spawned processes (a clean interpreter each: no engine state
     inherited through fork); the summaries in job order. On Ctrl-C or SIGTERM every worker is
-    ended (not left running its scenario) before the interrupt goes on."""
+    ended (not left running its scenario) before the interrupt goes on. ``snapshot``: the
+    provenance every run reports (:func:`~freefloat.validation.results.outputs.provenance`,
+    asked per run if None)."""
     import multiprocessing
     import signal
     from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -36,7 +45,8 @@ def run_parallel(jobs: list, workers: int) -> list[dict]:
         raise KeyboardInterrupt
 
     old = signal.signal(signal.SIGTERM, on_term)
-    ex = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+    init = {"initializer": _worker_init, "initargs": (snapshot,)} if snapshot else {}
+    ex = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"), **init)
     done: dict[int, dict] = {}
     try:
         futures = {ex.submit(check_one, job): i for i, job in enumerate(jobs)}
@@ -78,14 +88,17 @@ def cmd_check(args: argparse.Namespace) -> int:
 
         raise UsageError(f"--jobs {args.jobs}: must be >= 1 (worker processes).")
     workers = min(len(jobs), args.jobs or os.cpu_count() or 1)
-    if workers > 1:
-        summaries = run_parallel(jobs, workers)
-    else:
-        summaries = []
-        for job in jobs:
-            summaries.append(check_one(job))
-            if summaries[-1]["status"] == "interrupted":  # Ctrl-C: stop, report what ran
-                break
+    from freefloat.validation.results.outputs import frozen_provenance
+
+    with frozen_provenance() as snapshot:  # one git state for the whole check
+        if workers > 1:
+            summaries = run_parallel(jobs, workers, snapshot)
+        else:
+            summaries = []
+            for job in jobs:
+                summaries.append(check_one(job))
+                if summaries[-1]["status"] == "interrupted":  # Ctrl-C: stop, report what ran
+                    break
     rows, ok = [], len(summaries) == len(jobs)
     for label, summary in zip(labels, summaries, strict=False):
         ok &= bool(summary["passed"])
