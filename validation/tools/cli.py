@@ -11,6 +11,7 @@ import os
 import re
 import sys
 from pathlib import Path
+from typing import NoReturn
 
 from freefloat.controller.choices import Integrator, names
 from freefloat.controller.errors import FreefloatError
@@ -28,10 +29,14 @@ def _cmd_list(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from freefloat.controller.choices import ControllerType
     from freefloat.validation.run.runner import print_progress, run_scenario
 
     kernel_mode(args)
     sc = scenario_of(args)
+    # only freefloat's own code runs: nothing of a user's may wait for the interpreter's
+    # teardown (an open file flushed when collected), so the process may end at once (main)
+    args.exit_at_once = sc.controller.type != ControllerType.PYTHON
     res = run_scenario(sc, Path(args.out) if args.out else None, spawn=args.spawn,
                        connect=args.connect, progress=None if args.quiet else print_progress,
                        prove=args.prove)
@@ -292,13 +297,43 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _exit_at_once(code: int) -> NoReturn:
+    """End the process now, as a normal exit would but for the teardown: the atexit handlers
+    run (Rerun's shutdown, logging's flush, finalizers), stdout and stderr are flushed, then
+    ``os._exit``. The teardown it skips (the collections over every object of ~1500 modules,
+    Rerun's ~560 above all) took ~0.2-0.4 s of a ~1.5 s ``freefloat run``, against ~0.06 s
+    for the bare MuJoCo process; the outputs are closed files already (written atomically)."""
+    import atexit
+
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a reader gone or a closed stream: nothing to save
+            pass
+    os._exit(code)
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the console script; returns the exit code."""
+    """Entry point of the console script; returns the exit code. As the program (``argv``
+    None: the console script, ``python -m``), a ``freefloat run`` of built-in code only ends
+    the process at once after its work (:func:`_exit_at_once`) when no other Python thread is
+    left that a normal exit would wait for."""
     ap = build_parser()
     try:
         args = ap.parse_args(argv)
     except SystemExit as exc:  # argparse: --help (0) or usage error (2)
         return int(exc.code or 0)
+    code = _main(args)
+    if argv is None and getattr(args, "exit_at_once", False):
+        import threading
+
+        if threading.active_count() == 1:
+            _exit_at_once(code)
+    return code
+
+
+def _main(args: argparse.Namespace) -> int:
     try:
         return args.func(args)
     except FreefloatError as exc:
