@@ -145,12 +145,14 @@ if m.nkey:
 for _ in range(int(sys.argv[4])):
     mujoco.mj_step(m, d)
 """
-# what a `freefloat run` imports but the recording's modules (Rerun), nothing run
+# what a `freefloat run` imports but the recording's modules (Rerun), nothing run; it ends
+# as `freefloat run` does (cli._exit_at_once: no teardown), so that only imports are timed
 _IMPORTS_SNIPPET = """
-import freefloat.validation.tools.cli
+import freefloat.validation.tools.cli as cli
 import freefloat.validation.run.runner
 import freefloat.validation.run.prepare
 import pyarrow.parquet
+cli._exit_at_once(0)
 """
 # the same run and writes as `freefloat run` but no recording.rrd (nor its read-back check)
 _NO_RECORDING_SNIPPET = """
@@ -158,14 +160,22 @@ import sys
 from pathlib import Path
 from freefloat.validation.run.runner import run_scenario
 from freefloat.validation.scenario import resolve_scenario
+from freefloat.validation.tools.cli import _exit_at_once
 run_scenario(resolve_scenario(sys.argv[1]), Path(sys.argv[2]), record=False)
+_exit_at_once(0)
+"""
+# `freefloat run` through main(argv): the same work, then the interpreter's normal teardown
+_NORMAL_EXIT_SNIPPET = """
+import sys
+from freefloat.validation.tools.cli import main
+sys.exit(main(sys.argv[1:]))
 """
 #: the cold-start processes, in the order :func:`cold_start` runs and prints them
 COLD_KEYS = ("cold_import_mujoco_s", "cold_bare_mujoco_s", "cold_imports_s",
-             "cold_run_no_recording_s", "cold_run_s")
+             "cold_run_no_recording_s", "cold_run_normal_exit_s", "cold_run_s")
 _COLD_LABELS = ("python -c 'import mujoco'", "bare MuJoCo process (import, load, steps)",
                 "imports of freefloat run but Rerun's", "freefloat run without recording.rrd",
-                f"freefloat run {SCENARIO}")
+                "freefloat run, the interpreter's teardown", f"freefloat run {SCENARIO}")
 
 
 def _bytecode_env(cache: str) -> dict[str, str]:
@@ -212,6 +222,8 @@ def cold_start(reps: int) -> dict[str, float]:
                      str(int(setup.lm.mj.opt.integrator)), repr(setup.dt), str(setup.n_steps)],
                     [sys.executable, "-c", _IMPORTS_SNIPPET],
                     [sys.executable, "-c", _NO_RECORDING_SNIPPET, SCENARIO, str(out / "n")],
+                    [sys.executable, "-c", _NORMAL_EXIT_SNIPPET, "run", SCENARIO, "--quiet",
+                     "--out", str(out / "t")],
                     [*run, "run", SCENARIO, "--quiet", "--out", str(out / "r")])
             walls = {k: timed(cmd) for k, cmd in zip(COLD_KEYS, cmds, strict=True)}
             if rep:
@@ -229,7 +241,8 @@ def print_cold_start(res: dict) -> None:
     """The cold-start table (median, min-max, ratio to the bare process) and where the run's
     extra time goes, from the medians: the imports beyond MuJoCo's, the recording (Rerun's
     import, the logging, the read-back check) and the work beyond the bare steps (set-up, the
-    loop's own cost, analysis, checks, parquet and summary)."""
+    loop's own cost, analysis, checks, parquet and summary, the bare process's teardown);
+    and what ending at once (cli._exit_at_once) spares against the normal teardown."""
     sp, bare = res["spread"], res["cold_bare_mujoco_s"]
     print(f"\ncold start, {SCENARIO} ({res['cold_steps']} steps): new processes side by side, "
           f"bytecode cached, {res['cold_reps']} interleaved repetitions")
@@ -246,4 +259,5 @@ def print_cold_start(res: dict) -> None:
           f"{max(res['cold_run_s'] - 1.5 * bare, 0.0):.3f} s")
     print(f"  run - bare = {res['cold_run_s'] - bare:.3f} s: imports beyond MuJoCo's "
           f"{imports:+.3f} s, recording (Rerun import, logging, read-back) {recording:+.3f} s, "
-          f"work beyond the bare steps {work:+.3f} s")
+          f"work beyond the bare steps {work:+.3f} s; the teardown freefloat run skips "
+          f"{res['cold_run_normal_exit_s'] - res['cold_run_s']:.3f} s")
