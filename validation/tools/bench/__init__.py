@@ -7,7 +7,8 @@ drift). No timing is asserted anywhere: CI runs ``--short`` as a smoke test.
 :func:`measure` gathers every figure, :func:`run_bench` prints them; the measurements:
 :mod:`.micro` (J*, the RMRC and torque ticks, compiled and Python side by side),
 :mod:`.loops` (whole runs and the closed loop alone), :mod:`.process` (start-up, the CLI run,
-refusals, interrupt exit, from outside the process), on :mod:`.timing`'s medians and spreads.
+refusals, interrupt exit, from outside the process; the cold start of ``freefloat run`` next to
+the bare MuJoCo process), on :mod:`.timing`'s medians and spreads.
 (``micro``, not ``kernel``: importing a submodule ``kernel`` would rebind this package's
 ``kernel``, :mod:`freefloat.controller.kernel`.)
 """
@@ -40,6 +41,8 @@ from freefloat.validation.tools.bench.process import (
     _interrupt_exit,
     _recorder_refusals,
     _startup,
+    cold_start,
+    print_cold_start,
 )
 from freefloat.validation.tools.bench.timing import (
     PATHS,
@@ -159,6 +162,7 @@ def measure(short: bool = False) -> dict:
     res["cli_refusal_s"] = _cli_refusal(1 if short else 3)
     res["interrupt_exit_s"] = _interrupt_exit(1 if short else 3)
     res["connect_refusal_s"], res["spawn_refusal_s"] = _recorder_refusals(m)
+    res.update(cold_start(1 if short else 5))
     rk4 = res["mj_step_rk4_us"]
     for path in paths:  # the protocol's own cost per tick, on both loops
         kernel.set_mode(path)
@@ -204,8 +208,18 @@ def _print_paths(res: dict) -> None:
         print(f"{name:34s} {cells[0]:>26s} {cells[1]:>26s} {up:>9s}")
 
 
+def measure_cold_start(short: bool = False) -> dict:
+    """Only the cold-start figures (:func:`.process.cold_start`), with their spreads."""
+    SPREAD.clear()
+    res: dict = cold_start(1 if short else 5)
+    res["short"] = short
+    res["spread"] = {k: list(v) for k, v in SPREAD.items()}
+    return res
+
+
 def run_bench(args: argparse.Namespace) -> int:
-    """CLI entry: print the table (or one JSON object with --json)."""
+    """CLI entry: print the table (or one JSON object with --json); ``--cold-start``: only
+    the cold-start table; ``--scenarios``: only the per-scenario table."""
     if getattr(args, "scenarios", None) is not None:
         from freefloat.validation.tools.bench.scenarios import print_ratios, scenario_ratios
 
@@ -214,6 +228,13 @@ def run_bench(args: argparse.Namespace) -> int:
             print(json.dumps(rows))
         else:
             print_ratios(rows)
+        return 0
+    if getattr(args, "cold_start", False):
+        res = measure_cold_start(short=args.short)
+        if args.json:
+            print(json.dumps(res))
+        else:
+            print_cold_start(res)
         return 0
     res = measure(short=args.short)
     if args.json:
@@ -245,4 +266,5 @@ def run_bench(args: argparse.Namespace) -> int:
         if k in res:  # which loop ran the C controller (no Python per tick: compiled (library))
             print(f"{k:40s} {res[k]}")
     _print_paths(res)
+    print_cold_start(res)
     return 0
