@@ -26,6 +26,7 @@
 
 #include "common.hpp"
 #include "kernel_model.hpp"
+#include "state.hpp"  // quat_rotate
 
 namespace analysis {
 
@@ -41,15 +42,6 @@ inline Eigen::Matrix3d quat_matrix(const double *q) {
       2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
       2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y);
   return R;
-}
-
-// conventions.quat_rotate: R(q) v = v + w t + u x t, t = 2 u x v (u = (x, y, z)).
-inline void quat_rotate(const double *q, const double *v, double *out) {
-  const double w = q[0], x = q[1], y = q[2], z = q[3], a = v[0], b = v[1], c = v[2];
-  const double tx = 2 * (y * c - z * b), ty = 2 * (z * a - x * c), tz = 2 * (x * b - y * a);
-  out[0] = a + w * tx + y * tz - z * ty;
-  out[1] = b + w * ty + z * tx - x * tz;
-  out[2] = c + w * tz + x * ty - y * tx;
 }
 
 // conventions.quat_derivative: dq/dt = 0.5 q (x) (0, omega), omega in body axes.

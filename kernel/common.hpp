@@ -4,9 +4,12 @@
 
 #pragma once
 
+#include <algorithm>
+#include <cmath>
 #include <cstddef>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include <Eigen/Core>
 
@@ -51,6 +54,17 @@ inline void need(size_t got, size_t want, const char *what) {
   if (got != want)
     throw std::invalid_argument(std::string(what) + ": got " + std::to_string(got) +
                                 " values, expected " + std::to_string(want));
+}
+
+// rmrc._limit in place: qd (n) divided by the largest |qd_i| / qd_max_i where that exceeds 1;
+// returns the scale applied (1: none). qd_max empty: no limit.
+inline double limit_rates(double *qd, int n, const std::vector<double> &qd_max) {
+  if (qd_max.size() != static_cast<size_t>(n)) return 1.0;
+  double ratio = 0.0;
+  for (int i = 0; i < n; ++i) ratio = std::max(ratio, std::abs(qd[i]) / qd_max[i]);
+  if (ratio <= 1.0) return 1.0;
+  for (int i = 0; i < n; ++i) qd[i] /= ratio;
+  return 1.0 / ratio;
 }
 
 // X_PG I_G^-1: the matrix X = [[I, -[r]x], [0, I]] (robot._shift_matrix) times M, in place of

@@ -274,15 +274,7 @@ void Kernel::rmrc_tick(const double *qpos, const double *p_des, const double *v_
             svd.matrixU().transpose() * u.head(rows));
     qdv.noalias() = svd.matrixV() * w;
   }
-  scale = 1.0;
-  if (qd_max.size() == static_cast<size_t>(n_)) {  // rmrc._limit; empty: no limit
-    double ratio = 0.0;
-    for (int i = 0; i < n_; ++i) ratio = std::max(ratio, std::abs(pq[i]) / qd_max[i]);
-    if (ratio > 1.0) {
-      qdv /= ratio;
-      scale = 1.0 / ratio;
-    }
-  }
+  scale = limit_rates(pq, n_, qd_max);
 }
 
 // the closed-form 3x3 algebra of DampedInverse.solve, same operation order (J3: J*'s top rows)

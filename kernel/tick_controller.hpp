@@ -304,16 +304,7 @@ class RacRateTick : public StateTick {
     rac_.qdd(in_, q_.data(), qd_.data(), *in.ref, static_cast<size_t>(in.row), qdd_.data(),
              diag[0], diag[1]);
     for (int i = 0; i < n_; ++i) cmd[i] = qd_cmd_[i] + qdd_[i] * dt_;
-    double scale = 1.0;
-    if (qd_max_.size() == static_cast<size_t>(n_)) {
-      double ratio = 0.0;
-      for (int i = 0; i < n_; ++i) ratio = std::max(ratio, std::abs(cmd[i]) / qd_max_[i]);
-      if (ratio > 1.0) {
-        for (int i = 0; i < n_; ++i) cmd[i] /= ratio;
-        scale = 1.0 / ratio;
-      }
-    }
-    diag[2] = scale;
+    diag[2] = limit_rates(cmd, n_, qd_max_);
     std::copy(cmd, cmd + n_, qd_cmd_.begin());
     kind = FF_COMMAND_RATES;
     return FF_OK;
