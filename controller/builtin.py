@@ -103,6 +103,39 @@ class GjmRmrc:
         """The hand reference (:class:`~freefloat.controller.protocol.Reference`)."""
         return self.ref
 
+    @property
+    def kernel_builtin(self) -> tuple[str, tuple] | None:
+        """("rmrc_task", the arguments of the compiled loop's RmrcTaskTick) where the lean
+        :attr:`kernel_tick` does not cover this controller but the kernel's general tick does
+        (kernel/task_tick.hpp: a null-space objective, several hand lines, the fixed-base
+        contrast; the kernel attached to its robot, :meth:`command` not overridden and
+        ``_state`` the built-in one), else None."""
+        r, cls = self.rate, type(self)
+        kern = getattr(r.robot, "kernel", None)
+        if (self._tick is not None or kern is None or r.momentum is None
+                or cls.command is not GjmRmrc.command
+                or cls._state not in (GjmRmrc._state, FixedBaseRmrc._state)):
+            return None
+        if self.multi is not None:
+            sites, orients = tuple(self.ref.sites), self.ref.orientations
+            if r.task == "pose" and orients and any(o is None for o in orients) \
+                    and not all(o is None for o in orients):
+                return None  # some hands with an orientation path, some without: Python
+            attitude_gain = 0.0  # MultiSiteRateController has no attitude feedback
+        else:
+            sites, attitude_gain = (r.robot.ee_frame,), float(r.attitude_gain)
+        code = {None: 0, Nullspace.REACTIONLESS: 1, Nullspace.MIN_BASE_ROTATION: 2,
+                Nullspace.JOINT_LIMITS: 3, Nullspace.MANIPULABILITY: 4}[r.nullspace]
+        f = np.ascontiguousarray
+        qd_max = np.empty(0) if r.qd_max is None else f(r.qd_max, dtype=float)
+        return "rmrc_task", (kern, list(sites), int(r.rows),  # rows per site
+                             r.jacobian == "generalized", cls._state is FixedBaseRmrc._state,
+                             float(r.gain_position), float(r.gain_orientation),
+                             float(r.dls.sigma_threshold), float(r.dls.damping_max), qd_max,
+                             code, float(r.nullspace_gain), attitude_gain,
+                             f(r.momentum, dtype=float), f(r.robot.q_lower, dtype=float),
+                             f(r.robot.q_upper, dtype=float))
+
     def _state(self, state: RobotState) -> RobotState:
         return state
 
@@ -268,15 +301,17 @@ class GjmRacTorque(_TorqueLevel):
     def kernel_builtin(self) -> tuple[str, tuple] | None:
         """("rac_torque", the arguments of the compiled loop's RacTorqueTick) where the kernel
         covers this controller (kernel/tick_controller.hpp: a position task, no null-space
-        term, the kernel attached to its robot, :meth:`command` not overridden), else None."""
+        term or the reaction null space, the kernel attached to its robot, :meth:`command` not
+        overridden), else None."""
         r = self.acc.rate
         kern = getattr(r.robot, "kernel", None)
-        if (kern is None or self.reactionless or r.rows != 3 or r.momentum is None
+        if (kern is None or r.rows != 3 or r.momentum is None
                 or type(self).command is not GjmRacTorque.command):
             return None
         return "rac_torque", (kern, np.asarray(r.momentum, dtype=float), float(self.acc.kp),
                               float(self.acc.kv), float(r.dls.sigma_threshold),
-                              float(r.dls.damping_max), float(self.acc.fd_step), self.tau_max)
+                              float(r.dls.damping_max), float(self.acc.fd_step),
+                              bool(self.reactionless), self.tau_max)
 
     def command(self, t: float, state: RobotState) -> Command:
         """Joint torques [N m] at t [s], with the accelerations they produce."""

@@ -244,6 +244,73 @@ class JStarRecursion {
     }
   }
 
+  // A further end-effector frame (a hand of a tree, the several hands of a multi-site task):
+  // its parent joint, placement and support path, for site_pose / site_jacobians.
+  struct Site {
+    int parent = 0;
+    Mat3 R = Mat3::Identity();
+    Vec3 p = Vec3::Zero();
+    std::vector<char> on_path;  // by joint index
+  };
+  Site site(const pinocchio::Model &model, pinocchio::FrameIndex f) const {
+    Site s;
+    const pinocchio::Frame &fr = model.frames[f];
+    s.parent = static_cast<int>(fr.parentJoint);
+    if (s.parent < 1) throw std::invalid_argument("frame " + fr.name + " is fixed to the universe");
+    s.R = fr.placement.rotation();
+    s.p = fr.placement.translation();
+    s.on_path.assign(joints_.size(), 0);
+    for (pinocchio::JointIndex j : model.supports[s.parent])
+      if (j >= 2) s.on_path[j] = 1;
+    return s;
+  }
+  // after run(): the site's rotation (world) and position - origin [m] (oMi[parent] * placement)
+  void site_pose(const Site &s, Mat3 &R, Vec3 &p_rel) const {
+    const Joint &E = joints_[s.parent];
+    R.noalias() = E.R * s.R;
+    p_rel = E.p;
+    p_rel.noalias() += E.R * s.p;
+  }
+  // after run(): the site's J* (j_star's column formula with the site's path and position) and,
+  // with Jfixed, its fixed-base Jacobian J_m (LOCAL_WORLD_ALIGNED); both 6 x n column-major.
+  void site_jacobians(const Site &s, const Vec3 &p_rel, double *Jstar, double *Jfixed) const {
+    const Vec3 r = p_rel - com_rel;
+    const double minv = 1.0 / mass;
+    for (int k = 0; k < n_; ++k) {
+      const Joint &J = joints_[k + 2];
+      const double *col = A.col(k).data();
+      const Vec3 y = sym_mul(IG_inv, Vec3(col[3], col[4], col[5]));
+      Vec3 jl = Vec3::Zero(), ja = Vec3::Zero();
+      if (s.on_path[k + 2]) {
+        if (J.kind <= RU) {
+          jl = J.a.cross(p_rel - J.p);
+          ja = J.a;
+        } else {
+          jl = J.a;
+        }
+      }
+      const Vec3 ry = r.cross(y);
+      double *o = Jstar + 6 * k;
+      for (int i = 0; i < 3; ++i) {
+        o[i] = jl[i] - col[i] * minv + ry[i];
+        o[3 + i] = ja[i] - y[i];
+      }
+      if (Jfixed)
+        for (int i = 0; i < 3; ++i) Jfixed[6 * k + i] = jl[i], Jfixed[6 * k + 3 + i] = ja[i];
+    }
+  }
+  // after run(): the base-rotation rows of the base reaction map, J_bw = -I_G^-1 A_ang (3 x n,
+  // column-major; FreeFloatingKinematics.J_base[3:]) and I_G^-1 v (the base angular rate a
+  // momentum's angular part L_G gives: base_drift[3:])
+  void base_rotation_rows(double *Jbw) const {
+    for (int k = 0; k < n_; ++k) {
+      const double *col = A.col(k).data();
+      const Vec3 y = sym_mul(IG_inv, Vec3(col[3], col[4], col[5]));
+      for (int i = 0; i < 3; ++i) Jbw[3 * k + i] = -y[i];
+    }
+  }
+  Vec3 ig_inv_times(const Vec3 &v) const { return sym_mul(IG_inv, v); }
+
   // -(D A_m) with D = X_bG I_G^-1 (base_frame_maps_batch's shift to the base origin, r =
   // -com): the same column formula as j_star with J_m = 0, written row-major (6, n) at out.
   void base_twist_map(const Vec3 &r, double *out) const {

@@ -103,6 +103,11 @@ class Kernel {
 
   // what j_star() left: J* (6, n) and the momentum -> ee twist map Me (the drift is Me h)
   const Eigen::MatrixXd &jstar() const { return Jstar_; }
+  // the recursion j_star() last ran (its outputs: the momentum map, I_G, the sites' poses)
+  const freefloat::JStarRecursion &recursion() const { return rec_; }
+
+  // DampedInverse.damping_sq: lambda^2 = lambda_max^2 (1 - (sigma_min / sigma_0)^2) below sigma_0
+  static double damping_sq(double sigma_min, double sigma_threshold, double damping_max);
   const Mat6 &ee_momentum_map() const { return Me_; }
 
   // DampedInverse.solve of a position task (rows 3), as rmrc_tick does it: qd = J^T (J J^T +
@@ -111,7 +116,6 @@ class Kernel {
                    double damping_max, double *out, double &sigma_min, double &lam2);
 
  private:
-  static double damping_sq(double sigma_min, double sigma_threshold, double damping_max);
 
   // rmrc._sym3_eigs: the two largest by the trigonometric method, the smallest as
   // det / (largest * middle).

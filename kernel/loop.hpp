@@ -40,6 +40,7 @@
 #include "kernel_model.hpp"     // Kernel::rmrc_tick, the built-in RMRC's tick
 #include "state.hpp"            // state_tuple, the Python ticks' state
 #include "tick_controller.hpp"  // the seam: a controller the kernel can call
+#include "task_tick.hpp"        // the RMRC's null-space, multi-site and fixed-base tick
 
 namespace ffloop {
 
@@ -136,7 +137,7 @@ class Loop {
                 double sigma_threshold, double damping_max, Vec qd_max, Buf2 diag,
                 nb::object finish) {
     need(momentum.shape(0), 6, "momentum");
-    if (k.nq() != m_->nq) throw std::invalid_argument("kernel nq != MuJoCo nq");
+    if (k.nq() != view_nq()) throw std::invalid_argument("kernel nq != the joints' view nq");
     std::vector<double> lim(qd_max.data(), qd_max.data() + qd_max.shape(0));
     set_controller(std::make_unique<RmrcTick>(k, momentum.data(), rows, gain_position,
                                               gain_orientation, sigma_threshold, damping_max,
@@ -149,7 +150,7 @@ class Loop {
   // handed (ticks, 13 + 2n): the state each step was handed.
   void set_library(uintptr_t step, uintptr_t instance, int n, Buf2 diag, Buf2 handed,
                    nb::object finish) {
-    if (n != m_->nv - FREE_NV) throw std::invalid_argument("library n != the model's joints");
+    if (n != view_n()) throw std::invalid_argument("library n != the joints commanded");
     need(handed.shape(0), ticks_, "handed rows");
     need(handed.shape(1), static_cast<size_t>(13 + 2 * n), "handed columns");
     handed_ = handed;
@@ -170,12 +171,38 @@ class Loop {
                    std::move(finish));
   }
   void set_rac_torque(Kernel &k, Vec momentum, double kp, double kv, double sigma_threshold,
-                      double damping_max, double fd_step, Vec tau_max, Buf2 diag, Buf2 handed,
-                      Buf2 expect, nb::object finish) {
+                      double damping_max, double fd_step, bool reactionless, Vec tau_max,
+                      Buf2 diag, Buf2 handed, Buf2 expect, nb::object finish) {
     need(momentum.shape(0), 6, "momentum");
     torque_buffers(k, handed, expect);
     set_controller(std::make_unique<RacTorqueTick>(k, momentum.data(), kp, kv, sigma_threshold,
-                                                   damping_max, fd_step, vec(tau_max)),
+                                                   damping_max, fd_step, vec(tau_max),
+                                                   reactionless),
+                   diag, std::move(finish));
+  }
+
+  // The built-in RMRC where the lean tick does not cover it (RmrcTaskTick, task_tick.hpp):
+  // sites (one per hand line, the reference's order), rows per site (2, 3, 6), the generalized
+  // or the fixed-base Jacobian (freeze_base: on the first state's base pose), the gains, the
+  // DLS, qd_max (n) or empty, the null-space objective (RmrcTaskTick::Null) with its gain and
+  // the attitude gain, momentum (6), the joint limits (n each: joint_limits); diag (ticks, 3);
+  // handed (ticks, 13 + 2n).
+  void set_rmrc_task(Kernel &k, const std::vector<std::string> &sites, int rows,
+                     bool generalized, bool freeze_base, double gain_position,
+                     double gain_orientation, double sigma_threshold, double damping_max,
+                     Vec qd_max, int nullspace, double nullspace_gain, double attitude_gain,
+                     Vec momentum, Vec q_lower, Vec q_upper, Buf2 diag, Buf2 handed,
+                     nb::object finish) {
+    need(momentum.shape(0), 6, "momentum");
+    if (k.nq() != view_nq()) throw std::invalid_argument("kernel nq != the joints' view nq");
+    need(handed.shape(0), ticks_, "handed rows");
+    need(handed.shape(1), static_cast<size_t>(13 + 2 * k.n()), "handed columns");
+    handed_ = handed;
+    set_controller(std::make_unique<RmrcTaskTick>(
+                       k, sites, rows, generalized, freeze_base, gain_position,
+                       gain_orientation, sigma_threshold, damping_max, vec(qd_max), nullspace,
+                       nullspace_gain, attitude_gain, momentum.data(), vec(q_lower),
+                       vec(q_upper)),
                    diag, std::move(finish));
   }
 
@@ -186,7 +213,7 @@ class Loop {
                     double damping_max, double fd_step, double dt, Vec qd_max, Buf2 diag,
                     Buf2 handed, nb::object finish) {
     need(momentum.shape(0), 6, "momentum");
-    if (k.nq() != m_->nq) throw std::invalid_argument("kernel nq != MuJoCo nq");
+    if (k.nq() != view_nq()) throw std::invalid_argument("kernel nq != the joints' view nq");
     need(handed.shape(0), ticks_, "handed rows");
     need(handed.shape(1), static_cast<size_t>(13 + 2 * k.n()), "handed columns");
     handed_ = handed;
@@ -199,7 +226,7 @@ class Loop {
   // path from the reference table; handed (ticks, 13 + 2n) as set_library's. finish: see
   // controller_tick.
   void set_prescribed(int n, double gain, Buf2 diag, Buf2 handed, nb::object finish) {
-    if (n != m_->nv - FREE_NV) throw std::invalid_argument("n != the model's joints");
+    if (n != view_n()) throw std::invalid_argument("n != the joints commanded");
     need(handed.shape(0), ticks_, "handed rows");
     need(handed.shape(1), static_cast<size_t>(13 + 2 * n), "handed columns");
     handed_ = handed;
@@ -224,8 +251,10 @@ class Loop {
     };
     r.t.assign(times.data(), times.data() + n);
     r.nj = q.shape(0) ? static_cast<int>(q.shape(1)) : 0;
-    take(r.p, p, 3, "p"), take(r.v, v, 3, "v"), take(r.a, a, 3, "a");
-    take(r.R, R, 9, "R"), take(r.w, w, 3, "w");
+    r.hands = p.shape(0) ? std::max(1, static_cast<int>(p.shape(1) / 3)) : 1;
+    const size_t h = static_cast<size_t>(r.hands);
+    take(r.p, p, 3 * h, "p"), take(r.v, v, 3 * h, "v"), take(r.a, a, 3 * h, "a");
+    take(r.R, R, 9 * h, "R"), take(r.w, w, 3 * h, "w");
     take(r.q, q, r.nj, "q"), take(r.qd, qd, r.nj, "qd"), take(r.qdd, qdd, r.nj, "qdd");
     if (r.p.size() != r.v.size() || (!r.a.empty() && r.a.size() != r.p.size()) ||
         r.R.size() / 3 != r.w.size() || r.q.size() != r.qd.size() || r.q.size() != r.qdd.size())
@@ -284,8 +313,31 @@ class Loop {
   // Where the states handed are recorded (ticks, 13 + 2n), for every mode (RawRun.handed).
   void set_handed(Buf2 handed) {
     need(handed.shape(0), ticks_, "handed rows");
-    need(handed.shape(1), static_cast<size_t>(13 + 2 * (m_->nv - FREE_NV)), "handed columns");
+    need(handed.shape(1), static_cast<size_t>(13 + 2 * view_n()), "handed columns");
     handed_ = handed;
+  }
+
+  // The joints the controller knows (indices into the robot's joints, which come first in
+  // qpos/qvel after the free joint, one entry each: hinges and slides): a flexible arm's
+  // quasi-rigid controller, or the robot of a scene whose targets follow it in qpos. Every
+  // tick is then handed the view [base; those joints] (conventions.state_from_mj(qpos, qvel,
+  // joints)'s selection), its state recorded as handed, its expected joint accelerations
+  // written at 6 + joint. Called before the set_* of the controller (their sizes are the view's).
+  void set_joints(IdxVec joints) {
+    if (ctl_ || py_command_.is_valid()) throw std::invalid_argument("set_joints before set_*");
+    const int n_all = m_->nv - FREE_NV;
+    vq_.clear(), vv_.clear(), jv_.clear();
+    for (int a = 0; a < FREE_NQ; ++a) vq_.push_back(a);
+    for (int a = 0; a < FREE_NV; ++a) vv_.push_back(a);
+    for (size_t a = 0; a < joints.shape(0); ++a) {
+      const int64_t j = joints.data()[a];
+      if (j < 0 || FREE_NQ + j >= m_->nq || FREE_NV + j >= m_->nv || j >= n_all)
+        throw std::invalid_argument("joint index out of range");
+      vq_.push_back(FREE_NQ + static_cast<int>(j));
+      vv_.push_back(FREE_NV + static_cast<int>(j));
+      jv_.push_back(static_cast<int>(j));
+    }
+    cq_.resize(vq_.size()), cv_.resize(vv_.size());
   }
 
   // [actuation] (validation/run/sensing.py, CommandDelay): the command computed at tick i is
@@ -391,7 +443,7 @@ class Loop {
   }
 
   void torque_buffers(const Kernel &k, Buf2 handed, Buf2 expect) {
-    if (k.nq() != m_->nq) throw std::invalid_argument("kernel nq != MuJoCo nq");
+    if (k.nq() != view_nq()) throw std::invalid_argument("kernel nq != the joints' view nq");
     need(handed.shape(0), ticks_, "handed rows");
     need(handed.shape(1), static_cast<size_t>(13 + 2 * k.n()), "handed columns");
     need(expect.shape(0), ticks_, "expect rows");
@@ -405,7 +457,9 @@ class Loop {
     need(diag.shape(1), static_cast<size_t>(c->n_diagnostics()), "diag columns");
     diag_ = diag;
     finish_ = std::move(finish);
+    if (c->n() != view_n()) throw std::invalid_argument("controller n != the joints commanded");
     cmd_.assign(c->n(), 0.0);
+    ex_.assign(FREE_NV + c->n(), std::nan(""));
     ctl_ = std::move(c);
   }
 
@@ -423,6 +477,7 @@ class Loop {
     std::string message;
     const double *qp = sensors_.empty() ? d_->qpos : sq_.data();
     const double *qv = sensors_.empty() ? d_->qvel : sv_.data();
+    view(qp, qv);
     const TickIn in{i, t, qp, qv, &ref_, j};
     const auto c0 = std::chrono::steady_clock::now();
     const int status = ctl_->command(in, cmd_.data(), kind, dg, message);
@@ -430,10 +485,18 @@ class Loop {
                            .count();
     if (handed_.is_valid()) {
       double *row = handed_.data() + static_cast<size_t>(i) * handed_.shape(1);
-      if (!ctl_->handed(row) && !sensors_.empty()) state_row(qp, qv, row);  // the sensed state
+      // the sensed state, or the joints' view
+      if (!ctl_->handed(row) && (!sensors_.empty() || !vq_.empty())) state_row(qp, qv, row);
     }
-    if (expect_.is_valid())
-      ctl_->expectation(expect_.data() + static_cast<size_t>(i) * expect_.shape(1));
+    if (expect_.is_valid()) {
+      double *row = expect_.data() + static_cast<size_t>(i) * expect_.shape(1);
+      if (jv_.empty()) {
+        ctl_->expectation(row);
+      } else if (ctl_->expectation(ex_.data())) {  // the view's joints at 6 + joint
+        std::copy(ex_.begin(), ex_.begin() + FREE_NV, row);
+        for (size_t a = 0; a < jv_.size(); ++a) row[FREE_NV + jv_[a]] = ex_[FREE_NV + a];
+      }
+    }
     const int n = static_cast<int>(cmd_.size());
     const bool torques = kind == FF_COMMAND_TORQUES;
     if (status == FF_OK && picked_ && torques != rates_ && all_finite(cmd_.data(), n)) {
@@ -458,7 +521,8 @@ class Loop {
     const double t = d_->time;
     const double *qp = sensors_.empty() ? d_->qpos : sq_.data();
     const double *qv = sensors_.empty() ? d_->qvel : sv_.data();
-    nb::object state = make_state_(state_tuple(qp, qv, m_->nq, m_->nv));
+    view(qp, qv);
+    nb::object state = make_state_(state_tuple(qp, qv, view_nq(), FREE_NV + view_n()));
     const auto c0 = std::chrono::steady_clock::now();
     nb::object out = py_command_(t, state);
     costs_.data()[i] = std::chrono::duration<double>(std::chrono::steady_clock::now() - c0)
@@ -526,9 +590,22 @@ class Loop {
     }
   }
 
-  // freefloat's state row (13 + 2n: p, quat, v, w, q, qd) of MuJoCo-form qpos/qvel
+  // the joints' view (set_joints): qp, qv pointed at [base; the joints] gathered from them
+  void view(const double *&qp, const double *&qv) {
+    if (vq_.empty()) return;
+    for (size_t a = 0; a < vq_.size(); ++a) cq_[a] = qp[vq_[a]];
+    for (size_t a = 0; a < vv_.size(); ++a) cv_[a] = qv[vv_[a]];
+    qp = cq_.data(), qv = cv_.data();
+  }
+  // the joints the controller is handed and their qpos width (set_joints; else all of them)
+  int view_n() const {
+    return vq_.empty() ? m_->nv - FREE_NV : static_cast<int>(jv_.size());
+  }
+  int view_nq() const { return vq_.empty() ? m_->nq : FREE_NQ + view_n(); }
+
+  // freefloat's state row (13 + 2n: p, quat, v, w, q, qd) of MuJoCo-form qpos/qvel (the view)
   void state_row(const double *x, const double *v, double *row) const {
-    const int n = m_->nv - FREE_NV;
+    const int n = view_n();
     std::copy(x, x + 3, row);
     std::copy(x + 3, x + 7, row + 3);
     std::copy(v, v + 3, row + 7);
@@ -565,6 +642,10 @@ class Loop {
   };
   std::vector<Sensor> sensors_;
   std::vector<double> sq_, sv_;
+  // the joints' view (set_joints): qpos and qvel indices, the joints, the gathered state, the
+  // expectation of the view's joints
+  std::vector<int> vq_, vv_, jv_;
+  std::vector<double> cq_, cv_, ex_;
   Buf2 commanded_;
   int latency_ = 0, hold_ = 1, cur_tick_ = 0;
   // a controller through the protocol

@@ -33,13 +33,15 @@
 #include "common.hpp"
 #include "dynamics.hpp"
 #include "kernel_model.hpp"
+#include "linalg.hpp"
 #include "state.hpp"
 
 // References of ticks first.. first + size - 1 (each part empty: not given).
 struct ReferenceTable {
   int first = 0;
   std::vector<double> t, p, v, a, R, w, q, qd, qdd;
-  int nj = 0;  // joints of the joint path's rows
+  int nj = 0;     // joints of the joint path's rows
+  int hands = 1;  // hand lines per row (several: the sites of a multi-site task, in order)
 
   // The row of tick i at time `time`; -1: not in the table or not at this bitwise time.
   int row(int i, double time) const {
@@ -223,10 +225,18 @@ class RacAccel {
   // qdd (n) at the state `in` (StateTick's ff_input, q, qd) for reference row j
   void qdd(const ff_input &in, const double *q, const double *qdp, const ReferenceTable &r,
            size_t j, double *out, double &sigma, double &lam2) {
+    Kernel::dls3(J_, terms(in, q, qdp, r, j), sthr_, dmax_, out, sigma, lam2);
+  }
+  // ResolvedAccelerationController.terms: u of the task J qdd = u (J: J() after the call) and
+  // the base-rotation rows J_bw at the state (Jbw(), for the reaction null space)
+  Eigen::Vector3d terms(const ff_input &in, const double *q, const double *qdp,
+                        const ReferenceTable &r, size_t j) {
     const int n = k_.n();
     const Eigen::Map<const Eigen::VectorXd> qd(qdp, n);
     const Eigen::Vector3d xd = task_velocity(in.p_world_base, in.quat_world_base, q, qd);
     J_ = k_.jstar().topRows(3);
+    Jbw_.resize(3, n);
+    k_.recursion().base_rotation_rows(Jbw_.data());
     const Eigen::Vector3d p_ee = k_.data().oMf[k_.ee_frame()].translation();
     const Eigen::Matrix3d R = Eigen::Quaterniond(in.quat_world_base[0], in.quat_world_base[1],
                                                  in.quat_world_base[2], in.quat_world_base[3])
@@ -247,8 +257,13 @@ class RacAccel {
     for (int a = 0; a < 3; ++a)
       u[a] = r.a[3 * j + a] + kv_ * (r.v[3 * j + a] - xd[a]) + kp_ * (r.p[3 * j + a] - p_ee[a]) -
              c[a];
-    Kernel::dls3(J_, u, sthr_, dmax_, out, sigma, lam2);
+    return u;
   }
+  const Eigen::MatrixXd &J() const { return J_; }
+  const Eigen::MatrixXd &Jbw() const { return Jbw_; }
+  double kv() const { return kv_; }
+  double sigma_threshold() const { return sthr_; }
+  double damping_max() const { return dmax_; }
 
  private:
   // J* qd + drift (3,) at the pose (p, quat (w, x, y, z), q); leaves J* and the hand in k_
@@ -264,21 +279,36 @@ class RacAccel {
   Kernel &k_;
   double h_[6];
   double kp_, kv_, sthr_, dmax_, fd_;
-  Eigen::MatrixXd J_;
+  Eigen::MatrixXd J_, Jbw_;
   std::vector<double> qs_;
 };
 
-// GjmRacTorque.command (position task, no null-space term): the RAC's qdd, then the torques.
-// Diagnostics: sigma_min, damping_sq, saturated, tau_peak.
+// GjmRacTorque.command (position task; no null-space term or the reaction null space): the
+// RAC's qdd, then the torques. Diagnostics: sigma_min, damping_sq, saturated, tau_peak.
 class RacTorqueTick : public TorqueTick {
  public:
   RacTorqueTick(Kernel &k, const double *h, double kp, double kv, double sthr, double dmax,
-                double fd_step, std::vector<double> tau_max)
-      : TorqueTick(k, std::move(tau_max)), rac_(k, h, kp, kv, sthr, dmax, fd_step) {}
+                double fd_step, std::vector<double> tau_max, bool reactionless)
+      : TorqueTick(k, std::move(tau_max)), rac_(k, h, kp, kv, sthr, dmax, fd_step),
+        reactionless_(reactionless), zero_(k.n(), 0.0), tau0_(k.n()), qdd0_(k.n()) {}
   int command(const TickIn &in, double *cmd, int &kind, double *diag, std::string &) override {
     fill_state(in);
-    rac_.qdd(in_, q_.data(), qd_.data(), *in.ref, static_cast<size_t>(in.row), qdd_.data(),
-             diag[0], diag[1]);
+    const size_t j = static_cast<size_t>(in.row);
+    if (!reactionless_) {
+      rac_.qdd(in_, q_.data(), qd_.data(), *in.ref, j, qdd_.data(), diag[0], diag[1]);
+    } else {
+      // the reaction null space at acceleration level (GjmRacTorque.command): J_bw qdd = -b -
+      // kv w_b, b the base angular acceleration at qdd = 0 by the inverse dynamics
+      const Eigen::Vector3d u = rac_.terms(in_, q_.data(), qd_.data(), *in.ref, j);
+      double a0[6], sat, peak;
+      dyn_.torques(in.qpos, in.qvel, zero_.data(), {}, tau0_.data(), qdd0_.data(), a0, sat, peak);
+      Eigen::Vector3d b;
+      for (int a = 0; a < 3; ++a) b[a] = a0[3 + a] + rac_.kv() * in_.w_world_base[a];
+      Eigen::VectorXd x;
+      fflin::reactionless_solve(rac_.J(), u, rac_.Jbw(), b, rac_.sigma_threshold(),
+                                rac_.damping_max(), x, diag[0], diag[1]);
+      std::copy(x.data(), x.data() + n_, qdd_.begin());
+    }
     torques(in, cmd, diag + 2);
     kind = FF_COMMAND_TORQUES;
     return FF_OK;
@@ -287,6 +317,8 @@ class RacTorqueTick : public TorqueTick {
 
  private:
   RacAccel rac_;
+  bool reactionless_;
+  std::vector<double> zero_, tau0_, qdd0_;
 };
 
 // GjmRac.command (position task): the RAC's qdd integrated over the control period into the

@@ -21,6 +21,7 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -42,11 +43,23 @@ pytestmark = [
 
 
 
-def _pair(sc, controller=None, stop_after: int | None = None):
-    """(Python-loop raw, compiled-loop raw, their setups) of the same scenario."""
+class _ProtocolOnly:
+    """A built-in controller through the protocol alone: its ``command(t, state)`` without the
+    hooks by which the compiled loop runs a built-in's tick itself (``kernel_tick``,
+    ``kernel_builtin``, ...), so both loops make one Python call per tick."""
+
+    def __init__(self, inner) -> None:
+        self.command = inner.command
+
+
+def _pair(sc, controller=None, stop_after: int | None = None, protocol: bool = False):
+    """(Python-loop raw, compiled-loop raw, their setups) of the same scenario; ``protocol``:
+    the built-in controller through the protocol alone (:class:`_ProtocolOnly`)."""
     out = []
     for compiled in (False, True):
         setup = prepare(sc, controller)
+        if protocol:
+            setup.controller = _ProtocolOnly(setup.controller)
         sim = Simulation(setup, compiled=compiled)
         assert sim.loop_path.startswith("compiled" if compiled else "python")
         calls = [0]
@@ -68,25 +81,49 @@ def _same(a, b) -> None:
 
 
 @pytest.mark.parametrize(("name", "duration"), [
-    ("seed7-line-reactionless", 1.5),  # a null-space term (not in the kernel's ticks)
+    ("seed7-line-reactionless", 1.5),  # a null-space term
     ("seed7-line-reactionless-torque", 1.0),  # torques: the motors picked by the first command
     ("dual-arm-lines", 1.5),  # two hands, the stacked Python controller
     ("seed-line-fixed-base", 1.5),  # a subclass whose _state override must run
+    ("seed-line-flexible-torque", 0.5),  # the quasi-rigid controller: the joints' view
+    ("seed-impact", 0.5),  # a scene with a target: the robot's part of qpos
 ])
 def test_protocol_path_is_bitwise_the_python_loop(name, duration):
     sc = resolve_scenario(name).with_overrides(duration=duration)
-    (a, sa, _), (b, sb, simb) = _pair(sc)
+    (a, sa, _), (b, sb, simb) = _pair(sc, protocol=True)
     assert simb.loop_path == "compiled (python)"
     _same(a, b)
     assert a.drive == b.drive
     assert np.array_equal(np.asarray(a.expect), np.asarray(b.expect), equal_nan=True)
     assert len(a.tick_costs) == len(b.tick_costs) == len(range(0, a.steps, sa.ctrl_every))
     assert list(a.diagnostics) == list(b.diagnostics)
-    # the tick dynamics copied inside mj_step are what the scratch MjData recomputes
-    ta = tick_dynamics(sa, a, __import__("mujoco").MjData(sa.lm.mj))
+    # the tick dynamics copied inside mj_step are what the scratch MjData recomputes, but at a
+    # tick with an active contact: there MuJoCo's constraint solver starts from the previous
+    # step's solution (qacc_warmstart), which a scratch MjData does not have, so the
+    # recomputation is the solver's answer to its tolerance only (seed-impact: 9e-4 of 23
+    # rad/s^2); the loop's copy is what mj_step integrated
+    ta = tick_dynamics(sa, a, mujoco.MjData(sa.lm.mj))
     tb = tick_dynamics(sb, b, None)
+    free = _contact_free_ticks(sa, a)
+    if sa.scene is None:
+        assert free.all()
+    else:
+        assert 0 < free.sum() < len(free)  # the impact happens in this run
     for key in ("t", "qacc", "qfrc_actuator", "R_base", "a_base"):
-        assert np.array_equal(ta[key], tb[key]), key
+        assert np.array_equal(ta[key][free], tb[key][free]), key
+
+
+def _contact_free_ticks(setup, raw) -> np.ndarray:
+    """Per control tick whose step was taken: no contact active at the tick's state."""
+    m = setup.lm.mj
+    d = mujoco.MjData(m)
+    ticks = range(0, raw.steps, setup.ctrl_every)
+    out = np.zeros(len(ticks), dtype=bool)
+    for i, k in enumerate(ticks):
+        d.qpos[:], d.qvel[:], d.ctrl[:] = raw.qpos[k], raw.qvel[k], raw.ctrl[k]
+        mujoco.mj_forward(m, d)
+        out[i] = d.ncon == 0
+    return out
 
 
 @pytest.mark.parametrize("name", ["seed-line", "planar-2dof-singular", "seed7-pose-line"])
@@ -121,35 +158,73 @@ def test_builtin_prescribed_path_without_python_is_bitwise_the_python_loop(name)
 # 3e-15 relative by computed torque, 3e-13 by the rate-level RAC and 5e-11 by the torque RAC
 # (its bias is a central difference over 1e-5 s: the J* rounding, ~1e-15, divided by 2e-5).
 # Bounds: 100x those.
+# The RMRC's general tick (kernel/task_tick.hpp: null space, several hands, the fixed-base
+# contrast) and the ticks on the joints' view (a flexible arm's quasi-rigid controller, the robot
+# of a scene with a target) use the same bounds; measured (2.5 s): qpos <= 2.2e-14, the commands
+# <= 1.2e-12 relative for the rate ticks (the pseudo-inverses by Eigen's SVD against LAPACK's)
+# and <= 1e-10 for the torque RAC; the prescribed path on the joints' view is bitwise.
 KERNEL_TICKS = [("seed-computed-torque", "computed_torque"),
                 ("planar-2dof-loop-torque", "computed_torque"),
                 ("seed-line-torque", "rac_torque"),
                 ("seed-line-torque-saturated", "rac_torque"),  # clipped: the ABA route
-                ("seed-line-rac", "rac_rate")]
+                ("seed-line-rac", "rac_rate"),
+                ("seed7-line-reactionless", "rmrc_task"),  # with its attitude feedback
+                ("seed7-line-reactionless-torque", "rac_torque"),  # the reaction null space
+                ("dual-arm-lines", "rmrc_task"),  # two hands, the stacked J*
+                ("dual-arm-cancel", "rmrc_task"),
+                ("seed-line-fixed-base", "rmrc_task"),  # the frozen base, the fixed-base J
+                ("seed-line-flexible", "rmrc"),  # the quasi-rigid controller, joints' view
+                ("seed-line-flexible-torque", "rac_torque"),
+                ("flexible-ring-down", "prescribed"),
+                ("seed-impact", "prescribed"),  # a scene with a target
+                ("seed-target-line", "rmrc")]
+# the null-space objectives no shipped scenario uses, on the 7-joint arm
+# (the manipulability gradient is a central difference over 1e-6 rad: J*'s rounding, ~1e-16
+# relative, becomes ~1e-10 of the gradient, which the gain integrates into the joints: measured
+# qpos 8.2e-10 apart after 2.5 s at gain 0.5; bound 10x that, 1e-8, and the commands in
+# proportion)
+NULLSPACE_VARIANTS = [("seed7-line", {"nullspace": "min_base_rotation"}, 1.0),
+                      ("seed7-line", {"nullspace": "joint_limits", "nullspace_gain": 0.5}, 1.0),
+                      ("seed7-line", {"nullspace": "manipulability", "nullspace_gain": 0.5},
+                       1e4),
+                      ("seed7-pose-line", {"nullspace": "min_base_rotation"}, 1.0)]
+
+
+@pytest.mark.parametrize(("name", "changes", "widen"), NULLSPACE_VARIANTS)
+def test_null_space_objectives_in_the_kernel_match_the_python_loop(name, changes, widen):
+    sc = resolve_scenario(name).replace(controller=changes).with_overrides(duration=2.5)
+    _kernel_tick_matches(sc, "rmrc_task", widen)
 
 
 @pytest.mark.parametrize(("name", "mode"), KERNEL_TICKS)
 def test_builtin_rac_and_torque_ticks_in_the_kernel_match_the_python_loop(name, mode):
-    sc = resolve_scenario(name).with_overrides(duration=2.5)
+    _kernel_tick_matches(resolve_scenario(name).with_overrides(duration=2.5), mode)
+
+
+def _kernel_tick_matches(sc, mode: str, widen: float = 1.0) -> None:
+    """The kernel's tick in the compiled loop against the Python controller in the Python loop;
+    ``widen``: the bounds times this (a finite difference in the controller, said where)."""
     (a, sa, _), (b, _, simb) = _pair(sc)
     assert simb.loop_path == f"compiled ({mode})"
     assert (a.status, a.steps, a.drive) == (b.status, b.steps, b.drive)
     n = a.steps + 1
     assert np.array_equal(a.t[:n], b.t[:n])
-    assert np.max(np.abs(a.qpos[:n] - b.qpos[:n])) < 1e-12
+    assert np.max(np.abs(a.qpos[:n] - b.qpos[:n])) < 1e-12 * widen
     scale = np.max(np.abs(a.ctrl[:n])) or 1.0
-    assert np.max(np.abs(a.ctrl[:n] - b.ctrl[:n])) < 5e-9 * scale
+    assert np.max(np.abs(a.ctrl[:n] - b.ctrl[:n])) < 5e-9 * scale * min(widen, 10.0)
     ticks = len(range(0, a.steps, sa.ctrl_every))
-    if mode != "rac_rate":  # what the torques are to do, tick by tick
+    if mode in ("rac_torque", "computed_torque"):  # what the torques are to do, tick by tick
         ea, eb = np.asarray(a.expect)[:ticks], np.asarray(b.expect)[:ticks]
-        assert not np.isnan(eb).any()
-        assert np.max(np.abs(ea - eb)) < 5e-9 * np.max(np.abs(ea))
+        # every entry written (a flexible arm's elastic joints: none, on both paths)
+        assert np.array_equal(np.isnan(ea), np.isnan(eb)) and not np.isnan(eb[:, :6]).any()
+        ok = ~np.isnan(ea)
+        assert np.max(np.abs(ea[ok] - eb[ok])) < 5e-9 * np.max(np.abs(ea[ok]))
     assert a.diagnostics.names() == b.diagnostics.names()
     for nm in a.diagnostics.names():
         x, y = a.diagnostics.column(nm), b.diagnostics.column(nm)
         assert np.allclose(x, y, rtol=5e-9, atol=1e-12), nm
     ha, hb = a.handed[:ticks], b.handed[:ticks]
-    assert not np.isnan(hb).any() and np.max(np.abs(ha - hb)) < 1e-11
+    assert not np.isnan(hb).any() and np.max(np.abs(ha - hb)) < 1e-11 * widen
 
 
 def test_a_prescribed_subclass_runs_its_own_tick():
@@ -203,7 +278,7 @@ def test_a_reference_table_off_the_clock_is_rebuilt():
                     ce = setup.ctrl_every
                     ks = np.arange(0, k1, ce)
                     t = np.asarray([float(x) for x in ks * setup.dt]) + 1e-9
-                    p, v, a = loop.hand(t)
+                    p, v, a = loop.hands[0](t)
                     none = np.zeros((0, 3))
                     loop.loop.set_reference(0, t, p, v, a, np.zeros((0, 9)), none, none, none,
                                             none)
@@ -258,13 +333,15 @@ def test_divergence_is_reported_the_same():
 
 
 def test_where_the_compiled_loop_does_not_run_it_says_why():
-    flex = prepare(resolve_scenario("seed-line-flexible").with_overrides(duration=0.2))
+    flex = prepare(resolve_scenario("seed-line-flexible-composite").with_overrides(duration=0.2))
     sim = Simulation(flex)
     assert sim.loop_path == "python"
-    assert "only some of the joints" in sim.loop_fallback
-    with pytest.raises(KernelError, match="only some of the joints"):
-        Simulation(prepare(resolve_scenario("seed-line-flexible").with_overrides(
+    assert "reads the elastic joints" in sim.loop_fallback
+    with pytest.raises(KernelError, match="reads the elastic joints"):
+        Simulation(prepare(resolve_scenario("seed-line-flexible-composite").with_overrides(
             duration=0.2)), compiled=True)
+    grasp = Simulation(prepare(resolve_scenario("seed-capture").with_overrides(duration=0.2)))
+    assert grasp.loop_path == "python" and "grasp" in grasp.loop_fallback
     kernel.set_mode("python")
     try:
         sim = Simulation(prepare(resolve_scenario("seed-line").with_overrides(duration=0.2)))

@@ -27,6 +27,15 @@ The modes, picked per run:
   ``RawRun.expect``. Not bitwise the Python path (Eigen's products against numpy's): equal to
   rounding, as the kernel's J* is (tests/kernel/test_kernel_scenarios.py).
 
+- **the built-in RMRC beyond the lean tick** (``GjmRmrc.kernel_builtin``: a null-space
+  objective, several hand lines, the fixed-base contrast): ``RmrcTaskTick``
+  (kernel/task_tick.hpp), the stacked J* of the sites and the base-rotation rows from the
+  kernel's recursion, the pseudo-inverses by Eigen's SVD: equal to rounding.
+- **the joints' view**: a controller that knows only some of the joints (a flexible arm's
+  quasi-rigid one: its model is the locked one) or the robot of a scene with targets (its joints
+  come first in qpos) is handed [base; its joints] (``Loop.set_joints``, the selection of
+  ``state_from_mj(qpos, qvel, joints)``), in every mode.
+
 All of them go through the kernel's one seam for a controller it can call
 (``kernel/tick_controller.hpp``); a further built-in joins there.
 - **any controller through the protocol**: one Python call per tick, ``command(t, state)``,
@@ -45,8 +54,8 @@ ticks (``Loop.set_delay``); bitwise the Python loop's run (tests/run/test_sensin
 
 Not covered (the Python loop runs, :func:`unavailable` says why): the Python path selected
 (``FREEFLOAT_KERNEL=python``), the kernel built without MuJoCo's headers or against another
-MuJoCo version, a controller that does not know every joint (a flexible arm's quasi-rigid
-controller).
+MuJoCo version, a scene with a grasp (its condition evaluated in Python every tick), a
+controller that reads the elastic joints.
 """
 
 from __future__ import annotations
@@ -85,11 +94,12 @@ def unavailable(tick) -> str | None:
     if kernel._kernel.LOOP_MUJOCO_VERSION != mujoco.mj_version():
         return (f"the kernel was built against MuJoCo {kernel._kernel.LOOP_MUJOCO_VERSION}, this "
                 f"is {mujoco.mj_version()}: reinstall freefloat to rebuild it")
-    if tick.setup.scene is not None:
-        return ("the scene has targets (validation/model/targets.py): the kernel's loop reads "
-                "one robot tree's qpos; the Python loop runs it")
-    if tick.joints is not None:
-        return "the controller knows only some of the joints (a flexible arm's quasi-rigid one)"
+    if tick.setup.scene is not None and getattr(tick.setup.scene, "weld", None) is not None:
+        return ("the scene has a grasp (validation/run/capture.py): its condition is evaluated "
+                "on MuJoCo's state in Python at every tick before the grasp")
+    if tick.elastic is not None:
+        return ("the controller reads the elastic joints (controller/elastic.py): its tick "
+                "takes them besides the state")
     if libmujoco() is None:
         return "libmujoco not found next to the mujoco package"
     return None
@@ -97,6 +107,7 @@ def unavailable(tick) -> str | None:
 
 #: the diagnostics of each built-in the kernel ticks (the Python path's Command.diagnostics keys)
 _DIAGNOSTICS = {"computed_torque": ("saturated", "tau_peak"),
+                "rmrc_task": ("sigma_min", "damping_sq", "scale"),
                 "rac_torque": ("sigma_min", "damping_sq", "saturated", "tau_peak"),
                 "rac_rate": ("sigma_min", "damping_sq", "scale")}
 
@@ -122,8 +133,10 @@ class CompiledLoop:
             m._address, d._address, str(libmujoco()), raw.t, raw.qpos, raw.qvel, raw.ctrl,
             setup.ctrl_every, float(d.time), float(m.opt.timestep), int(m.jnt_bodyid[0]),
             self.qacc, self.qfrc, self.R, self.costs)
+        if tick.joints is not None:  # the joints the controller knows: every tick their view
+            self.loop.set_joints(np.ascontiguousarray(tick.joints, dtype=np.int64))
         ctl = setup.controller
-        rate = getattr(ctl, "kernel_tick", None) if tick.command_mj is not None else None
+        rate = getattr(ctl, "kernel_tick", None)
         # the C++ loop holds this callable: through a weak reference, no cycle loop <-> self
         # that the garbage collector could not see into (nanobind reports such leaks at exit)
         me = weakref.ref(self)
@@ -133,13 +146,13 @@ class CompiledLoop:
 
         self.diag = None
         self.diag_names: tuple[str, ...] = ()
-        library = getattr(ctl, "kernel_library", None) if tick.joints is None else None
-        gain = getattr(ctl, "kernel_joint_gain", None) if tick.joints is None else None
-        builtin = getattr(ctl, "kernel_builtin", None) if tick.joints is None else None
+        library = getattr(ctl, "kernel_library", None)
+        gain = getattr(ctl, "kernel_joint_gain", None)
+        builtin = getattr(ctl, "kernel_builtin", None)
         if rate is not None:
             self.mode = "rmrc"
-            self.hand, self.orientation, self.joints = ctl.reference.hand, \
-                ctl.reference.orientation, None
+            self.hands, self.orients, self.joints = (ctl.reference.hand,), \
+                (ctl.reference.orientation,), None
             self.diag = np.zeros((n_ticks, 3))
             self.diag_names = ("sigma_min", "damping_sq", "scale")
             h, rows, gp, go, sthr, dmax, qd_max = rate.args
@@ -149,19 +162,27 @@ class CompiledLoop:
             self.loop.set_selection(_indices(tick.sel), True)
         elif gain is not None:
             self.mode = "prescribed"
-            self.hand, self.orientation, self.joints = None, None, ctl.path
+            self.hands, self.orients, self.joints = (), (), ctl.path
             self.diag = np.zeros((n_ticks, 0))
             self.loop.set_prescribed(tick.n, float(gain), self.diag, raw.handed, finish)
             tick._pick(False)  # joint rates: the velocity servos
             self.loop.set_selection(_indices(tick.sel), True)
         elif builtin is not None:
             self.mode, args = builtin
-            self.hand, self.orientation, self.joints = (None, None, ctl.path) \
-                if self.mode == "computed_torque" else (ctl.ref.hand, None, None)
+            ref = getattr(ctl, "ref", None)
+            if self.mode == "computed_torque":
+                self.hands, self.orients, self.joints = (), (), ctl.path
+            elif self.mode == "rmrc_task":  # every hand line, in the order of its sites
+                several = len(ref.hands) > 1
+                self.hands = tuple(ref.hands) if several else (ref.hand,)
+                self.orients = tuple(ref.orientations) if several else (ref.orientation,)
+                self.joints = None
+            else:
+                self.hands, self.orients, self.joints = (ref.hand,), (None,), None
             self.diag_names = _DIAGNOSTICS[self.mode]
             self.diag = np.zeros((n_ticks, len(self.diag_names)))
             setter = getattr(self.loop, f"set_{self.mode}")
-            if self.mode == "rac_rate":
+            if self.mode in ("rac_rate", "rmrc_task"):
                 setter(*args, self.diag, raw.handed, finish)
                 tick._pick(False)  # joint rates: the velocity servos
                 self.loop.set_selection(_indices(tick.sel), True)
@@ -173,7 +194,8 @@ class CompiledLoop:
         elif library is not None:
             self.mode = "library"
             step, instance, n, self.diag_names = library
-            self.hand, self.orientation, self.joints = ctl.hand, ctl.orientation, ctl.joints
+            self.hands = (ctl.hand,) if ctl.hand is not None else ()
+            self.orients, self.joints = (ctl.orientation,), ctl.joints
             self.diag = np.zeros((n_ticks, len(self.diag_names)))
             self.loop.set_library(step, instance, n, self.diag, raw.handed, finish)
         else:
@@ -188,6 +210,8 @@ class CompiledLoop:
                 return state
 
             self.loop.set_python(ctl.command, make_state, finish, tick.n)
+        if tick.joints is not None and self.mode != "python":
+            self.loop.set_handed(raw.handed)  # the view handed, as the Python loop records it
         self._sensing(setup, raw)
 
     def _sensing(self, setup, raw) -> None:
@@ -254,15 +278,20 @@ class CompiledLoop:
         clock = np.full(max(k1 - k0, 1), float(self.setup.lm.mj.opt.timestep))
         clock[0] = float(self.d.time)
         times = np.add.accumulate(clock)[ks - k0]
-        hand, orient, joints = self.hand, self.orientation, self.joints
+        hands, orients, joints = self.hands, self.orients, self.joints
         p = v = a = np.zeros((0, 3))  # 0 rows: no hand line
-        if hand is not None and len(times):  # bit for bit what hand(t) gives per tick
-            p, v, a = hand.scalar_batch(times)
+        if hands and len(times):  # bit for bit what hand(t) gives per tick; side by side
+            parts = [h.scalar_batch(times) for h in hands]
+            p, v, a = (np.hstack([x[c] for x in parts]) for c in range(3))
         R, w = np.zeros((0, 9)), np.zeros((0, 3))  # no orientation reference
-        if hand is not None and orient is not None and len(times):  # OrientationPath: scalar
-            Rw = [orient(float(x) - hand.start_time)[:2] for x in times]
-            R = np.array([np.ascontiguousarray(r).ravel() for r, _ in Rw])
-            w = np.array([x for _, x in Rw], dtype=float)
+        if hands and len(orients) == len(hands) and all(o is not None for o in orients) \
+                and len(times):  # OrientationPath: scalar
+            Rs, ws = [], []
+            for h, o in zip(hands, orients, strict=True):
+                Rw = [o(float(x) - h.start_time)[:2] for x in times]
+                Rs.append(np.array([np.ascontiguousarray(r).ravel() for r, _ in Rw]))
+                ws.append(np.array([x for _, x in Rw], dtype=float))
+            R, w = np.hstack(Rs), np.hstack(ws)
         n = self.tick.n
         q = qd = qdd = np.zeros((0, n))  # no joint path
         if joints is not None and len(times):  # per tick: JointPath is scalar-only
