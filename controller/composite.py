@@ -193,6 +193,22 @@ class CompositeTorque(GjmRacTorque):
         self.gain = float(fast_gain) if fast_gain is not None else None
         self.fast_damping = float(fast_damping)
 
+    @property
+    def kernel_builtin(self) -> tuple[str, tuple] | None:
+        """("composite", the arguments of the compiled loop's CompositeTick: the torque RAC's,
+        the collocated map C, tau_max) where the kernel covers the slow part (a position task,
+        no null-space term, the kernel attached) and :meth:`command` is not overridden; the
+        loop designs the gain at the first state (:meth:`design`) when none is given."""
+        r = self.acc.rate
+        kern = getattr(r.robot, "kernel", None)
+        if (kern is None or r.rows != 3 or r.momentum is None or self.reactionless
+                or type(self).command is not CompositeTorque.command):
+            return None
+        return "composite", (kern, np.asarray(r.momentum, dtype=float), float(self.acc.kp),
+                             float(self.acc.kv), float(r.dls.sigma_threshold),
+                             float(r.dls.damping_max), float(self.acc.fd_step),
+                             np.ascontiguousarray(self.C, dtype=float), self.tau_max)
+
     def design(self, q_actuated: np.ndarray) -> float:
         """The fast gain [N m s/rad] for the pose ``q_actuated`` (springs at rest)."""
         q = self._q.copy()

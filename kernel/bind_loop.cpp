@@ -20,6 +20,7 @@ void bind_loop(nb::module_ &m) {
       .def("set_rac_torque", &Loop::set_rac_torque, nb::keep_alive<1, 2>())
       .def("set_rac_rate", &Loop::set_rac_rate, nb::keep_alive<1, 2>())
       .def("set_rmrc_task", &Loop::set_rmrc_task, nb::keep_alive<1, 2>())
+      .def("set_composite", &Loop::set_composite, nb::keep_alive<1, 2>())
       .def("set_reference", &Loop::set_reference)
       .def("set_python", &Loop::set_python)
       .def("set_selection", &Loop::set_selection)

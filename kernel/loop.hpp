@@ -181,6 +181,29 @@ class Loop {
                    diag, std::move(finish));
   }
 
+  // The composite controller of a flexible arm (CompositeTick): the torque RAC's arguments as
+  // set_rac_torque's, C (n, elastic) the collocated map, the fast gain [N m s/rad], the elastic
+  // joints' qvel entries in MuJoCo's state.
+  void set_composite(Kernel &k, Vec momentum, double kp, double kv, double sigma_threshold,
+                     double damping_max, double fd_step, Mat C, double gain, IdxVec dofs,
+                     Vec tau_max, Buf2 diag, Buf2 handed, Buf2 expect, nb::object finish) {
+    need(momentum.shape(0), 6, "momentum");
+    torque_buffers(k, handed, expect);
+    std::vector<int> ds;
+    for (size_t a = 0; a < dofs.shape(0); ++a) {
+      const int64_t x = dofs.data()[a];
+      if (x < 0 || x >= m_->nv) throw std::invalid_argument("elastic dof out of range");
+      ds.push_back(static_cast<int>(x));
+    }
+    need(C.shape(0), static_cast<size_t>(k.n()), "C rows");
+    need(C.shape(1), ds.size(), "C columns");
+    std::vector<double> c(C.data(), C.data() + C.shape(0) * C.shape(1));
+    set_controller(std::make_unique<CompositeTick>(k, momentum.data(), kp, kv, sigma_threshold,
+                                                   damping_max, fd_step, std::move(c), gain,
+                                                   std::move(ds), vec(tau_max)),
+                   diag, std::move(finish));
+  }
+
   // The built-in RMRC where the lean tick does not cover it (RmrcTaskTick, task_tick.hpp):
   // sites (one per hand line, the reference's order), rows per site (2, 3, 6), the generalized
   // or the fixed-base Jacobian (freeze_base: on the first state's base pose), the gains, the
@@ -477,8 +500,9 @@ class Loop {
     std::string message;
     const double *qp = sensors_.empty() ? d_->qpos : sq_.data();
     const double *qv = sensors_.empty() ? d_->qvel : sv_.data();
+    const double *mq = qp, *mv = qv;
     view(qp, qv);
-    const TickIn in{i, t, qp, qv, &ref_, j};
+    const TickIn in{i, t, qp, qv, &ref_, j, mq, mv};
     const auto c0 = std::chrono::steady_clock::now();
     const int status = ctl_->command(in, cmd_.data(), kind, dg, message);
     costs_.data()[i] = std::chrono::duration<double>(std::chrono::steady_clock::now() - c0)

@@ -51,7 +51,9 @@ struct ReferenceTable {
   }
 };
 
-// What a tick gets: the tick, MuJoCo's time and state, the reference row (>= 0).
+// What a tick gets: the tick, MuJoCo's time and state (the joints' view, Loop::set_joints),
+// the reference row (>= 0), and MuJoCo's whole qpos/qvel (sensed where [sensors] says) for a
+// controller that also reads joints outside the view (the composite controller's strain gauges).
 struct TickIn {
   int tick;
   double t;
@@ -59,6 +61,8 @@ struct TickIn {
   const double *qvel;
   const ReferenceTable *ref;
   int row;
+  const double *mj_qpos;
+  const double *mj_qvel;
 };
 
 // A controller the compiled loop calls at each tick.
@@ -319,6 +323,47 @@ class RacTorqueTick : public TorqueTick {
   RacAccel rac_;
   bool reactionless_;
   std::vector<double> zero_, tau0_, qdd0_;
+};
+
+// CompositeTorque.command (controller/composite.py): the torque RAC on the rigid model (the
+// slow torque) plus the fast feedback -g C qd_e on the elastic rates (qvel entries `dofs` of
+// MuJoCo's state), clipped to the motor limits; no expectation (the Python controller states
+// none). Diagnostics: sigma_min, damping_sq, saturated, tau_peak, tau_fast_peak, fast_gain.
+class CompositeTick : public RacTorqueTick {
+ public:
+  CompositeTick(Kernel &k, const double *h, double kp, double kv, double sthr, double dmax,
+                double fd_step, std::vector<double> C, double gain, std::vector<int> dofs,
+                std::vector<double> tau_max)
+      : RacTorqueTick(k, h, kp, kv, sthr, dmax, fd_step, tau_max, false), C_(std::move(C)),
+        gain_(gain), dofs_(std::move(dofs)), lim_(std::move(tau_max)) {
+    if (C_.size() != static_cast<size_t>(n_) * dofs_.size())
+      throw std::invalid_argument("C: n x (elastic joints) values");
+  }
+  int command(const TickIn &in, double *cmd, int &kind, double *diag,
+              std::string &message) override {
+    const int status = RacTorqueTick::command(in, cmd, kind, diag, message);
+    const size_t ne = dofs_.size();
+    double peak = 0.0;
+    for (int i = 0; i < n_; ++i) {
+      double s = 0.0;
+      for (size_t e = 0; e < ne; ++e) s += C_[i * ne + e] * in.mj_qvel[dofs_[e]];
+      const double f = -gain_ * s;
+      peak = std::max(peak, std::abs(f));
+      double x = cmd[i] + f;
+      if (lim_.size() == static_cast<size_t>(n_)) x = std::min(std::max(x, -lim_[i]), lim_[i]);
+      cmd[i] = x;
+    }
+    diag[4] = peak, diag[5] = gain_;
+    return status;
+  }
+  int n_diagnostics() const override { return 6; }
+  bool expectation(double *) const override { return false; }
+
+ private:
+  std::vector<double> C_;  // (n, elastic) row-major
+  double gain_;
+  std::vector<int> dofs_;
+  std::vector<double> lim_;
 };
 
 // GjmRac.command (position task): the RAC's qdd integrated over the control period into the

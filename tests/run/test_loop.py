@@ -175,6 +175,7 @@ KERNEL_TICKS = [("seed-computed-torque", "computed_torque"),
                 ("seed-line-fixed-base", "rmrc_task"),  # the frozen base, the fixed-base J
                 ("seed-line-flexible", "rmrc"),  # the quasi-rigid controller, joints' view
                 ("seed-line-flexible-torque", "rac_torque"),
+                ("seed-line-flexible-composite", "composite"),  # + the strain-gauge feedback
                 ("flexible-ring-down", "prescribed"),
                 ("seed-impact", "prescribed"),  # a scene with a target
                 ("seed-target-line", "rmrc")]
@@ -222,7 +223,10 @@ def _kernel_tick_matches(sc, mode: str, widen: float = 1.0) -> None:
     assert a.diagnostics.names() == b.diagnostics.names()
     for nm in a.diagnostics.names():
         x, y = a.diagnostics.column(nm), b.diagnostics.column(nm)
-        assert np.allclose(x, y, rtol=5e-9, atol=1e-12), nm
+        # to the bound of the commands, relative to the column's own scale (the composite's
+        # tau_fast_peak near its zero crossings: 6e-11 N m on a 0.26 N m column)
+        atol = max(1e-12, 5e-9 * float(np.max(np.abs(x), initial=0.0)))
+        assert np.allclose(x, y, rtol=5e-9, atol=atol), nm
     ha, hb = a.handed[:ticks], b.handed[:ticks]
     assert not np.isnan(hb).any() and np.max(np.abs(ha - hb)) < 1e-11 * widen
 
@@ -332,14 +336,23 @@ def test_divergence_is_reported_the_same():
     _same(a, b)
 
 
+class _ReadsGauges:
+    """A user's controller that reads the strain gauges (``reads_elastic``): holds still."""
+
+    reads_elastic = True
+
+    def command(self, t, state, elastic=None):
+        assert elastic is not None
+        return np.zeros(len(state.q))
+
+
 def test_where_the_compiled_loop_does_not_run_it_says_why():
-    flex = prepare(resolve_scenario("seed-line-flexible-composite").with_overrides(duration=0.2))
-    sim = Simulation(flex)
+    sc = resolve_scenario("seed-line-flexible").with_overrides(duration=0.2)
+    sim = Simulation(prepare(sc, _ReadsGauges()))
     assert sim.loop_path == "python"
     assert "reads the elastic joints" in sim.loop_fallback
     with pytest.raises(KernelError, match="reads the elastic joints"):
-        Simulation(prepare(resolve_scenario("seed-line-flexible-composite").with_overrides(
-            duration=0.2)), compiled=True)
+        Simulation(prepare(sc, _ReadsGauges()), compiled=True)
     grasp = Simulation(prepare(resolve_scenario("seed-capture").with_overrides(duration=0.2)))
     assert grasp.loop_path == "python" and "grasp" in grasp.loop_fallback
     kernel.set_mode("python")

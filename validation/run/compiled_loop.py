@@ -98,8 +98,13 @@ def unavailable(tick) -> str | None:
         return ("the scene has a grasp (validation/run/capture.py): its condition is evaluated "
                 "on MuJoCo's state in Python at every tick before the grasp")
     if tick.elastic is not None:
-        return ("the controller reads the elastic joints (controller/elastic.py): its tick "
-                "takes them besides the state")
+        ctl = tick.setup.controller
+        if getattr(ctl, "kernel_builtin", None) is None:
+            return ("the controller reads the elastic joints (controller/elastic.py): its tick "
+                    "takes them besides the state")
+        if tick.setup.sensing is not None and getattr(ctl, "gain", 0.0) is None:
+            return ("the composite controller designs its gain at the first state it is "
+                    "handed, a sensed one here: its Python tick runs")
     if libmujoco() is None:
         return "libmujoco not found next to the mujoco package"
     return None
@@ -108,6 +113,8 @@ def unavailable(tick) -> str | None:
 #: the diagnostics of each built-in the kernel ticks (the Python path's Command.diagnostics keys)
 _DIAGNOSTICS = {"computed_torque": ("saturated", "tau_peak"),
                 "rmrc_task": ("sigma_min", "damping_sq", "scale"),
+                "composite": ("sigma_min", "damping_sq", "saturated", "tau_peak",
+                              "tau_fast_peak", "fast_gain"),
                 "rac_torque": ("sigma_min", "damping_sq", "saturated", "tau_peak"),
                 "rac_rate": ("sigma_min", "damping_sq", "scale")}
 
@@ -179,6 +186,11 @@ class CompiledLoop:
                 self.joints = None
             else:
                 self.hands, self.orients, self.joints = (ref.hand,), (None,), None
+            if self.mode == "composite":  # the gain, the elastic rates' entries in qvel
+                if ctl.gain is None:  # CompositeTorque.command designs it at the first state
+                    ctl.gain = ctl.design(tick.state_from_mj(d.qpos, d.qvel).q)
+                args = (*args[:-1], float(ctl.gain),
+                        np.ascontiguousarray(tick.elastic[1], dtype=np.int64), args[-1])
             self.diag_names = _DIAGNOSTICS[self.mode]
             self.diag = np.zeros((n_ticks, len(self.diag_names)))
             setter = getattr(self.loop, f"set_{self.mode}")
