@@ -166,9 +166,15 @@ class ShapedHandLine(HandLine):
         return out[0], out[1], out[2]
 
     def scalar_batch(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The scalar call at every time of ``t`` (k,) [s]."""
-        rows = [self(float(x)) for x in np.asarray(t, dtype=float)]
-        return tuple(np.array([r[i] for r in rows]) for i in range(3))
+        """The scalar call at every time of ``t`` (k,) [s], bit for bit: each impulse's line by
+        :meth:`HandLine.scalar_batch` at t - t_j, summed in the scalar call's order."""
+        t = np.asarray(t, dtype=float)
+        base = self.unshaped
+        out = [np.zeros((len(t), 3)) for _ in range(3)]
+        for a, tj in zip(self.shaper.amplitudes, self.shaper.times, strict=True):
+            for o, x in zip(out, base.scalar_batch(t - tj), strict=True):
+                o += a * x
+        return out[0], out[1], out[2]
 
     @property
     def end_time(self) -> float:
@@ -199,6 +205,16 @@ class ShapedJointPath:
         out = [np.zeros(n), np.zeros(n), np.zeros(n)]
         for a, tj in zip(self.shaper.amplitudes, self.shaper.times, strict=True):
             for o, x in zip(out, self.path.with_acceleration(t - tj), strict=True):
+                o += a * x
+        return out[0], out[1], out[2]
+
+    def scalar_batch(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`with_acceleration` at every time of ``t`` (k,) [s], bit for bit."""
+        t = np.asarray(t, dtype=float)
+        n = self.path.waypoints.shape[1]
+        out = [np.zeros((len(t), n)) for _ in range(3)]
+        for a, tj in zip(self.shaper.amplitudes, self.shaper.times, strict=True):
+            for o, x in zip(out, self.path.scalar_batch(t - tj), strict=True):
                 o += a * x
         return out[0], out[1], out[2]
 

@@ -263,6 +263,33 @@ def test_batch_reference_is_bitwise_the_scalar_call(kind):
             assert np.array_equal(b[i], o), (kind, ti)
 
 
+@pytest.mark.parametrize("kind", ["quintic", "cycloidal", "trapezoidal"])
+def test_batch_joint_path_and_shaped_references_are_bitwise_the_scalar_call(kind):
+    """The joint path's table (JointPath, and convolved with a shaper: ShapedJointPath) and
+    the shaped hand line's (ShapedHandLine) are what the per-tick calls give, bit for bit:
+    before the start, inside each segment, at the knots and after the end."""
+    from freefloat.controller.references import HandLine, JointPath
+    from freefloat.controller.shaping import shape_line, shape_path, zvd
+    from freefloat.controller.trajectory import SpeedProfile, StraightLine
+
+    rng = np.random.default_rng(11)
+    prof = SpeedProfile(kind, accel_fraction=0.3)
+    path = JointPath(rng.normal(size=(4, 5)), 1.7, 0.4, prof)
+    knots = 0.4 + 1.7 * np.arange(4)
+    t = np.r_[rng.uniform(-1.0, 7.5, 3000), knots, np.nextafter(knots, 0),
+              np.nextafter(knots, 9), 0.0]
+    shaper = zvd(2 * np.pi * 1.3, 0.02)
+    shaped_path = shape_path(path, shaper)
+    hand = shape_line(HandLine(StraightLine(rng.normal(size=3), rng.normal(size=3), 2.9, prof),
+                               0.6), shaper)
+    for ref, scalar in ((path, path.with_acceleration),
+                        (shaped_path, shaped_path.with_acceleration), (hand, hand)):
+        batch = ref.scalar_batch(t)
+        for i, ti in enumerate(t.tolist()):
+            for b, o in zip(batch, scalar(ti), strict=True):
+                assert np.array_equal(b[i], o), (type(ref).__name__, kind, ti)
+
+
 def test_a_reference_table_off_the_clock_is_rebuilt():
     """A table whose times are not MuJoCo's (shifted by 1 ns) makes the loop hand back at its
     first tick and the table is rebuilt from d.time: the run is the normal one, bitwise."""

@@ -306,9 +306,13 @@ class CompiledLoop:
             R, w = np.hstack(Rs), np.hstack(ws)
         n = self.tick.n
         q = qd = qdd = np.zeros((0, n))  # no joint path
-        if joints is not None and len(times):  # per tick: JointPath is scalar-only
-            q, qd, qdd = (np.array(x) for x in zip(*(joints.with_acceleration(float(x))
-                                                      for x in times), strict=True))
+        if joints is not None and len(times):
+            batch = getattr(joints, "scalar_batch", None)  # bit for bit the per-tick calls
+            if batch is not None:
+                q, qd, qdd = batch(times)
+            else:  # a user's path object: its scalar call per tick
+                q, qd, qdd = (np.array(x) for x in zip(*(joints.with_acceleration(float(x))
+                                                          for x in times), strict=True))
         f = np.ascontiguousarray
         self.loop.set_reference(first, times, f(p, dtype=float), f(v, dtype=float),
                                 f(a, dtype=float), f(R, dtype=float), f(w, dtype=float),
