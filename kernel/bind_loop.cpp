@@ -27,6 +27,8 @@ void bind_loop(nb::module_ &m) {
       .def("add_sensor", &Loop::add_sensor)
       .def("set_handed", &Loop::set_handed)
       .def("set_joints", &Loop::set_joints)
+      .def("set_watch", &Loop::set_watch, nb::arg("watch").none())
+      .def("clear_controller", &Loop::clear_controller)
       .def("set_delay", &Loop::set_delay)
       .def("run", &Loop::run, nb::arg("k0"), nb::arg("k1"), nb::arg("stop").none())
       .def("release", &Loop::release)

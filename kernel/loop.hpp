@@ -89,7 +89,7 @@ inline MjApi load_api(const std::string &path) {
 }
 
 // What run() returns (validation/run/simulate.py reads the same numbers).
-enum Code : int { DONE = 0, DIVERGED = 1, INTERRUPTED = 2, RETABLE = 3 };
+enum Code : int { DONE = 0, DIVERGED = 1, INTERRUPTED = 2, RETABLE = 3, HANDOFF = 4 };
 
 }  // namespace ffloop
 
@@ -333,6 +333,18 @@ class Loop {
     sq_.resize(m_->nq), sv_.resize(m_->nv);
   }
 
+  // A Python callable watch(k) called at every tick before the controller (the grasp's
+  // condition, validation/run/capture.py); True: it changed the controller (the grasp engaged),
+  // and run() returns HANDOFF at that tick, before its command, for Python to hand the rest
+  // of the run to another controller (clear_controller, then set_python). None: no watch.
+  void set_watch(nb::object watch) { watch_ = std::move(watch); }
+
+  // Drops the controller the kernel calls (after HANDOFF): set_python gives the next one.
+  void clear_controller() {
+    ctl_.reset();
+    diag_ = Buf2(), expect_ = Buf2();
+  }
+
   // Where the states handed are recorded (ticks, 13 + 2n), for every mode (RawRun.handed).
   void set_handed(Buf2 handed) {
     need(handed.shape(0), ticks_, "handed rows");
@@ -403,6 +415,10 @@ class Loop {
       if (tick) {
         const int i = k / ce_;
         cur_tick_ = i;
+        if (watch_.is_valid() && !watch_.is_none() && nb::cast<bool>(watch_(k))) {
+          k_ = k;
+          return ffloop::HANDOFF;
+        }
         if (!sensors_.empty()) sense(i);
         if (ctl_) {
           if (!controller_tick(i)) return ffloop::RETABLE;
@@ -430,6 +446,7 @@ class Loop {
   // Drops the Python objects the loop holds (the controller, its checks): they refer back to
   // the Python side that owns this loop, a cycle the garbage collector cannot see through C++.
   void release() {
+    watch_ = nb::object();
     py_command_ = nb::object();
     make_state_ = nb::object();
     finish_ = nb::object();
@@ -672,8 +689,8 @@ class Loop {
   std::vector<double> cq_, cv_, ex_;
   Buf2 commanded_;
   int latency_ = 0, hold_ = 1, cur_tick_ = 0;
-  // a controller through the protocol
-  nb::object py_command_, make_state_, finish_;
+  // a controller through the protocol; the watch before each tick
+  nb::object py_command_, make_state_, finish_, watch_;
   int n_py_ = 0;
   bool rates_ = true, picked_ = false;
 };

@@ -363,6 +363,42 @@ def test_divergence_is_reported_the_same():
     _same(a, b)
 
 
+@pytest.mark.parametrize(("name", "duration", "mode"), [
+    ("seed-capture", 3.0, "rmrc"),  # grasp at tick 2028, then the joint damping
+    ("seed7-capture-reactionless", 3.2, "prescribed")])  # grasp at 2730, reactionless hold
+def test_a_grasp_hands_the_compiled_tick_to_the_python_one(name, duration, mode):
+    """Before the grasp the kernel's tick runs with the capture condition watched at every
+    tick (Loop.set_watch); at the grasp the loop hands the rest of the run to the post-capture
+    controller through the protocol. The grasp is at the same step and time as in the Python
+    loop; the run is bitwise the Python loop's where the approach tick is (the prescribed
+    path), else equal to the kernel RMRC's rounding (measured qpos 1.2e-15, ctrl 8.9e-15)."""
+    sc = resolve_scenario(name).with_overrides(duration=duration)
+    (a, sa, _), (b, _, simb) = _pair(sc)
+    step = a.capture["step"]
+    assert simb.loop_path == (f"compiled ({mode}, then python from the grasp at tick "
+                              f"{step // sa.ctrl_every})")
+    assert (a.status, b.status) == ("completed", "completed")
+    assert (b.capture["step"], b.capture["t"]) == (step, a.capture["t"])
+    for key in ("distance", "angle", "relative_speed"):
+        assert b.capture[key] == pytest.approx(a.capture[key], rel=1e-9, abs=1e-15), key
+    n = a.steps + 1
+    if mode == "prescribed":
+        _same(a, b)
+        assert np.array_equal(a.handed, b.handed, equal_nan=True)
+    else:
+        assert np.max(np.abs(a.qpos[:n] - b.qpos[:n])) < 1e-12
+        assert np.max(np.abs(a.ctrl[:n] - b.ctrl[:n])) < 5e-9 * np.max(np.abs(a.ctrl[:n]))
+        ticks = len(range(0, a.steps, sa.ctrl_every))
+        assert not np.isnan(b.handed[:ticks]).any()
+        assert np.max(np.abs(a.handed[:ticks] - b.handed[:ticks])) < 1e-11
+    # the diagnostics: the kernel's columns before the grasp, the Python tick's after it
+    assert len(a.diagnostics) == len(b.diagnostics)
+    assert np.array_equal(a.diagnostics.times(), b.diagnostics.times())
+    for nm in a.diagnostics.names():
+        assert np.allclose(a.diagnostics.column(nm), b.diagnostics.column(nm), rtol=5e-9,
+                           atol=1e-12, equal_nan=True), nm
+
+
 class _ReadsGauges:
     """A user's controller that reads the strain gauges (``reads_elastic``): holds still."""
 
@@ -380,8 +416,6 @@ def test_where_the_compiled_loop_does_not_run_it_says_why():
     assert "reads the elastic joints" in sim.loop_fallback
     with pytest.raises(KernelError, match="reads the elastic joints"):
         Simulation(prepare(sc, _ReadsGauges()), compiled=True)
-    grasp = Simulation(prepare(resolve_scenario("seed-capture").with_overrides(duration=0.2)))
-    assert grasp.loop_path == "python" and "grasp" in grasp.loop_fallback
     kernel.set_mode("python")
     try:
         sim = Simulation(prepare(resolve_scenario("seed-line").with_overrides(duration=0.2)))

@@ -42,6 +42,14 @@ class TickDiagnostics:
         """All ticks at once: times ``t`` (k,) [s] and one (k,) array per name."""
         self._t, self._cols, self._rows = np.asarray(t, dtype=float), dict(cols), []
 
+    def prepend_columns(self, t: np.ndarray, cols: dict[str, np.ndarray]) -> None:
+        """Ticks before those appended so far, as columns (a compiled tick handed over to a
+        Python one mid-run): times ``t`` (k,) [s] and one (k,) array per name."""
+        rows = [(float(x), {k: float(v[i]) for k, v in cols.items()})
+                for i, x in enumerate(np.asarray(t, dtype=float).tolist())]
+        self._rows[:0] = rows
+        self._seen_t, self._seen = [], {}
+
     def __len__(self) -> int:
         return len(self._t) if self._t is not None else len(self._rows)
 

@@ -71,7 +71,7 @@ from freefloat.controller import kernel
 from freefloat.controller.conventions import RobotState
 from freefloat.controller.protocol import Command
 
-DONE, DIVERGED, INTERRUPTED, RETABLE = 0, 1, 2, 3
+DONE, DIVERGED, INTERRUPTED, RETABLE, HANDOFF = 0, 1, 2, 3, 4
 
 
 def libmujoco() -> Path | None:
@@ -94,9 +94,6 @@ def unavailable(tick) -> str | None:
     if kernel._kernel.LOOP_MUJOCO_VERSION != mujoco.mj_version():
         return (f"the kernel was built against MuJoCo {kernel._kernel.LOOP_MUJOCO_VERSION}, this "
                 f"is {mujoco.mj_version()}: reinstall freefloat to rebuild it")
-    if tick.setup.scene is not None and getattr(tick.setup.scene, "weld", None) is not None:
-        return ("the scene has a grasp (validation/run/capture.py): its condition is evaluated "
-                "on MuJoCo's state in Python at every tick before the grasp")
     if tick.elastic is not None:
         ctl = tick.setup.controller
         if getattr(ctl, "kernel_builtin", None) is None:
@@ -128,7 +125,7 @@ def _indices(sel: slice | np.ndarray) -> np.ndarray:
 class CompiledLoop:
     """One run's compiled loop on the simulation's buffers (``raw``) and its ``_Tick``."""
 
-    def __init__(self, setup, raw, tick) -> None:
+    def __init__(self, setup, raw, tick, capture=None) -> None:
         m, d = setup.lm.mj, setup.d
         self.setup, self.raw, self.tick, self.d = setup, raw, tick, d
         n_ticks = len(raw.expect)
@@ -225,6 +222,44 @@ class CompiledLoop:
         if tick.joints is not None and self.mode != "python":
             self.loop.set_handed(raw.handed)  # the view handed, as the Python loop records it
         self._sensing(setup, raw)
+        self._finish_cb = finish  # the next controller's after a hand-off
+        #: the tick from which the Python tick runs instead (the grasp changed the controller)
+        self.handoff: int | None = None
+        self.capture = capture
+        if capture is not None:  # the grasp's condition before every tick until it engages
+            def watch(k: int) -> bool:
+                self_ = me()
+                mon = self_.capture
+                if mon.captured:
+                    return False
+                mon(k, d, self_.tick)
+                return mon.captured
+
+            self.loop.set_watch(watch)
+
+    @property
+    def path(self) -> str:
+        """Which tick ran: the mode, and the hand-off at the grasp if there was one."""
+        return self.mode if self.handoff is None else \
+            f"{self.mode}, then python from the grasp at tick {self.handoff}"
+
+    def _hand_off(self, k: int) -> None:
+        """The grasp at step k changed the controller (validation/run/capture.py: the
+        post-capture controller or the approach controller told of the payload): from tick
+        k / ctrl_every on, ``tick.command`` through the protocol, one Python call per tick."""
+        i = k // self.setup.ctrl_every
+        self.handoff = i
+        self.loop.set_watch(None)
+        self.loop.clear_controller()
+        handed, calls = self.raw.handed, iter(range(i, len(self.raw.handed)))
+        make = RobotState._make
+
+        def make_state(values: tuple) -> RobotState:
+            state = make(values)
+            np.concatenate(state, out=handed[next(calls)])
+            return state
+
+        self.loop.set_python(self.tick.command, make_state, self._finish_cb, self.tick.n)
 
     def _sensing(self, setup, raw) -> None:
         """[sensors] and [actuation] into the loop (validation/run/sensing.py's tables, applied
@@ -269,9 +304,13 @@ class CompiledLoop:
     def run(self, k0: int, k1: int, stop) -> int:
         """Steps k0..k1-1 (the reference tables rebuilt as the loop asks); a code above."""
         while True:
-            if self.mode != "python" and self._table_from != k0:
+            if self.mode != "python" and self.handoff is None and self._table_from != k0:
                 self._table(k0, k1)
             code = self.loop.run(k0, k1, stop)
+            if code == HANDOFF:
+                k0 = self.loop.k
+                self._hand_off(k0)
+                continue
             if code != RETABLE:
                 return code
             k0 = self.loop.k
@@ -328,8 +367,13 @@ class CompiledLoop:
         raw.tick_costs = self.costs[:done].copy()
         ce = self.setup.ctrl_every
         if self.diag is not None and self.diag_names:
-            raw.diagnostics.set_columns(raw.t[: done * ce: ce][:done], {
-                nm: self.diag[:done, i] for i, nm in enumerate(self.diag_names)})
+            upto = done if self.handoff is None else min(done, self.handoff)
+            t, cols = raw.t[: upto * ce: ce][:upto], {
+                nm: self.diag[:upto, i] for i, nm in enumerate(self.diag_names)}
+            if self.handoff is None:
+                raw.diagnostics.set_columns(t, cols)
+            else:  # before the ticks the Python tick appended after the hand-off
+                raw.diagnostics.prepend_columns(t, cols)
         taken = len(range(0, raw.steps, ce))
         raw.ticks = {"qacc": self.qacc[:taken], "qfrc_actuator": self.qfrc[:taken],
                      "R_base": self.R[:taken].reshape(-1, 3, 3)}

@@ -69,12 +69,13 @@ class Simulation:
             from freefloat.controller.kernel import KernelError
             raise KernelError(f"the compiled loop cannot run: {self.loop_fallback}")
         if self.loop_fallback is None:
-            self._compiled = compiled_loop.CompiledLoop(setup, self.raw, self._command)
+            self._compiled = compiled_loop.CompiledLoop(setup, self.raw, self._command,
+                                                        self._capture)
 
     @property
     def loop_path(self) -> str:
         """Which loop runs: ``compiled`` (kernel/loop.hpp) or ``python``."""
-        return "python" if self._compiled is None else f"compiled ({self._compiled.mode})"
+        return "python" if self._compiled is None else f"compiled ({self._compiled.path})"
 
     def run(self, stop: Callable[[], bool] | None = None,
             on_batch: Callable[[int], None] | None = None, batch_steps: int = 1000) -> RawRun:
@@ -187,6 +188,8 @@ class Simulation:
                     return
                 k = k1
             self._stop("completed", N, "")
+            if self._capture is not None:
+                self._capture.finish()
         finally:
             loop.finish()
 
