@@ -57,8 +57,14 @@ OF_VALUE = {"capture_final_rotation": 1e-2}
 # tolerance) is the round-off of other samples: the same order, not the same digits (measured:
 # base_velocity_model 2.48e-17 vs 4.11e-17 m/s, com_drift 7.2e-16 vs 6.2e-16 m,
 # base_angular_velocity_model 5.34e-15 vs 5.43e-15 rad/s). Those are compared as a ratio, within
-# ROUNDOFF_RATIO (measured <= 1.66); every other value as above.
-RAC_LOOPS = ("compiled (rac_rate)", "compiled (rac_torque)")
+# ROUNDOFF_RATIO (measured <= 1.66); every other value as above. The same holds for every
+# kernel tick that is equal to rounding rather than bitwise (the RMRC's general tick, rmrc_task:
+# Eigen's SVD; the composite controller; computed torque; the lean RMRC on the joints' view,
+# whose Python twin solves its DLS in numpy): measured dual-arm-cancel's linear_momentum_rel
+# 2.24e-13 vs 2.16e-13 (tolerance 3.2e-12). Bitwise: the lean RMRC on every joint, the
+# prescribed path, a shared library, the protocol's Python tick.
+BITWISE_LOOPS = ("compiled (rmrc)", "compiled (prescribed)", "compiled (library)",
+                 "compiled (python)")
 ROUNDOFF_LEVEL, ROUNDOFF_RATIO = 0.1, 4.0
 SHIPPED = sorted(shipped_scenarios())
 
@@ -92,6 +98,16 @@ def _compiled(shipped_run, name: str) -> dict:
     return shipped_run(name, "compiled" if kernel.mode() == "python" else None).summary
 
 
+def _joints_view(name: str) -> bool:
+    """Whether the controller of ``name`` knows only some of MuJoCo's joints (the compiled
+    loop's joints' view, Loop.set_joints)."""
+    from freefloat.validation.run.prepare import prepare
+    from freefloat.validation.scenario import resolve_scenario
+
+    setup = prepare(resolve_scenario(name))
+    return setup.scene is not None or len(setup.lm.actuated) != setup.lm.n
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", SHIPPED)
 def test_both_paths_agree_on_every_shipped_scenario(name, python_path_summaries, shipped_run):
@@ -107,8 +123,12 @@ def test_both_paths_agree_on_every_shipped_scenario(name, python_path_summaries,
     assert (py["status"], py["passed"]) == (kc["status"], kc["passed"])
     # state_handed judges the RobotState a controller is handed; the built-in RMRC on the kernel
     # path is handed none (its kernel tick reads MuJoCo's qpos itself), on the Python path it is
-    # (with [sensors] state_handed does not apply on either path: the state handed is sensed)
-    lean = kc["provenance"]["kernel"].get("loop") == "compiled (rmrc)"
+    # (with [sensors] state_handed does not apply on either path: the state handed is sensed);
+    # a controller on the joints' view (a flexible arm's quasi-rigid one, the robot of a scene
+    # with targets) is handed that view on both paths
+    loop = kc["provenance"]["kernel"].get("loop", "")
+    view = _joints_view(name)
+    lean = (loop == "compiled (rmrc)" or loop.startswith("compiled (rmrc, ")) and not view
     handed_only_py = {"state_handed"} & py["checks"].keys() if lean else set()
     assert py["checks"].keys() - kc["checks"].keys() == handed_only_py
     assert kc["checks"].keys() <= py["checks"].keys()
@@ -119,8 +139,8 @@ def test_both_paths_agree_on_every_shipped_scenario(name, python_path_summaries,
         if va == vb:
             continue
         lo, hi = sorted((abs(va), abs(vb)))
-        if kc["provenance"]["kernel"].get("loop") in RAC_LOOPS and tol and lo > 0 \
-                and hi <= ROUNDOFF_LEVEL * tol:
+        bitwise = loop.split(",")[0].rstrip(")") + ")" in BITWISE_LOOPS and not view
+        if not bitwise and tol and lo > 0 and hi <= ROUNDOFF_LEVEL * tol:
             assert hi <= ROUNDOFF_RATIO * lo, (check, va, vb, tol)
             continue
         scale = tol if tol else max(abs(va), 1.0)
