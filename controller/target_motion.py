@@ -11,6 +11,7 @@ angular velocities world unless named ``_body``. t [s] from the start of the run
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -42,10 +43,34 @@ def rk4_step(J: np.ndarray, j_inv: np.ndarray, y: np.ndarray, h: float) -> np.nd
     k2 = rate([a + 0.5 * h * b for a, b in zip(y0, k1, strict=True)])
     k3 = rate([a + 0.5 * h * b for a, b in zip(y0, k2, strict=True)])
     k4 = rate([a + h * b for a, b in zip(y0, k3, strict=True)])
-    out = np.array([a + h / 6.0 * (b + 2 * c + 2 * d + e)
-                    for a, b, c, d, e in zip(y0, k1, k2, k3, k4, strict=True)])
-    out[:4] /= np.linalg.norm(out[:4])
-    return out
+    out = [a + h / 6.0 * (b + 2 * c + 2 * d + e)
+           for a, b, c, d, e in zip(y0, k1, k2, k3, k4, strict=True)]
+    qw, qx, qy, qz = out[:4]
+    nrm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)  # the kernel's order (bind_target)
+    return np.array([qw / nrm, qx / nrm, qy / nrm, qz / nrm, *out[4:]])
+
+
+def rk4_steps(J: np.ndarray, j_inv: np.ndarray, y: np.ndarray, h: float, n: int
+              ) -> np.ndarray:
+    """:func:`rk4_step` n times at step h [s]: in the compiled kernel where it is built
+    (kernel/bind_target.cpp, the same arithmetic: the same bits), else here."""
+    k = _kernel()
+    if k is not None:
+        return k.torque_free_steps(_c(J), _c(j_inv), _c(y), float(h), int(n))
+    for _ in range(n):
+        y = rk4_step(J, j_inv, y, h)
+    return np.asarray(y, dtype=float)
+
+
+def _kernel():
+    from freefloat.controller import kernel
+
+    return None if kernel.mode() == "python" or kernel._kernel is None or not hasattr(
+        kernel._kernel, "torque_free_steps") else kernel._kernel
+
+
+def _c(x) -> np.ndarray:
+    return np.ascontiguousarray(x, dtype=float)
 
 
 def predict(inertia: np.ndarray, q0: np.ndarray, w0_body: np.ndarray, t: np.ndarray,
@@ -55,6 +80,10 @@ def predict(inertia: np.ndarray, q0: np.ndarray, w0_body: np.ndarray, t: np.ndar
     J = np.asarray(inertia, dtype=float)
     j_inv = np.linalg.inv(J)
     y = np.r_[np.asarray(q0, dtype=float) / np.linalg.norm(q0), np.asarray(w0_body, float)]
+    kern = _kernel()
+    if kern is not None:  # the same loop in the kernel (the same bits)
+        out = kern.torque_free_predict(_c(J), _c(j_inv), _c(y), _c(t), int(substeps))
+        return out[:, :4], out[:, 4:]
     out = np.empty((len(t), 7))
     out[0] = y
     for k in range(1, len(t)):
@@ -97,8 +126,7 @@ class TargetMotion:
         y = np.array(y, dtype=float)
         n = int(np.ceil((t - t0) / STEP - 1e-9))
         h = (t - t0) / n if n > 0 else 0.0
-        for _ in range(n):
-            y = rk4_step(J, j_inv, y, h)
+        y = rk4_steps(J, j_inv, y, h, n)
         self._last = (t, y.copy())
         return y
 

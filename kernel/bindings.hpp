@@ -6,6 +6,7 @@
 //                     bind_analysis (bind_analysis.cpp, declared in kernel_model.hpp) for the
 //                     Kernel methods of the after-loop analysis (analysis.hpp)
 //   bind_state.cpp    state_from_mj (state.hpp)
+//   bind_target.cpp   a free target's torque-free attitude by RK4 (controller/target_motion.py)
 //   bind_loop.cpp     class Loop, the closed loop in C++ (loop.hpp; only with
 //                     FREEFLOAT_WITH_MUJOCO)
 
@@ -15,6 +16,7 @@
 
 void bind_model(nanobind::module_ &m);
 void bind_state(nanobind::module_ &m);
+void bind_target(nanobind::module_ &m);
 #ifdef FREEFLOAT_WITH_MUJOCO
 void bind_loop(nanobind::module_ &m);
 #endif

@@ -22,6 +22,7 @@ NB_MODULE(_kernel, m) {
             "batch of momentum-model maps";
   bind_model(m);  // class Kernel, with the analysis methods (bind_analysis)
   bind_state(m);  // state_from_mj
+  bind_target(m);  // torque_free_steps, torque_free_predict
 #ifdef FREEFLOAT_WITH_MUJOCO
   bind_loop(m);  // class Loop
 #endif

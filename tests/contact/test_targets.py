@@ -136,6 +136,33 @@ def test_torque_free_prediction_matches_the_closed_form_of_an_axisymmetric_body(
     np.testing.assert_allclose(w, closed, atol=1e-13)  # RK4 at 0.6 ms: (lam h)^4 ~ 1e-17
 
 
+def test_the_kernel_s_torque_free_integration_is_bitwise_the_python_one(default_kernel_mode):
+    """kernel/bind_target.cpp repeats target_motion.rk4_step's scalar arithmetic in its order:
+    the same bits, for the fixed-step run (TargetMotion's) and predict's loop."""
+    from freefloat.controller import kernel, target_motion
+
+    if kernel._kernel is None or not hasattr(kernel._kernel, "torque_free_steps"):
+        pytest.skip(f"kernel not built: {kernel.IMPORT_ERROR}")
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(3, 3))
+    J = A @ A.T + 3 * np.eye(3)  # a full inertia, no symmetry axis
+    q0 = rng.normal(size=4)
+    y = np.r_[q0 / np.linalg.norm(q0), rng.normal(scale=0.4, size=3)]
+    t = np.cumsum(rng.uniform(1e-3, 4e-3, 300))
+    ref = y.copy()
+    for _ in range(500):
+        ref = target_motion.rk4_step(J, np.linalg.inv(J), ref, 2.5e-4)
+    fast = target_motion.rk4_steps(J, np.linalg.inv(J), y, 2.5e-4, 500)
+    assert np.array_equal(ref, fast)
+    qk, wk = target_motion.predict(J, y[:4], y[4:], t, substeps=3)
+    kernel.set_mode("python")
+    try:
+        qp, wp = target_motion.predict(J, y[:4], y[4:], t, substeps=3)
+    finally:
+        kernel.set_mode(None)
+    assert np.array_equal(qk, qp) and np.array_equal(wk, wp)
+
+
 def test_a_target_line_whose_grapple_is_not_on_the_target_is_refused(tmp_path):
     text = shipped_scenarios()["seed-target-line"].read_text()
     with pytest.raises(ScenarioError, match=r"trajectory\.grapple.*'handle'.*not a site on "
