@@ -41,6 +41,8 @@ def run_parallel(jobs: list, workers: int, snapshot: dict | None = None) -> list
     import signal
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
+    from freefloat.validation.run.threads import one_blas_thread_per_worker
+
     def on_term(signum, frame):
         raise KeyboardInterrupt
 
@@ -48,6 +50,8 @@ def run_parallel(jobs: list, workers: int, snapshot: dict | None = None) -> list
     init = {"initializer": _worker_init, "initargs": (snapshot,)} if snapshot else {}
     ex = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"), **init)
     done: dict[int, dict] = {}
+    blas = one_blas_thread_per_worker()  # the pool starts its processes as jobs are submitted
+    blas.__enter__()
     try:
         futures = {ex.submit(check_one, job): i for i, job in enumerate(jobs)}
         for f in as_completed(futures):
@@ -65,6 +69,7 @@ def run_parallel(jobs: list, workers: int, snapshot: dict | None = None) -> list
         raise
     finally:
         signal.signal(signal.SIGTERM, old)
+        blas.__exit__(None, None, None)
     ex.shutdown()
     return [done[i] for i in range(len(jobs))]
 

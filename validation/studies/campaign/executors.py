@@ -23,6 +23,7 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from freefloat.validation.errors import UsageError
+from freefloat.validation.run.threads import one_blas_thread_per_worker
 from freefloat.validation.studies.campaign.worker import (
     Job,
     failed_row,
@@ -64,6 +65,13 @@ def pool_map(jobs: list[Job], workers: int, stop: Callable[[], bool]
     ctx = mp.get_context("spawn")
     pending = list(jobs)
     deaths: dict[str, int] = {}
+    with one_blas_thread_per_worker():  # the workers are the parallelism (run/threads.py)
+        yield from _pool_rounds(pending, deaths, workers, stop, ctx)
+
+
+def _pool_rounds(pending: list[Job], deaths: dict[str, int], workers: int,
+                 stop: Callable[[], bool], ctx) -> Iterator[tuple[Job, dict[str, Any]]]:
+    """pool_map's rounds: a new pool after one broke, until every job has a result."""
     while pending:
         pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=pool_init)
         futs: dict[Future, Job] = {}
