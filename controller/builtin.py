@@ -204,18 +204,17 @@ class GjmRac:
     @property
     def kernel_builtin(self) -> tuple[str, tuple] | None:
         """("rac_rate", the arguments of the compiled loop's RacRateTick) where the kernel
-        covers this controller (kernel/tick_controller.hpp: a position task, the kernel attached
-        to its robot, :meth:`command` not overridden), else None."""
+        covers this controller (kernel/tick_controller.hpp: any task, the kernel attached to
+        its robot, :meth:`command` not overridden), else None."""
         r = self.acc.rate
         kern = getattr(r.robot, "kernel", None)
-        if (kern is None or r.rows != 3 or r.momentum is None
-                or type(self).command is not GjmRac.command):
+        if kern is None or r.momentum is None or type(self).command is not GjmRac.command:
             return None
         qd_max = np.empty(0) if r.qd_max is None else np.asarray(r.qd_max, dtype=float)
         return "rac_rate", (kern, np.asarray(r.momentum, dtype=float), float(self.acc.kp),
                             float(self.acc.kv), float(r.dls.sigma_threshold),
-                            float(r.dls.damping_max), float(self.acc.fd_step), float(self.dt),
-                            qd_max)
+                            float(r.dls.damping_max), float(self.acc.fd_step), int(r.rows),
+                            float(self.dt), qd_max)
 
     def command(self, t: float, state: RobotState) -> Command:
         """Integrated joint-rate command [rad/s] at t [s]."""
@@ -300,17 +299,16 @@ class GjmRacTorque(_TorqueLevel):
     @property
     def kernel_builtin(self) -> tuple[str, tuple] | None:
         """("rac_torque", the arguments of the compiled loop's RacTorqueTick) where the kernel
-        covers this controller (kernel/tick_controller.hpp: a position task, no null-space
-        term or the reaction null space, the kernel attached to its robot, :meth:`command` not
+        covers this controller (kernel/tick_controller.hpp: any task, no null-space term or
+        the reaction null space, the kernel attached to its robot, :meth:`command` not
         overridden), else None."""
         r = self.acc.rate
         kern = getattr(r.robot, "kernel", None)
-        if (kern is None or r.rows != 3 or r.momentum is None
-                or type(self).command is not GjmRacTorque.command):
+        if kern is None or r.momentum is None or type(self).command is not GjmRacTorque.command:
             return None
         return "rac_torque", (kern, np.asarray(r.momentum, dtype=float), float(self.acc.kp),
                               float(self.acc.kv), float(r.dls.sigma_threshold),
-                              float(r.dls.damping_max), float(self.acc.fd_step),
+                              float(r.dls.damping_max), float(self.acc.fd_step), int(r.rows),
                               bool(self.reactionless), self.tau_max)
 
     def command(self, t: float, state: RobotState) -> Command:

@@ -196,17 +196,17 @@ class CompositeTorque(GjmRacTorque):
     @property
     def kernel_builtin(self) -> tuple[str, tuple] | None:
         """("composite", the arguments of the compiled loop's CompositeTick: the torque RAC's,
-        the collocated map C, tau_max) where the kernel covers the slow part (a position task,
-        no null-space term, the kernel attached) and :meth:`command` is not overridden; the
+        the collocated map C, tau_max) where the kernel covers the slow part (any task, no
+        null-space term, the kernel attached) and :meth:`command` is not overridden; the
         loop designs the gain at the first state (:meth:`design`) when none is given."""
         r = self.acc.rate
         kern = getattr(r.robot, "kernel", None)
-        if (kern is None or r.rows != 3 or r.momentum is None or self.reactionless
+        if (kern is None or r.momentum is None or self.reactionless
                 or type(self).command is not CompositeTorque.command):
             return None
         return "composite", (kern, np.asarray(r.momentum, dtype=float), float(self.acc.kp),
                              float(self.acc.kv), float(r.dls.sigma_threshold),
-                             float(r.dls.damping_max), float(self.acc.fd_step),
+                             float(r.dls.damping_max), float(self.acc.fd_step), int(r.rows),
                              np.ascontiguousarray(self.C, dtype=float), self.tau_max)
 
     def design(self, q_actuated: np.ndarray) -> float:

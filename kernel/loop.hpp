@@ -171,13 +171,13 @@ class Loop {
                    std::move(finish));
   }
   void set_rac_torque(Kernel &k, Vec momentum, double kp, double kv, double sigma_threshold,
-                      double damping_max, double fd_step, bool reactionless, Vec tau_max,
-                      Buf2 diag, Buf2 handed, Buf2 expect, nb::object finish) {
+                      double damping_max, double fd_step, int rows, bool reactionless,
+                      Vec tau_max, Buf2 diag, Buf2 handed, Buf2 expect, nb::object finish) {
     need(momentum.shape(0), 6, "momentum");
     torque_buffers(k, handed, expect);
     set_controller(std::make_unique<RacTorqueTick>(k, momentum.data(), kp, kv, sigma_threshold,
                                                    damping_max, fd_step, vec(tau_max),
-                                                   reactionless),
+                                                   reactionless, rows),
                    diag, std::move(finish));
   }
 
@@ -185,7 +185,8 @@ class Loop {
   // set_rac_torque's, C (n, elastic) the collocated map, the fast gain [N m s/rad], the elastic
   // joints' qvel entries in MuJoCo's state.
   void set_composite(Kernel &k, Vec momentum, double kp, double kv, double sigma_threshold,
-                     double damping_max, double fd_step, Mat C, double gain, IdxVec dofs,
+                     double damping_max, double fd_step, int rows, Mat C, double gain,
+                     IdxVec dofs,
                      Vec tau_max, Buf2 diag, Buf2 handed, Buf2 expect, nb::object finish) {
     need(momentum.shape(0), 6, "momentum");
     torque_buffers(k, handed, expect);
@@ -199,7 +200,7 @@ class Loop {
     need(C.shape(1), ds.size(), "C columns");
     std::vector<double> c(C.data(), C.data() + C.shape(0) * C.shape(1));
     set_controller(std::make_unique<CompositeTick>(k, momentum.data(), kp, kv, sigma_threshold,
-                                                   damping_max, fd_step, std::move(c), gain,
+                                                   damping_max, fd_step, rows, std::move(c), gain,
                                                    std::move(ds), vec(tau_max)),
                    diag, std::move(finish));
   }
@@ -233,15 +234,15 @@ class Loop {
   // dt [s] and the joint-rate limits qd_max (n) or empty; diag (ticks, 3); handed (ticks,
   // 13 + 2n).
   void set_rac_rate(Kernel &k, Vec momentum, double kp, double kv, double sigma_threshold,
-                    double damping_max, double fd_step, double dt, Vec qd_max, Buf2 diag,
-                    Buf2 handed, nb::object finish) {
+                    double damping_max, double fd_step, int rows, double dt, Vec qd_max,
+                    Buf2 diag, Buf2 handed, nb::object finish) {
     need(momentum.shape(0), 6, "momentum");
     if (k.nq() != view_nq()) throw std::invalid_argument("kernel nq != the joints' view nq");
     need(handed.shape(0), ticks_, "handed rows");
     need(handed.shape(1), static_cast<size_t>(13 + 2 * k.n()), "handed columns");
     handed_ = handed;
     set_controller(std::make_unique<RacRateTick>(k, momentum.data(), kp, kv, sigma_threshold,
-                                                 damping_max, fd_step, dt, vec(qd_max)),
+                                                 damping_max, fd_step, rows, dt, vec(qd_max)),
                    diag, std::move(finish));
   }
 
@@ -257,11 +258,11 @@ class Loop {
   }
 
   // The reference of the ticks first_tick.. (the hand line p, v, a (k, 3) [m, m/s, m/s^2], its
-  // orientation R (k, 9) row-major and w (k, 3), the joint path q, qd, qdd (k, n); each part 0
-  // rows: none), evaluated by Python at the times `times` (k,): a tick whose d->time is not
+  // orientation R (k, 9) row-major, w (k, 3) and dw (k, 3) [rad/s^2], the joint path q, qd,
+  // qdd (k, n); each part 0 rows: none), evaluated by Python at the times `times` (k,): a tick whose d->time is not
   // bitwise its table time makes run() return RETABLE (Python re-evaluates).
-  void set_reference(int first_tick, Vec times, Mat p, Mat v, Mat a, Mat R, Mat w, Mat q, Mat qd,
-                     Mat qdd) {
+  void set_reference(int first_tick, Vec times, Mat p, Mat v, Mat a, Mat R, Mat w, Mat dw, Mat q,
+                     Mat qd, Mat qdd) {
     const size_t n = times.shape(0);
     ReferenceTable &r = ref_;
     r.first = first_tick;
@@ -277,10 +278,11 @@ class Loop {
     r.hands = p.shape(0) ? std::max(1, static_cast<int>(p.shape(1) / 3)) : 1;
     const size_t h = static_cast<size_t>(r.hands);
     take(r.p, p, 3 * h, "p"), take(r.v, v, 3 * h, "v"), take(r.a, a, 3 * h, "a");
-    take(r.R, R, 9 * h, "R"), take(r.w, w, 3 * h, "w");
+    take(r.R, R, 9 * h, "R"), take(r.w, w, 3 * h, "w"), take(r.dw, dw, 3 * h, "dw");
     take(r.q, q, r.nj, "q"), take(r.qd, qd, r.nj, "qd"), take(r.qdd, qdd, r.nj, "qdd");
     if (r.p.size() != r.v.size() || (!r.a.empty() && r.a.size() != r.p.size()) ||
-        r.R.size() / 3 != r.w.size() || r.q.size() != r.qd.size() || r.q.size() != r.qdd.size())
+        r.R.size() / 3 != r.w.size() || (!r.dw.empty() && r.dw.size() != r.w.size()) ||
+        r.q.size() != r.qd.size() || r.q.size() != r.qdd.size())
       throw std::invalid_argument("reference parts of different lengths");
   }
 

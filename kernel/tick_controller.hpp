@@ -39,7 +39,7 @@
 // References of ticks first.. first + size - 1 (each part empty: not given).
 struct ReferenceTable {
   int first = 0;
-  std::vector<double> t, p, v, a, R, w, q, qd, qdd;
+  std::vector<double> t, p, v, a, R, w, dw, q, qd, qdd;
   int nj = 0;     // joints of the joint path's rows
   int hands = 1;  // hand lines per row (several: the sites of a multi-site task, in order)
 
@@ -214,39 +214,50 @@ class ComputedTorqueTick : public TorqueTick {
   double kp_, kv_;
 };
 
-// ResolvedAccelerationController.command, position task (the RAC of GjmRac and GjmRacTorque):
-// qdd = J*^# (a_des + kv (v_des - xd) + kp (p_des - p_ee) - c), xd = J* qd + drift, c its time
-// derivative at qdd = 0 by a central difference along the state's own motion (p + v dt,
-// exp3(w dt) R, q + qd dt; the momentum held).
+// ResolvedAccelerationController.command (the RAC of GjmRac and GjmRacTorque), task rows m: 3
+// (position), 2 (planar: world x, y) or 6 (pose): qdd = J*^# (xdd_des + kv (xd_des - xd) +
+// kp e - c), xd = J* qd + drift (m rows), e = [p_des - p; log(R_des R^T)], c the time
+// derivative of xd at qdd = 0 by a central difference along the state's own motion (p + v dt,
+// exp3(w dt) R, q + qd dt; the momentum held). The DLS: Kernel::dls3's closed form for 3 rows,
+// the SVD (fflin::dls) otherwise, as DampedInverse.solve.
 class RacAccel {
  public:
   RacAccel(Kernel &k, const double *h, double kp, double kv, double sthr, double dmax,
-           double fd_step)
-      : k_(k), kp_(kp), kv_(kv), sthr_(sthr), dmax_(dmax), fd_(fd_step), J_(3, k.n()),
-        qs_(k.n()) {
+           double fd_step, int rows = 3)
+      : k_(k), kp_(kp), kv_(kv), sthr_(sthr), dmax_(dmax), fd_(fd_step), m_(rows),
+        J_(rows, k.n()), qs_(k.n()) {
+    if (rows != 2 && rows != 3 && rows != 6) throw std::invalid_argument("rows: 2, 3 or 6");
     for (int i = 0; i < 6; ++i) h_[i] = h[i];
   }
   // qdd (n) at the state `in` (StateTick's ff_input, q, qd) for reference row j
   void qdd(const ff_input &in, const double *q, const double *qdp, const ReferenceTable &r,
            size_t j, double *out, double &sigma, double &lam2) {
-    Kernel::dls3(J_, terms(in, q, qdp, r, j), sthr_, dmax_, out, sigma, lam2);
+    const Eigen::VectorXd u = terms(in, q, qdp, r, j);
+    if (m_ == 3) {
+      Kernel::dls3(J_, Eigen::Vector3d(u[0], u[1], u[2]), sthr_, dmax_, out, sigma, lam2);
+      return;
+    }
+    Eigen::VectorXd x;
+    fflin::dls(J_, u, sthr_, dmax_, x, sigma, lam2);
+    std::copy(x.data(), x.data() + x.size(), out);
   }
   // ResolvedAccelerationController.terms: u of the task J qdd = u (J: J() after the call) and
   // the base-rotation rows J_bw at the state (Jbw(), for the reaction null space)
-  Eigen::Vector3d terms(const ff_input &in, const double *q, const double *qdp,
+  Eigen::VectorXd terms(const ff_input &in, const double *q, const double *qdp,
                         const ReferenceTable &r, size_t j) {
-    const int n = k_.n();
+    const int n = k_.n(), m = m_, mp = std::min(m_, 3);
     const Eigen::Map<const Eigen::VectorXd> qd(qdp, n);
-    const Eigen::Vector3d xd = task_velocity(in.p_world_base, in.quat_world_base, q, qd);
-    J_ = k_.jstar().topRows(3);
+    const Eigen::VectorXd xd = task_velocity(in.p_world_base, in.quat_world_base, q, qd);
+    J_ = k_.jstar().topRows(m);
     Jbw_.resize(3, n);
     k_.recursion().base_rotation_rows(Jbw_.data());
     const Eigen::Vector3d p_ee = k_.data().oMf[k_.ee_frame()].translation();
+    const Eigen::Matrix3d R_ee = k_.data().oMf[k_.ee_frame()].rotation();
     const Eigen::Matrix3d R = Eigen::Quaterniond(in.quat_world_base[0], in.quat_world_base[1],
                                                  in.quat_world_base[2], in.quat_world_base[3])
                                   .toRotationMatrix();
     const Eigen::Vector3d w(in.w_world_base[0], in.w_world_base[1], in.w_world_base[2]);
-    Eigen::Vector3d x_at[2];
+    Eigen::VectorXd x_at[2];
     for (int s = 0; s < 2; ++s) {
       const double dt = (s == 0 ? 1.0 : -1.0) * fd_;
       double p1[3], quat1[4];
@@ -256,11 +267,23 @@ class RacAccel {
       for (int a = 0; a < n; ++a) qs_[a] = q[a] + qdp[a] * dt;
       x_at[s] = task_velocity(p1, quat1, qs_.data(), qd);
     }
-    const Eigen::Vector3d c = (x_at[0] - x_at[1]) / (2 * fd_);
-    Eigen::Vector3d u;
-    for (int a = 0; a < 3; ++a)
+    const Eigen::VectorXd c = (x_at[0] - x_at[1]) / (2 * fd_);
+    Eigen::VectorXd u(m);
+    for (int a = 0; a < mp; ++a)
       u[a] = r.a[3 * j + a] + kv_ * (r.v[3 * j + a] - xd[a]) + kp_ * (r.p[3 * j + a] - p_ee[a]) -
              c[a];
+    if (m == 6) {  // the orientation rows: R_des, w_des, dw_des from the table, else hold
+      Eigen::Matrix3d Rd = R_ee;
+      Eigen::Vector3d wd = Eigen::Vector3d::Zero(), dwd = Eigen::Vector3d::Zero();
+      if (!r.R.empty()) {
+        Rd = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(&r.R[9 * j]);
+        wd = Eigen::Map<const Eigen::Vector3d>(&r.w[3 * j]);
+        if (!r.dw.empty()) dwd = Eigen::Map<const Eigen::Vector3d>(&r.dw[3 * j]);
+      }
+      const Eigen::Vector3d eo = pin::log3(Eigen::Matrix3d(Rd * R_ee.transpose()));
+      for (int a = 0; a < 3; ++a)
+        u[3 + a] = dwd[a] + kv_ * (wd[a] - xd[3 + a]) + kp_ * eo[a] - c[3 + a];
+    }
     return u;
   }
   const Eigen::MatrixXd &J() const { return J_; }
@@ -270,19 +293,20 @@ class RacAccel {
   double damping_max() const { return dmax_; }
 
  private:
-  // J* qd + drift (3,) at the pose (p, quat (w, x, y, z), q); leaves J* and the hand in k_
-  Eigen::Vector3d task_velocity(const double *p, const double *quat, const double *q,
+  // J* qd + drift (m,) at the pose (p, quat (w, x, y, z), q); leaves J* and the hand in k_
+  Eigen::VectorXd task_velocity(const double *p, const double *quat, const double *q,
                                 const Eigen::Map<const Eigen::VectorXd> &qd) {
     k_.set_q(p, quat, q);
     k_.j_star();
     const Eigen::Map<const Vec6> h(h_);
-    Eigen::Vector3d out = k_.jstar().topRows(3) * qd;
-    if (!h.isZero(0)) out += (k_.ee_momentum_map() * h).head<3>();
+    Eigen::VectorXd out = k_.jstar().topRows(m_) * qd;
+    if (!h.isZero(0)) out += (k_.ee_momentum_map() * h).head(m_);
     return out;
   }
   Kernel &k_;
   double h_[6];
   double kp_, kv_, sthr_, dmax_, fd_;
+  int m_;
   Eigen::MatrixXd J_, Jbw_;
   std::vector<double> qs_;
 };
@@ -292,8 +316,8 @@ class RacAccel {
 class RacTorqueTick : public TorqueTick {
  public:
   RacTorqueTick(Kernel &k, const double *h, double kp, double kv, double sthr, double dmax,
-                double fd_step, std::vector<double> tau_max, bool reactionless)
-      : TorqueTick(k, std::move(tau_max)), rac_(k, h, kp, kv, sthr, dmax, fd_step),
+                double fd_step, std::vector<double> tau_max, bool reactionless, int rows = 3)
+      : TorqueTick(k, std::move(tau_max)), rac_(k, h, kp, kv, sthr, dmax, fd_step, rows),
         reactionless_(reactionless), zero_(k.n(), 0.0), tau0_(k.n()), qdd0_(k.n()) {}
   int command(const TickIn &in, double *cmd, int &kind, double *diag, std::string &) override {
     fill_state(in);
@@ -303,7 +327,7 @@ class RacTorqueTick : public TorqueTick {
     } else {
       // the reaction null space at acceleration level (GjmRacTorque.command): J_bw qdd = -b -
       // kv w_b, b the base angular acceleration at qdd = 0 by the inverse dynamics
-      const Eigen::Vector3d u = rac_.terms(in_, q_.data(), qd_.data(), *in.ref, j);
+      const Eigen::VectorXd u = rac_.terms(in_, q_.data(), qd_.data(), *in.ref, j);
       double a0[6], sat, peak;
       dyn_.torques(in.qpos, in.qvel, zero_.data(), {}, tau0_.data(), qdd0_.data(), a0, sat, peak);
       Eigen::Vector3d b;
@@ -332,9 +356,10 @@ class RacTorqueTick : public TorqueTick {
 class CompositeTick : public RacTorqueTick {
  public:
   CompositeTick(Kernel &k, const double *h, double kp, double kv, double sthr, double dmax,
-                double fd_step, std::vector<double> C, double gain, std::vector<int> dofs,
-                std::vector<double> tau_max)
-      : RacTorqueTick(k, h, kp, kv, sthr, dmax, fd_step, tau_max, false), C_(std::move(C)),
+                double fd_step, int rows, std::vector<double> C, double gain,
+                std::vector<int> dofs, std::vector<double> tau_max)
+      : RacTorqueTick(k, h, kp, kv, sthr, dmax, fd_step, tau_max, false, rows),
+        C_(std::move(C)),
         gain_(gain), dofs_(std::move(dofs)), lim_(std::move(tau_max)) {
     if (C_.size() != static_cast<size_t>(n_) * dofs_.size())
       throw std::invalid_argument("C: n x (elastic joints) values");
@@ -372,8 +397,8 @@ class CompositeTick : public RacTorqueTick {
 class RacRateTick : public StateTick {
  public:
   RacRateTick(Kernel &k, const double *h, double kp, double kv, double sthr, double dmax,
-              double fd_step, double dt, std::vector<double> qd_max)
-      : StateTick(k.n()), rac_(k, h, kp, kv, sthr, dmax, fd_step), dt_(dt),
+              double fd_step, int rows, double dt, std::vector<double> qd_max)
+      : StateTick(k.n()), rac_(k, h, kp, kv, sthr, dmax, fd_step, rows), dt_(dt),
         qd_max_(std::move(qd_max)), qdd_(k.n()), qd_cmd_(k.n()) {}
   int command(const TickIn &in, double *cmd, int &kind, double *diag, std::string &) override {
     fill_state(in);

@@ -191,6 +191,30 @@ NULLSPACE_VARIANTS = [("seed7-line", {"nullspace": "min_base_rotation"}, 1.0),
                       ("seed7-pose-line", {"nullspace": "min_base_rotation"}, 1.0)]
 
 
+def _as_rac(name: str, kind: str):
+    """The shipped scenario ``name`` with its RMRC replaced by the RAC ``kind`` (``gjm_rac`` or
+    ``gjm_rac_torque``) on the same task (the RMRC's gains dropped: the RAC's kp, kv apply)."""
+    import re
+
+    from freefloat.validation.scenario import parse_scenario, shipped_scenarios
+
+    path = shipped_scenarios()[name]
+    text = path.read_text().replace('type = "gjm_rmrc"', f'type = "{kind}"', 1)
+    text = re.sub(r"(?m)^(gain_position|gain_orientation|qd_max) *=.*$", "", text)
+    return parse_scenario(text, path)
+
+
+# the RAC on the task rows no shipped RAC scenario has: pose (6 rows, the orientation path's
+# angular acceleration in the table) and planar (2 rows), at rate and torque level (the SVD DLS)
+@pytest.mark.parametrize(("name", "kind", "mode"), [
+    ("seed7-pose-line", "gjm_rac", "rac_rate"),
+    ("seed7-pose-line", "gjm_rac_torque", "rac_torque"),
+    ("planar-2dof-singular", "gjm_rac", "rac_rate")])
+def test_the_rac_on_pose_and_planar_tasks_in_the_kernel_matches_the_python_loop(name, kind,
+                                                                              mode):
+    _kernel_tick_matches(_as_rac(name, kind).with_overrides(duration=2.5), mode)
+
+
 @pytest.mark.parametrize(("name", "changes", "widen"), NULLSPACE_VARIANTS)
 def test_null_space_objectives_in_the_kernel_match_the_python_loop(name, changes, widen):
     sc = resolve_scenario(name).replace(controller=changes).with_overrides(duration=2.5)
@@ -311,8 +335,8 @@ def test_a_reference_table_off_the_clock_is_rebuilt():
                     t = np.asarray([float(x) for x in ks * setup.dt]) + 1e-9
                     p, v, a = loop.hands[0](t)
                     none = np.zeros((0, 3))
-                    loop.loop.set_reference(0, t, p, v, a, np.zeros((0, 9)), none, none, none,
-                                            none)
+                    loop.loop.set_reference(0, t, p, v, a, np.zeros((0, 9)), none, none,
+                                            none, none, none)
             loop._table = shifted
         runs.append(sim.run())
         if corrupt:

@@ -19,8 +19,8 @@ The modes, picked per run:
 
 - **the prescribed joint path** (the built-in ``prescribed``, ``Prescribed.kernel_joint_gain``):
   qd = qd_ref + k (q_ref - q) in the kernel, the path from the same table.
-- **the built-in RAC and torque controllers** (``gjm_rac`` and ``gjm_rac_torque`` on a position
-  task without a null-space term, ``computed_torque``: ``kernel_builtin``): the RAC's
+- **the built-in RAC and torque controllers** (``gjm_rac`` and ``gjm_rac_torque`` on any task,
+  the latter also in the reaction null space; ``computed_torque``: ``kernel_builtin``): the RAC's
   acceleration (its bias by the same central difference) and the free-floating inverse
   dynamics in the kernel (``kernel/dynamics.cpp``, Pinocchio's crba / nonLinearEffects / ABA
   on the same model), the expectations (base and joint accelerations) written into
@@ -181,8 +181,8 @@ class CompiledLoop:
                 self.hands = tuple(ref.hands) if several else (ref.hand,)
                 self.orients = tuple(ref.orientations) if several else (ref.orientation,)
                 self.joints = None
-            else:
-                self.hands, self.orients, self.joints = (ref.hand,), (None,), None
+            else:  # the RAC ticks: the hand line and its orientation path (pose tasks)
+                self.hands, self.orients, self.joints = (ref.hand,), (ref.orientation,), None
             if self.mode == "composite":  # the gain, the elastic rates' entries in qvel
                 if ctl.gain is None:  # CompositeTorque.command designs it at the first state
                     ctl.gain = ctl.design(tick.state_from_mj(d.qpos, d.qvel).q)
@@ -334,15 +334,16 @@ class CompiledLoop:
         if hands and len(times):  # bit for bit what hand(t) gives per tick; side by side
             parts = [h.scalar_batch(times) for h in hands]
             p, v, a = (np.hstack([x[c] for x in parts]) for c in range(3))
-        R, w = np.zeros((0, 9)), np.zeros((0, 3))  # no orientation reference
+        R, w, dw = np.zeros((0, 9)), np.zeros((0, 3)), np.zeros((0, 3))  # no orientation path
         if hands and len(orients) == len(hands) and all(o is not None for o in orients) \
                 and len(times):  # OrientationPath: scalar
-            Rs, ws = [], []
+            Rs, ws, dws = [], [], []
             for h, o in zip(hands, orients, strict=True):
-                Rw = [o(float(x) - h.start_time)[:2] for x in times]
-                Rs.append(np.array([np.ascontiguousarray(r).ravel() for r, _ in Rw]))
-                ws.append(np.array([x for _, x in Rw], dtype=float))
-            R, w = np.hstack(Rs), np.hstack(ws)
+                Rw = [o(float(x) - h.start_time) for x in times]
+                Rs.append(np.array([np.ascontiguousarray(r[0]).ravel() for r in Rw]))
+                ws.append(np.array([r[1] for r in Rw], dtype=float))
+                dws.append(np.array([r[2] for r in Rw], dtype=float))
+            R, w, dw = np.hstack(Rs), np.hstack(ws), np.hstack(dws)
         n = self.tick.n
         q = qd = qdd = np.zeros((0, n))  # no joint path
         if joints is not None and len(times):
@@ -355,7 +356,8 @@ class CompiledLoop:
         f = np.ascontiguousarray
         self.loop.set_reference(first, times, f(p, dtype=float), f(v, dtype=float),
                                 f(a, dtype=float), f(R, dtype=float), f(w, dtype=float),
-                                f(q, dtype=float), f(qd, dtype=float), f(qdd, dtype=float))
+                                f(dw, dtype=float), f(q, dtype=float), f(qd, dtype=float),
+                                f(qdd, dtype=float))
         self._table_from = k0
 
     def finish(self) -> None:
