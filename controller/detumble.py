@@ -39,6 +39,15 @@ class JointDamping:
         """Joint rates [rad/s]: zero."""
         return Command(qd=self.zero)
 
+    @property
+    def kernel_post_capture(self) -> tuple | None:
+        """The arguments of the compiled loop's post-capture tick (kernel/task_tick.hpp,
+        PostCaptureTick kind 0) where :meth:`command` is not overridden, else None."""
+        if type(self).command is not JointDamping.command:
+            return None
+        none = np.empty(0)
+        return 0, None, np.zeros(6), none, none, none, 0.0
+
 
 class Reactionless:
     """Minimum-norm joint rates holding the base attitude on the combined robot (module)."""
@@ -61,6 +70,18 @@ class Reactionless:
             ((q < d.q_lower + LIMIT_MARGIN) & (qd < 0))
         qd = np.where(stop, 0.0, qd)
         return Command(qd=qd + self.gain * (qd - np.asarray(state.qd)))
+
+    @property
+    def kernel_post_capture(self) -> tuple | None:
+        """The arguments of the compiled loop's post-capture tick (PostCaptureTick kind 1, on
+        the combined robot's kernel) where it is built and :meth:`command` is not
+        overridden, else None."""
+        kern = getattr(self.robot, "kernel", None)
+        if kern is None or type(self).command is not Reactionless.command:
+            return None
+        d, f = self.desc, np.ascontiguousarray
+        return (1, kern, f(self.h, dtype=float), f(d.qd_max, dtype=float),
+                f(d.q_lower, dtype=float), f(d.q_upper, dtype=float), self.gain)
 
 
 _TYPES = {"joint_damping": JointDamping, "reactionless": Reactionless}

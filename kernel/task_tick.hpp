@@ -167,3 +167,57 @@ class RmrcTaskTick : public StateTick {
   Eigen::VectorXd u_;
   Eigen::Matrix3d R0_;
 };
+
+// The built-in post-capture controllers (controller/detumble.py) on the combined robot's kernel
+// (the target welded to the hand): JointDamping (kind 0: zero joint rates) and Reactionless
+// (kind 1: qd_r = -J_bw^+ w_drift under the combined momentum h, clipped to +-qd_max, stopped
+// LIMIT_MARGIN inside a joint's range, plus gain (qd_r - qd)). No diagnostics.
+class PostCaptureTick : public StateTick {
+ public:
+  static constexpr double LIMIT_MARGIN = 0.05;  // detumble.LIMIT_MARGIN [rad]
+
+  PostCaptureTick(Kernel *k, int n, int kind, const double *h, std::vector<double> qd_max,
+                  std::vector<double> q_lower, std::vector<double> q_upper, double gain)
+      : StateTick(n), k_(k), kind_(kind), qd_max_(std::move(qd_max)),
+        lower_(std::move(q_lower)), upper_(std::move(q_upper)), gain_(gain) {
+    if (kind != 0 && kind != 1) throw std::invalid_argument("kind: 0 (joint_damping), 1");
+    if (kind == 1) {
+      if (!k || k->n() != n) throw std::invalid_argument("reactionless: the combined kernel");
+      if (qd_max_.size() != static_cast<size_t>(n) || lower_.size() != qd_max_.size() ||
+          upper_.size() != qd_max_.size())
+        throw std::invalid_argument("qd_max, q_lower, q_upper: n values each");
+      for (int i = 0; i < 6; ++i) h_[i] = h[i];
+    }
+  }
+  int command(const TickIn &in, double *cmd, int &kind, double *, std::string &) override {
+    fill_state(in);
+    kind = FF_COMMAND_RATES;
+    if (kind_ == 0) {
+      std::fill(cmd, cmd + n_, 0.0);
+      return FF_OK;
+    }
+    k_->set_q(in_.p_world_base, in_.quat_world_base, q_.data());
+    k_->j_star();
+    const freefloat::JStarRecursion &rec = k_->recursion();
+    Eigen::MatrixXd Jbw(3, n_);
+    rec.base_rotation_rows(Jbw.data());
+    const Eigen::Vector3d w = rec.ig_inv_times(Eigen::Vector3d(h_[3], h_[4], h_[5]));
+    const Eigen::VectorXd qd = -(fflin::pinv(Jbw) * w);
+    for (int a = 0; a < n_; ++a) {
+      double x = std::min(std::max(qd[a], -qd_max_[a]), qd_max_[a]);
+      if ((q_[a] > upper_[a] - LIMIT_MARGIN && x > 0) ||
+          (q_[a] < lower_[a] + LIMIT_MARGIN && x < 0))
+        x = 0.0;
+      cmd[a] = x + gain_ * (x - qd_[a]);
+    }
+    return FF_OK;
+  }
+  int n_diagnostics() const override { return 0; }
+
+ private:
+  Kernel *k_;
+  int kind_;
+  double h_[6] = {0, 0, 0, 0, 0, 0};
+  std::vector<double> qd_max_, lower_, upper_;
+  double gain_;
+};

@@ -387,26 +387,34 @@ def test_divergence_is_reported_the_same():
     _same(a, b)
 
 
-@pytest.mark.parametrize(("name", "duration", "mode"), [
-    ("seed-capture", 3.0, "rmrc"),  # grasp at tick 2028, then the joint damping
-    ("seed7-capture-reactionless", 3.2, "prescribed")])  # grasp at 2730, reactionless hold
-def test_a_grasp_hands_the_compiled_tick_to_the_python_one(name, duration, mode):
+@pytest.mark.parametrize(("name", "duration", "mode", "post"), [
+    ("seed-capture", 3.0, "rmrc", "joint_damping"),  # grasp at tick 2028
+    ("seed7-capture-reactionless", 3.2, "prescribed", "reactionless"),  # grasp at 2730
+    ("seed-capture", 3.0, "rmrc", None)])  # the post-capture controller through the protocol
+def test_a_grasp_hands_the_compiled_tick_to_the_post_capture_one(name, duration, mode, post,
+                                                                 monkeypatch):
     """Before the grasp the kernel's tick runs with the capture condition watched at every
     tick (Loop.set_watch); at the grasp the loop hands the rest of the run to the post-capture
-    controller through the protocol. The grasp is at the same step and time as in the Python
-    loop; the run is bitwise the Python loop's where the approach tick is (the prescribed
-    path), else equal to the kernel RMRC's rounding (measured qpos 1.2e-15, ctrl 8.9e-15)."""
+    controller: its kernel tick (PostCaptureTick) or, for one without (``post`` None: its
+    hook hidden here), its Python tick through the protocol. The grasp is at the same step and
+    time as in the Python loop; the run is bitwise the Python loop's where the approach tick is
+    (the prescribed path) and the post-capture tick holds zero rates, else equal to rounding
+    (measured qpos 1.2e-15, ctrl 8.9e-15 after the RMRC approach)."""
+    if post is None:
+        from freefloat.controller import detumble
+
+        monkeypatch.delattr(detumble.JointDamping, "kernel_post_capture")
     sc = resolve_scenario(name).with_overrides(duration=duration)
     (a, sa, _), (b, _, simb) = _pair(sc)
     step = a.capture["step"]
-    assert simb.loop_path == (f"compiled ({mode}, then python from the grasp at tick "
-                              f"{step // sa.ctrl_every})")
+    assert simb.loop_path == (f"compiled ({mode}, then {post or 'python'} from the grasp at "
+                              f"tick {step // sa.ctrl_every})")
     assert (a.status, b.status) == ("completed", "completed")
     assert (b.capture["step"], b.capture["t"]) == (step, a.capture["t"])
     for key in ("distance", "angle", "relative_speed"):
         assert b.capture[key] == pytest.approx(a.capture[key], rel=1e-9, abs=1e-15), key
     n = a.steps + 1
-    if mode == "prescribed":
+    if mode == "prescribed" and post != "reactionless":
         _same(a, b)
         assert np.array_equal(a.handed, b.handed, equal_nan=True)
     else:

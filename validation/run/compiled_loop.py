@@ -223,8 +223,10 @@ class CompiledLoop:
             self.loop.set_handed(raw.handed)  # the view handed, as the Python loop records it
         self._sensing(setup, raw)
         self._finish_cb = finish  # the next controller's after a hand-off
-        #: the tick from which the Python tick runs instead (the grasp changed the controller)
+        #: the tick from which another controller runs (the grasp changed it), and which:
+        #: the protocol's Python tick or a built-in post-capture controller's kernel tick
         self.handoff: int | None = None
+        self.post = "python"
         self.capture = capture
         if capture is not None:  # the grasp's condition before every tick until it engages
             def watch(k: int) -> bool:
@@ -241,7 +243,7 @@ class CompiledLoop:
     def path(self) -> str:
         """Which tick ran: the mode, and the hand-off at the grasp if there was one."""
         return self.mode if self.handoff is None else \
-            f"{self.mode}, then python from the grasp at tick {self.handoff}"
+            f"{self.mode}, then {self.post} from the grasp at tick {self.handoff}"
 
     def _hand_off(self, k: int) -> None:
         """The grasp at step k changed the controller (validation/run/capture.py: the
@@ -251,6 +253,13 @@ class CompiledLoop:
         self.handoff = i
         self.loop.set_watch(None)
         self.loop.clear_controller()
+        post = getattr(self.setup, "post_controller", None)
+        args = getattr(post, "kernel_post_capture", None) \
+            if post is not None and self.tick.command == post.command else None
+        if args is not None:  # a built-in post-capture controller: its tick in the kernel
+            self.post = self.setup.scenario.post_capture.type  # e.g. joint_damping
+            self.loop.set_post_capture(*args, self.raw.handed)
+            return
         handed, calls = self.raw.handed, iter(range(i, len(self.raw.handed)))
         make = RobotState._make
 
@@ -304,7 +313,8 @@ class CompiledLoop:
     def run(self, k0: int, k1: int, stop) -> int:
         """Steps k0..k1-1 (the reference tables rebuilt as the loop asks); a code above."""
         while True:
-            if self.mode != "python" and self.handoff is None and self._table_from != k0:
+            tabled = self.mode != "python" and (self.handoff is None or self.post != "python")
+            if tabled and self._table_from != k0:
                 self._table(k0, k1)
             code = self.loop.run(k0, k1, stop)
             if code == HANDOFF:
