@@ -4,7 +4,11 @@ afresh, as before (a notebook outlives commits)."""
 
 from __future__ import annotations
 
-from freefloat.validation.results.outputs import frozen_provenance, provenance
+from freefloat.validation.results.outputs import (
+    frozen_provenance,
+    provenance,
+    start_provenance,
+)
 from freefloat.validation.scenario import resolve_scenario
 from freefloat.validation.tools.check import run_parallel
 
@@ -30,3 +34,19 @@ def test_every_worker_reports_the_parents_snapshot():
     for s in summaries:
         got = {k: s["provenance"][k] for k in MARK}
         assert got == MARK, s["provenance"]
+
+
+def test_asked_in_the_background_the_same_answer():
+    """A run starts git before its set-up and collects it for the summary
+    (start_provenance): the same dict as asking at once; inside a check the snapshot, no git."""
+    pending = start_provenance()
+    got = pending.result()
+    assert got == provenance() and got["git_commit"] is not None
+    got["git_commit"] = "edited"  # a copy per call
+    assert pending.result() == provenance()
+    with frozen_provenance(MARK):
+        assert start_provenance().result() == MARK
+    gone = start_provenance()
+    procs = gone._procs
+    gone.cancel()  # a run that raised before its summary: git ended and reaped
+    assert len(procs) == 2 and all(p.returncode is not None for p in procs)

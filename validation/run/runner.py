@@ -30,9 +30,10 @@ from freefloat.validation.results.outputs import (
     RECORDING,
     SUMMARY,
     TIMESERIES,
+    PendingProvenance,
     atomic_path,
     default_run_dir,
-    provenance,
+    start_provenance,
     tmp_name,
     versions,
     write_json,
@@ -125,7 +126,13 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
     ``controller`` replaces the scenario's (a class or an object with ``command(t, state)``).
     ``inputs``: file names already in ``out_dir`` that belong to this run (its scenario and
     model files, written by a campaign) and do not make it an earlier run's directory."""
-    setup = prepare(scenario, controller)
+    # git asked in the background while the run sets up and runs (the summary collects it)
+    pending = start_provenance()
+    try:
+        setup = prepare(scenario, controller)
+    except BaseException:
+        pending.cancel()
+        raise
     for note in setup.notes:  # warnings are said before the run (and kept in the summary)
         if note.startswith("warning: "):
             sys.stderr.write(f"freefloat: {note}\n")
@@ -136,8 +143,9 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
     # writes must not abort them (the loop has stopped already; the writes take ~0.1 s).
     with _StopFlag() as stop:
         try:
-            return _run(setup, out, rrd_tmp, stop, spawn, connect, progress, prove)
+            return _run(setup, out, rrd_tmp, stop, spawn, connect, progress, prove, pending)
         except BaseException as exc:
+            pending.cancel()
             if rrd_tmp is not None:
                 rrd_tmp.unlink(missing_ok=True)
             # bad input found at the first command (e.g. torques on a model without motors,
@@ -154,7 +162,7 @@ NO_SAMPLES = "no samples: the run stopped at tick 0, before its first step; not 
 
 def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFlag, spawn: bool,
          connect: str | None, progress: Callable[[str], None] | None,
-         prove: bool = False) -> RunResult:
+         prove: bool = False, pending: PendingProvenance | None = None) -> RunResult:
     scenario = setup.scenario
     recorder = None
     if rrd_tmp is not None or spawn or connect:
@@ -205,7 +213,8 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
         checks = [dataclasses.replace(c, value=float("nan")) for c in checks]
     wall = time.perf_counter() - t0
     cols = analysis.columns()
-    summary = _summary(setup, raw, checks, wall, wall_sim, analysis, started_utc)
+    summary = _summary(setup, raw, checks, wall, wall_sim, analysis, started_utc,
+                       (pending or start_provenance()).result())
     # which loop ran (validation/run/compiled_loop.py), and why not the compiled one
     summary["provenance"]["kernel"]["loop"] = sim.loop_path
     summary["provenance"]["kernel"]["loop_fallback"] = sim.loop_fallback
@@ -291,7 +300,7 @@ def _figures(cols: dict[str, np.ndarray]) -> dict[str, dict]:
 
 
 def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: float,
-             analysis: Analysis, started_utc: str) -> dict:
+             analysis: Analysis, started_utc: str, prov: dict) -> dict:
     s = setup.scenario
     lm = setup.lm
     passed = raw.status == "completed" and all(c.passed for c in checks)
@@ -310,7 +319,7 @@ def _summary(setup: RunSetup, raw, checks: list[Check], wall: float, wall_sim: f
         "description": s.description,
         "started_utc": started_utc,
         # per run (~10 ms of git): a notebook outlives commits; which path (kernel) ran
-        "provenance": {**provenance(), "kernel": run_report(
+        "provenance": {**prov, "kernel": run_report(
             lm.robot, setup.description.robot if setup.description else None,
             setup.controller)},
         "scenario_file": str(s.path) if s.path else None,
