@@ -16,7 +16,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -44,6 +44,9 @@ from freefloat.validation.run.prepare import prepare
 from freefloat.validation.run.prepared import RunSetup
 from freefloat.validation.run.simulate import Simulation
 from freefloat.validation.scenario import Scenario
+
+if TYPE_CHECKING:
+    from freefloat.validation.view.rerun.child import RecordingProcess
 
 BATCH_STEPS = 2000  # physics steps between analysis/recording batches (live viewer refresh)
 PROGRESS_AFTER_S = 2.0  # [s] wall: shorter runs show no progress bar
@@ -118,14 +121,17 @@ def prepare_out_dir(out: Path | None, scenario_name: str, inputs: tuple[str, ...
 def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool = True,
                  record: bool = True, spawn: bool = False, connect: str | None = None,
                  progress: Callable[[str], None] | None = None, controller: Any = None,
-                 inputs: tuple[str, ...] = (), prove: bool = False) -> RunResult:
+                 inputs: tuple[str, ...] = (), prove: bool = False,
+                 recording_process: RecordingProcess | None = None) -> RunResult:
     """Run ``scenario``; write outputs into ``out_dir`` (a new default directory if None) unless
     ``write`` is False. ``record`` writes the Rerun file; ``spawn``/``connect`` stream live.
     ``prove``: apply every check's own falsification to this run (:mod:`.checks.prove`); a
     check it does not make fail makes the run fail (summary ``prove``).
     ``controller`` replaces the scenario's (a class or an object with ``command(t, state)``).
     ``inputs``: file names already in ``out_dir`` that belong to this run (its scenario and
-    model files, written by a campaign) and do not make it an earlier run's directory."""
+    model files, written by a campaign) and do not make it an earlier run's directory.
+    ``recording_process``: a forked child (:mod:`~freefloat.validation.view.rerun.child`) that
+    writes a file recording (no live viewer) instead of this process; it serves this run only."""
     # git asked in the background while the run sets up and runs (the summary collects it)
     pending = start_provenance()
     try:
@@ -143,7 +149,10 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
     # writes must not abort them (the loop has stopped already; the writes take ~0.1 s).
     with _StopFlag() as stop:
         try:
-            return _run(setup, out, rrd_tmp, stop, spawn, connect, progress, prove, pending)
+            child = recording_process if rrd_tmp is not None and not (spawn or connect) \
+                else None
+            return _run(setup, out, rrd_tmp, stop, spawn, connect, progress, prove, pending,
+                        child)
         except BaseException as exc:
             pending.cancel()
             if rrd_tmp is not None:
@@ -162,13 +171,16 @@ NO_SAMPLES = "no samples: the run stopped at tick 0, before its first step; not 
 
 def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFlag, spawn: bool,
          connect: str | None, progress: Callable[[str], None] | None,
-         prove: bool = False, pending: PendingProvenance | None = None) -> RunResult:
+         prove: bool = False, pending: PendingProvenance | None = None,
+         child: RecordingProcess | None = None) -> RunResult:
     scenario = setup.scenario
     recorder = None
-    if rrd_tmp is not None or spawn or connect:
+    plan = (setup.hand.line.start, setup.hand.line.end) if setup.hand else (None, None)
+    if child is not None:  # the child writes it after the loop; the file exists from now on
+        rrd_tmp.touch()  # as the in-process recorder's file sink makes it (interrupt tests)
+    elif rrd_tmp is not None or spawn or connect:
         from freefloat.validation.view.rerun.recorder import RunRecorder
 
-        plan = (setup.hand.line.start, setup.hand.line.end) if setup.hand else (None, None)
         recorder = RunRecorder(f"freefloat-{scenario.name}", setup.lm.mj, rrd_path=rrd_tmp,
                                spawn=spawn, connect_url=connect, plan_start=plan[0],
                                plan_end=plan[1])
@@ -195,19 +207,23 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
         raw.status, raw.reason = "interrupted", f"{stop.signal} after the last step"
     elif raw.status == "interrupted" and stop.signal:
         raw.reason = f"{raw.reason} by {stop.signal}"
+    readback = None
     if recorder is not None:
         recorder.log_samples(new if live else analysis.columns())
-        if setup.scene is not None:  # the contact points and force arrows of the targets
-            from freefloat.validation.analysis.impact import contact_samples
-
-            recorder.log_contacts(contact_samples(setup, raw))
-            if (raw.capture or {}).get("step") is not None:  # the grasp moment
-                from freefloat.validation.run.capture import grasp_marker
-
-                recorder.log_capture(*grasp_marker(setup, raw))
+        contacts, capture = _scene_marks(setup, raw)
+        if contacts is not None:
+            recorder.log_contacts(contacts)
+        if capture is not None:
+            recorder.log_capture(*capture)
         recorder.close()
-    # the recording read back (the file as a viewer will see it), for its bookkeeping check
-    readback = _read_back(rrd_tmp, setup.lm.mj) if rrd_tmp is not None else None
+        # the recording read back (the file as a viewer will see it), for its bookkeeping check
+        if rrd_tmp is not None:
+            readback = _read_back(rrd_tmp, setup.lm.mj)
+    elif child is not None:  # the same recorder calls and read-back, in the child
+        contacts, capture = _scene_marks(setup, raw)
+        readback = child.record({
+            "app_id": f"freefloat-{scenario.name}", "model": setup.lm.mj, "rrd": str(rrd_tmp),
+            "plan": plan, "cols": analysis.columns(), "contacts": contacts, "capture": capture})
     checks = analysis.checks(recording=readback)
     if raw.status != "completed" and raw.steps == 0:  # no samples: nothing was evaluated
         checks = [dataclasses.replace(c, value=float("nan")) for c in checks]
@@ -247,17 +263,27 @@ def _prove(summary: dict, data, checks: list[Check]) -> None:
     summary["passed"] = bool(summary["passed"] and all(p.alive for p in proofs))
 
 
-def _read_back(rrd: Path, m) -> dict[str, np.ndarray]:
-    """What the recording holds of two series a reader compares with the parquet: the base
-    transform (float32 in Rerun; entity ``world/<root body name>``) and the angular momentum
-    error's z (float64)."""
-    from freefloat.validation.view.rerun.geometry import body_name, free_base_body, part
-    from freefloat.validation.view.rerun.readback import SCALARS, TRANSFORM, read_entities
+def _scene_marks(setup: RunSetup, raw) -> tuple[list | None, tuple | None]:
+    """What a recording shows of the targets: the contact points and force arrows (None
+    without targets), the grasp marker (None without a grasp)."""
+    if setup.scene is None:
+        return None, None
+    from freefloat.validation.analysis.impact import contact_samples
 
-    base, lz = f"world/{part(body_name(m, free_base_body(m)))}", "plots/momentum/angular/Lz"
-    got = read_entities(rrd, {base: TRANSFORM[:1], lz: SCALARS})  # one pass over the file
-    (t_ns, (trans,)), (t2_ns, (lz_values,)) = got[base], got[lz]
-    return {"base_t_ns": t_ns, "base_pos": trans, "lz_t_ns": t2_ns, "ang_mom_err_z": lz_values}
+    contacts, capture = contact_samples(setup, raw), None
+    if (raw.capture or {}).get("step") is not None:  # the grasp moment
+        from freefloat.validation.run.capture import grasp_marker
+
+        capture = tuple(grasp_marker(setup, raw))
+    return contacts, capture
+
+
+def _read_back(rrd: Path, m) -> dict[str, np.ndarray]:
+    """What the recording holds of two series a reader compares with the parquet
+    (:func:`~freefloat.validation.view.rerun.readback.read_run_series`)."""
+    from freefloat.validation.view.rerun.readback import read_run_series
+
+    return read_run_series(rrd, m)
 
 
 def _trim_to_finite(raw) -> None:

@@ -29,6 +29,21 @@ def _cmd_list(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    child = None
+    if getattr(args, "recording_child", False) and not (args.spawn or args.connect):
+        # first of all: the child imports Rerun on another core while this process imports
+        # the engines, sets up and runs (validation/view/rerun/child.py)
+        from freefloat.validation.view.rerun.child import RecordingProcess
+
+        child = RecordingProcess.start()
+    try:
+        return _run_command(args, child)
+    finally:
+        if child is not None:
+            child.close()
+
+
+def _run_command(args: argparse.Namespace, child) -> int:
     from freefloat.controller.choices import ControllerType
     from freefloat.validation.run.runner import print_progress, run_scenario
 
@@ -41,7 +56,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
                                                    ControllerType.SHARED_LIBRARY)
     res = run_scenario(sc, Path(args.out) if args.out else None, spawn=args.spawn,
                        connect=args.connect, progress=None if args.quiet else print_progress,
-                       prove=args.prove)
+                       prove=args.prove, recording_process=child)
     if args.quiet:
         print(res.out_dir)
     else:
@@ -336,12 +351,15 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the exit code. As the program (``argv``
     None: the console script, ``python -m``), a ``freefloat run`` of built-in code only ends
     the process at once after its work (:func:`_exit_at_once`) when no other Python thread is
-    left that a normal exit would wait for."""
+    left that a normal exit would wait for, and has its file recording written by a forked
+    child (:mod:`freefloat.validation.view.rerun.child`)."""
     ap = build_parser()
     try:
         args = ap.parse_args(argv)
     except SystemExit as exc:  # argparse: --help (0) or usage error (2)
         return int(exc.code or 0)
+    # as the program, a run's file recording is written by a forked child (_cmd_run)
+    args.recording_child = argv is None
     code = _main(args)
     if argv is None and getattr(args, "exit_at_once", False):
         import threading

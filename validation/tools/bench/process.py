@@ -164,11 +164,14 @@ from freefloat.validation.tools.cli import _exit_at_once
 run_scenario(resolve_scenario(sys.argv[1]), Path(sys.argv[2]), record=False)
 _exit_at_once(0)
 """
-# `freefloat run` through main(argv): the same work, then the interpreter's normal teardown
+# `freefloat run` as the program does it (the recording in a forked child), then the
+# interpreter's normal teardown
 _NORMAL_EXIT_SNIPPET = """
 import sys
-from freefloat.validation.tools.cli import main
-sys.exit(main(sys.argv[1:]))
+from freefloat.validation.tools import cli
+args = cli.build_parser().parse_args(sys.argv[1:])
+args.recording_child = True
+sys.exit(cli._main(args))
 """
 #: the cold-start processes, in the order :func:`cold_start` runs and prints them
 COLD_KEYS = ("cold_import_mujoco_s", "cold_bare_mujoco_s", "cold_imports_s",

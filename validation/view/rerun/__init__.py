@@ -5,5 +5,6 @@
 - :mod:`.recorder`: :class:`~.recorder.RunRecorder`, the batching, columnar recorder;
 - :mod:`.geometry`: MjModel geoms as Rerun shapes, labels on bodies, scene bounding box;
 - :mod:`.scene`: the static 3D scene (bodies, planned line, markers, trails) and its labels;
-- :mod:`.readback`: reading an .rrd back (tests, reports).
+- :mod:`.readback`: reading an .rrd back (the run's read-back check, tests, reports);
+- :mod:`.child`: a file recording written by a forked child (``freefloat run``'s cold start).
 """

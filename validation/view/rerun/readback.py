@@ -78,6 +78,19 @@ def read_entities(rrd_path: pathlib.Path | str,
     return out
 
 
+def read_run_series(rrd_path: pathlib.Path | str, m) -> dict[str, np.ndarray]:
+    """What a run's recording holds of two series a reader compares with the parquet (the
+    ``recording_matches_timeseries`` check): the base transform (float32 in Rerun; entity
+    ``world/<root body name>``) and the angular momentum error's z (float64), of the run's
+    MjModel ``m``: ``base_t_ns``, ``base_pos`` (k, 3), ``lz_t_ns``, ``ang_mom_err_z``."""
+    from freefloat.validation.view.rerun.geometry import body_name, free_base_body, part
+
+    base, lz = f"world/{part(body_name(m, free_base_body(m)))}", "plots/momentum/angular/Lz"
+    got = read_entities(rrd_path, {base: TRANSFORM[:1], lz: SCALARS})  # one pass over the file
+    (t_ns, (trans,)), (t2_ns, (lz_values,)) = got[base], got[lz]
+    return {"base_t_ns": t_ns, "base_pos": trans, "lz_t_ns": t2_ns, "ang_mom_err_z": lz_values}
+
+
 def read_static(rrd_path: pathlib.Path | str, entity: str) -> dict[str, list]:
     """Component name -> first-row instances of the static chunks of ``entity``."""
     entity = "/" + entity.strip("/")

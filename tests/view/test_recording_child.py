@@ -1,0 +1,124 @@
+"""``freefloat run`` as the program has its file recording written by a forked child
+(validation/view/rerun/child.py: Rerun's import then runs beside the parent's set-up and loop):
+the same recording as the in-process recorder writes, row for row and in the blueprint, and
+its errors reach the parent; a child never asked is ended, never left running."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pytest
+from rerun.chunk import RrdReader
+
+from freefloat.validation.results.outputs import RECORDING, SUMMARY
+from freefloat.validation.view.rerun.child import RecordingProcess
+
+# `freefloat run` through the CLI's own parser and commands, with the child on (as the
+# program, main() without argv) or off (main(argv), the in-process recorder)
+_RUN = textwrap.dedent("""
+    import sys
+    from freefloat.validation.tools import cli
+    args = cli.build_parser().parse_args(sys.argv[2:])
+    args.recording_child = sys.argv[1] == "child"
+    sys.exit(cli._main(args))
+    """)
+#: columns that differ between any two recordings (ids, the wall-clock start)
+_PER_RECORDING = ("rerun.controls.RowId", "RecordingInfo:start_time",
+                  "ViewportBlueprint:root_container")  # the last: a random container id
+_UUID = re.compile(r"[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}")  # view ids
+
+
+def _run(mode: str, scenario: str, out: Path, *extra: str) -> dict:
+    p = subprocess.run([sys.executable, "-c", _RUN, mode, "run", scenario, "--quiet", "--out",
+                        str(out), *extra], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-3000:]
+    import json
+
+    return json.loads((out / SUMMARY).read_text())
+
+
+def _content(rrd: Path) -> list:
+    """Every chunk of the recording and of its blueprint, in a canonical order: (store kind,
+    entity, static, timelines, component -> rows); the ids and the start time left out."""
+    reader = RrdReader(str(rrd))
+    out = []
+    for store, kind in [(None, "recording"), *((bp, "blueprint") for bp in reader.blueprints())]:
+        stream = reader.stream() if store is None else reader.stream(store=store)
+        for chunk in stream.to_chunks():
+            batch = chunk.to_record_batch()
+            cols = {n: batch.column(n).to_pylist() for n in sorted(batch.schema.names)
+                    if n not in _PER_RECORDING  # nor the wall-clock log_time
+                    and not pa.types.is_timestamp(batch.schema.field(n).type)}
+            out.append((kind, chunk.entity_path, chunk.is_static, repr(sorted(cols)), cols))
+    # chunk boundaries are Rerun's business: compare the rows per (entity, component)
+    rows: dict = {}
+    for kind, entity, static, _, cols in out:
+        for name, values in cols.items():
+            rows.setdefault((kind, entity, static, name), []).extend(
+                _UUID.sub("<id>", repr(v)) for v in values)
+    merged: dict = {}
+    for (kind, entity, static, name), values in rows.items():
+        # blueprint entity paths carry random view and container ids: merged per component
+        key = (kind, entity if kind == "recording" else "", static, name)
+        merged.setdefault(key, []).extend(values)
+    return sorted((k, sorted(v)) for k, v in merged.items())
+
+
+@pytest.mark.parametrize("scenario, extra", [("seed-impact", ()),
+                                             ("seed-line", ("--duration", "0.3"))],
+                         ids=["contacts", "hand-line"])
+def test_the_child_writes_the_same_recording_as_the_run_itself(tmp_path, scenario, extra):
+    child = _run("child", scenario, tmp_path / "c", *extra)
+    inproc = _run("inproc", scenario, tmp_path / "p", *extra)
+    assert child["passed"] and inproc["passed"]
+    assert child["checks"]["recording_matches_timeseries"]["value"] == 0
+    got, want = _content(tmp_path / "c" / RECORDING), _content(tmp_path / "p" / RECORDING)
+    assert [k for k, _ in got] == [k for k, _ in want]
+    for (k, a), (_, b) in zip(got, want, strict=True):
+        if k[0] == "blueprint" and "EyeControls3D" in k[3]:
+            continue  # the eye is fitted to the same run: same numbers, compared below
+        assert a == b, k
+    eye = [v for k, v in got if "EyeControls3D:position" in k[3]]
+    assert eye == [v for k, v in want if "EyeControls3D:position" in k[3]]
+
+
+def _single_threaded() -> bool:
+    import threading
+
+    return threading.active_count() == 1
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="fork: POSIX only")
+def test_an_error_in_the_child_is_raised_in_the_parent(tmp_path):
+    if not _single_threaded():
+        pytest.skip("another thread runs in this test process: the run would record itself")
+    import mujoco
+
+    proc = RecordingProcess.start()
+    assert proc is not None
+    m = mujoco.MjModel.from_xml_string("<mujoco><worldbody><body><freejoint/><geom size='1'/>"
+                                       "</body></worldbody></mujoco>")
+    cols = {"t": np.zeros(1)}  # no base column: nothing to read back
+    with pytest.raises(KeyError, match="no temporal") as info:
+        proc.record({"app_id": "t", "model": m, "rrd": str(tmp_path / "x.rrd"),
+                     "plan": (None, None), "cols": cols, "contacts": None, "capture": None})
+    assert any("in the recording process" in n for n in info.value.__notes__)
+    assert proc.pid == 0  # reaped
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="fork: POSIX only")
+def test_a_child_never_asked_is_ended_and_reaped():
+    if not _single_threaded():
+        pytest.skip("another thread runs in this test process")
+    proc = RecordingProcess.start()
+    pid = proc.pid
+    proc.close()  # e.g. a refused scenario: exit 2 without a run
+    with pytest.raises(ChildProcessError):
+        os.waitpid(pid, 0)  # gone, and reaped already
