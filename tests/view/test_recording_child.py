@@ -12,7 +12,6 @@ import sys
 import textwrap
 from pathlib import Path
 
-import numpy as np
 import pyarrow as pa
 import pytest
 from rerun.chunk import RrdReader
@@ -89,36 +88,57 @@ def test_the_child_writes_the_same_recording_as_the_run_itself(tmp_path, scenari
     assert eye == [v for k, v in want if "EyeControls3D:position" in k[3]]
 
 
-def _single_threaded() -> bool:
-    import threading
-
-    return threading.active_count() == 1
+def _fresh(code: str, tmp_path: Path) -> None:
+    """Run ``code`` in a fresh interpreter (one thread, no Rerun loaded: where a child can be
+    forked; this test process has Rerun loaded, so it would record in-process)."""
+    p = subprocess.run([sys.executable, "-c", textwrap.dedent(code), str(tmp_path)],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-3000:]
 
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="fork: POSIX only")
 def test_an_error_in_the_child_is_raised_in_the_parent(tmp_path):
-    if not _single_threaded():
-        pytest.skip("another thread runs in this test process: the run would record itself")
-    import mujoco
-
-    proc = RecordingProcess.start()
-    assert proc is not None
-    m = mujoco.MjModel.from_xml_string("<mujoco><worldbody><body><freejoint/><geom size='1'/>"
-                                       "</body></worldbody></mujoco>")
-    cols = {"t": np.zeros(1)}  # no base column: nothing to read back
-    with pytest.raises(KeyError, match="no temporal") as info:
-        proc.record({"app_id": "t", "model": m, "rrd": str(tmp_path / "x.rrd"),
-                     "plan": (None, None), "cols": cols, "contacts": None, "capture": None})
-    assert any("in the recording process" in n for n in info.value.__notes__)
-    assert proc.pid == 0  # reaped
+    _fresh("""
+        import sys
+        import mujoco, numpy as np
+        from freefloat.validation.view.rerun.child import RecordingProcess
+        proc = RecordingProcess.start()
+        assert proc is not None
+        m = mujoco.MjModel.from_xml_string(
+            "<mujoco><worldbody><body><freejoint/><geom size='1'/></body></worldbody></mujoco>")
+        req = {"app_id": "t", "model": m, "rrd": sys.argv[1] + "/x.rrd", "plan": (None, None),
+               "cols": {"t": np.zeros(1)}, "contacts": None, "capture": None}
+        try:  # no base column logged: nothing to read back
+            proc.record(req)
+        except KeyError as exc:
+            assert "no temporal" in str(exc), exc
+            assert any("in the recording process" in n for n in exc.__notes__), exc.__notes__
+        else:
+            raise AssertionError("no error")
+        assert proc.pid == 0  # reaped
+        assert "rerun" not in sys.modules  # the parent never loaded it
+        """, tmp_path)
 
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="fork: POSIX only")
-def test_a_child_never_asked_is_ended_and_reaped():
-    if not _single_threaded():
-        pytest.skip("another thread runs in this test process")
-    proc = RecordingProcess.start()
-    pid = proc.pid
-    proc.close()  # e.g. a refused scenario: exit 2 without a run
-    with pytest.raises(ChildProcessError):
-        os.waitpid(pid, 0)  # gone, and reaped already
+def test_a_child_never_asked_is_ended_and_reaped(tmp_path):
+    _fresh("""
+        import os
+        from freefloat.validation.view.rerun.child import RecordingProcess
+        proc = RecordingProcess.start()
+        pid = proc.pid
+        proc.close()  # e.g. a refused scenario: exit 2 without a run
+        try:
+            os.waitpid(pid, 0)
+        except ChildProcessError:
+            pass  # gone, and reaped already
+        else:
+            raise AssertionError("the child was not reaped")
+        """, tmp_path)
+
+
+def test_no_child_where_rerun_is_loaded_already():
+    """This test process has Rerun loaded (its native threads run): no fork, in-process."""
+    import rerun  # noqa: F401
+
+    assert RecordingProcess.start() is None

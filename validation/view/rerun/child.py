@@ -12,12 +12,12 @@ read-back to the parent, whose checks then judge it as before.
 
 Used only for a file recording (a live viewer streams while the loop runs: in-process, as
 before), only by the program (the console script, ``python -m``: :func:`.tools.cli.main`
-without argv) and only from a process with one thread (a fork copies no other thread, and
-a lock another thread holds would stay held in the child). The child ignores SIGINT and
-SIGTERM (the parent's run handles them and still asks for the partial run's recording), ends
-when the parent closes its pipe or dies (EOF), and never runs the parent's exit handlers
-(``os._exit``). An error in the child is raised in the parent, with the child's traceback as a
-note.
+without argv) and only from a process with one Python thread and no Rerun loaded yet (a fork
+copies no other thread, and a lock another thread holds would stay held in the child). The
+child ignores SIGINT and SIGTERM (the parent's run handles them and still asks for the partial
+run's recording), ends when the parent closes its pipe or dies (EOF), and never runs the
+parent's exit handlers (``os._exit``). An error in the child is raised in the parent, with the
+child's traceback as a note.
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ from __future__ import annotations
 import os
 import pickle
 import signal
+import sys
 import threading
 import traceback
 from pathlib import Path
@@ -42,9 +43,11 @@ class RecordingProcess:
 
     @classmethod
     def start(cls) -> RecordingProcess | None:
-        """Fork the child (it starts importing Rerun at once); None where fork is unavailable
-        or another thread runs (then the run records in-process)."""
-        if not hasattr(os, "fork") or threading.active_count() != 1:
+        """Fork the child (it starts importing Rerun at once); None where fork is unavailable,
+        another Python thread runs, or Rerun is loaded already (its native threads: a lock
+        one of them held would stay held in the child); then the run records in-process."""
+
+        if not hasattr(os, "fork") or threading.active_count() != 1 or "rerun" in sys.modules:
             return None
         r1, w1 = os.pipe()  # parent -> child: the request
         r2, w2 = os.pipe()  # child -> parent: the read-back, or the error
