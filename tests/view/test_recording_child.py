@@ -106,10 +106,9 @@ def test_an_error_in_the_child_is_raised_in_the_parent(tmp_path):
         assert proc is not None
         m = mujoco.MjModel.from_xml_string(
             "<mujoco><worldbody><body><freejoint/><geom size='1'/></body></worldbody></mujoco>")
-        req = {"app_id": "t", "model": m, "rrd": sys.argv[1] + "/x.rrd", "plan": (None, None),
-               "cols": {"t": np.zeros(1)}, "contacts": None, "capture": None}
+        proc.open("t", m, sys.argv[1] + "/x.rrd", (None, None))
         try:  # no base column logged: nothing to read back
-            proc.record(req)
+            proc.record({"t": np.zeros(1)}, None, None)
         except KeyError as exc:
             assert "no temporal" in str(exc), exc
             assert any("in the recording process" in n for n in exc.__notes__), exc.__notes__

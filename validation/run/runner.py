@@ -176,8 +176,9 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
     scenario = setup.scenario
     recorder = None
     plan = (setup.hand.line.start, setup.hand.line.end) if setup.hand else (None, None)
-    if child is not None:  # the child writes it after the loop; the file exists from now on
-        rrd_tmp.touch()  # as the in-process recorder's file sink makes it (interrupt tests)
+    if child is not None:  # the child makes the recorder now, as this process would
+        rrd_tmp.touch()  # the file exists from now on, as the recorder's file sink makes it
+        child.open(f"freefloat-{scenario.name}", setup.lm.mj, rrd_tmp, plan)
     elif rrd_tmp is not None or spawn or connect:
         from freefloat.validation.view.rerun.recorder import RunRecorder
 
@@ -221,9 +222,7 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
             readback = _read_back(rrd_tmp, setup.lm.mj)
     elif child is not None:  # the same recorder calls and read-back, in the child
         contacts, capture = _scene_marks(setup, raw)
-        readback = child.record({
-            "app_id": f"freefloat-{scenario.name}", "model": setup.lm.mj, "rrd": str(rrd_tmp),
-            "plan": plan, "cols": analysis.columns(), "contacts": contacts, "capture": capture})
+        readback = child.record(analysis.columns(), contacts, capture)
     checks = analysis.checks(recording=readback)
     if raw.status != "completed" and raw.steps == 0:  # no samples: nothing was evaluated
         checks = [dataclasses.replace(c, value=float("nan")) for c in checks]

@@ -34,25 +34,28 @@ import numpy as np
 
 
 class RecordingProcess:
-    """A forked child that will write one run's recording (see the module docstring)."""
+    """A forked child that will write one run's recording (see the module docstring): the
+    parent :meth:`open` s it before the loop (the child builds the recorder and its static
+    scene, as the in-process recorder does there), then :meth:`record` s the samples after."""
 
     def __init__(self, pid: int, to_child: int, from_child: int) -> None:
         self.pid = pid
         self._to, self._from = os.fdopen(to_child, "wb"), os.fdopen(from_child, "rb")
         self._done = False
+        self._opening: threading.Thread | None = None
+        self._rrd = ""
 
     @classmethod
     def start(cls) -> RecordingProcess | None:
         """Fork the child (it starts importing Rerun at once); None where fork is unavailable,
         another Python thread runs, or Rerun is loaded already (its native threads: a lock
         one of them held would stay held in the child); then the run records in-process."""
-
         if not hasattr(os, "fork") or threading.active_count() != 1 or "rerun" in sys.modules:
             return None
-        r1, w1 = os.pipe()  # parent -> child: the request
+        r1, w1 = os.pipe()  # parent -> child: the recording's set-up, then its samples
         r2, w2 = os.pipe()  # child -> parent: the read-back, or the error
         pid = os.fork()
-        if pid == 0:  # the child: serve one request, then end without the parent's teardown
+        if pid == 0:  # the child: serve one recording, then end without the parent's teardown
             try:
                 os.close(w1)
                 os.close(r2)
@@ -63,20 +66,38 @@ class RecordingProcess:
         os.close(w2)
         return cls(pid, w1, r2)
 
-    def record(self, request: dict) -> dict[str, np.ndarray]:
-        """Have the child write the recording ``request`` describes (:func:`_record`); its
-        read-back (:func:`~.readback.read_run_series`). Single use; the child ends after."""
-        if self._done:
-            raise RuntimeError("this recording process has served its one recording already")
+    def _send(self, message: tuple) -> None:
+        pickle.dump(message, self._to, protocol=pickle.HIGHEST_PROTOCOL)
+        self._to.flush()
+
+    def open(self, app_id: str, model, rrd: Path | str, plan: tuple) -> None:
+        """Before the loop: the recorder's arguments (:class:`~.recorder.RunRecorder`: the
+        application id, the run's MjModel, the file, the planned line's ends or Nones). Sent
+        from a thread that has ended before :meth:`record` returns: the child reads it once it
+        has imported Rerun, and a model larger than the pipe's buffer would block until then."""
+        self._rrd = str(rrd)
+        self._opening = threading.Thread(target=self._send,
+                                         args=(("open", app_id, model, str(rrd), plan),),
+                                         name="freefloat-recording-open", daemon=True)
+        self._opening.start()
+
+    def record(self, cols: dict[str, np.ndarray], contacts: list | None,
+               capture: tuple | None) -> dict[str, np.ndarray]:
+        """After the loop: the samples (the columns), the contacts and the grasp (or Nones),
+        logged as the runner logs them in-process; the child closes the recording and reads
+        it back (:func:`~.readback.read_run_series`), which this returns. Single use."""
+        if self._done or self._opening is None:
+            raise RuntimeError("record() needs one open() before it, and serves one recording")
         self._done = True
         try:
-            pickle.dump(request, self._to, protocol=pickle.HIGHEST_PROTOCOL)
+            self._opening.join()
+            self._send(("samples", cols, contacts, capture))
             self._to.close()
             try:
                 status, payload = pickle.load(self._from)
             except EOFError:
                 raise RuntimeError(f"the recording process (pid {self.pid}) ended without "
-                                   f"writing {request['rrd']}") from None
+                                   f"writing {self._rrd}") from None
         finally:
             self.close()
         if status == "error":
@@ -86,14 +107,19 @@ class RecordingProcess:
         return payload
 
     def close(self) -> None:
-        """Close the pipes and reap the child; one that was never asked is ended first (it
-        would only finish importing Rerun)."""
+        """Close the pipes and reap the child; one that was never asked for its recording is
+        ended first (it would only finish importing Rerun)."""
+        if not self._done and self.pid:
+            os.kill(self.pid, signal.SIGKILL)  # also unblocks a pending open()
+        if self._opening is not None:
+            self._opening.join()
         for f in (self._to, self._from):
             if not f.closed:
-                f.close()
+                try:
+                    f.close()
+                except BrokenPipeError:  # the killed child's end: nothing more to say
+                    pass
         if self.pid:
-            if not self._done:
-                os.kill(self.pid, signal.SIGKILL)
             os.waitpid(self.pid, 0)
             self.pid = 0
         self._done = True
@@ -106,46 +132,43 @@ class RecordingProcess:
 
 
 def _serve(rfd: int, wfd: int) -> None:
-    """The child: import the recorder (Rerun), wait for one request, answer it."""
+    """The child: import the recorder (Rerun), open the recording when asked, log the samples
+    when they come, close, read back, answer."""
     for s in (signal.SIGINT, signal.SIGTERM):  # the parent's run handles them
         signal.signal(s, signal.SIG_IGN)
     with os.fdopen(rfd, "rb") as fin, os.fdopen(wfd, "wb") as fout:
         failed: BaseException | None = None
+        rec = None
         try:
-            from freefloat.validation.view.rerun import readback, recorder  # noqa: F401
-        except BaseException as exc:  # said to the parent with its request
+            from freefloat.validation.view.rerun.readback import read_run_series
+            from freefloat.validation.view.rerun.recorder import RunRecorder
+        except BaseException as exc:  # said to the parent when it asks for the recording
             failed = exc
         try:
-            request = pickle.load(fin)
+            _, app_id, model, rrd, plan = pickle.load(fin)
+            if failed is None:
+                try:  # what the runner does before the loop
+                    rec = RunRecorder(app_id, model, rrd_path=Path(rrd), plan_start=plan[0],
+                                      plan_end=plan[1])
+                except BaseException as exc:
+                    failed = exc
+            _, cols, contacts, capture = pickle.load(fin)
         except EOFError:  # the parent went on without a recording (an error, no run)
             return
         try:
             if failed is not None:
                 raise failed
-            answer = ("ok", _record(request))
+            # what the runner does after the loop, in its order
+            rec.log_samples(cols)
+            if contacts is not None:
+                rec.log_contacts(contacts)
+            if capture is not None:
+                rec.log_capture(*capture)
+            rec.close()
+            answer = ("ok", read_run_series(rrd, model))
         except BaseException as exc:
             answer = ("error", (_picklable(exc), traceback.format_exc()))
         pickle.dump(answer, fout, protocol=pickle.HIGHEST_PROTOCOL)
-
-
-def _record(req: dict) -> dict[str, np.ndarray]:
-    """What the parent's runner does with an in-process recorder of a file recording, the
-    calls in the same order: the recorder (static scene), the samples, the contacts, the grasp,
-    close; then the read-back."""
-    from freefloat.validation.view.rerun.readback import read_run_series
-    from freefloat.validation.view.rerun.recorder import RunRecorder
-
-    rrd = Path(req["rrd"])
-    plan = req["plan"]
-    rec = RunRecorder(req["app_id"], req["model"], rrd_path=rrd, plan_start=plan[0],
-                      plan_end=plan[1])
-    rec.log_samples(req["cols"])
-    if req["contacts"] is not None:
-        rec.log_contacts(req["contacts"])
-    if req["capture"] is not None:
-        rec.log_capture(*req["capture"])
-    rec.close()
-    return read_run_series(rrd, req["model"])
 
 
 def _picklable(exc: BaseException) -> BaseException:
