@@ -67,6 +67,25 @@ class JointPath:
         a, b = self.waypoints[i], self.waypoints[i + 1]
         return a + float(s) * (b - a), float(ds) / T * (b - a), float(dds) / T**2 * (b - a)
 
+    def scalar_batch(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`with_acceleration` at every time of ``t`` (k,) [s], bit for bit (the same
+        operations in the same order; the profile by :meth:`SpeedProfile.scalar_batch`):
+        (k, n) q_ref [rad], qd_ref [rad/s], qdd_ref [rad/s^2]. For a loop that tabulates the
+        reference of many ticks at once (one Python call per tick cost ~10 us)."""
+        t = np.asarray(t, dtype=float)
+        nseg = len(self.waypoints) - 1
+        n = self.waypoints.shape[1]
+        if nseg == 0:
+            k = len(t)
+            return np.tile(self.waypoints[0], (k, 1)), np.zeros((k, n)), np.zeros((k, n))
+        T = self.segment_duration
+        u = (t - self.start_time) / T
+        i = np.minimum(np.maximum(np.floor(u), 0), nseg - 1).astype(np.int64)
+        s, ds, dds = self.profile.scalar_batch(u - i)
+        a = self.waypoints[i]
+        d = self.waypoints[i + 1] - a
+        return a + s[:, None] * d, (ds / T)[:, None] * d, (dds / T**2)[:, None] * d
+
     @property
     def end_time(self) -> float:
         """End of the last segment [s]."""

@@ -184,6 +184,29 @@ def test_batch_reference_is_bitwise_the_scalar_call(kind):
             assert np.array_equal(b[i], o), (kind, ti)
 
 
+@pytest.mark.parametrize("kind", ["quintic", "cycloidal", "trapezoidal"])
+@pytest.mark.parametrize("n_waypoints", [1, 2, 4])
+def test_batch_joint_path_is_bitwise_the_scalar_call(kind, n_waypoints):
+    """JointPath.scalar_batch (a loop tabulating a prescribed joint path's ticks at once) is
+    with_acceleration per tick, bit for bit: before the start, on the segment boundaries, in
+    the segments, after the end; a single waypoint holds."""
+    from freefloat.controller.references import JointPath
+    from freefloat.controller.trajectory import SpeedProfile
+
+    rng = np.random.default_rng(11)
+    path = JointPath(rng.normal(size=(n_waypoints, 3)), 1.3, 0.4,
+                     SpeedProfile(kind, accel_fraction=0.3))
+    bounds = [0.4 + 1.3 * j for j in range(n_waypoints)]
+    t = np.r_[rng.uniform(0.0, 0.4 + 1.3 * n_waypoints + 1.0, 3000), bounds,
+              [np.nextafter(b, -1.0) for b in bounds], [np.nextafter(b, 9.0) for b in bounds],
+              0.0, 0.4 + 1.3 * 0.3]
+    batch = path.scalar_batch(t)
+    assert all(b.shape == (len(t), 3) for b in batch)
+    for i, ti in enumerate(t.tolist()):
+        for b, o in zip(batch, path.with_acceleration(ti), strict=True):
+            assert np.array_equal(b[i], o), (kind, ti)
+
+
 def test_a_reference_table_off_the_clock_is_rebuilt():
     """A table whose times are not MuJoCo's (shifted by 1 ns) makes the loop hand back at its
     first tick and the table is rebuilt from d.time: the run is the normal one, bitwise."""

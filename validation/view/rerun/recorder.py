@@ -29,6 +29,7 @@ live one with its first samples (eye only: the data is still to come).
 
 from __future__ import annotations
 
+import functools
 import logging
 import pathlib
 import time
@@ -129,8 +130,7 @@ class RunRecorder:
         scene.log_static(self._rec, self._model, self._bodies, self._base, self._plan)
         for p in self._panels:
             for s in p.series:
-                self._rec.log(p.entity(s), rr.SeriesLines(names=s.name, colors=[s.color]),
-                              static=True)
+                self._rec.log(p.entity(s), _series_style(s.name, s.color), static=True)
 
     def _update_extents(self, cols: dict[str, np.ndarray]) -> None:
         """Grow the scene box by this batch's body geoms and frames (a body without geoms
@@ -310,6 +310,13 @@ class RunRecorder:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+@functools.cache
+def _series_style(name: str, color: tuple[int, int, int]) -> rr.SeriesLines:
+    """The static style of one plotted series, built once per process and logged by every
+    recording (~90 us to build, ~80 series per run; logging converts it afresh each time)."""
+    return rr.SeriesLines(names=name, colors=[color])
 
 
 def _vec3(cols: dict[str, np.ndarray], prefix: str) -> np.ndarray | None:
