@@ -11,6 +11,7 @@ angular velocities world unless named ``_body``. t [s] from the start of the run
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -48,6 +49,41 @@ def rk4_step(J: np.ndarray, j_inv: np.ndarray, y: np.ndarray, h: float) -> np.nd
     return out
 
 
+def rk4_steps(J: np.ndarray, j_inv: np.ndarray, y: np.ndarray, h: float, n: int
+              ) -> np.ndarray:
+    """``n`` calls of :func:`rk4_step` in a row, bit for bit: the same float operations in the
+    same order, the state kept in Python floats between the steps, the renormalisation the
+    same ``sqrt(q . q)`` that ``np.linalg.norm`` takes (its own code path for a 1-D float
+    array), without an array and a norm call per step (~25 -> ~12 us a step)."""
+    (J00, J01, J02), (J10, J11, J12), (J20, J21, J22) = J.tolist()
+    (I00, I01, I02), (I10, I11, I12), (I20, I21, I22) = j_inv.tolist()
+
+    def rate(qw, qx, qy, qz, wx, wy, wz):
+        lx = J00 * wx + J01 * wy + J02 * wz
+        ly = J10 * wx + J11 * wy + J12 * wz
+        lz = J20 * wx + J21 * wy + J22 * wz
+        tx, ty, tz = -(wy * lz - wz * ly), -(wz * lx - wx * lz), -(wx * ly - wy * lx)
+        return (0.5 * (-qx * wx - qy * wy - qz * wz), 0.5 * (qw * wx + qy * wz - qz * wy),
+                0.5 * (qw * wy - qx * wz + qz * wx), 0.5 * (qw * wz + qx * wy - qy * wx),
+                I00 * tx + I01 * ty + I02 * tz,
+                I10 * tx + I11 * ty + I12 * tz,
+                I20 * tx + I21 * ty + I22 * tz)
+
+    y0 = [float(v) for v in y]
+    hh, h6 = 0.5 * h, h / 6.0
+    for _ in range(n):
+        k1 = rate(*y0)
+        k2 = rate(*[a + hh * b for a, b in zip(y0, k1, strict=True)])
+        k3 = rate(*[a + hh * b for a, b in zip(y0, k2, strict=True)])
+        k4 = rate(*[a + h * b for a, b in zip(y0, k3, strict=True)])
+        out = [a + h6 * (b + 2 * c + 2 * d + e)
+               for a, b, c, d, e in zip(y0, k1, k2, k3, k4, strict=True)]
+        q = np.array(out[:4])
+        nq = math.sqrt(q.dot(q))
+        y0 = [out[0] / nq, out[1] / nq, out[2] / nq, out[3] / nq, out[4], out[5], out[6]]
+    return np.array(y0)
+
+
 def predict(inertia: np.ndarray, q0: np.ndarray, w0_body: np.ndarray, t: np.ndarray,
             substeps: int = 16) -> tuple[np.ndarray, np.ndarray]:
     """Attitudes (k, 4) and body angular velocities (k, 3) at the times ``t`` (k,) [s], from
@@ -59,8 +95,7 @@ def predict(inertia: np.ndarray, q0: np.ndarray, w0_body: np.ndarray, t: np.ndar
     out[0] = y
     for k in range(1, len(t)):
         h = (t[k] - t[k - 1]) / substeps
-        for _ in range(substeps):
-            y = rk4_step(J, j_inv, y, h)
+        y = rk4_steps(J, j_inv, y, h, substeps)
         out[k] = y
     return out[:, :4], out[:, 4:]
 
@@ -97,8 +132,8 @@ class TargetMotion:
         y = np.array(y, dtype=float)
         n = int(np.ceil((t - t0) / STEP - 1e-9))
         h = (t - t0) / n if n > 0 else 0.0
-        for _ in range(n):
-            y = rk4_step(J, j_inv, y, h)
+        if n > 0:
+            y = rk4_steps(J, j_inv, y, h, n)
         self._last = (t, y.copy())
         return y
 

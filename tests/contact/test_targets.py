@@ -136,6 +136,26 @@ def test_torque_free_prediction_matches_the_closed_form_of_an_axisymmetric_body(
     np.testing.assert_allclose(w, closed, atol=1e-13)  # RK4 at 0.6 ms: (lam h)^4 ~ 1e-17
 
 
+def test_the_batched_rk4_steps_are_bitwise_the_single_steps():
+    """rk4_steps (the predictor's and the target reference's loop, the state in Python floats
+    between steps) is rk4_step called n times, bit for bit: the torque-free check and the
+    capture controller's reference see the very numbers the one-step route gives."""
+    from freefloat.controller.target_motion import rk4_step, rk4_steps
+
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        A = rng.normal(size=(3, 3))
+        J = A @ A.T + 3.0 * np.eye(3)  # [kg m^2] a full, positive inertia
+        q = rng.normal(size=4)
+        y = np.r_[q / np.linalg.norm(q), 0.5 * rng.normal(size=3)]
+        h = float(10.0 ** rng.uniform(-4, -2))  # [s]
+        one = y.copy()
+        for _ in range(200):
+            one = rk4_step(J, np.linalg.inv(J), one, h)
+        assert np.array_equal(rk4_steps(J, np.linalg.inv(J), y, h, 200), one)
+    assert np.array_equal(rk4_steps(J, np.linalg.inv(J), y, h, 0), y)
+
+
 def test_a_target_line_whose_grapple_is_not_on_the_target_is_refused(tmp_path):
     text = shipped_scenarios()["seed-target-line"].read_text()
     with pytest.raises(ScenarioError, match=r"trajectory\.grapple.*'handle'.*not a site on "
