@@ -1,7 +1,8 @@
-"""``freefloat run`` as the program has its file recording written by a forked child
-(validation/view/rerun/child.py: Rerun's import then runs beside the parent's set-up and loop):
-the same recording as the in-process recorder writes, row for row and in the blueprint, and
-its errors reach the parent; a child never asked is ended, never left running."""
+"""``freefloat run`` as the program has its file recording (and its parquet) written by a
+forked child (validation/view/rerun/child.py: Rerun's and pyarrow's imports then run beside
+the parent's set-up and loop): the same recording as the in-process recorder writes, row for
+row and in the blueprint, the same table, and its errors reach the parent; a child never asked
+is ended, never left running."""
 
 from __future__ import annotations
 
@@ -13,10 +14,11 @@ import textwrap
 from pathlib import Path
 
 import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 from rerun.chunk import RrdReader
 
-from freefloat.validation.results.outputs import RECORDING, SUMMARY
+from freefloat.validation.results.outputs import RECORDING, SUMMARY, TIMESERIES
 from freefloat.validation.view.rerun.child import RecordingProcess
 
 # `freefloat run` through the CLI's own parser and commands, with the child on (as the
@@ -86,6 +88,9 @@ def test_the_child_writes_the_same_recording_as_the_run_itself(tmp_path, scenari
         assert a == b, k
     eye = [v for k, v in got if "EyeControls3D:position" in k[3]]
     assert eye == [v for k, v in want if "EyeControls3D:position" in k[3]]
+    # the child writes the parquet too (the parent then loads no pyarrow): the same table
+    a, b = pq.read_table(tmp_path / "c" / TIMESERIES), pq.read_table(tmp_path / "p" / TIMESERIES)
+    assert a.equals(b, check_metadata=True)
 
 
 def _fresh(code: str, tmp_path: Path) -> None:
@@ -115,7 +120,7 @@ def test_an_error_in_the_child_is_raised_in_the_parent(tmp_path):
         else:
             raise AssertionError("no error")
         assert proc.pid == 0  # reaped
-        assert "rerun" not in sys.modules  # the parent never loaded it
+        assert "rerun" not in sys.modules and "pyarrow" not in sys.modules  # the child's
         """, tmp_path)
 
 

@@ -76,16 +76,24 @@ def write_parquet(final: Path, cols: dict[str, np.ndarray], metadata_: dict | No
     (key ``freefloat``, JSON). An undeclared column raises
     :class:`~validation.results.columns.UndeclaredColumn` before anything is written.
     """
+    with atomic_path(final) as tmp:
+        write_parquet_to(tmp, cols, metadata_)
+
+
+def write_parquet_to(path: Path, cols: dict[str, np.ndarray], metadata_: dict | None = None
+                     ) -> None:
+    """:func:`write_parquet`'s file, written straight to ``path`` (the caller renames it: a
+    recording child writes a run's parquet to its temporary name, validation/view/rerun/
+    child.py)."""
     import pyarrow.parquet as pq
 
     table = columns_table(cols)
     if metadata_:
         table = table.replace_schema_metadata({"freefloat": json.dumps(_jsonable(metadata_))})
-    with atomic_path(final) as tmp:
-        # no dictionary pages: float samples hardly repeat, so pyarrow's default dictionary
-        # attempt is wasted work (seed-line: 10.1 -> 6.3 ms) and a larger file (1.07 -> 0.92
-        # MB); the values read back are the same
-        pq.write_table(table, tmp, use_dictionary=False)
+    # no dictionary pages: float samples hardly repeat, so pyarrow's default dictionary
+    # attempt is wasted work (seed-line: 10.1 -> 6.3 ms) and a larger file (1.07 -> 0.92 MB);
+    # the values read back are the same
+    pq.write_table(table, path, use_dictionary=False)
 
 
 def versions() -> dict[str, str]:

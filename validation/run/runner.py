@@ -157,6 +157,7 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
             pending.cancel()
             if rrd_tmp is not None:
                 rrd_tmp.unlink(missing_ok=True)
+                tmp_name(out / TIMESERIES).unlink(missing_ok=True)  # a recording child's
             # bad input found at the first command (e.g. torques on a model without motors,
             # exit 2): nothing ran, so the directory made for it goes too
             if isinstance(exc, FreefloatError) and out is not None and not existed \
@@ -208,7 +209,7 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
         raw.status, raw.reason = "interrupted", f"{stop.signal} after the last step"
     elif raw.status == "interrupted" and stop.signal:
         raw.reason = f"{raw.reason} by {stop.signal}"
-    readback = None
+    readback, sent = None, None
     if recorder is not None:
         recorder.log_samples(new if live else analysis.columns())
         contacts, capture = _scene_marks(setup, raw)
@@ -222,7 +223,10 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
             readback = _read_back(rrd_tmp, setup.lm.mj)
     elif child is not None:  # the same recorder calls and read-back, in the child
         contacts, capture = _scene_marks(setup, raw)
-        readback = child.record(analysis.columns(), contacts, capture)
+        # the parquet too, as written below (the status is final): no pyarrow here
+        parquet = (tmp_name(out / TIMESERIES), {"scenario": scenario.name, "status": raw.status})
+        sent = analysis.columns()
+        readback = child.record(sent, contacts, capture, parquet)
     checks = analysis.checks(recording=readback)
     if raw.status != "completed" and raw.steps == 0:  # no samples: nothing was evaluated
         checks = [dataclasses.replace(c, value=float("nan")) for c in checks]
@@ -238,7 +242,11 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
         _prove(summary, data, checks)
     if out is not None:
         meta = {"scenario": scenario.name, "status": raw.status}
-        write_parquet(out / TIMESERIES, cols, meta)
+        if cols is sent:  # the child wrote these very columns there (columns() is cached)
+            with atomic_path(out / TIMESERIES) as tmp:
+                tmp_name(out / TIMESERIES).replace(tmp)
+        else:
+            write_parquet(out / TIMESERIES, cols, meta)
         if rrd_tmp is not None:
             with atomic_path(out / RECORDING) as tmp:
                 rrd_tmp.replace(tmp)

@@ -82,16 +82,21 @@ class RecordingProcess:
         self._opening.start()
 
     def record(self, cols: dict[str, np.ndarray], contacts: list | None,
-               capture: tuple | None) -> dict[str, np.ndarray]:
+               capture: tuple | None, parquet: tuple[Path, dict] | None = None
+               ) -> dict[str, np.ndarray]:
         """After the loop: the samples (the columns), the contacts and the grasp (or Nones),
         logged as the runner logs them in-process; the child closes the recording and reads
-        it back (:func:`~.readback.read_run_series`), which this returns. Single use."""
+        it back (:func:`~.readback.read_run_series`), which this returns. ``parquet``: (path,
+        metadata): the child also writes the columns there
+        (:func:`~freefloat.validation.results.outputs.write_parquet_to`; this process then
+        needs no pyarrow). Single use."""
         if self._done or self._opening is None:
             raise RuntimeError("record() needs one open() before it, and serves one recording")
         self._done = True
         try:
             self._opening.join()
-            self._send(("samples", cols, contacts, capture))
+            self._send(("samples", cols, contacts, capture,
+                        None if parquet is None else (str(parquet[0]), parquet[1])))
             self._to.close()
             try:
                 status, payload = pickle.load(self._from)
@@ -140,6 +145,9 @@ def _serve(rfd: int, wfd: int) -> None:
         failed: BaseException | None = None
         rec = None
         try:
+            import pyarrow.parquet  # noqa: F401  (write_parquet_to's, loaded while waiting)
+
+            from freefloat.validation.results.outputs import write_parquet_to
             from freefloat.validation.view.rerun.readback import read_run_series
             from freefloat.validation.view.rerun.recorder import RunRecorder
         except BaseException as exc:  # said to the parent when it asks for the recording
@@ -152,7 +160,7 @@ def _serve(rfd: int, wfd: int) -> None:
                                       plan_end=plan[1])
                 except BaseException as exc:
                     failed = exc
-            _, cols, contacts, capture = pickle.load(fin)
+            _, cols, contacts, capture, parquet = pickle.load(fin)
         except EOFError:  # the parent went on without a recording (an error, no run)
             return
         try:
@@ -165,7 +173,10 @@ def _serve(rfd: int, wfd: int) -> None:
             if capture is not None:
                 rec.log_capture(*capture)
             rec.close()
-            answer = ("ok", read_run_series(rrd, model))
+            readback = read_run_series(rrd, model)
+            if parquet is not None:  # the parent renames it when it writes its outputs
+                write_parquet_to(Path(parquet[0]), cols, parquet[1])
+            answer = ("ok", readback)
         except BaseException as exc:
             answer = ("error", (_picklable(exc), traceback.format_exc()))
         pickle.dump(answer, fout, protocol=pickle.HIGHEST_PROTOCOL)
