@@ -54,34 +54,44 @@ def rk4_steps(J: np.ndarray, j_inv: np.ndarray, y: np.ndarray, h: float, n: int
     """``n`` calls of :func:`rk4_step` in a row, bit for bit: the same float operations in the
     same order, the state kept in Python floats between the steps, the renormalisation the
     same ``sqrt(q . q)`` that ``np.linalg.norm`` takes (its own code path for a 1-D float
-    array), without an array and a norm call per step (~25 -> ~12 us a step)."""
-    (J00, J01, J02), (J10, J11, J12), (J20, J21, J22) = J.tolist()
-    (I00, I01, I02), (I10, I11, I12), (I20, I21, I22) = j_inv.tolist()
+    array), without an array and a norm call per step (~40 -> ~20 us a step)."""
+    return np.array(_Stepper(J, j_inv).run([float(v) for v in y], h, n))
 
-    def rate(qw, qx, qy, qz, wx, wy, wz):
-        lx = J00 * wx + J01 * wy + J02 * wz
-        ly = J10 * wx + J11 * wy + J12 * wz
-        lz = J20 * wx + J21 * wy + J22 * wz
-        tx, ty, tz = -(wy * lz - wz * ly), -(wz * lx - wx * lz), -(wx * ly - wy * lx)
-        return (0.5 * (-qx * wx - qy * wy - qz * wz), 0.5 * (qw * wx + qy * wz - qz * wy),
-                0.5 * (qw * wy - qx * wz + qz * wx), 0.5 * (qw * wz + qx * wy - qy * wx),
-                I00 * tx + I01 * ty + I02 * tz,
-                I10 * tx + I11 * ty + I12 * tz,
-                I20 * tx + I21 * ty + I22 * tz)
 
-    y0 = [float(v) for v in y]
-    hh, h6 = 0.5 * h, h / 6.0
-    for _ in range(n):
-        k1 = rate(*y0)
-        k2 = rate(*[a + hh * b for a, b in zip(y0, k1, strict=True)])
-        k3 = rate(*[a + hh * b for a, b in zip(y0, k2, strict=True)])
-        k4 = rate(*[a + h * b for a, b in zip(y0, k3, strict=True)])
-        out = [a + h6 * (b + 2 * c + 2 * d + e)
-               for a, b, c, d, e in zip(y0, k1, k2, k3, k4, strict=True)]
-        q = np.array(out[:4])
-        nq = math.sqrt(q.dot(q))
-        y0 = [out[0] / nq, out[1] / nq, out[2] / nq, out[3] / nq, out[4], out[5], out[6]]
-    return np.array(y0)
+class _Stepper:
+    """:func:`rk4_step`'s arithmetic on a state of 7 Python floats, the inertia unpacked once."""
+
+    def __init__(self, J: np.ndarray, j_inv: np.ndarray) -> None:
+        self.J, self.I = tuple(map(tuple, J.tolist())), tuple(map(tuple, j_inv.tolist()))
+
+    def run(self, y0: list[float], h: float, n: int) -> list[float]:
+        """``n`` steps of length ``h`` [s] from ``y0`` (q wxyz, w body [rad/s])."""
+        (J00, J01, J02), (J10, J11, J12), (J20, J21, J22) = self.J
+        (I00, I01, I02), (I10, I11, I12), (I20, I21, I22) = self.I
+
+        def rate(qw, qx, qy, qz, wx, wy, wz):
+            lx = J00 * wx + J01 * wy + J02 * wz
+            ly = J10 * wx + J11 * wy + J12 * wz
+            lz = J20 * wx + J21 * wy + J22 * wz
+            tx, ty, tz = -(wy * lz - wz * ly), -(wz * lx - wx * lz), -(wx * ly - wy * lx)
+            return (0.5 * (-qx * wx - qy * wy - qz * wz), 0.5 * (qw * wx + qy * wz - qz * wy),
+                    0.5 * (qw * wy - qx * wz + qz * wx), 0.5 * (qw * wz + qx * wy - qy * wx),
+                    I00 * tx + I01 * ty + I02 * tz,
+                    I10 * tx + I11 * ty + I12 * tz,
+                    I20 * tx + I21 * ty + I22 * tz)
+
+        hh, h6 = 0.5 * h, h / 6.0
+        for _ in range(n):
+            k1 = rate(*y0)
+            k2 = rate(*[a + hh * b for a, b in zip(y0, k1, strict=True)])
+            k3 = rate(*[a + hh * b for a, b in zip(y0, k2, strict=True)])
+            k4 = rate(*[a + h * b for a, b in zip(y0, k3, strict=True)])
+            out = [a + h6 * (b + 2 * c + 2 * d + e)
+                   for a, b, c, d, e in zip(y0, k1, k2, k3, k4, strict=True)]
+            q = np.array(out[:4])
+            nq = math.sqrt(q.dot(q))
+            y0 = [out[0] / nq, out[1] / nq, out[2] / nq, out[3] / nq, out[4], out[5], out[6]]
+        return y0
 
 
 def predict(inertia: np.ndarray, q0: np.ndarray, w0_body: np.ndarray, t: np.ndarray,
@@ -91,12 +101,11 @@ def predict(inertia: np.ndarray, q0: np.ndarray, w0_body: np.ndarray, t: np.ndar
     J = np.asarray(inertia, dtype=float)
     j_inv = np.linalg.inv(J)
     y = np.r_[np.asarray(q0, dtype=float) / np.linalg.norm(q0), np.asarray(w0_body, float)]
-    out = np.empty((len(t), 7))
-    out[0] = y
-    for k in range(1, len(t)):
-        h = (t[k] - t[k - 1]) / substeps
-        y = rk4_steps(J, j_inv, y, h, substeps)
-        out[k] = y
+    rows = [y.tolist()]
+    stepper, tl = _Stepper(J, j_inv), np.asarray(t, dtype=float).tolist()
+    for k in range(1, len(tl)):  # rk4_step's operations, the state in Python floats
+        rows.append(stepper.run(rows[-1], (tl[k] - tl[k - 1]) / substeps, substeps))
+    out = np.array(rows).reshape(len(tl), 7)
     return out[:, :4], out[:, 4:]
 
 

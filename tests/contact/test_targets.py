@@ -154,6 +154,17 @@ def test_the_batched_rk4_steps_are_bitwise_the_single_steps():
             one = rk4_step(J, np.linalg.inv(J), one, h)
         assert np.array_equal(rk4_steps(J, np.linalg.inv(J), y, h, 200), one)
     assert np.array_equal(rk4_steps(J, np.linalg.inv(J), y, h, 0), y)
+    # the predictor (the target_free_flight check's) runs the same steps over its samples
+    from freefloat.controller.target_motion import predict
+
+    t = 0.3 + np.cumsum(np.r_[0.0, rng.uniform(5e-4, 2e-3, 150)])  # [s]
+    for substeps in (1, 2, 16):
+        q_p, w_p = predict(J, y[:4], y[4:], t, substeps)
+        one = np.r_[q_p[0], w_p[0]]  # its start (q0 normalised once more)
+        for k in range(1, len(t)):
+            for _ in range(substeps):
+                one = rk4_step(J, np.linalg.inv(J), one, (t[k] - t[k - 1]) / substeps)
+            assert np.array_equal(np.r_[q_p[k], w_p[k]], one), (substeps, k)
 
 
 def test_a_target_line_whose_grapple_is_not_on_the_target_is_refused(tmp_path):
