@@ -31,8 +31,11 @@ def _cmd_list(args: argparse.Namespace) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     child = None
     if getattr(args, "recording_child", False) and not (args.spawn or args.connect):
-        # first of all: the child imports Rerun on another core while this process imports
-        # the engines, sets up and runs (validation/view/rerun/child.py)
+        # the child imports Rerun on another core while this process imports the rest, sets
+        # up and runs (validation/view/rerun/child.py); MuJoCo first, which both need: loaded
+        # once, before the fork (~0.25 s that the child would otherwise load again)
+        import mujoco  # noqa: F401
+
         from freefloat.validation.view.rerun.child import RecordingProcess
 
         child = RecordingProcess.start()
