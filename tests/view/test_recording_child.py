@@ -146,3 +146,23 @@ def test_no_child_where_rerun_is_loaded_already():
     import rerun  # noqa: F401
 
     assert RecordingProcess.start() is None
+
+
+def test_a_replayed_static_scene_is_the_scene_itself(tmp_path):
+    """The recorder builds a model's static scene once per process and replays its log calls
+    (recorder._static_scene): a second run of the same model writes the same recording as the
+    first, which built it (and a changed model gets its own scene)."""
+    from freefloat.validation.run.runner import run_scenario
+    from freefloat.validation.scenario import resolve_scenario
+    from freefloat.validation.view.rerun import recorder
+
+    recorder._SCENES.clear()
+    sc = resolve_scenario("seed-impact")
+    run_scenario(sc, tmp_path / "a")
+    built = dict(recorder._SCENES)
+    run_scenario(sc, tmp_path / "b")
+    assert recorder._SCENES.keys() == built.keys() and all(
+        recorder._SCENES[k] is v for k, v in built.items())  # replayed, not built again
+    assert _content(tmp_path / "a" / RECORDING) == _content(tmp_path / "b" / RECORDING)
+    run_scenario(sc.with_overrides(duration=0.05, timestep=5e-4), tmp_path / "c")
+    assert len(recorder._SCENES) > len(built)  # another compiled model: its own entry

@@ -127,7 +127,9 @@ class RunRecorder:
         self._log_static()
 
     def _log_static(self) -> None:
-        scene.log_static(self._rec, self._model, self._bodies, self._base, self._plan)
+        for entity, archetype in _static_scene(self._model, self._bodies, self._base,
+                                               self._plan):
+            self._rec.log(entity, archetype, static=True)
         for p in self._panels:
             for s in p.series:
                 self._rec.log(p.entity(s), _series_style(s.name, s.color), static=True)
@@ -229,7 +231,8 @@ class RunRecorder:
         pred = _pose(cols, "pred_base_pos", "pred_base_quat")
         if pred is not None and self._base is not None:
             if not self._ghost_logged:
-                scene.log_predicted_base(rec, self._model, self._base)
+                for entity, archetype in _ghost(self._model, self._base):
+                    rec.log(entity, archetype, static=True)
                 self._ghost_logged = True
             rec.send_columns("world/predicted_base", idx, rr.Transform3D.columns(
                 translation=pred[0], quaternion=quat_wxyz_to_rerun(pred[1])))
@@ -310,6 +313,61 @@ class RunRecorder:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+class _Logged:
+    """Stands in for a RecordingStream while :mod:`.scene` lays out the static scene: keeps
+    each ``log(entity, archetype, static=True)`` call, to be replayed on real recordings."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple[str, object]] = []
+
+    def log(self, entity: str, archetype: object, *, static: bool = False) -> None:
+        if not static:  # pragma: no cover - the scene logs nothing temporal
+            raise ValueError(f"{entity}: only static scene entities are kept")
+        self.calls.append((entity, archetype))
+
+
+#: model digest (+ base, plan) -> the static scene's log calls; a few models per process
+_SCENES: dict[tuple, list[tuple[str, object]]] = {}
+_MAX_SCENES = 16
+
+
+def _model_digest(m: mujoco.MjModel) -> str:
+    """sha256 of the compiled model (mj_saveModel's bytes: geometry, names, options, all):
+    the same digest, the same scene."""
+    import hashlib
+
+    buf = np.empty(mujoco.mj_sizeModel(m), dtype=np.uint8)
+    mujoco.mj_saveModel(m, None, buf)
+    return hashlib.sha256(buf).hexdigest()
+
+
+def _cached(key: tuple, build) -> list[tuple[str, object]]:
+    if key not in _SCENES:
+        if len(_SCENES) >= _MAX_SCENES:
+            _SCENES.pop(next(iter(_SCENES)))  # the oldest
+        logged = _Logged()
+        build(logged)
+        _SCENES[key] = logged.calls
+    return _SCENES[key]
+
+
+def _static_scene(m: mujoco.MjModel, bodies: dict[int, str], base: int | None,
+                  plan: tuple[np.ndarray, np.ndarray] | None) -> list[tuple[str, object]]:
+    """:func:`.scene.log_static`'s calls for this model and plan, built once per process
+    (the shapes, labels and markers cost ~8 ms to build, ~1.5 ms to log; a campaign, a check
+    or a benchmark records the same model again and again). ``bodies`` and ``base`` follow
+    from the model."""
+    key = ("scene", _model_digest(m), base, None if plan is None else
+           (np.asarray(plan[0], float).tobytes(), np.asarray(plan[1], float).tobytes()))
+    return _cached(key, lambda rec: scene.log_static(rec, m, bodies, base, plan))
+
+
+def _ghost(m: mujoco.MjModel, base: int) -> list[tuple[str, object]]:
+    """:func:`.scene.log_predicted_base`'s calls, built once per model and process."""
+    return _cached(("ghost", _model_digest(m), base),
+                   lambda rec: scene.log_predicted_base(rec, m, base))
 
 
 @functools.cache
