@@ -29,6 +29,7 @@ import numpy as np
 import pinocchio as pin
 
 from freefloat.controller.conventions import FREE_NQ, FREE_NV, state_from_mj
+from freefloat.controller.kernel import state_converter
 from freefloat.controller.robot import FreeFloatingRobot
 from freefloat.validation.checks import sensing
 from freefloat.validation.checks.base import Bound, CheckSpec, Corruption, RunData
@@ -91,8 +92,12 @@ def jstar_errors(d: RunData, robot: FreeFloatingRobot | None = None) -> tuple[fl
     J_c = np.empty((n_s, 6, len(jid)))
     drift_c = np.empty((n_s, 6))
     J_site, A = np.empty((n_s, 6, nv)), np.empty((n_s, 6, nv))
+    # the tick's own conversion where the run's joints are the model's (the kernel's, bitwise
+    # state_from_mj's: ~4x cheaper per sample), else the Python function with the joints
+    convert = state_converter() if joints is None else (
+        lambda qpos, qvel: state_from_mj(qpos, qvel, joints))
     for i, k in enumerate(ks):
-        state = state_from_mj(raw.qpos[k], raw.qvel[k], joints)
+        state = convert(raw.qpos[k], raw.qvel[k])
         J_c[i], drift_c[i], _, _ = robot.task_terms(state, h)
         rd.qpos[:] = ref.qpos0
         rd.qpos[:FREE_NQ] = raw.qpos[k][:FREE_NQ]
