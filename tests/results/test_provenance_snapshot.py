@@ -48,5 +48,5 @@ def test_asked_in_the_background_the_same_answer():
         assert start_provenance().result() == MARK
     gone = start_provenance()
     procs = gone._procs
-    gone.cancel()  # a run that raised before its summary: git ended and reaped
+    gone.cancel()  # a run that raised before its summary: git reaped (never killed)
     assert len(procs) == 2 and all(p.returncode is not None for p in procs)

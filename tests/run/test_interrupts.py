@@ -28,11 +28,14 @@ from freefloat.validation.results.outputs import RECORDING
 from freefloat.validation.view.rerun.readback import read_transform
 
 STARTUP_TIMEOUT = 60  # [s] wall: until a long run has created its recording (enters the loop)
-RUNNING_S = 1.0  # [s] wall after the loop starts: seed-line runs ~20 sim-s per wall-s here
+RUNNING_S = 1.0  # [s] wall after the loop starts: seed-line's compiled loop runs ~55 sim-s
+# per wall-s here (measured: 49-59 s simulated 1 s after the recording's file appeared)
 POLL_S = 0.02  # [s] polling period while waiting for a subprocess
 EXIT_AFTER_SIGNAL_S = 15  # [s] wall: "exits within a few seconds" (analysis + writes ~1 s)
 REPEAT_SIGNAL_S = 0.05  # [s] period of the repeated Ctrl-C of an impatient user
-LONG_DURATION = 60.0  # [s] simulated: far longer than the wall time before the signal
+LONG_DURATION = 150.0  # [s] simulated: far longer than the wall time before the signal (60 s
+# was not: the compiled loop sometimes finished it first, exit 0; 600 s buffers took so long
+# to allocate on a loaded machine that the signal came before the first step)
 
 
 def _start_long_run(out: Path) -> subprocess.Popen:

@@ -173,8 +173,11 @@ class PendingProvenance:
         self._procs: tuple = ()
         root = str(Path(freefloat.__file__).resolve().parents[1])
         # both at once: `status` is read only if `rev-parse` found a commit (as asked in turn)
+        # --no-optional-locks: a status in the background must not take the index lock a
+        # user's own git command (commit, add) needs at the same moment
         cmds = (["git", "-C", root, "rev-parse", "HEAD"],
-                ["git", "-C", root, "status", "--porcelain", "--untracked-files=no"])
+                ["git", "--no-optional-locks", "-C", root, "status", "--porcelain",
+                 "--untracked-files=no"])
         try:
             for c in cmds:
                 self._procs += (subprocess.Popen(c, stdout=subprocess.PIPE,
@@ -209,11 +212,16 @@ class PendingProvenance:
         return dict(self._done)
 
     def cancel(self) -> None:
-        """End and reap git if still running (a run that raised before its summary)."""
+        """Reap git (a run that raised before its summary). Never killed: a git ended half-way
+        can leave its lock file behind, which stops every later git command in the checkout;
+        it ends by itself within milliseconds."""
+        import subprocess
+
         for p in self._procs:
-            if p.poll() is None:
-                p.kill()
-            p.wait()
+            try:
+                p.communicate(timeout=5)
+            except (OSError, subprocess.SubprocessError):
+                pass
         self._procs = ()
 
 
