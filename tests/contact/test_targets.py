@@ -163,6 +163,37 @@ def test_the_kernel_s_torque_free_integration_is_bitwise_the_python_one(default_
     assert np.array_equal(qk, qp) and np.array_equal(wk, wp)
 
 
+def test_the_batched_rk4_steps_are_bitwise_the_single_steps():
+    """rk4_steps (the predictor's and the target reference's loop, the state in Python floats
+    between steps) is rk4_step called n times, bit for bit: the torque-free check and the
+    capture controller's reference see the very numbers the one-step route gives."""
+    from freefloat.controller.target_motion import rk4_step, rk4_steps
+
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        A = rng.normal(size=(3, 3))
+        J = A @ A.T + 3.0 * np.eye(3)  # [kg m^2] a full, positive inertia
+        q = rng.normal(size=4)
+        y = np.r_[q / np.linalg.norm(q), 0.5 * rng.normal(size=3)]
+        h = float(10.0 ** rng.uniform(-4, -2))  # [s]
+        one = y.copy()
+        for _ in range(200):
+            one = rk4_step(J, np.linalg.inv(J), one, h)
+        assert np.array_equal(rk4_steps(J, np.linalg.inv(J), y, h, 200), one)
+    assert np.array_equal(rk4_steps(J, np.linalg.inv(J), y, h, 0), y)
+    # the predictor (the target_free_flight check's) runs the same steps over its samples
+    from freefloat.controller.target_motion import predict
+
+    t = 0.3 + np.cumsum(np.r_[0.0, rng.uniform(5e-4, 2e-3, 150)])  # [s]
+    for substeps in (1, 2, 16):
+        q_p, w_p = predict(J, y[:4], y[4:], t, substeps)
+        one = np.r_[q_p[0], w_p[0]]  # its start (q0 normalised once more)
+        for k in range(1, len(t)):
+            for _ in range(substeps):
+                one = rk4_step(J, np.linalg.inv(J), one, (t[k] - t[k - 1]) / substeps)
+            assert np.array_equal(np.r_[q_p[k], w_p[k]], one), (substeps, k)
+
+
 def test_a_target_line_whose_grapple_is_not_on_the_target_is_refused(tmp_path):
     text = shipped_scenarios()["seed-target-line"].read_text()
     with pytest.raises(ScenarioError, match=r"trajectory\.grapple.*'handle'.*not a site on "
