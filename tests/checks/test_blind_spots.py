@@ -186,15 +186,32 @@ def _w_in_body_axes(state):
     return state._replace(w_world_base=R.T @ state.w_world_base)
 
 
+class _FixedBaseAsAUsersController:
+    """seed-line-fixed-base's controller handed over as a user's class: its Python tick through
+    the protocol (every built-in ticks in the kernel now)."""
+
+    def __init__(self, robot) -> None:
+        from freefloat.controller.builtin import FixedBaseRmrc
+
+        self.inner = FixedBaseRmrc(robot)
+
+    def command(self, t, state):
+        return self.inner.command(t, state)
+
+
 def test_a_state_conversion_in_body_axes_fails_state_handed_on_the_compiled_loop(monkeypatch):
-    """seed-line-fixed-base (a Python tick) on the default (compiled) loop: the C++ loop builds
-    the RobotState; the mutation wraps the constructor it calls (what a wrong C++ conversion
-    would hand over). The kernel's own ticks record the state they were handed from the same
-    C++ conversion (tick_controller.hpp, StateTick), judged by the same check."""
+    """seed-line-fixed-base with a Python tick on the default (compiled) loop: the C++ loop
+    builds the RobotState; the mutation wraps the constructor it calls (what a wrong C++
+    conversion would hand over). The kernel's own ticks record the state they were handed from
+    the same C++ conversion (tick_controller.hpp, StateTick), judged by the same check."""
     from freefloat.controller.conventions import RobotState
     from freefloat.validation.run import compiled_loop
 
     sc = resolve_scenario("seed-line-fixed-base").with_overrides(duration=3.0)
+
+    def _run(sc):
+        return freefloat.run(sc, controller=_FixedBaseAsAUsersController)
+
     good = _run(sc)
     assert good.summary["provenance"]["kernel"]["loop"] == "compiled (python)"
     assert good.checks["state_handed"].passed

@@ -181,12 +181,21 @@ def test_what_needs_the_model_is_refused_at_prepare(short, changes, pattern):
 @pytest.mark.skipif(not kernel.available() or not hasattr(kernel._kernel, "Loop"),
                     reason="kernel or its loop not built")
 @pytest.mark.usefixtures("default_kernel_mode")
+class _ProtocolOnly:
+    """A built-in controller through the protocol alone: its ``command(t, state)`` without the
+    hooks by which the compiled loop runs a built-in's tick itself."""
+
+    def __init__(self, inner) -> None:
+        self.command = inner.command
+
+
 @pytest.mark.parametrize(("name", "mode"), [
     ("seed-line-sensed", "rmrc"),  # the built-in's kernel tick on the sensed qpos
     ("planar-2dof-loop", "prescribed"),
     ("seed-line-rac", "rac_rate"),
     ("seed-line-torque", "rac_torque"),
-    ("seed7-line-reactionless", "python"),  # a Python tick through the compiled loop
+    ("seed7-line-reactionless", "rmrc_task"),  # the RMRC's general tick (rounding-equal)
+    ("seed7-line-reactionless", "python"),  # the same through the protocol: a Python tick
 ])
 def test_the_compiled_loop_runs_sensing_and_delays_bitwise_as_the_python_loop(name, mode):
     """Sensed state and delayed, held commands in C++ (Loop.add_sensor / set_delay: Sensed's
@@ -206,6 +215,8 @@ def test_the_compiled_loop_runs_sensing_and_delays_bitwise_as_the_python_loop(na
     runs = []
     for compiled in (False, True):
         setup = prepare(sc)
+        if mode == "python":  # the built-in through the protocol alone (no kernel hooks)
+            setup.controller = _ProtocolOnly(setup.controller)
         sim = Simulation(setup, compiled=compiled)
         assert sim.loop_path == (f"compiled ({mode})" if compiled else "python")
         runs.append(sim.run())
