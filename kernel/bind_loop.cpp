@@ -23,7 +23,8 @@ void bind_loop(nb::module_ &m) {
       .def("set_composite", &Loop::set_composite, nb::keep_alive<1, 2>())
       .def("set_post_capture", &Loop::set_post_capture, nb::arg("kind"), nb::arg("k").none(),
            nb::arg("momentum"), nb::arg("qd_max"), nb::arg("q_lower"), nb::arg("q_upper"),
-           nb::arg("gain"), nb::arg("handed"), nb::keep_alive<1, 3>())
+           nb::arg("gain"), nb::arg("diag"), nb::arg("handed"), nb::arg("finish"),
+           nb::keep_alive<1, 3>())
       .def("set_reference", &Loop::set_reference)
       .def("set_python", &Loop::set_python)
       .def("set_selection", &Loop::set_selection)

@@ -103,15 +103,9 @@ class JStarRecursion {
       J.lever = Y.lever();
       J.Ic = Y.inertia().matrix();
     }
-    const pinocchio::Frame &f = model.frames[ee];
-    ee_parent_ = static_cast<int>(f.parentJoint);
-    if (ee_parent_ < 1)
+    if (model.frames[ee].parentJoint < 1)
       throw std::invalid_argument("the end-effector frame is fixed to the universe");
-    ee_R_ = f.placement.rotation();
-    ee_p_ = f.placement.translation();
-    for (int j = 2; j < nj; ++j) joints_[j].on_path = false;
-    for (pinocchio::JointIndex s : model.supports[ee_parent_])
-      if (s >= 2) joints_[s].on_path = true;
+    ee_ = site(model, ee);
     A.resize(6, n_);
   }
 
@@ -208,10 +202,7 @@ class JStarRecursion {
     }
     if (!ee) return;
     // 4. end-effector pose (oMf = oMi[parent] * placement)
-    const Joint &E = joints_[ee_parent_];
-    R_ee.noalias() = E.R * ee_R_;
-    p_ee_rel = E.p;
-    p_ee_rel.noalias() += E.R * ee_p_;
+    site_pose(ee_, R_ee, p_ee_rel);
   }
 
   // J* = J_m - X_eeG I_G^-1 A_m after run(q, true), column by column with the structure of
@@ -219,33 +210,11 @@ class JStarRecursion {
   //   y = I_G^-1 A_ang,   J*_ang = J_ang - y,   J*_lin = J_lin - A_lin / M + r x y,
   // J_m's columns (LOCAL_WORLD_ALIGNED): revolute a x (p_ee - p), a; prismatic a, 0; zero off
   // the end-effector's support path. Jstar: 6 x n, column-major.
-  void j_star(double *Jstar) const {
-    const Vec3 r = p_ee_rel - com_rel;
-    const double minv = 1.0 / mass;
-    for (int k = 0; k < n_; ++k) {
-      const Joint &J = joints_[k + 2];
-      const double *col = A.col(k).data();
-      const Vec3 y = sym_mul(IG_inv, Vec3(col[3], col[4], col[5]));
-      double *o = Jstar + 6 * k;
-      Vec3 jl = Vec3::Zero(), ja = Vec3::Zero();
-      if (J.on_path) {
-        if (J.kind <= RU) {
-          jl = J.a.cross(p_ee_rel - J.p);
-          ja = J.a;
-        } else {
-          jl = J.a;
-        }
-      }
-      const Vec3 ry = r.cross(y);
-      for (int i = 0; i < 3; ++i) {
-        o[i] = jl[i] - col[i] * minv + ry[i];
-        o[3 + i] = ja[i] - y[i];
-      }
-    }
-  }
+  void j_star(double *Jstar) const { site_jacobians(ee_, p_ee_rel, Jstar, nullptr); }
 
-  // A further end-effector frame (a hand of a tree, the several hands of a multi-site task):
-  // its parent joint, placement and support path, for site_pose / site_jacobians.
+  // An end-effector frame (the robot's own, or a further hand of a tree: the several hands of
+  // a multi-site task): its parent joint, placement and support path, for site_pose /
+  // site_jacobians.
   struct Site {
     int parent = 0;
     Mat3 R = Mat3::Identity();
@@ -271,8 +240,9 @@ class JStarRecursion {
     p_rel = E.p;
     p_rel.noalias() += E.R * s.p;
   }
-  // after run(): the site's J* (j_star's column formula with the site's path and position) and,
-  // with Jfixed, its fixed-base Jacobian J_m (LOCAL_WORLD_ALIGNED); both 6 x n column-major.
+  // after run(): the site's J* (the column formula above, with the site's path and position)
+  // and, with Jfixed, its fixed-base Jacobian J_m (LOCAL_WORLD_ALIGNED); both 6 x n
+  // column-major.
   void site_jacobians(const Site &s, const Vec3 &p_rel, double *Jstar, double *Jfixed) const {
     const Vec3 r = p_rel - com_rel;
     const double minv = 1.0 / mass;
@@ -352,7 +322,7 @@ class JStarRecursion {
  private:
   struct Joint {
     int kind = RX, parent = 0;
-    bool on_path = false, Rp_identity = false;
+    bool Rp_identity = false;
     Mat3 Rp = Mat3::Identity(), Ic = Mat3::Zero();  // placement rotation; inertia at the CoM
     Vec3 pp = Vec3::Zero(), axis = Vec3::Zero(), lever = Vec3::Zero();
     double m = 0;
@@ -400,9 +370,7 @@ class JStarRecursion {
 
   int n_ = 0;
   std::vector<Joint> joints_;  // by Pinocchio joint index (0: the universe, unused)
-  int ee_parent_ = 0;
-  Mat3 ee_R_ = Mat3::Identity();
-  Vec3 ee_p_ = Vec3::Zero();
+  Site ee_;  // the end-effector frame
 };
 
 }  // namespace freefloat

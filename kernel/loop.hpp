@@ -207,23 +207,19 @@ class Loop {
 
   // The post-capture controller after HANDOFF (PostCaptureTick, task_tick.hpp): kind 0
   // joint_damping, 1 reactionless on the combined robot's kernel k (None for kind 0) with the
-  // combined momentum h (6), qd_max, q_lower, q_upper (n each), the gain; handed (ticks, 13 + 2n).
+  // combined momentum h (6), qd_max, q_lower, q_upper (n each), the gain; diag (ticks, 0);
+  // handed (ticks, 13 + 2n). finish: see controller_tick.
   void set_post_capture(int kind, Kernel *k, Vec momentum, Vec qd_max, Vec q_lower, Vec q_upper,
-                        double gain, Buf2 handed) {
+                        double gain, Buf2 diag, Buf2 handed, nb::object finish) {
     const int n = view_n();
     need(momentum.shape(0), 6, "momentum");
     need(handed.shape(0), ticks_, "handed rows");
     need(handed.shape(1), static_cast<size_t>(13 + 2 * n), "handed columns");
     if (k && k->nq() != view_nq()) throw std::invalid_argument("kernel nq != the joints' view nq");
     handed_ = handed;
-    diag0_.assign(1, 0.0);
-    auto c = std::make_unique<PostCaptureTick>(k, n, kind, momentum.data(), vec(qd_max),
-                                               vec(q_lower), vec(q_upper), gain);
-    if (c->n() != n) throw std::invalid_argument("controller n != the joints commanded");
-    cmd_.assign(n, 0.0);
-    ex_.assign(FREE_NV + n, std::nan(""));
-    ctl_ = std::move(c);
-    post_ = true;  // no diagnostics: diag_ stays unset
+    set_controller(std::make_unique<PostCaptureTick>(k, n, kind, momentum.data(), vec(qd_max),
+                                                     vec(q_lower), vec(q_upper), gain),
+                   diag, std::move(finish));
   }
 
   // The built-in RMRC where the lean tick does not cover it (RmrcTaskTick, task_tick.hpp):
@@ -535,7 +531,7 @@ class Loop {
     const double t = d_->time;
     const int j = ref_.row(i, t);
     if (j < 0) return false;
-    double *dg = post_ ? diag0_.data() : diag_.data() + static_cast<size_t>(i) * diag_.shape(1);
+    double *dg = diag_.data() + static_cast<size_t>(i) * diag_.shape(1);
     int kind = FF_COMMAND_RATES;
     std::string message;
     const double *qp = sensors_.empty() ? d_->qpos : sq_.data();
@@ -691,11 +687,8 @@ class Loop {
   int steps_ = 0;
   std::vector<int> sel_;
   int k_ = 0, ticks_done_ = 0;
-  // a controller the kernel calls (tick_controller.hpp) and its reference; post_: the
-  // post-capture tick, without diagnostics (diag0_: its empty row)
+  // a controller the kernel calls (tick_controller.hpp) and its reference
   std::unique_ptr<TickController> ctl_;
-  bool post_ = false;
-  std::vector<double> diag0_;
   std::vector<double> cmd_;
   Buf2 diag_, handed_, expect_;
   ReferenceTable ref_;

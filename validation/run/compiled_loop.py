@@ -122,6 +122,21 @@ def _indices(sel: slice | np.ndarray) -> np.ndarray:
     return np.asarray(sel, dtype=np.int64)
 
 
+def _state_maker(handed: np.ndarray, first: int):
+    """``make_state`` of a Python tick from tick ``first`` on: the state the C++ loop built,
+    recorded as handed (``state_handed``) in ``handed``'s rows first, first + 1, ... (it holds no
+    reference to the loop's owner: the C++ loop keeps it)."""
+    calls = iter(range(first, len(handed)))
+    make = RobotState._make
+
+    def make_state(values: tuple) -> RobotState:
+        state = make(values)
+        np.concatenate(state, out=handed[next(calls)])
+        return state
+
+    return make_state
+
+
 class CompiledLoop:
     """One run's compiled loop on the simulation's buffers (``raw``) and its ``_Tick``."""
 
@@ -209,16 +224,7 @@ class CompiledLoop:
             self.loop.set_library(step, instance, n, self.diag, raw.handed, finish)
         else:
             self.mode = "python"
-            handed, calls = raw.handed, iter(range(len(raw.handed)))
-            make = RobotState._make
-
-            def make_state(values: tuple) -> RobotState:
-                """The state the C++ loop built, recorded as handed (``state_handed``)."""
-                state = make(values)
-                np.concatenate(state, out=handed[next(calls)])
-                return state
-
-            self.loop.set_python(ctl.command, make_state, finish, tick.n)
+            self.loop.set_python(ctl.command, _state_maker(raw.handed, 0), finish, tick.n)
         if tick.joints is not None and self.mode != "python":
             self.loop.set_handed(raw.handed)  # the view handed, as the Python loop records it
         self._sensing(setup, raw)
@@ -258,17 +264,11 @@ class CompiledLoop:
             if post is not None and self.tick.command == post.command else None
         if args is not None:  # a built-in post-capture controller: its tick in the kernel
             self.post = self.setup.scenario.post_capture.type  # e.g. joint_damping
-            self.loop.set_post_capture(*args, self.raw.handed)
+            self.loop.set_post_capture(*args, np.zeros((len(self.raw.expect), 0)),
+                                       self.raw.handed, self._finish_cb)
             return
-        handed, calls = self.raw.handed, iter(range(i, len(self.raw.handed)))
-        make = RobotState._make
-
-        def make_state(values: tuple) -> RobotState:
-            state = make(values)
-            np.concatenate(state, out=handed[next(calls)])
-            return state
-
-        self.loop.set_python(self.tick.command, make_state, self._finish_cb, self.tick.n)
+        self.loop.set_python(self.tick.command, _state_maker(self.raw.handed, i),
+                             self._finish_cb, self.tick.n)
 
     def _sensing(self, setup, raw) -> None:
         """[sensors] and [actuation] into the loop (validation/run/sensing.py's tables, applied
