@@ -152,3 +152,18 @@ def test_momentum_model_checks_can_fail(monkeypatch):
     assert not chk["base_position_momentum_model"]["passed"]
     assert not chk["base_attitude_momentum_model"]["passed"]
     assert not res.passed
+
+
+def test_physics_only_is_the_runs_loop():
+    """The twin a check runs for its reference (``physics_only``: no analysis, no checks) steps
+    the very loop ``run_scenario`` steps: the same buffers bit for bit, the same status."""
+    from freefloat.validation.run.runner import physics_only
+
+    sc = resolve_scenario("seed-line-flexible-zv").with_overrides(duration=1.0)
+    full = run_scenario(sc, write=False, record=False)
+    twin = physics_only(sc)
+    n = full.data.raw.steps + 1
+    assert twin.raw.steps == full.data.raw.steps and twin.raw.status == full.data.raw.status
+    for name in ("t", "qpos", "qvel", "ctrl"):
+        np.testing.assert_array_equal(getattr(twin.raw, name)[:n], getattr(full.data.raw, name)[:n])
+    np.testing.assert_array_equal(twin.t, full.data.raw.t[:n])

@@ -118,12 +118,18 @@ def reference_joint_accel(d) -> tuple[np.ndarray, np.ndarray]:
     ks = np.arange(0, len(t_all), step)
     t = t_all[ks]
     act = lm.actuated
-    qd = np.empty((len(ks), len(act)))
-    for i, k in enumerate(ks):
-        q = np.r_[qpos[k, :7], qpos[k, 7:][act]]
-        st = state_from_mj(q, np.zeros(6 + len(act)))
-        J = rigid.generalized_jacobian(st)[:3]
-        _, v, _ = setup.hand(float(t[i]))
-        qd[i] = np.linalg.solve(J, v)
+    J = np.empty((len(ks), 3, len(act)))
+    if rigid.kernel is not None:  # J* depends on the attitude and the joints only
+        quats = np.ascontiguousarray(qpos[ks, 3:7])
+        joints = np.ascontiguousarray(qpos[ks, 7:][:, act])
+        for i in range(len(ks)):
+            J[i] = rigid.kernel.generalized_jacobian(quats[i], joints[i])[:3]
+    else:
+        for i, k in enumerate(ks):
+            q = np.r_[qpos[k, :7], qpos[k, 7:][act]]
+            J[i] = rigid.generalized_jacobian(state_from_mj(q, np.zeros(6 + len(act))))[:3]
+    batch = getattr(setup.hand, "scalar_batch", None)  # bit for bit the per-time calls
+    v = batch(t)[1] if batch is not None else np.array([setup.hand(float(x))[1] for x in t])
+    qd = np.linalg.solve(J, v[..., None])[..., 0]  # LAPACK's gesv per sample, as one by one
     qdd = np.gradient(qd, t, axis=0)
     return qdd, t

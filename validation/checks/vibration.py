@@ -97,12 +97,12 @@ def _unshaped_run(d: RunData) -> RunData:
     unshaped reference's residual, measured the same way (cached on the setup)."""
     cache = d.setup.__dict__.setdefault("_unshaped_run", {})
     if "data" not in cache:
-        from freefloat.validation.run.runner import run_scenario
+        from freefloat.validation.run.runner import physics_only
 
         s = d.scenario
         sc = s.replace(shaping=None, checks=None).replace(
             checks={n: False for n in _default_names(s)})
-        cache["data"] = run_scenario(sc, write=False, record=False).data
+        cache["data"] = physics_only(sc)  # its qpos is all measure() reads
     return cache["data"]
 
 

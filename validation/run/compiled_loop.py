@@ -314,19 +314,24 @@ class CompiledLoop:
         """Steps k0..k1-1 (the reference tables rebuilt as the loop asks); a code above."""
         while True:
             tabled = self.mode != "python" and (self.handoff is None or self.post != "python")
-            if tabled and self._table_from != k0:
-                self._table(k0, k1)
+            if tabled and not self._table_from <= k0 < k1 <= self._table_to:
+                self._table(k0, max(k1, self.setup.n_steps))
             code = self.loop.run(k0, k1, stop)
             if code == HANDOFF:
                 k0 = self.loop.k
                 self._hand_off(k0)
+                self._table_to = -1  # the post-capture controller gets its own table
                 continue
             if code != RETABLE:
                 return code
             k0 = self.loop.k
-            self._table(k0, k1)
+            self._table(k0, max(k1, self.setup.n_steps))
 
-    _table_from = -1
+    # The table covers steps _table_from.._table_to-1: made once for the rest of the run (not
+    # per batch: one Python evaluation of the references instead of fifty), it stays valid
+    # while MuJoCo's clock is the table's (the kernel compares each tick's time bitwise and
+    # asks for a new table, RETABLE, where it is not).
+    _table_from, _table_to = -1, -1
 
     def _table(self, k0: int, k1: int) -> None:
         """The hand reference at the ticks of steps k0..k1-1, at the times MuJoCo's clock
@@ -368,7 +373,7 @@ class CompiledLoop:
                                 f(a, dtype=float), f(R, dtype=float), f(w, dtype=float),
                                 f(dw, dtype=float), f(q, dtype=float), f(qd, dtype=float),
                                 f(qdd, dtype=float))
-        self._table_from = k0
+        self._table_from, self._table_to = k0, k1
 
     def finish(self) -> None:
         """Into ``raw``: the tick costs, the built-in's diagnostics as columns, the tick

@@ -166,6 +166,25 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
             raise
 
 
+def physics_only(scenario: Scenario) -> RunData:
+    """The closed loop of ``scenario`` alone: prepared and run as :func:`run_scenario` runs it
+    (the same loop, the same non-finite tail trimmed, MuJoCo's warnings captured), with no
+    analysis, checks, recording or outputs. For a check's reference twin that reads only the
+    physics-rate buffers (``raw``) and the setup (e.g. the unshaped run of a shaped one); its
+    ``cols`` hold only ``t`` (the physics-rate times [s]) and its conservation figures are
+    zeros, so nothing else may be read from it."""
+    setup = prepare(scenario)
+    sim = Simulation(setup)
+    every = max(1, min(BATCH_STEPS, setup.n_steps // 50 or 1))
+    with mj_adapter.captured_warnings(sim.raw.warnings):
+        for _ in sim.batches(None, every=every):
+            pass
+    raw = sim.raw
+    _trim_to_finite(raw)
+    return RunData({"t": raw.t[:raw.steps + 1].copy()}, scenario, setup, raw, np.zeros(2),
+                   np.zeros(3))
+
+
 #: a check's ``evaluated_on`` (and the table's and report's word) when a run stopped at tick 0
 NO_SAMPLES = "no samples: the run stopped at tick 0, before its first step; not evaluated"
 
