@@ -197,6 +197,23 @@ class OrientationPath:
         w_world = self.R_start @ axis_angle
         return R, float(ds) / self.duration * w_world, float(dds) / self.duration**2 * w_world
 
+    def scalar_batch(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The scalar call at every time of ``t`` (k,) [s], bit for bit (the same operations
+        in the same order; log3 once, exp3 and the 3x3 product per time as the scalar call
+        makes them): (k, 3, 3) R_world_des, (k, 3) w_des [rad/s], (k, 3) dw_des [rad/s^2]."""
+        t = np.asarray(t, dtype=float)
+        k = len(t)
+        if self.R_end is None:
+            return np.tile(self.R_start, (k, 1, 1)), np.zeros((k, 3)), np.zeros((k, 3))
+        axis_angle = pin.log3(self.R_start.T @ self.R_end)
+        s, ds, dds = self.profile.scalar_batch(t / self.duration)
+        R = np.empty((k, 3, 3))
+        for i, x in enumerate(s.tolist()):
+            R[i] = self.R_start @ pin.exp3(x * axis_angle)
+        w_world = self.R_start @ axis_angle
+        return R, (ds / self.duration)[:, None] * w_world, \
+            (dds / self.duration**2)[:, None] * w_world
+
 
 def orientation_error(R_des: np.ndarray, R: np.ndarray) -> np.ndarray:
     """Rotation-vector error on SO(3), world axes: log(R_des R^T) [rad] (zero iff R = R_des)."""

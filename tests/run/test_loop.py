@@ -315,6 +315,26 @@ def test_batch_joint_path_and_shaped_references_are_bitwise_the_scalar_call(kind
 
 
 @pytest.mark.parametrize("kind", ["quintic", "cycloidal", "trapezoidal"])
+@pytest.mark.parametrize("moves", [True, False])
+def test_batch_orientation_path_is_bitwise_the_scalar_call(kind, moves):
+    """OrientationPath.scalar_batch (a pose task's table) is the scalar call per tick, bit for
+    bit: R_world_des, w_des and dw_des before, inside and after the slerp; a held attitude."""
+    import pinocchio as pin
+
+    from freefloat.controller.trajectory import OrientationPath, SpeedProfile
+
+    rng = np.random.default_rng(5)
+    R0, R1 = pin.exp3(rng.normal(size=3)), pin.exp3(rng.normal(size=3))
+    path = OrientationPath(R0, R1 if moves else None, 2.3, SpeedProfile(kind, 0.3))
+    t = np.r_[rng.uniform(-0.5, 3.0, 2000), 0.0, 2.3, np.nextafter(0.0, 1), np.nextafter(2.3, 0)]
+    batch = path.scalar_batch(t)
+    assert [b.shape for b in batch] == [(len(t), 3, 3), (len(t), 3), (len(t), 3)]
+    for i, ti in enumerate(t.tolist()):
+        for b, o in zip(batch, path(ti), strict=True):
+            assert np.array_equal(b[i], o), (kind, ti)
+
+
+@pytest.mark.parametrize("kind", ["quintic", "cycloidal", "trapezoidal"])
 @pytest.mark.parametrize("n_waypoints", [1, 2, 4])
 def test_batch_joint_path_is_bitwise_the_scalar_call(kind, n_waypoints):
     """JointPath.scalar_batch (a loop tabulating a prescribed joint path's ticks at once) is

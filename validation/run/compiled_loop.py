@@ -354,6 +354,13 @@ class CompiledLoop:
                 and len(times):  # OrientationPath: scalar
             Rs, ws, dws = [], [], []
             for h, o in zip(hands, orients, strict=True):
+                batch = getattr(o, "scalar_batch", None)  # bit for bit the per-tick calls
+                if batch is not None:
+                    Rk, wk, dwk = batch(times - h.start_time)
+                    Rs.append(Rk.reshape(len(times), 9))
+                    ws.append(wk)
+                    dws.append(dwk)
+                    continue
                 Rw = [o(float(x) - h.start_time) for x in times]
                 Rs.append(np.array([np.ascontiguousarray(r[0]).ravel() for r in Rw]))
                 ws.append(np.array([r[1] for r in Rw], dtype=float))
