@@ -223,6 +223,28 @@ def test_check_refuses_a_bad_file_before_running_anything(tmp_path, freefloat):
     assert "planar-1dof-sweep: completed" not in p.stdout
 
 
+def test_a_refused_file_ends_the_workers_started_before_it(tmp_path, process_group):
+    """The workers start while the parent parses the scenarios (their imports overlap it): a
+    file refused then (exit 2) ends them, none outlives the check."""
+    import subprocess
+    import time
+
+    from conftest import FREEFLOAT
+
+    from freefloat.validation.view.rerun.viewer import group_members
+
+    good = _write(tmp_path, shipped_scenario_text("planar-1dof-sweep"), "good.toml")
+    bad = _write(tmp_path, "name = 1\n", "bad.toml")
+    proc = process_group.start([FREEFLOAT, "check", str(good), str(bad), "--jobs", "2"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 2, err
+    assert "bad.toml" in err and "Traceback" not in err, err
+    assert "planar-1dof-sweep: completed" not in out
+    time.sleep(0.5)
+    assert group_members(proc.pid) == []  # no worker outlived it
+
+
 # ---------------------------------------------------------------- memory
 def test_a_run_whose_memory_would_explode_is_refused_with_the_estimate(freefloat):
     """``duration = 9000`` meant as ms reached 12 GB; now refused up front, saying why."""

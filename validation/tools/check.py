@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 from pathlib import Path
 
 from freefloat.validation.tools.args import EXIT_FAIL, EXIT_OK, kernel_mode, scenario_of
@@ -12,10 +13,13 @@ from freefloat.validation.tools.tables import check_verdict, print_checks
 
 
 def check_one(job: tuple) -> dict:
-    """Run one scenario of ``freefloat check`` (in a worker process); return its summary."""
+    """Run one scenario of ``freefloat check`` (in a worker process); return its summary.
+    ``job``: (scenario, output directory or None, prove[, provenance snapshot])."""
     from freefloat.validation.run.runner import run_scenario
 
-    sc, out, prove = job
+    sc, out, prove, *snapshot = job
+    if snapshot and snapshot[0] is not None:
+        _worker_init(snapshot[0])
     return run_scenario(sc, out, write=out is not None, record=out is not None,
                         prove=prove).summary
 
@@ -27,49 +31,69 @@ def _worker_init(snapshot: dict) -> None:
     freeze_provenance(snapshot)
 
 
+def _worker_start() -> None:
+    """A worker's start: the run's modules imported now, while the parent is still reading the
+    scenarios (~0.7 s per fresh interpreter that would otherwise come before the first run)."""
+    import freefloat.validation.run.runner  # noqa: F401
+
+
+def _ready() -> None:
+    """A no-op job: its submission makes the pool start one more worker."""
+
+
 class CheckInterrupted(KeyboardInterrupt):
     """Ctrl-C or SIGTERM during a parallel check: the workers were ended."""
 
 
-def run_parallel(jobs: list, workers: int, snapshot: dict | None = None) -> list[dict]:
-    """Run the jobs on ``workers`` spawned processes (a clean interpreter each: no engine state
-    inherited through fork); the summaries in job order. On Ctrl-C or SIGTERM every worker is
-    ended (not left running its scenario) before the interrupt goes on. ``snapshot``: the
-    provenance every run reports (:func:`~freefloat.validation.results.outputs.provenance`,
-    asked per run if None)."""
+def start_pool(workers: int):
+    """``workers`` spawned worker processes (a clean interpreter each: no engine state
+    inherited through fork), started now: each imports the run's modules at once
+    (:func:`_worker_start`) and runs its BLAS on one thread (validation/run/threads.py)."""
     import multiprocessing
-    import signal
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import ProcessPoolExecutor
 
     from freefloat.validation.run.threads import one_blas_thread_per_worker
 
-    def on_term(signum, frame):
-        raise KeyboardInterrupt
+    ex = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=_worker_start)
+    with one_blas_thread_per_worker():  # the environment each process is spawned with
+        for _ in range(workers):  # the pool starts a process per submission, up to workers
+            ex.submit(_ready)
+    return ex
 
-    old = signal.signal(signal.SIGTERM, on_term)
-    init = {"initializer": _worker_init, "initargs": (snapshot,)} if snapshot else {}
-    ex = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"), **init)
+
+def end_pool(ex) -> None:
+    """End every worker of ``ex`` now (not after its current job) and wait for them."""
+    for proc in list((getattr(ex, "_processes", None) or {}).values()):  # None once shut down
+        proc.kill()
+    ex.shutdown(wait=True, cancel_futures=True)
+
+
+def run_parallel(jobs: list, workers: int, snapshot: dict | None = None, pool=None
+                 ) -> list[dict]:
+    """Run the jobs on ``workers`` worker processes (``pool``, from :func:`start_pool`, or a
+    new one); the summaries in job order. On Ctrl-C or SIGTERM every worker is ended (not left
+    running its scenario) before the interrupt goes on. ``snapshot``: the provenance every run
+    reports (:func:`~freefloat.validation.results.outputs.provenance`, asked per run if
+    None)."""
+    from concurrent.futures import as_completed
+
+    ex = pool if pool is not None else start_pool(workers)
+    old = signal.signal(signal.SIGTERM, _on_term)
     done: dict[int, dict] = {}
-    blas = one_blas_thread_per_worker()  # the pool starts its processes as jobs are submitted
-    blas.__enter__()
     try:
-        futures = {ex.submit(check_one, job): i for i, job in enumerate(jobs)}
+        futures = {ex.submit(check_one, (*job[:3], snapshot)): i for i, job in enumerate(jobs)}
         for f in as_completed(futures):
             done[futures[f]] = f.result()
     except KeyboardInterrupt:
         # the executor has no public way to stop a running task: end its processes
-        for proc in list(getattr(ex, "_processes", {}).values()):
-            proc.kill()
-        ex.shutdown(wait=True, cancel_futures=True)
+        end_pool(ex)
         raise CheckInterrupted(f"{len(done)} of {len(jobs)} scenarios had finished") from None
     except BaseException:  # bad input found in a worker (exit 2): the others are ended too
-        for proc in list(getattr(ex, "_processes", {}).values()):
-            proc.kill()
-        ex.shutdown(wait=True, cancel_futures=True)
+        end_pool(ex)
         raise
     finally:
         signal.signal(signal.SIGTERM, old)
-        blas.__exit__(None, None, None)
     ex.shutdown()
     return [done[i] for i in range(len(jobs))]
 
@@ -77,10 +101,38 @@ def run_parallel(jobs: list, workers: int, snapshot: dict | None = None) -> list
 def cmd_check(args: argparse.Namespace) -> int:
     from freefloat.validation.scenario import shipped_scenarios
 
-    kernel_mode(args)
+    kernel_mode(args)  # before the pool: its workers read the mode from the environment
     root = Path(args.out) if args.out else None
-    # every scenario is parsed (and refused, exit 2) before anything runs
     names = args.scenarios or list(shipped_scenarios())
+    if args.jobs is not None and args.jobs < 1:
+        from freefloat.validation.errors import UsageError
+
+        raise UsageError(f"--jobs {args.jobs}: must be >= 1 (worker processes).")
+    workers = min(len(names), args.jobs or os.cpu_count() or 1)
+    # the workers start (and import) while every scenario is parsed here; a refused one
+    # (exit 2) ends them before anything runs
+    pool = None
+    old = signal.signal(signal.SIGTERM, _on_term) if workers > 1 else None
+    try:
+        pool = start_pool(workers) if workers > 1 else None
+        return _check(args, root, names, workers, pool)
+    except BaseException:  # bad input, Ctrl-C or SIGTERM (also while parsing): workers ended
+        if pool is not None:
+            end_pool(pool)
+        raise
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGTERM, old)
+
+
+def _on_term(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _check(args: argparse.Namespace, root: Path | None, names: list[str], workers: int,
+           pool) -> int:
+    from freefloat.validation.scenario import shipped_scenarios
+
     scenarios = [scenario_of(args, n) for n in names]
     labels = [sc.name if n in shipped_scenarios() else n for sc, n in
               zip(scenarios, names, strict=True)]
@@ -88,16 +140,11 @@ def cmd_check(args: argparse.Namespace) -> int:
         labels = [f"{i + 1}-{lb}" for i, lb in enumerate(labels)]
     jobs = [(sc, (root / Path(lb).stem) if root else None, args.prove)
             for sc, lb in zip(scenarios, labels, strict=True)]
-    if args.jobs is not None and args.jobs < 1:
-        from freefloat.validation.errors import UsageError
-
-        raise UsageError(f"--jobs {args.jobs}: must be >= 1 (worker processes).")
-    workers = min(len(jobs), args.jobs or os.cpu_count() or 1)
     from freefloat.validation.results.outputs import frozen_provenance
 
     with frozen_provenance() as snapshot:  # one git state for the whole check
         if workers > 1:
-            summaries = run_parallel(jobs, workers, snapshot)
+            summaries = run_parallel(jobs, workers, snapshot, pool)
         else:
             summaries = []
             for job in jobs:
