@@ -114,7 +114,7 @@ KERNEL = Extension(
     sources=["kernel/kernel_model.cpp", "kernel/bind_analysis.cpp", "kernel/nanobind_core.cpp",
              "kernel/dynamics.cpp",
              "kernel/bind_loop.cpp", "kernel/bind_model.cpp", "kernel/bind_state.cpp",
-             "kernel/bind_target.cpp", "kernel/module.cpp"],
+             "kernel/bind_target.cpp", "kernel/bind_samples.cpp", "kernel/module.cpp"],
     # the headers the units include: all rebuilt when one changes (MANIFEST.in ships them)
     depends=["kernel/common.hpp", "kernel/kernel_model.hpp", "kernel/jstar.hpp",
              "kernel/pybuf.hpp", "kernel/analysis.hpp", "kernel/loop.hpp", "kernel/state.hpp",

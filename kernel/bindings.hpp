@@ -9,6 +9,8 @@
 //   bind_target.cpp   a free target's torque-free attitude by RK4 (controller/target_motion.py)
 //   bind_loop.cpp     class Loop, the closed loop in C++ (loop.hpp; only with
 //                     FREEFLOAT_WITH_MUJOCO)
+//   bind_samples.cpp  mujoco_samples: MuJoCo's read-outs at the recorded states (only with
+//                     FREEFLOAT_WITH_MUJOCO)
 
 #pragma once
 
@@ -19,4 +21,5 @@ void bind_state(nanobind::module_ &m);
 void bind_target(nanobind::module_ &m);
 #ifdef FREEFLOAT_WITH_MUJOCO
 void bind_loop(nanobind::module_ &m);
+void bind_samples(nanobind::module_ &m);
 #endif

@@ -25,5 +25,6 @@ NB_MODULE(_kernel, m) {
   bind_target(m);  // torque_free_steps, torque_free_predict
 #ifdef FREEFLOAT_WITH_MUJOCO
   bind_loop(m);  // class Loop
+  bind_samples(m);  // mujoco_samples
 #endif
 }

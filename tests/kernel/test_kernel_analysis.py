@@ -7,7 +7,9 @@ per-sample Pinocchio loop of ``Analysis._pinocchio_samples``). So the trajectory
 every difference is the analysis's own arithmetic.
 
 Tolerances, from the numerics:
-- MuJoCo's read-outs are computed by the same code on both paths: bitwise equal.
+- MuJoCo's read-outs are the same MuJoCo calls on the same MjData on both paths (the
+  kernel's ``mujoco_samples`` in one crossing, the Python loop of
+  ``Analysis._mujoco_samples``): bitwise equal.
 - The per-sample analytic values (J* qd + drift, J_base qd + drift, A_m qd, I_G^-1 L0, the
   momentum of the state) are the same formulas summed in another order (Eigen in the kernel,
   numpy/OpenBLAS and Pinocchio's bindings in Python): a few ulp of the size of the terms, i.e.
@@ -196,13 +198,23 @@ def test_incremental_process_is_the_one_call_process():
             np.testing.assert_array_equal(inc[col], one[col], err_msg=col)
 
 
-def test_mujoco_samples_are_bitwise_the_adapter_read_outs():
-    """The lean MuJoCo side (copies per sample, the rest vectorised) against the per-sample
-    reference routines of mj_adapter at the same states: the same bits (both paths use it)."""
+@pytest.mark.parametrize("compiled", [True, False])
+def test_mujoco_samples_are_bitwise_the_adapter_read_outs(compiled):
+    """The lean MuJoCo side (copies per sample, in the kernel's ``mujoco_samples`` or the
+    Python loop, the rest vectorised) against the per-sample reference routines of mj_adapter
+    at the same states: the same bits."""
     setup, raw = _run("seed-line-offset", 0.5)
     a = Analysis(setup, raw)
     rec = list(range(0, raw.steps + 1, setup.rec_every))
-    got = a._mujoco_samples(rec)
+    kern = setup.lm.robot.kernel
+    assert (analysis_mod._compiled_samples(setup.lm.robot) is not None) == (kernel._kernel
+                                                                           is not None)
+    if not compiled:
+        setup.lm.robot.kernel = None  # the Python loop
+    try:
+        got = a._mujoco_samples(rec)
+    finally:
+        setup.lm.robot.kernel = kern
     m, d, sid = a.m, a.d, setup.lm.mj_ee_site_id
     for i, k in enumerate(rec):
         a._set(k)

@@ -141,6 +141,14 @@ class Analysis:
             mujoco.mj_kinematics, mujoco.mj_comPos, mujoco.mj_comVel, mujoco.mj_subtreeVel,
             mujoco.mj_objectVelocity)
         SITE, BODY = mujoco.mjtObj.mjOBJ_SITE, mujoco.mjtObj.mjOBJ_BODY
+        route = _compiled_samples(self.robot)
+        if route is not None:  # the same calls on the same MjData in one crossing
+            f = np.ascontiguousarray
+            route[0](m._address, d._address, route[1], f(raw_qpos[rec]), f(raw_qvel[rec]),
+                     sid, bid, root, orient, lin, ang, com, res_site, res_body,
+                     site_pos.reshape(k, -1), ee_mat, xpos.reshape(k, -1),
+                     xquat.reshape(k, -1), xipos)
+            rec = []  # nothing left for the Python loop below (the reference)
         for i, r in enumerate(rec):
             qpos[:], qvel[:] = raw_qpos[r], raw_qvel[r]
             kinematics(m, d)
@@ -357,6 +365,21 @@ class Analysis:
         out = registry.evaluate(data, tolerances)
         self.reference_values = data.references
         return out
+
+
+def _compiled_samples(robot) -> tuple | None:
+    """(the kernel's ``mujoco_samples``, the path of the libmujoco it calls) where the robot
+    has a kernel built with MuJoCo's headers and the loaded library is found; None: the
+    Python loop of :meth:`Analysis._mujoco_samples` (the reference) runs."""
+    from freefloat.controller import kernel
+
+    fn = getattr(kernel._kernel, "mujoco_samples", None)
+    if robot.kernel is None or fn is None:
+        return None
+    from freefloat.validation.run.compiled_loop import libmujoco
+
+    lib = libmujoco()
+    return (fn, str(lib)) if lib is not None else None
 
 
 def tick_dynamics(setup: RunSetup, raw: RawRun, d: mujoco.MjData) -> dict[str, np.ndarray]:

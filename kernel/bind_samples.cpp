@@ -1,0 +1,131 @@
+// kernel/bind_samples.cpp: MuJoCo's read-outs at a run's recorded states in one crossing
+// (validation/analysis/samples.py, Analysis._mujoco_samples, is the reference and the fallback;
+// compiled only with FREEFLOAT_WITH_MUJOCO).
+//
+// Per sample the same MuJoCo calls in the same order on the same scratch mjData as the Python
+// loop (qpos and qvel written, mj_kinematics, mj_comPos, mj_comVel, mj_subtreeVel, then
+// mj_objectVelocity of the end-effector site and of the base body in world axes), and the same
+// fields copied out: the same functions on the same data, so the same bits
+// (tests/kernel/test_kernel_analysis.py compares them). MuJoCo is the library the `mujoco`
+// Python package loaded (dlopen RTLD_NOLOAD of the path Python passes, as kernel/loop.hpp does),
+// on the mjModel/mjData that the Python bindings own; a library of another version than the
+// headers' is refused (RuntimeError: Python runs its own loop).
+
+#ifdef FREEFLOAT_WITH_MUJOCO
+
+#include <dlfcn.h>
+
+#include <cstdint>
+#include <cstring>
+#include <stdexcept>
+#include <string>
+
+#include <mujoco/mujoco.h>
+
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/string.h>
+
+#include "bindings.hpp"
+
+namespace nb = nanobind;
+
+namespace {
+
+using In2 = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+using Out2 = nb::ndarray<double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+
+struct Api {
+  void (*kinematics)(const mjModel *, mjData *) = nullptr;
+  void (*com_pos)(const mjModel *, mjData *) = nullptr;
+  void (*com_vel)(const mjModel *, mjData *) = nullptr;
+  void (*subtree_vel)(const mjModel *, mjData *) = nullptr;
+  void (*object_velocity)(const mjModel *, const mjData *, int, int, mjtNum *, int) = nullptr;
+};
+
+template <typename F>
+void take(void *lib, const char *name, F &f, const std::string &path) {
+  void *s = dlsym(lib, name);
+  if (!s) throw std::runtime_error(std::string(name) + " not found in " + path);
+  f = reinterpret_cast<F>(s);
+}
+
+Api load(const std::string &path) {
+  void *lib = dlopen(path.c_str(), RTLD_NOW | RTLD_NOLOAD);
+  if (!lib) throw std::runtime_error(path + " is not loaded in this process (import mujoco first)");
+  int (*version)() = nullptr;
+  take(lib, "mj_version", version, path);
+  if (version() != mjVERSION_HEADER) {
+    dlclose(lib);
+    throw std::runtime_error("the loaded MuJoCo is version " + std::to_string(version()) +
+                             ", the kernel was built against " +
+                             std::to_string(mjVERSION_HEADER));
+  }
+  Api a;
+  take(lib, "mj_kinematics", a.kinematics, path);
+  take(lib, "mj_comPos", a.com_pos, path);
+  take(lib, "mj_comVel", a.com_vel, path);
+  take(lib, "mj_subtreeVel", a.subtree_vel, path);
+  take(lib, "mj_objectVelocity", a.object_velocity, path);
+  dlclose(lib);  // balances this dlopen; the library stays loaded (the bindings hold it)
+  return a;
+}
+
+void need(const Out2 &x, size_t rows, size_t cols, const char *what) {
+  if (x.shape(0) != rows || x.shape(1) != cols)
+    throw std::invalid_argument(std::string(what) + ": expected (" + std::to_string(rows) +
+                                ", " + std::to_string(cols) + ")");
+}
+
+// Into the outputs (one row per sample of qpos (k, nq), qvel (k, nv)): the root's subtree
+// linear velocity, angular momentum and CoM (k, 3); MuJoCo's [w; v] of the site `sid` and of
+// the body `bid` (k, 6); every site's position (k, 3 nsite); the site's xmat (k, 9) where
+// `orient` (else 0 rows); every body's xpos (k, 3 nbody), xquat (k, 4 nbody); the body's
+// xipos (k, 3).
+void mujoco_samples(uintptr_t m_addr, uintptr_t d_addr, const std::string &lib, In2 qpos,
+                    In2 qvel, int sid, int bid, int root, bool orient, Out2 lin, Out2 ang,
+                    Out2 com, Out2 res_site, Out2 res_body, Out2 site_pos, Out2 ee_mat,
+                    Out2 xpos, Out2 xquat, Out2 xipos) {
+  static std::string loaded;
+  static Api api;
+  if (loaded != lib) api = load(lib), loaded = lib;
+  const mjModel *m = reinterpret_cast<const mjModel *>(m_addr);
+  mjData *d = reinterpret_cast<mjData *>(d_addr);
+  const size_t k = qpos.shape(0), nq = static_cast<size_t>(m->nq),
+               nv = static_cast<size_t>(m->nv);
+  if (qpos.shape(1) != nq || qvel.shape(0) != k || qvel.shape(1) != nv)
+    throw std::invalid_argument("qpos (k, nq) and qvel (k, nv) of the model");
+  if (sid < 0 || sid >= m->nsite || bid < 0 || bid >= m->nbody || root < 0 || root >= m->nbody)
+    throw std::invalid_argument("site or body id out of the model");
+  const size_t nsite = static_cast<size_t>(m->nsite), nbody = static_cast<size_t>(m->nbody);
+  need(lin, k, 3, "lin"), need(ang, k, 3, "ang"), need(com, k, 3, "com");
+  need(res_site, k, 6, "res_site"), need(res_body, k, 6, "res_body");
+  need(site_pos, k, 3 * nsite, "site_pos"), need(ee_mat, orient ? k : 0, 9, "ee_mat");
+  need(xpos, k, 3 * nbody, "xpos"), need(xquat, k, 4 * nbody, "xquat");
+  need(xipos, k, 3, "xipos");
+  const size_t B = sizeof(mjtNum);
+  for (size_t i = 0; i < k; ++i) {
+    std::memcpy(d->qpos, qpos.data() + i * nq, nq * B);
+    std::memcpy(d->qvel, qvel.data() + i * nv, nv * B);
+    api.kinematics(m, d);
+    api.com_pos(m, d);
+    api.com_vel(m, d);
+    api.subtree_vel(m, d);  // subtree_linvel/angmom: not filled by mj_forward/mj_step
+    api.object_velocity(m, d, mjOBJ_SITE, sid, res_site.data() + 6 * i, 0);
+    api.object_velocity(m, d, mjOBJ_BODY, bid, res_body.data() + 6 * i, 0);
+    std::memcpy(lin.data() + 3 * i, d->subtree_linvel + 3 * root, 3 * B);
+    std::memcpy(ang.data() + 3 * i, d->subtree_angmom + 3 * root, 3 * B);
+    std::memcpy(com.data() + 3 * i, d->subtree_com + 3 * root, 3 * B);
+    std::memcpy(site_pos.data() + 3 * nsite * i, d->site_xpos, 3 * nsite * B);
+    std::memcpy(xpos.data() + 3 * nbody * i, d->xpos, 3 * nbody * B);
+    std::memcpy(xquat.data() + 4 * nbody * i, d->xquat, 4 * nbody * B);
+    std::memcpy(xipos.data() + 3 * i, d->xipos + 3 * bid, 3 * B);
+    if (orient) std::memcpy(ee_mat.data() + 9 * i, d->site_xmat + 9 * sid, 9 * B);
+  }
+}
+
+}  // namespace
+
+void bind_samples(nb::module_ &m) { m.def("mujoco_samples", &mujoco_samples); }
+
+#endif  // FREEFLOAT_WITH_MUJOCO
