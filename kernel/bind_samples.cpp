@@ -1,6 +1,8 @@
 // kernel/bind_samples.cpp: MuJoCo's read-outs at a run's recorded states in one crossing
 // (validation/analysis/samples.py, Analysis._mujoco_samples, is the reference and the fallback;
-// compiled only with FREEFLOAT_WITH_MUJOCO).
+// mujoco_maps: the site Jacobian and momentum matrix per state that
+// validation/checks/controller.py's jstar_errors compares J* with; compiled only with
+// FREEFLOAT_WITH_MUJOCO).
 //
 // Per sample the same MuJoCo calls in the same order on the same scratch mjData as the Python
 // loop (qpos and qvel written, mj_kinematics, mj_comPos, mj_comVel, mj_subtreeVel, then
@@ -41,6 +43,9 @@ struct Api {
   void (*com_vel)(const mjModel *, mjData *) = nullptr;
   void (*subtree_vel)(const mjModel *, mjData *) = nullptr;
   void (*object_velocity)(const mjModel *, const mjData *, int, int, mjtNum *, int) = nullptr;
+  void (*jac_site)(const mjModel *, const mjData *, mjtNum *, mjtNum *, int) = nullptr;
+  void (*jac_subtree_com)(const mjModel *, mjData *, mjtNum *, int) = nullptr;
+  void (*angmom_mat)(const mjModel *, mjData *, mjtNum *, int) = nullptr;
 };
 
 template <typename F>
@@ -67,6 +72,9 @@ Api load(const std::string &path) {
   take(lib, "mj_comVel", a.com_vel, path);
   take(lib, "mj_subtreeVel", a.subtree_vel, path);
   take(lib, "mj_objectVelocity", a.object_velocity, path);
+  take(lib, "mj_jacSite", a.jac_site, path);
+  take(lib, "mj_jacSubtreeCom", a.jac_subtree_com, path);
+  take(lib, "mj_angmomMat", a.angmom_mat, path);
   dlclose(lib);  // balances this dlopen; the library stays loaded (the bindings hold it)
   return a;
 }
@@ -82,13 +90,18 @@ void need(const Out2 &x, size_t rows, size_t cols, const char *what) {
 // the body `bid` (k, 6); every site's position (k, 3 nsite); the site's xmat (k, 9) where
 // `orient` (else 0 rows); every body's xpos (k, 3 nbody), xquat (k, 4 nbody); the body's
 // xipos (k, 3).
+const Api &api_of(const std::string &lib) {
+  static std::string loaded;
+  static Api api;
+  if (loaded != lib) api = load(lib), loaded = lib;
+  return api;
+}
+
 void mujoco_samples(uintptr_t m_addr, uintptr_t d_addr, const std::string &lib, In2 qpos,
                     In2 qvel, int sid, int bid, int root, bool orient, Out2 lin, Out2 ang,
                     Out2 com, Out2 res_site, Out2 res_body, Out2 site_pos, Out2 ee_mat,
                     Out2 xpos, Out2 xquat, Out2 xipos) {
-  static std::string loaded;
-  static Api api;
-  if (loaded != lib) api = load(lib), loaded = lib;
+  const Api &api = api_of(lib);
   const mjModel *m = reinterpret_cast<const mjModel *>(m_addr);
   mjData *d = reinterpret_cast<mjData *>(d_addr);
   const size_t k = qpos.shape(0), nq = static_cast<size_t>(m->nq),
@@ -124,8 +137,39 @@ void mujoco_samples(uintptr_t m_addr, uintptr_t d_addr, const std::string &lib, 
   }
 }
 
+// Into J (k, 6 nv) and A (k, 6 nv), per configuration of qpos (k, nq), as
+// validation/checks/controller.py's jstar_errors reads them one by one (mj_kinematics,
+// mj_comPos, then mj_adapter.site_jacobian: mj_jacSite [jacp; jacr] of the site `sid`, and
+// mj_adapter.momentum_matrix: mj_jacSubtreeCom of the world body times the total mass, then
+// mj_angmomMat), row-major (6, nv) blocks acting on MuJoCo's qvel.
+void mujoco_maps(uintptr_t m_addr, uintptr_t d_addr, const std::string &lib, In2 qpos, int sid,
+                 Out2 J, Out2 A) {
+  const Api &api = api_of(lib);
+  const mjModel *m = reinterpret_cast<const mjModel *>(m_addr);
+  mjData *d = reinterpret_cast<mjData *>(d_addr);
+  const size_t k = qpos.shape(0), nq = static_cast<size_t>(m->nq),
+               nv = static_cast<size_t>(m->nv);
+  if (qpos.shape(1) != nq) throw std::invalid_argument("qpos (k, nq) of the model");
+  if (sid < 0 || sid >= m->nsite) throw std::invalid_argument("site id out of the model");
+  need(J, k, 6 * nv, "J"), need(A, k, 6 * nv, "A");
+  const mjtNum mass = m->body_subtreemass[0];
+  for (size_t i = 0; i < k; ++i) {
+    std::memcpy(d->qpos, qpos.data() + i * nq, nq * sizeof(mjtNum));
+    api.kinematics(m, d);
+    api.com_pos(m, d);
+    mjtNum *Ji = J.data() + 6 * nv * i, *Ai = A.data() + 6 * nv * i;
+    api.jac_site(m, d, Ji, Ji + 3 * nv, sid);
+    api.jac_subtree_com(m, d, Ai, 0);
+    for (size_t c = 0; c < 3 * nv; ++c) Ai[c] *= mass;
+    api.angmom_mat(m, d, Ai + 3 * nv, 0);
+  }
+}
+
 }  // namespace
 
-void bind_samples(nb::module_ &m) { m.def("mujoco_samples", &mujoco_samples); }
+void bind_samples(nb::module_ &m) {
+  m.def("mujoco_samples", &mujoco_samples);
+  m.def("mujoco_maps", &mujoco_maps);
+}
 
 #endif  // FREEFLOAT_WITH_MUJOCO

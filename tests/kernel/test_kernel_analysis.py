@@ -226,3 +226,22 @@ def test_mujoco_samples_are_bitwise_the_adapter_read_outs(compiled):
         np.testing.assert_array_equal(got["com"][i], d.subtree_com[0])
         np.testing.assert_array_equal(got["ee"][i], d.site_xpos[sid])
         np.testing.assert_array_equal(got["xquat"][i], d.xquat[1:])
+
+
+@pytest.mark.parametrize("name", ["seed-line-offset", "dual-arm-lines", "seed-target-line"])
+def test_controller_jstar_maps_are_bitwise_the_python_calls(name, monkeypatch):
+    """controller_jstar's MuJoCo side (the site Jacobian and momentum matrix per compared
+    sample): the kernel's ``mujoco_maps`` in one crossing against the per-sample Python calls
+    of mj_adapter, the same MuJoCo functions: the same errors, bit for bit (h != 0, two hands,
+    a target scene whose reference model is the robot's alone)."""
+    from freefloat.validation.checks import controller as ctl
+    from freefloat.validation.run.runner import run_scenario
+
+    assert ctl._compiled_maps() is not None
+    data = run_scenario(freefloat.load(name).with_overrides(duration=1.0), write=False,
+                        record=False).data
+    compiled = ctl.jstar_errors(data)
+    monkeypatch.setattr(ctl, "_compiled_maps", lambda: None)
+    python = ctl.jstar_errors(data)
+    assert np.isfinite(compiled[0]) and compiled[0] < 1e-10
+    np.testing.assert_array_equal(compiled, python)

@@ -96,16 +96,23 @@ def jstar_errors(d: RunData, robot: FreeFloatingRobot | None = None) -> tuple[fl
     # state_from_mj's: ~4x cheaper per sample), else the Python function with the joints
     convert = state_converter() if joints is None else (
         lambda qpos, qvel: state_from_mj(qpos, qvel, joints))
+    Q = np.tile(ref.qpos0, (n_s, 1))  # the reference model's configurations
     for i, k in enumerate(ks):
         state = convert(raw.qpos[k], raw.qvel[k])
         J_c[i], drift_c[i], _, _ = robot.task_terms(state, h)
-        rd.qpos[:] = ref.qpos0
-        rd.qpos[:FREE_NQ] = raw.qpos[k][:FREE_NQ]
-        rd.qpos[qadr] = state.q
-        mujoco.mj_kinematics(ref, rd)
-        mujoco.mj_comPos(ref, rd)
-        mj_adapter.site_jacobian(ref, rd, sid, out=J_site[i])
-        mj_adapter.momentum_matrix(ref, rd, out=A[i])
+        Q[i, :FREE_NQ] = raw.qpos[k][:FREE_NQ]
+        Q[i, qadr] = state.q
+    maps = _compiled_maps()
+    if maps is not None:  # the same MuJoCo calls on the same MjData, in one crossing
+        maps[0](ref._address, rd._address, maps[1], Q, sid, J_site.reshape(n_s, -1),
+                A.reshape(n_s, -1))
+    else:  # the reference
+        for i in range(n_s):
+            rd.qpos[:] = Q[i]
+            mujoco.mj_kinematics(ref, rd)
+            mujoco.mj_comPos(ref, rd)
+            mj_adapter.site_jacobian(ref, rd, sid, out=J_site[i])
+            mj_adapter.momentum_matrix(ref, rd, out=A[i])
     J_mj = mj_adapter.jstar_from_maps(J_site, A)[:, :, cols]
     if not (np.all(np.isfinite(J_c)) and np.all(np.isfinite(J_mj))):
         return float("nan"), float("nan")
@@ -118,6 +125,21 @@ def jstar_errors(d: RunData, robot: FreeFloatingRobot | None = None) -> tuple[fl
     drift_mj = np.einsum("kij,kj->ki", J_site[:, :, :FREE_NV], v_b)
     per_d = np.max(np.abs(drift_c - drift_mj), axis=1) / np.max(np.abs(drift_mj), axis=1)
     return worst_j, float(np.max(per_d, initial=0.0))
+
+
+def _compiled_maps() -> tuple | None:
+    """(the kernel's ``mujoco_maps``, the path of the libmujoco it calls), or None (the
+    kernel not built with MuJoCo's headers, the Python path selected, or the library not
+    found): then the per-sample Python calls run, the reference it is tested equal to."""
+    from freefloat.controller import kernel
+
+    fn = getattr(kernel._kernel, "mujoco_maps", None)
+    if fn is None or kernel.mode() == "python":
+        return None
+    from freefloat.validation.run.compiled_loop import libmujoco
+
+    lib = libmujoco()
+    return (fn, str(lib)) if lib is not None else None
 
 
 def _controller_jstar(d: RunData) -> float:
