@@ -96,6 +96,49 @@ def test_a_capture_never_met_ends_capture_missed_with_the_closest_approach(tmp_p
     assert np.isfinite(raw.capture["relative_speed_there"])
     assert f"closest distance {raw.capture['closest_distance']:.4g} m" in raw.reason
     assert not setup.lm.mj.eq_active0[setup.scene.weld.eq]
+    # the monitor keeps only the closest state and evaluates the angle and speed there when
+    # asked: the numbers of the reference condition evaluated at every tick (bitwise)
+    hit, closest = _reference_condition(setup, raw)
+    assert hit is None
+    assert (raw.capture["closest_distance"], raw.capture["angle_there"],
+            raw.capture["relative_speed_there"]) == closest
+
+
+def _reference_condition(setup, raw):
+    """capture_weld.condition on every control tick's recorded state (the monitor's
+    reference): (None or (step, distance, angle, speed) of the first tick where the envelope
+    holds, the (distance, angle, speed) at the first tick of the smallest distance before
+    it)."""
+    import mujoco
+
+    from freefloat.validation.model.capture_weld import condition
+
+    m, c = setup.lm.mj, setup.scenario.capture
+    d = mujoco.MjData(m)
+    closest = (np.inf, np.nan, np.nan)
+    for k in range(0, int(raw.steps) + 1, setup.ctrl_every):
+        d.qpos[:], d.qvel[:] = raw.qpos[k], raw.qvel[k]
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_comVel(m, d)
+        dist, ang, speed = condition(m, d, setup.scene.weld)
+        if dist < closest[0]:
+            closest = (dist, ang, speed)
+        if dist <= c.distance and ang <= c.angle and speed <= c.speed:
+            return (k, dist, ang, speed), closest
+    return None, closest
+
+
+def test_the_grasp_engages_at_the_tick_and_with_the_numbers_of_the_reference_condition(
+        tmp_path):
+    # the monitor evaluates the angle and speed only within the distance envelope, on views
+    # taken once (capture_weld.ConditionProbe): the same tick and the same numbers, bitwise
+    setup = prepare(load_scenario(shipped_scenarios()["seed-capture"]).replace(duration=2.5))
+    raw = simulate(setup)
+    hit, _ = _reference_condition(setup, raw)
+    assert hit is not None and raw.capture["step"] > 0
+    assert (raw.capture["step"], raw.capture["distance"], raw.capture["angle"],
+            raw.capture["relative_speed"]) == hit
 
 
 class _Recorder:

@@ -137,3 +137,44 @@ def condition(m: mujoco.MjModel, d: mujoco.MjData, w: Weld) -> tuple[float, floa
     mujoco.mj_objectVelocity(m, d, _SITE, w.hand_site, v, 0)
     ang = float(np.arccos(np.clip(a_h @ a_g, -1.0, 1.0)))
     return float(np.linalg.norm(gp - hp)), ang, float(np.linalg.norm(vg - v[3:]))
+
+
+class ConditionProbe:
+    """:func:`condition` on one fixed MjData ``d``, split in the part that needs kinematics
+    only (:meth:`distance`) and the part that needs the com velocities too
+    (:meth:`angle_speed`), for the monitor that evaluates it before every control tick
+    (validation/run/capture.py). The views of ``d``'s site arrays (valid for ``d``'s lifetime)
+    and the scratch vectors are made once; the arithmetic is :func:`condition`'s, operation
+    for operation on the same inputs, so the numbers are bitwise its own
+    (tests/contact/test_capture.py compares them): |x| is numpy's norm of a 1-d real vector,
+    sqrt(x . x); np.clip of the scalar cosine is the two comparisons (NaN passes through
+    both)."""
+
+    def __init__(self, m: mujoco.MjModel, d: mujoco.MjData, w: Weld) -> None:
+        self.m, self.d, self.w = m, d, w
+        self._gp, self._hp = d.site_xpos[w.grapple_site], d.site_xpos[w.hand_site]
+        self._Rh = d.site_xmat[w.hand_site].reshape(3, 3)
+        self._Rg = d.site_xmat[w.grapple_site].reshape(3, 3)
+        self._vg, self._vh = np.zeros(6), np.zeros(6)  # mj_objectVelocity's [w; v]
+        self._dp, self._dv = np.empty(3), np.empty(3)
+
+    def distance(self) -> float:
+        """|grapple - hand| [m] (``d``'s kinematics current)."""
+        dp = self._dp
+        np.subtract(self._gp, self._hp, out=dp)
+        return float(np.sqrt(dp.dot(dp)))
+
+    def angle_speed(self) -> tuple[float, float]:
+        """(angle [rad], relative speed [m/s]) (``d``'s kinematics and com velocities
+        current)."""
+        w = self.w
+        c = (self._Rh @ w.hand_axis) @ (self._Rg @ w.grapple_axis)
+        if c < -1.0:
+            c = -1.0
+        elif c > 1.0:
+            c = 1.0
+        mujoco.mj_objectVelocity(self.m, self.d, _SITE, w.grapple_site, self._vg, 0)
+        mujoco.mj_objectVelocity(self.m, self.d, _SITE, w.hand_site, self._vh, 0)
+        dv = self._dv
+        np.subtract(self._vg[3:], self._vh[3:], out=dv)
+        return float(np.arccos(c)), float(np.sqrt(dv.dot(dv)))

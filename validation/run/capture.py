@@ -45,25 +45,60 @@ class CaptureMonitor:
         self.m = setup.lm.mj
         self.w = setup.scene.weld
         self.dd = mujoco.MjData(self.m)
-        self.closest = (np.inf, np.nan, np.nan)  # (distance, angle, speed) at the closest
         self.captured = False
         raw.capture = None
+        # per tick only what decides it: the distance needs the kinematics alone; the angle
+        # and speed (the com velocities too) where the distance is within the envelope, and
+        # at the closest approach only when it is asked for (:attr:`closest`), from the
+        # state kept there. The same numbers as capture_weld.condition at every step.
+        self._probe = capture_weld.ConditionProbe(self.m, self.dd, self.w)
+        self._qpos, self._qvel = self.dd.qpos, self.dd.qvel  # views, valid for dd's life
+        c = setup.scenario.capture
+        self._envelope = (c.distance, c.angle, c.speed)
+        self._src: tuple | None = None  # (d, d.qpos, d.qvel) of the last call's data
+        self._best = np.inf  # the smallest distance so far, at its first step
+        self._best_state = (np.empty(self.m.nq), np.empty(self.m.nv))
+        self._closest: tuple[float, float, float] | None = None  # evaluated there, on demand
+
+    @property
+    def closest(self) -> tuple[float, float, float]:
+        """(distance [m], angle [rad], relative speed [m/s]) at the first step of the closest
+        approach so far ((inf, nan, nan) before any)."""
+        if self._best == np.inf:
+            return (np.inf, np.nan, np.nan)
+        if self._closest is None:
+            m, dd = self.m, self.dd
+            self._qpos[:], self._qvel[:] = self._best_state
+            mujoco.mj_kinematics(m, dd)
+            mujoco.mj_comPos(m, dd)
+            mujoco.mj_comVel(m, dd)
+            self._closest = (self._probe.distance(), *self._probe.angle_speed())
+        return self._closest
 
     def __call__(self, k: int, d: mujoco.MjData, tick) -> None:
         """At a control tick, before the command: the condition on the state of step k."""
         if self.captured:
             return
-        m, dd = self.m, self.dd
-        dd.qpos[:], dd.qvel[:] = d.qpos, d.qvel
+        src = self._src
+        if src is None or src[0] is not d:
+            src = self._src = (d, d.qpos, d.qvel)
+        _, qpos, qvel = src
+        m, dd, probe = self.m, self.dd, self._probe
+        np.copyto(self._qpos, qpos)
         mujoco.mj_kinematics(m, dd)
-        mujoco.mj_comPos(m, dd)
-        mujoco.mj_comVel(m, dd)
-        dist, ang, speed = capture_weld.condition(m, dd, self.w)
-        if dist < self.closest[0]:
-            self.closest = (dist, ang, speed)
-        c = self.setup.scenario.capture
-        if dist <= c.distance and ang <= c.angle and speed <= c.speed:
-            self._engage(k, d, dist, ang, speed, tick)
+        dist = probe.distance()
+        if dist < self._best:
+            self._best, self._closest = dist, None
+            np.copyto(self._best_state[0], qpos)
+            np.copyto(self._best_state[1], qvel)
+        dmax, amax, smax = self._envelope
+        if dist <= dmax:
+            np.copyto(self._qvel, qvel)
+            mujoco.mj_comPos(m, dd)
+            mujoco.mj_comVel(m, dd)
+            ang, speed = probe.angle_speed()
+            if ang <= amax and speed <= smax:
+                self._engage(k, d, dist, ang, speed, tick)
 
     def _engage(self, k: int, d, dist: float, ang: float, speed: float, tick) -> None:
         setup, dd = self.setup, self.dd
