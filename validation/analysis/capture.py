@@ -77,13 +77,22 @@ def grasp(setup, raw) -> Grasp | None:
     t = scene.targets[w.target_index]
     R = d.xmat[t.root].reshape(3, 3)
     c = d.xpos[t.root] + R @ t.com_body
+    lever = float(np.linalg.norm(d.site_xpos[w.grapple_site] - c))
     k1 = None
-    dd = mujoco.MjData(m)
+    # the settling search, _jw's relative twist per step, on the same MjData (a second one
+    # costs ~0.4 ms to make: the kinematics and com positions it needs are functions of qpos
+    # alone, rewritten per step) and into the same two Jacobians (mj_jac clears its outputs
+    # before it fills them)
+    settled = SETTLED * np.linalg.norm(v0)
+    qpos, g = d.qpos, d.site_xpos[w.grapple_site]  # views: g follows the kinematics
+    Jt, Jh = np.zeros((6, m.nv)), np.zeros((6, m.nv))
     for k in range(k0 + 1, int(raw.steps) + 1):
-        dd.qpos[:] = raw.qpos[k]
-        mujoco.mj_kinematics(m, dd)
-        mujoco.mj_comPos(m, dd)
-        if np.linalg.norm(_jw(m, dd, w) @ raw.qvel[k]) <= SETTLED * np.linalg.norm(v0):
+        qpos[:] = raw.qpos[k]
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_jac(m, d, Jt[:3], Jt[3:], g, w.target_body)
+        mujoco.mj_jac(m, d, Jh[:3], Jh[3:], g, w.hand_body)
+        if np.linalg.norm((Jt - Jh) @ raw.qvel[k]) <= settled:
             k1 = k
             break
     if k1 is None:
@@ -92,7 +101,6 @@ def grasp(setup, raw) -> Grasp | None:
     p0, L0 = _target_h_about(scene, raw.qpos[k0], raw.qvel[k0], ti, c)
     p1, L1 = _target_h_about(scene, raw.qpos[k1], raw.qvel[k1], ti, c)
     pp, Lp = _target_h_about(scene, raw.qpos[k0], qv_pred, ti, c)
-    lever = float(np.linalg.norm(d.site_xpos[w.grapple_site] - c))
     return Grasp(k0, k1, (k1 - k0) * setup.dt, (p1 - p0)[0], (L1 - L0)[0], (pp - p0)[0],
                  (Lp - L0)[0], lever, v0)
 
@@ -247,14 +255,21 @@ def weld_deflection(setup, raw, k_from: int) -> tuple[float, float]:
     dat = m.eq_data[w.eq]
     d = mujoco.MjData(m)
     b1, b2 = w.hand_body, w.target_body
-    ks = range(k_from, int(raw.steps) + 1)
-    x1, x2, R1, R2, q1, q2 = (np.empty((len(ks), *sh)) for sh in
-                              ((3,), (3,), (3, 3), (3, 3), (4,), (4,)))
-    for i, k in enumerate(ks):  # the per-step reads only; the arithmetic vectorised below
-        d.qpos[:] = raw.qpos[k]
-        mujoco.mj_kinematics(m, d)
-        x1[i], x2[i], q1[i], q2[i] = d.xpos[b1], d.xpos[b2], d.xquat[b1], d.xquat[b2]
-        R1[i], R2[i] = d.xmat[b1].reshape(3, 3), d.xmat[b2].reshape(3, 3)
+    rows = raw.qpos[k_from:int(raw.steps) + 1]
+    k = len(rows)
+    xpos, xquat, xmat = (np.empty((k, m.nbody, c)) for c in (3, 4, 9))
+    # the per-step reads only (every body's pose: three copies a step, through views into
+    # the MjData buffers taken once); the arithmetic vectorised below, on contiguous copies
+    # of the two bodies' columns (the layout the matrix products had)
+    qpos, d_xpos, d_xquat, d_xmat = d.qpos, d.xpos, d.xquat, d.xmat
+    kinematics = mujoco.mj_kinematics
+    for i, q in enumerate(rows):
+        qpos[:] = q
+        kinematics(m, d)
+        xpos[i], xquat[i], xmat[i] = d_xpos, d_xquat, d_xmat
+    x1, x2, q1, q2 = (np.ascontiguousarray(a[:, b]) for a, b in
+                      ((xpos, b1), (xpos, b2), (xquat, b1), (xquat, b2)))
+    R1, R2 = (np.ascontiguousarray(xmat[:, b]).reshape(k, 3, 3) for b in (b1, b2))
     p1 = x1 + R1 @ dat[3:6]
     p2 = x2 + R2 @ dat[0:3]
     # the hand's attitude times the engaged relative attitude: where the target should be

@@ -85,13 +85,20 @@ def system_momentum(scene, raw, upto: int) -> np.ndarray:
     m = scene.mj
     d = mujoco.MjData(m)
     v, L, c = (np.empty((upto + 1, 3)) for _ in range(3))
-    for k in range(upto + 1):  # the per-step reads only; the arithmetic vectorised below
-        d.qpos[:], d.qvel[:] = raw.qpos[k], raw.qvel[k]
-        mujoco.mj_kinematics(m, d)
-        mujoco.mj_comPos(m, d)
-        mujoco.mj_comVel(m, d)
-        mujoco.mj_subtreeVel(m, d)
-        v[k], L[k], c[k] = d.subtree_linvel[0], d.subtree_angmom[0], d.subtree_com[0]
+    # the per-step reads only (the arithmetic vectorised below), through views into the
+    # MjData buffers taken once (valid for its lifetime): no attribute look-up per step
+    qpos, qvel = d.qpos, d.qvel
+    lin0, ang0, com0 = d.subtree_linvel[0], d.subtree_angmom[0], d.subtree_com[0]
+    kinematics, com_pos, com_vel, subtree_vel = (mujoco.mj_kinematics, mujoco.mj_comPos,
+                                                 mujoco.mj_comVel, mujoco.mj_subtreeVel)
+    rows = zip(raw.qpos[:upto + 1], raw.qvel[:upto + 1], strict=True)
+    for k, (q, qd) in enumerate(rows):
+        qpos[:], qvel[:] = q, qd
+        kinematics(m, d)
+        com_pos(m, d)
+        com_vel(m, d)
+        subtree_vel(m, d)
+        v[k], L[k], c[k] = lin0, ang0, com0
     p = m.body_subtreemass[0] * v
     return np.concatenate([p, L + np.cross(c, p)], axis=1)
 
@@ -120,6 +127,37 @@ def point_jacobian(m, d, body: int, point: np.ndarray) -> np.ndarray:
     return J
 
 
+def _collisions_possible(m: mujoco.MjModel) -> bool:
+    """Whether MuJoCo's collision stage can produce a contact in ``m`` at all: an explicit
+    ``<pair>``, a flex, or two geoms whose contype and conaffinity bits meet (the only pairs
+    the broad phase tests), with contacts enabled. A scene's geoms have contype =
+    conaffinity = 0 but for its declared pairs (validation/model/targets.py)."""
+    if m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT:
+        return False
+    if m.npair or m.nflex:
+        return True
+    ct, ca = m.geom_contype, m.geom_conaffinity
+    return bool(np.any((ct[:, None] & ca[None, :]) | (ca[:, None] & ct[None, :])))
+
+
+def contact_steps(m: mujoco.MjModel, raw, d: mujoco.MjData | None = None) -> np.ndarray:
+    """(steps + 1,) bool: a contact at that step's state, from the kinematics and the
+    collision stage alone (what mj_forward's collision sees: it runs on the poses of
+    mj_kinematics, and no stage before it moves a geom); all False without a possible
+    collision (:func:`_collisions_possible`). ``d``: the scratch MjData to use."""
+    n = int(raw.steps)
+    on = np.zeros(n + 1, dtype=bool)
+    if not _collisions_possible(m):
+        return on
+    d = mujoco.MjData(m) if d is None else d
+    for k in range(n + 1):
+        _state(m, d, raw, k, forward=False)
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_collision(m, d)
+        on[k] = d.ncon > 0
+    return on
+
+
 def first_impact(setup, raw) -> Impact | None:
     """The run's first impact (None: no contact happened in the samples)."""
     key = (id(raw.qpos), id(raw.qvel), id(setup.lm.mj), int(raw.steps))
@@ -137,12 +175,7 @@ def _first_impact(setup, raw) -> Impact | None:
     m = setup.lm.mj
     d = mujoco.MjData(m)
     n = int(raw.steps)
-    on = np.zeros(n + 1, dtype=bool)
-    for k in range(n + 1):
-        _state(m, d, raw, k, forward=False)
-        mujoco.mj_kinematics(m, d)
-        mujoco.mj_collision(m, d)
-        on[k] = d.ncon > 0
+    on = contact_steps(m, raw, d)
     hits = np.flatnonzero(on)
     if not len(hits) or hits[0] == 0:
         return None
@@ -237,14 +270,19 @@ def summary(setup, raw) -> dict | None:
 def contact_samples(setup, raw) -> list[tuple[float, np.ndarray, np.ndarray]]:
     """(t [s], contact points (c, 3) [m], forces on the target (c, 3) [N], world) at every
     recorded physics step with a contact, and an empty entry at the first step after each
-    contact phase (so a viewer clears the arrows)."""
+    contact phase (so a viewer clears the arrows). Which steps have a contact from
+    :func:`contact_steps`; mj_forward (for mj_contactForce) only at those: it has no state
+    carried from one call to the next (the solver's warm start, qacc_warmstart, is written by
+    mj_step alone, and stays zero here), so skipping it elsewhere changes no number."""
     m = setup.lm.mj
     d = mujoco.MjData(m)
     f6 = np.zeros(6)
     out, was = [], False
+    on = contact_steps(m, raw)
     for k in range(int(raw.steps) + 1):
-        _state(m, d, raw, k)
-        if d.ncon == 0:
+        if on[k]:
+            _state(m, d, raw, k)
+        if not on[k] or d.ncon == 0:
             if was:
                 out.append((float(raw.t[k]), np.zeros((0, 3)), np.zeros((0, 3))))
             was = False

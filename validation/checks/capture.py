@@ -41,6 +41,19 @@ def _finite(d: RunData) -> bool:
 
 
 def _grasp(d: RunData) -> cap.Grasp | None:
+    """The run's grasp for the checks (None: not finite, not settled), measured once per
+    RunData (four checks read it) and per buffers and model it was measured on (the
+    corruptions replace them: a new RunData, or other arrays, measure it anew)."""
+    raw = d.raw
+    key = (id(raw.qpos), id(raw.qvel), id(d.setup.lm.mj), int(raw.steps),
+           (raw.capture or {}).get("step"))
+    cache = d.__dict__.setdefault("_grasp", {})
+    if key not in cache:  # the objects held with it, so their ids stay theirs
+        cache[key] = (_measure_grasp(d), (raw.qpos, raw.qvel, d.setup.lm.mj))
+    return cache[key][0]
+
+
+def _measure_grasp(d: RunData) -> cap.Grasp | None:
     if not _finite(d):
         return None
     g = cap.grasp(d.setup, d.raw)
