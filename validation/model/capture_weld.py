@@ -14,6 +14,7 @@ taken out: a perfectly plastic grasp.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -147,8 +148,8 @@ class ConditionProbe:
     and the scratch vectors are made once; the arithmetic is :func:`condition`'s, operation
     for operation on the same inputs, so the numbers are bitwise its own
     (tests/contact/test_capture.py compares them): |x| is numpy's norm of a 1-d real vector,
-    sqrt(x . x); np.clip of the scalar cosine is the two comparisons (NaN passes through
-    both)."""
+    sqrt(x . x) (math.sqrt: IEEE's correctly rounded square root, as np.sqrt); np.clip of the
+    scalar cosine is the two comparisons (NaN passes through both)."""
 
     def __init__(self, m: mujoco.MjModel, d: mujoco.MjData, w: Weld) -> None:
         self.m, self.d, self.w = m, d, w
@@ -162,7 +163,7 @@ class ConditionProbe:
         """|grapple - hand| [m] (``d``'s kinematics current)."""
         dp = self._dp
         np.subtract(self._gp, self._hp, out=dp)
-        return float(np.sqrt(dp.dot(dp)))
+        return math.sqrt(dp.dot(dp))
 
     def angle_speed(self) -> tuple[float, float]:
         """(angle [rad], relative speed [m/s]) (``d``'s kinematics and com velocities
@@ -177,4 +178,4 @@ class ConditionProbe:
         mujoco.mj_objectVelocity(self.m, self.d, _SITE, w.hand_site, self._vh, 0)
         dv = self._dv
         np.subtract(self._vg[3:], self._vh[3:], out=dv)
-        return float(np.arccos(c)), float(np.sqrt(dv.dot(dv)))
+        return float(np.arccos(c)), math.sqrt(dv.dot(dv))
