@@ -139,6 +139,42 @@ def test_the_grasp_engages_at_the_tick_and_with_the_numbers_of_the_reference_con
     assert hit is not None and raw.capture["step"] > 0
     assert (raw.capture["step"], raw.capture["distance"], raw.capture["angle"],
             raw.capture["relative_speed"]) == hit
+    # the analysis reads MuJoCo through views taken once: the numbers of the per-step reads
+    # of every attribute (bitwise)
+    import mujoco
+
+    from freefloat.controller.conventions import quat_angle
+    from freefloat.validation.analysis.capture import grasp, weld_deflection
+    from freefloat.validation.analysis.impact import system_momentum
+
+    m, n = setup.lm.mj, int(raw.steps)
+    d = mujoco.MjData(m)
+    h = np.empty((n + 1, 6))
+    for k in range(n + 1):
+        d.qpos[:], d.qvel[:] = raw.qpos[k], raw.qvel[k]
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_comVel(m, d)
+        mujoco.mj_subtreeVel(m, d)
+        p = m.body_subtreemass[0] * d.subtree_linvel[0]
+        h[k] = np.r_[p, d.subtree_angmom[0] + np.cross(d.subtree_com[0], p)]
+    assert np.array_equal(system_momentum(setup.scene, raw, n), h)
+    g = grasp(setup, raw)
+    w, dat = setup.scene.weld, m.eq_data[setup.scene.weld.eq]
+    dev = []
+    for k in range(g.k1, n + 1):
+        d.qpos[:] = raw.qpos[k]
+        mujoco.mj_kinematics(m, d)
+        p1 = d.xpos[w.hand_body] + d.xmat[w.hand_body].reshape(3, 3) @ dat[3:6]
+        p2 = d.xpos[w.target_body] + d.xmat[w.target_body].reshape(3, 3) @ dat[0:3]
+        q = np.zeros(4)
+        mujoco.mju_mulQuat(q, d.xquat[w.hand_body], dat[6:10])
+        dev.append((np.linalg.norm(p1 - p2), quat_angle(q, d.xquat[w.target_body])))
+    # the position deflection bitwise; the angle through mju_mulQuat's products (the same
+    # formula as the vectorised one, its sums grouped as MuJoCo groups them): to rounding
+    got = weld_deflection(setup, raw, g.k1)
+    assert got[0] == max(a for a, _ in dev)
+    assert got[1] == pytest.approx(max(b for _, b in dev), rel=1e-9, abs=1e-15)
 
 
 class _Recorder:
