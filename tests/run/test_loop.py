@@ -521,3 +521,44 @@ def test_no_reference_cycle_is_left_for_nanobind_to_report(tmp_path, process_gro
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 0, err[-3000:]
     assert "leaked" not in err, err[-3000:]
+
+
+@pytest.mark.parametrize("name", ["seed7-pose-line", "planar-2dof-loop", "dual-arm-lines"])
+def test_one_reference_table_per_run_is_the_per_batch_tables(name, monkeypatch):
+    """The compiled loop tabulates the references once, for the rest of the run; a table
+    rebuilt at every batch (from that batch's clock on) gives the same run, bit for bit: the
+    clock the table predicts is MuJoCo's, batch after batch (a hand line with its orientation
+    path, a joint path, two hands)."""
+    sc = resolve_scenario(name).with_overrides(duration=1.5)
+    calls = []
+    table = compiled_loop.CompiledLoop._table
+
+    def counted(self, k0, k1):
+        calls.append((k0, k1))
+        table(self, k0, k1)
+
+    monkeypatch.setattr(compiled_loop.CompiledLoop, "_table", counted)
+
+    def run(per_batch: bool):
+        sim = Simulation(prepare(sc), compiled=True)
+        if per_batch:
+            run_batch = sim._compiled.run
+
+            def fresh(k0, k1, stop):
+                sim._compiled._table_to = -1  # the table is stale: made anew from k0
+                return run_batch(k0, k1, stop)
+
+            sim._compiled.run = fresh
+        for _ in sim.batches(None, every=250):
+            pass
+        return sim.raw
+
+    calls.clear()
+    once = run(per_batch=False)
+    assert len(calls) == 1 and calls[0][1] == once.steps
+    calls.clear()
+    many = run(per_batch=True)
+    assert len(calls) == once.steps // 250
+    assert once.status == many.status == "completed"
+    for field in ("t", "qpos", "qvel", "ctrl"):
+        np.testing.assert_array_equal(getattr(once, field), getattr(many, field), err_msg=field)
