@@ -9,7 +9,7 @@ model as it ran (its timestep, integrator, initial state), ``mj_step`` taken ``n
 in a plain Python loop that writes the run's own ``ctrl`` before each step and switches the
 grasp weld on at the run's grasp step: the same trajectory (contacts, the weld's constraint
 rows and all), so the same physics per step. (Stepping with ctrl at zero instead leaves a
-capture scenario's arm still, with no contact and no weld: 0.17 s against 0.25 s for
+capture scenario's arm still, with no contact and no weld: 0.25 s against 0.49 s for
 seed-capture's 12 000 steps, a baseline of another motion.) Each figure is the median of
 ``reps`` repetitions after a warm-up run; the spread (min-max) is reported beside it.
 """
