@@ -89,3 +89,14 @@ class JointPath:
     def end_time(self) -> float:
         """End of the last segment [s]."""
         return self.start_time + (len(self.waypoints) - 1) * self.segment_duration
+
+
+def at_times(ref, t: np.ndarray, part: int) -> np.ndarray:
+    """Output ``part`` of the reference ``ref`` (a HandLine, JointPath or any object called
+    as ``ref(t)`` with a tuple out, e.g. a user's path) at every time of ``t`` (k,) [s],
+    stacked (k, ...): its ``scalar_batch`` where it has one (bit for bit its scalar call),
+    else the scalar call per time."""
+    batch = getattr(ref, "scalar_batch", None)
+    if batch is not None:
+        return batch(np.asarray(t, dtype=float))[part]
+    return np.array([ref(float(x))[part] for x in t])

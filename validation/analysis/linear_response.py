@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from freefloat.controller.references import at_times
 from freefloat.validation.model import closed_loop
 from freefloat.validation.model import flexible as fx
 
@@ -128,8 +129,7 @@ def reference_joint_accel(d) -> tuple[np.ndarray, np.ndarray]:
         for i, k in enumerate(ks):
             q = np.r_[qpos[k, :7], qpos[k, 7:][act]]
             J[i] = rigid.generalized_jacobian(state_from_mj(q, np.zeros(6 + len(act))))[:3]
-    batch = getattr(setup.hand, "scalar_batch", None)  # bit for bit the per-time calls
-    v = batch(t)[1] if batch is not None else np.array([setup.hand(float(x))[1] for x in t])
+    v = at_times(setup.hand, t, 1)
     qd = np.linalg.solve(J, v[..., None])[..., 0]  # LAPACK's gesv per sample, as one by one
     qdd = np.gradient(qd, t, axis=0)
     return qdd, t

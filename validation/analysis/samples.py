@@ -368,18 +368,12 @@ class Analysis:
 
 
 def _compiled_samples(robot) -> tuple | None:
-    """(the kernel's ``mujoco_samples``, the path of the libmujoco it calls) where the robot
-    has a kernel built with MuJoCo's headers and the loaded library is found; None: the
-    Python loop of :meth:`Analysis._mujoco_samples` (the reference) runs."""
-    from freefloat.controller import kernel
+    """The kernel's ``mujoco_samples`` route where the robot has a kernel
+    (:func:`~freefloat.validation.run.compiled_loop.mujoco_route`); None: the Python loop of
+    :meth:`Analysis._mujoco_samples` (the reference) runs."""
+    from freefloat.validation.run.compiled_loop import mujoco_route
 
-    fn = getattr(kernel._kernel, "mujoco_samples", None)
-    if robot.kernel is None or fn is None:
-        return None
-    from freefloat.validation.run.compiled_loop import libmujoco
-
-    lib = libmujoco()
-    return (fn, str(lib)) if lib is not None else None
+    return None if robot.kernel is None else mujoco_route("mujoco_samples")
 
 
 def tick_dynamics(setup: RunSetup, raw: RawRun, d: mujoco.MjData) -> dict[str, np.ndarray]:

@@ -128,18 +128,12 @@ def jstar_errors(d: RunData, robot: FreeFloatingRobot | None = None) -> tuple[fl
 
 
 def _compiled_maps() -> tuple | None:
-    """(the kernel's ``mujoco_maps``, the path of the libmujoco it calls), or None (the
-    kernel not built with MuJoCo's headers, the Python path selected, or the library not
-    found): then the per-sample Python calls run, the reference it is tested equal to."""
-    from freefloat.controller import kernel
+    """The kernel's ``mujoco_maps`` route
+    (:func:`~freefloat.validation.run.compiled_loop.mujoco_route`), or None: then the
+    per-sample Python calls run, the reference it is tested equal to."""
+    from freefloat.validation.run.compiled_loop import mujoco_route
 
-    fn = getattr(kernel._kernel, "mujoco_maps", None)
-    if fn is None or kernel.mode() == "python":
-        return None
-    from freefloat.validation.run.compiled_loop import libmujoco
-
-    lib = libmujoco()
-    return (fn, str(lib)) if lib is not None else None
+    return mujoco_route("mujoco_maps")
 
 
 def _controller_jstar(d: RunData) -> float:

@@ -68,9 +68,9 @@ def planned_motion(setup: Any) -> dict[str, float]:
     m, d0 = setup.lm.mj, setup.d
     if path is not None and len(path.waypoints) > 1:
         t = np.linspace(path.start_time, path.end_time, 200 * (len(path.waypoints) - 1) + 1)
-        batch = getattr(path, "scalar_batch", None)  # bit for bit the scalar call
-        rates = batch(t)[1] if batch is not None else np.array([path(float(x))[1] for x in t])
-        qd = float(np.abs(rates).max())
+        from freefloat.controller.references import at_times
+
+        qd = float(np.abs(at_times(path, t, 1)).max())
     elif hands and setup.lm.n:
         d = mujoco.MjData(m)
         d.qpos[:], d.qvel[:] = d0.qpos, d0.qvel

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from freefloat.controller.references import at_times
 from freefloat.validation.checks.base import (
     HAND_LINE,
     JOINT_PATH,
@@ -62,7 +63,7 @@ def _offset_hand(d: RunData, tol: float) -> RunData:
 def _joint_error(d: RunData) -> float:
     """max over samples and joints of |q - q_ref(t)| [rad] (the prescribed joint path)."""
     path, names = d.setup.joint_path, d.setup.lm.actuated_names
-    ref = _path_at(path, d.t, 0).reshape(len(d.t), len(names))
+    ref = at_times(path, d.t, 0).reshape(len(d.t), len(names))
     q = np.stack([d.cols[f"q_{nm}"] for nm in names], axis=1)
     return max_or_nan(np.abs(q - ref).max(axis=1)) if len(q) else float("nan")
 
@@ -76,17 +77,7 @@ def _peak_rate(setup) -> float:
     """max |qd_ref| [rad/s] over the joint path (sampled at 1000 points per segment)."""
     p = setup.joint_path
     t = np.linspace(p.start_time, p.end_time, 1000 * (len(p.waypoints) - 1) + 1)
-    return float(np.abs(_path_at(p, t, 1)).max())
-
-
-def _path_at(path, t: np.ndarray, part: int) -> np.ndarray:
-    """(k, n) q_ref [rad] (part 0) or qd_ref [rad/s] (part 1) of a joint path at the times
-    ``t`` (k,) [s]: its batch, bit for bit its scalar call (JointPath.scalar_batch), or the
-    scalar call per time for a path object without one."""
-    batch = getattr(path, "scalar_batch", None)
-    if batch is not None:
-        return batch(np.asarray(t, dtype=float))[part]
-    return np.array([path(float(x))[part] for x in t])
+    return float(np.abs(at_times(p, t, 1)).max())
 
 
 def _needs_path(scenario, setup) -> str | None:

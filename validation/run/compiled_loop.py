@@ -60,6 +60,7 @@ controller that reads the elastic joints.
 
 from __future__ import annotations
 
+import functools
 import glob
 import weakref
 from pathlib import Path
@@ -74,6 +75,7 @@ from freefloat.controller.protocol import Command
 DONE, DIVERGED, INTERRUPTED, RETABLE, HANDOFF = 0, 1, 2, 3, 4
 
 
+@functools.cache
 def libmujoco() -> Path | None:
     """The shared library the ``mujoco`` package loaded (``libmujoco.so.<version>``)."""
     root = Path(mujoco.__file__).parent
@@ -81,6 +83,18 @@ def libmujoco() -> Path | None:
         sorted(glob.glob(str(root / "libmujoco.so*"))) or \
         sorted(glob.glob(str(root / "libmujoco*.dylib")))
     return Path(hits[0]) if hits else None
+
+
+def mujoco_route(name: str) -> tuple | None:
+    """(the kernel function ``name`` that calls MuJoCo on the bindings' mjModel/mjData, the
+    path of the libmujoco it must call) for an after-loop read-out (kernel/bind_samples.cpp),
+    or None: the kernel not built (or without MuJoCo's headers), the Python path selected, or
+    the library not found. The caller then runs its Python loop, the reference."""
+    fn = getattr(kernel._kernel, name, None)
+    if fn is None or kernel.mode() == "python":
+        return None
+    lib = libmujoco()
+    return (fn, str(lib)) if lib is not None else None
 
 
 def unavailable(tick) -> str | None:
