@@ -119,6 +119,7 @@ KERNEL = Extension(
     depends=["kernel/common.hpp", "kernel/kernel_model.hpp", "kernel/jstar.hpp",
              "kernel/pybuf.hpp", "kernel/analysis.hpp", "kernel/loop.hpp", "kernel/state.hpp",
              "kernel/bindings.hpp", "kernel/tick_controller.hpp", "kernel/dynamics.hpp",
+             "kernel/task_tick.hpp", "kernel/linalg.hpp", "kernel/mjlib.hpp",
              "controller/include/freefloat_controller.h"],
     define_macros=[*PINOCCHIO_DEFINES, ("NDEBUG", None), ("NB_COMPACT_ASSERTIONS", None)],
     # -O3: 15 % less J* at 50 joints than -O2 (measured); no -march: the wheel runs on any

@@ -9,13 +9,11 @@
 // mj_objectVelocity of the end-effector site and of the base body in world axes), and the same
 // fields copied out: the same functions on the same data, so the same bits
 // (tests/kernel/test_kernel_analysis.py compares them). MuJoCo is the library the `mujoco`
-// Python package loaded (dlopen RTLD_NOLOAD of the path Python passes, as kernel/loop.hpp does),
+// Python package loaded (kernel/mjlib.hpp, as kernel/loop.hpp),
 // on the mjModel/mjData that the Python bindings own; a library of another version than the
 // headers' is refused (RuntimeError: Python runs its own loop).
 
 #ifdef FREEFLOAT_WITH_MUJOCO
-
-#include <dlfcn.h>
 
 #include <cstdint>
 #include <cstring>
@@ -29,6 +27,7 @@
 #include <nanobind/stl/string.h>
 
 #include "bindings.hpp"
+#include "mjlib.hpp"
 
 namespace nb = nanobind;
 
@@ -48,34 +47,18 @@ struct Api {
   void (*angmom_mat)(const mjModel *, mjData *, mjtNum *, int) = nullptr;
 };
 
-template <typename F>
-void take(void *lib, const char *name, F &f, const std::string &path) {
-  void *s = dlsym(lib, name);
-  if (!s) throw std::runtime_error(std::string(name) + " not found in " + path);
-  f = reinterpret_cast<F>(s);
-}
-
 Api load(const std::string &path) {
-  void *lib = dlopen(path.c_str(), RTLD_NOW | RTLD_NOLOAD);
-  if (!lib) throw std::runtime_error(path + " is not loaded in this process (import mujoco first)");
-  int (*version)() = nullptr;
-  take(lib, "mj_version", version, path);
-  if (version() != mjVERSION_HEADER) {
-    dlclose(lib);
-    throw std::runtime_error("the loaded MuJoCo is version " + std::to_string(version()) +
-                             ", the kernel was built against " +
-                             std::to_string(mjVERSION_HEADER));
-  }
+  void *lib = ffmj::open_loaded(path);
   Api a;
-  take(lib, "mj_kinematics", a.kinematics, path);
-  take(lib, "mj_comPos", a.com_pos, path);
-  take(lib, "mj_comVel", a.com_vel, path);
-  take(lib, "mj_subtreeVel", a.subtree_vel, path);
-  take(lib, "mj_objectVelocity", a.object_velocity, path);
-  take(lib, "mj_jacSite", a.jac_site, path);
-  take(lib, "mj_jacSubtreeCom", a.jac_subtree_com, path);
-  take(lib, "mj_angmomMat", a.angmom_mat, path);
-  dlclose(lib);  // balances this dlopen; the library stays loaded (the bindings hold it)
+  ffmj::bind(lib, "mj_kinematics", a.kinematics, path);
+  ffmj::bind(lib, "mj_comPos", a.com_pos, path);
+  ffmj::bind(lib, "mj_comVel", a.com_vel, path);
+  ffmj::bind(lib, "mj_subtreeVel", a.subtree_vel, path);
+  ffmj::bind(lib, "mj_objectVelocity", a.object_velocity, path);
+  ffmj::bind(lib, "mj_jacSite", a.jac_site, path);
+  ffmj::bind(lib, "mj_jacSubtreeCom", a.jac_subtree_com, path);
+  ffmj::bind(lib, "mj_angmomMat", a.angmom_mat, path);
+  dlclose(lib);
   return a;
 }
 

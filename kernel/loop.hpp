@@ -37,6 +37,7 @@
 #include <nanobind/ndarray.h>
 
 #include "common.hpp"
+#include "mjlib.hpp"            // the loaded libmujoco, by its path
 #include "kernel_model.hpp"     // Kernel::rmrc_tick, the built-in RMRC's tick
 #include "state.hpp"            // state_tuple, the Python ticks' state
 #include "tick_controller.hpp"  // the seam: a controller the kernel can call
@@ -53,29 +54,13 @@ struct MjApi {
   void (*euler)(const mjModel *, mjData *) = nullptr;
   void (*runge_kutta)(const mjModel *, mjData *, int) = nullptr;
   void (*implicit)(const mjModel *, mjData *) = nullptr;
-  int (*version)() = nullptr;
 };
 
-template <typename F>
-void bind(void *lib, const char *name, F &f, const std::string &path) {
-  void *s = dlsym(lib, name);
-  if (!s) throw std::runtime_error(std::string(name) + " not found in " + path);
-  f = reinterpret_cast<F>(s);
-}
-
-// The functions of the already loaded libmujoco at `path` (never a second copy).
+// The functions of the already loaded libmujoco at `path` (kernel/mjlib.hpp).
 inline MjApi load_api(const std::string &path) {
-  void *lib = dlopen(path.c_str(), RTLD_NOW | RTLD_NOLOAD);
-  if (!lib)
-    throw std::runtime_error(path + " is not loaded in this process (import mujoco first): " +
-                             std::string(dlerror() ? dlerror() : ""));
+  using ffmj::bind;
+  void *lib = ffmj::open_loaded(path);
   MjApi a;
-  bind(lib, "mj_version", a.version, path);
-  if (a.version() != mjVERSION_HEADER)
-    throw std::runtime_error("the loaded MuJoCo is version " + std::to_string(a.version()) +
-                             ", the kernel was built against " +
-                             std::to_string(mjVERSION_HEADER) +
-                             ": reinstall freefloat (pip install -e .) to rebuild it");
   bind(lib, "mj_checkPos", a.check_pos, path);
   bind(lib, "mj_checkVel", a.check_vel, path);
   bind(lib, "mj_forward", a.forward, path);
@@ -84,7 +69,7 @@ inline MjApi load_api(const std::string &path) {
   bind(lib, "mj_Euler", a.euler, path);
   bind(lib, "mj_RungeKutta", a.runge_kutta, path);
   bind(lib, "mj_implicit", a.implicit, path);
-  dlclose(lib);  // balances this dlopen; the library stays loaded (the bindings hold it)
+  dlclose(lib);
   return a;
 }
 
