@@ -239,7 +239,9 @@ def _run(setup: RunSetup, out: Path | None, rrd_tmp: Path | None, stop: _StopFla
         recorder.close()
         # the recording read back (the file as a viewer will see it), for its bookkeeping check
         if rrd_tmp is not None:
-            readback = _read_back(rrd_tmp, setup.lm.mj)
+            from freefloat.validation.view.rerun.readback import read_run_series
+
+            readback = read_run_series(rrd_tmp, setup.lm.mj)
     elif child is not None:  # the same recorder calls and read-back, in the child
         contacts, capture = _scene_marks(setup, raw)
         # the parquet too, as written below (the status is final): no pyarrow here
@@ -302,14 +304,6 @@ def _scene_marks(setup: RunSetup, raw) -> tuple[list | None, tuple | None]:
 
         capture = tuple(grasp_marker(setup, raw))
     return contacts, capture
-
-
-def _read_back(rrd: Path, m) -> dict[str, np.ndarray]:
-    """What the recording holds of two series a reader compares with the parquet
-    (:func:`~freefloat.validation.view.rerun.readback.read_run_series`)."""
-    from freefloat.validation.view.rerun.readback import read_run_series
-
-    return read_run_series(rrd, m)
 
 
 def _trim_to_finite(raw) -> None:

@@ -127,8 +127,11 @@ class RunRecorder:
         self._log_static()
 
     def _log_static(self) -> None:
-        for entity, archetype in _static_scene(self._model, self._bodies, self._base,
-                                               self._plan):
+        # the model's digest once per recording: the static scene's and the ghost's cache key
+        # (the ghost's geometry is the base's, which no run changes)
+        self._digest = _model_digest(self._model)
+        for entity, archetype in _static_scene(self._model, self._digest, self._bodies,
+                                               self._base, self._plan):
             self._rec.log(entity, archetype, static=True)
         for p in self._panels:
             for s in p.series:
@@ -231,7 +234,7 @@ class RunRecorder:
         pred = _pose(cols, "pred_base_pos", "pred_base_quat")
         if pred is not None and self._base is not None:
             if not self._ghost_logged:
-                for entity, archetype in _ghost(self._model, self._base):
+                for entity, archetype in _ghost(self._model, self._digest, self._base):
                     rec.log(entity, archetype, static=True)
                 self._ghost_logged = True
             rec.send_columns("world/predicted_base", idx, rr.Transform3D.columns(
@@ -353,20 +356,21 @@ def _cached(key: tuple, build) -> list[tuple[str, object]]:
     return _SCENES[key]
 
 
-def _static_scene(m: mujoco.MjModel, bodies: dict[int, str], base: int | None,
+def _static_scene(m: mujoco.MjModel, digest: str, bodies: dict[int, str], base: int | None,
                   plan: tuple[np.ndarray, np.ndarray] | None) -> list[tuple[str, object]]:
     """:func:`.scene.log_static`'s calls for this model and plan, built once per process
     (the shapes, labels and markers cost ~8 ms to build, ~1.5 ms to log; a campaign, a check
     or a benchmark records the same model again and again). ``bodies`` and ``base`` follow
-    from the model."""
-    key = ("scene", _model_digest(m), base, None if plan is None else
+    from the model, ``digest`` is its :func:`_model_digest`."""
+    key = ("scene", digest, base, None if plan is None else
            (np.asarray(plan[0], float).tobytes(), np.asarray(plan[1], float).tobytes()))
     return _cached(key, lambda rec: scene.log_static(rec, m, bodies, base, plan))
 
 
-def _ghost(m: mujoco.MjModel, base: int) -> list[tuple[str, object]]:
-    """:func:`.scene.log_predicted_base`'s calls, built once per model and process."""
-    return _cached(("ghost", _model_digest(m), base),
+def _ghost(m: mujoco.MjModel, digest: str, base: int) -> list[tuple[str, object]]:
+    """:func:`.scene.log_predicted_base`'s calls, built once per model (``digest``: its
+    :func:`_model_digest`) and process."""
+    return _cached(("ghost", digest, base),
                    lambda rec: scene.log_predicted_base(rec, m, base))
 
 
